@@ -1,0 +1,32 @@
+# One-command set-up, demo and tests. Everything runs from the project's .venv.
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+PKGS := src/acc_msgs_py src/acc_controller src/acc_perception src/acc_sim
+STAMP := $(VENV)/.setup-stamp
+SETUP_INPUTS := requirements.txt $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
+
+.PHONY: setup demo test bench lint clean-venv
+
+setup: $(STAMP)
+
+$(STAMP): $(SETUP_INPUTS)
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements.txt
+	$(PY) -m pip install --quiet --no-deps $(foreach p,$(PKGS),-e $(p))
+	@touch $(STAMP)
+
+demo: setup
+	$(VENV)/bin/acc run
+
+test: setup
+	$(PY) -m pytest -q tests
+
+bench: setup
+	$(PY) bench/bench_mpc.py
+	$(PY) bench/bench_render.py
+	$(PY) bench/bench_inference.py
+
+clean-venv:
+	rm -rf $(VENV)

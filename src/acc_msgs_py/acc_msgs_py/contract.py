@@ -1,0 +1,169 @@
+"""The topic contract: every topic name, message type, QoS profile and frame of the stack.
+
+Nodes import these names and never spell a topic themselves, so one remapping table
+(standard ``--ros-args -r old:=new``) is all a vehicle integration needs.
+
+QoS choice, per topic class:
+
+* Camera images and camera info use ``RELIABLE`` + ``KEEP_LAST(2)`` + ``VOLATILE``.
+  In lockstep simulation the simulator publishes one pair and waits for its estimate
+  before the next, so a reliable depth-2 queue never drops a frame. In real time a
+  depth of 2 means a slow subscriber's queue is overwritten by newer frames instead of
+  growing: perception sees the newest pair, never a backlog (it also keeps only the
+  newest complete pair itself). A reliable publisher also serves best-effort
+  subscribers, so RViz or a ``sensor_data`` consumer can listen in.
+* State, estimates, commands and diagnostics use ``RELIABLE`` + ``KEEP_LAST(10)``:
+  small messages whose loss would be a control fault.
+* ``/acc/set_speed`` is ``TRANSIENT_LOCAL`` depth 1 so a late-joining controller still
+  receives the driver's last setting (a latched topic).
+* ``/clock`` is ``RELIABLE`` + ``KEEP_LAST(1)``: it matches rclpy's best-effort
+  time-source subscription and the reliable ones of recorders.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+
+class Reliability(Enum):
+    """Reliability policy, mirrored from rclpy so this module stays importable without ROS."""
+
+    RELIABLE = 'reliable'
+    BEST_EFFORT = 'best_effort'
+
+
+class Durability(Enum):
+    """Durability policy."""
+
+    VOLATILE = 'volatile'
+    TRANSIENT_LOCAL = 'transient_local'
+
+
+@dataclass(frozen=True)
+class QosSpec:
+    """A ROS-free description of a QoS profile (history is always KEEP_LAST)."""
+
+    depth: int
+    reliability: Reliability = Reliability.RELIABLE
+    durability: Durability = Durability.VOLATILE
+
+    def to_rclpy(self) -> Any:
+        """Build the equivalent ``rclpy.qos.QoSProfile``."""
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self.depth,
+            reliability=(
+                ReliabilityPolicy.RELIABLE
+                if self.reliability is Reliability.RELIABLE
+                else ReliabilityPolicy.BEST_EFFORT
+            ),
+            durability=(
+                DurabilityPolicy.TRANSIENT_LOCAL
+                if self.durability is Durability.TRANSIENT_LOCAL
+                else DurabilityPolicy.VOLATILE
+            ),
+        )
+
+    def to_rosbags(self) -> Any:
+        """Build the ``rosbags.interfaces.Qos`` recorded as the topic's offered profile."""
+        from rosbags.interfaces import (
+            Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+
+        infinite = QosTime(sec=9223372036, nsec=854775807)
+        return Qos(
+            history=QosHistory.KEEP_LAST,
+            depth=self.depth,
+            reliability=(QosReliability.RELIABLE if self.reliability is Reliability.RELIABLE
+                         else QosReliability.BEST_EFFORT),
+            durability=(QosDurability.TRANSIENT_LOCAL
+                        if self.durability is Durability.TRANSIENT_LOCAL
+                        else QosDurability.VOLATILE),
+            deadline=infinite, lifespan=infinite, liveliness=QosLiveliness.AUTOMATIC,
+            liveliness_lease_duration=infinite, avoid_ros_namespace_conventions=False)
+
+
+SENSOR_QOS = QosSpec(depth=2)
+STATE_QOS = QosSpec(depth=10)
+LATCHED_QOS = QosSpec(depth=1, durability=Durability.TRANSIENT_LOCAL)
+CLOCK_QOS = QosSpec(depth=1)
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One contract topic: default name, ROS type name, QoS and publishing side."""
+
+    name: str
+    msgtype: str
+    qos: QosSpec
+    source: str
+    meaning: str
+
+    def python_type(self) -> Any:
+        """Import and return the generated rclpy message class."""
+        import importlib
+
+        pkg, _, cls = self.msgtype.split('/')
+        return getattr(importlib.import_module(f'{pkg}.msg'), cls)
+
+
+LEFT_IMAGE = Topic('/camera/left/image_raw', 'sensor_msgs/msg/Image', SENSOR_QOS,
+                   'sim or vehicle', 'left RGB image (rgb8, 224x224 by default)')
+RIGHT_IMAGE = Topic('/camera/right/image_raw', 'sensor_msgs/msg/Image', SENSOR_QOS,
+                    'sim or vehicle', 'right RGB image; shares header.stamp with the left one')
+LEFT_INFO = Topic('/camera/left/camera_info', 'sensor_msgs/msg/CameraInfo', SENSOR_QOS,
+                  'sim or vehicle', 'left intrinsics')
+RIGHT_INFO = Topic('/camera/right/camera_info', 'sensor_msgs/msg/CameraInfo', SENSOR_QOS,
+                   'sim or vehicle', "right intrinsics; P[3] = -fx * baseline")
+EGO_ODOM = Topic('/vehicle/odom', 'nav_msgs/msg/Odometry', STATE_QOS,
+                 'sim or vehicle', 'ego state; twist.twist.linear.x = speed v_k [m/s]')
+SET_SPEED = Topic('/acc/set_speed', 'std_msgs/msg/Float64', LATCHED_QOS,
+                  'driver/HMI', 'driver-set speed v_s [m/s]')
+GT_HEADWAY = Topic('/ground_truth/headway', 'sensor_msgs/msg/Range', STATE_QOS,
+                   'sim', 'true bumper-to-bumper gap d_k [m], stamped like the image pair')
+GT_LEAD_ODOM = Topic('/ground_truth/lead/odom', 'nav_msgs/msg/Odometry', STATE_QOS,
+                     'sim', 'lead vehicle state')
+HEADWAY = Topic('/perception/headway', 'geometry_msgs/msg/PoseWithCovarianceStamped',
+                STATE_QOS, 'perception',
+                'ensemble estimate: position.x = mean p_k [m], covariance[0] = sigma_k^2 [m^2]')
+HEADWAY_MEMBERS = Topic('/perception/headway/members', 'std_msgs/msg/Float64MultiArray',
+                        STATE_QOS, 'perception', 'per-member (p_i, sigma_i^2), n x 2')
+ACCEL_CMD = Topic('/control/accel_cmd', 'geometry_msgs/msg/AccelStamped', STATE_QOS,
+                  'controller', 'commanded acceleration a_k [m/s^2] in accel.linear.x')
+DIAGNOSTICS = Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', STATE_QOS,
+                    'every node', 'health: latencies, solve status, rejections, fallback')
+CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', CLOCK_QOS, 'sim', 'simulated time')
+
+ALL_TOPICS: tuple[Topic, ...] = (
+    LEFT_IMAGE, RIGHT_IMAGE, LEFT_INFO, RIGHT_INFO, EGO_ODOM, SET_SPEED, GT_HEADWAY,
+    GT_LEAD_ODOM, HEADWAY, HEADWAY_MEMBERS, ACCEL_CMD, DIAGNOSTICS, CLOCK,
+)
+TOPICS_BY_NAME: dict[str, Topic] = {t.name: t for t in ALL_TOPICS}
+
+# Message types whose CDR payload starts with a builtin_interfaces/Time stamp.
+STAMP_FIRST_TYPES = frozenset({
+    'sensor_msgs/msg/Image', 'sensor_msgs/msg/CameraInfo', 'sensor_msgs/msg/Range',
+    'nav_msgs/msg/Odometry', 'geometry_msgs/msg/PoseWithCovarianceStamped',
+    'geometry_msgs/msg/AccelStamped', 'diagnostic_msgs/msg/DiagnosticArray',
+    'rosgraph_msgs/msg/Clock',
+})
+
+# Topics a replay publishes from a bag (everything the vehicle or sim produced).
+REPLAY_TOPICS: tuple[Topic, ...] = (
+    LEFT_IMAGE, RIGHT_IMAGE, LEFT_INFO, RIGHT_INFO, EGO_ODOM, SET_SPEED, GT_HEADWAY,
+    GT_LEAD_ODOM,
+)
+
+# Frames.
+FRAME_MAP = 'map'
+FRAME_EGO = 'base_link'
+FRAME_EGO_FRONT_BUMPER = 'ego_front_bumper'
+FRAME_LEFT_CAMERA = 'camera_left_optical'
+FRAME_RIGHT_CAMERA = 'camera_right_optical'
+FRAME_LEAD = 'lead_base_link'
+
+# Layout labels of the members array.
+MEMBERS_DIM_LABELS = ('member', 'mean_var')
