@@ -1,0 +1,1 @@
+"""acc_sim package."""

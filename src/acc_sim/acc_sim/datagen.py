@@ -1,0 +1,115 @@
+"""Generate (d_k, I_left, I_right) training triplets with the stereo renderer.
+
+Sample i is drawn from ``numpy.random.default_rng([seed, i])``, so the dataset is the
+same whatever the number of workers and however often generation was interrupted and
+resumed. Headways are uniform in [min_distance, max_distance]; ego speed, the lead's
+lateral offset within the lane, the odometer (lane-dash phase) and the rig's pitch
+jitter vary per sample.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from acc_msgs_py.dataset import DatasetWriter
+from acc_msgs_py.version import code_version
+from acc_sim.camera import StereoRig
+from acc_sim.errors import SimError
+from acc_sim.render import SceneState, StereoRenderer, VehicleModel, WeatherName
+
+BLOCK = 256
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    """Every setting of a generated dataset (stored in its manifest)."""
+
+    count: int
+    seed: int
+    vehicle: str = VehicleModel.SEDAN.value
+    weather: str = WeatherName.CLEAR_NOON.value
+    min_distance_m: float = 1.0
+    max_distance_m: float = 25.0
+    lateral_sigma_m: float = 0.25
+    lateral_max_m: float = 0.6
+    pitch_jitter_sigma_deg: float = 0.3
+    ego_speed_max_mps: float = 34.0
+
+    def __post_init__(self) -> None:
+        """Validate the settings."""
+        if self.count < 1:
+            raise SimError(f'count must be >= 1, got {self.count}')
+        if not 0 < self.min_distance_m < self.max_distance_m:
+            raise SimError('need 0 < min_distance_m < max_distance_m')
+        VehicleModel(self.vehicle)
+        WeatherName(self.weather)
+
+
+def sample_scene(spec: DatasetSpec, index: int) -> tuple[SceneState, float, np.random.Generator]:
+    """Draw sample ``index``: its scene, ego speed and the generator for its noise."""
+    rng = np.random.default_rng([spec.seed, index])
+    d = rng.uniform(spec.min_distance_m, spec.max_distance_m)
+    lateral = float(np.clip(rng.normal(0, spec.lateral_sigma_m), -spec.lateral_max_m,
+                            spec.lateral_max_m))
+    state = SceneState(headway_m=float(d), lateral_offset_m=lateral,
+                       ego_position_m=float(rng.uniform(0, 12.0)),
+                       pitch_jitter_deg=float(rng.normal(0, spec.pitch_jitter_sigma_deg)))
+    return state, float(rng.uniform(0, spec.ego_speed_max_mps)), rng
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(spec: DatasetSpec, rig: StereoRig) -> None:
+    _WORKER['spec'] = spec
+    _WORKER['renderer'] = StereoRenderer(rig, vehicle=VehicleModel(spec.vehicle),
+                                         weather=WeatherName(spec.weather))
+
+
+def _render_block(start: int) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    spec: DatasetSpec = _WORKER['spec']
+    renderer: StereoRenderer = _WORKER['renderer']
+    stop = min(start + BLOCK, spec.count)
+    h, w = renderer.rig.height_px, renderer.rig.width_px
+    left = np.empty((stop - start, h, w, 3), np.uint8)
+    right = np.empty_like(left)
+    labels = np.empty((stop - start, 4), np.float32)
+    for j, i in enumerate(range(start, stop)):
+        state, speed, rng = sample_scene(spec, i)
+        left[j], right[j] = renderer.render(state, rng)
+        labels[j] = (state.headway_m, speed, state.lateral_offset_m, i * 0.1)
+    return start, left, right, labels
+
+
+def generate(out: Path | str, spec: DatasetSpec, *, rig: StereoRig | None = None,
+             workers: int = 2, progress: Callable[[int, int], None] | None = None) -> Path:
+    """Write (or resume) the dataset ``spec`` into ``out``; return its path."""
+    rig = rig or StereoRig()
+    settings = {**asdict(spec), 'rig': asdict(rig), 'code_version': code_version()}
+    settings.pop('count')
+    writer = DatasetWriter(out, capacity=spec.count, height=rig.height_px, width=rig.width_px,
+                           settings=settings)
+    starts = list(range(writer.done - writer.done % BLOCK, spec.count, BLOCK))
+    if progress:
+        progress(writer.done, spec.count)
+    if starts:
+        ctx = mp.get_context('fork')
+        with ctx.Pool(max(1, workers), initializer=_init_worker, initargs=(spec, rig)) as pool:
+            done = writer.done
+            # imap keeps block order, so "done" is always a contiguous prefix
+            for start, left, right, labels in pool.imap(_render_block, starts):
+                stop = start + len(labels)
+                writer.left[start:stop] = left
+                writer.right[start:stop] = right
+                writer.labels[start:stop] = labels
+                writer.commit(stop)
+                if progress:
+                    progress(stop - done, spec.count)
+                    done = stop
+    writer.finish()
+    return Path(out)

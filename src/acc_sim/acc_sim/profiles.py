@@ -1,0 +1,293 @@
+"""Lead-vehicle speed profiles: v_lead(t) [m/s] for t >= 0.
+
+``constant``, ``step`` (the paper's Fig. 5 example), ``sine``, ``csv`` (a user file),
+``highd`` (real highD recordings, when a user has them) and ``synthetic`` (a seeded
+generator of naturalistic highway traces, used when no highD data is present and
+labelled synthetic wherever it is used).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from acc_sim.errors import ProfileError
+
+SPEED_MIN_MPS, SPEED_MAX_MPS = 0.0, 34.0
+HIGHD_MIN_STD_MPS = 4.0
+
+
+class SpeedProfile(Protocol):
+    """Anything that gives the lead's speed at a time."""
+
+    def speed_at(self, time_s: float) -> float:
+        """Return the lead speed [m/s] at ``time_s``."""
+
+
+@dataclass(frozen=True)
+class Constant:
+    """A constant speed."""
+
+    speed_mps: float
+
+    def speed_at(self, time_s: float) -> float:
+        """Return the lead speed [m/s]."""
+        return self.speed_mps
+
+
+@dataclass(frozen=True)
+class Step:
+    """``speed_mps`` until ``step_time_s``, then a ramp at ``accel_mps2`` to ``speed_after_mps``."""
+
+    speed_mps: float
+    speed_after_mps: float
+    step_time_s: float
+    accel_mps2: float = 2.0
+
+    def speed_at(self, time_s: float) -> float:
+        """Return the lead speed [m/s]."""
+        if time_s <= self.step_time_s:
+            return self.speed_mps
+        dv = self.speed_after_mps - self.speed_mps
+        ramp = abs(dv) / self.accel_mps2 if self.accel_mps2 > 0 else 0.0
+        if ramp == 0.0 or time_s >= self.step_time_s + ramp:
+            return self.speed_after_mps
+        return self.speed_mps + dv * (time_s - self.step_time_s) / ramp
+
+
+@dataclass(frozen=True)
+class Sine:
+    """``mean_mps + amplitude_mps * sin(2 pi t / period_s)``."""
+
+    mean_mps: float
+    amplitude_mps: float
+    period_s: float
+
+    def speed_at(self, time_s: float) -> float:
+        """Return the lead speed [m/s]."""
+        return max(0.0, self.mean_mps + self.amplitude_mps * math.sin(2 * math.pi * time_s
+                                                                       / self.period_s))
+
+
+@dataclass(frozen=True)
+class Trace:
+    """A sampled speed trace, linearly interpolated and held at its last value."""
+
+    times_s: npt.NDArray[np.float64]
+    speeds_mps: npt.NDArray[np.float64]
+    label: str = ''
+
+    def __post_init__(self) -> None:
+        """Validate the samples."""
+        if self.times_s.size < 1 or self.times_s.shape != self.speeds_mps.shape:
+            raise ProfileError('a trace needs at least one (time, speed) sample')
+        if np.any(np.diff(self.times_s) <= 0):
+            raise ProfileError('trace times must be strictly increasing')
+        if not np.all(np.isfinite(self.speeds_mps)) or np.any(self.speeds_mps < 0):
+            raise ProfileError('trace speeds must be finite and >= 0')
+
+    @property
+    def duration_s(self) -> float:
+        """Length of the trace [s]."""
+        return float(self.times_s[-1] - self.times_s[0])
+
+    def speed_at(self, time_s: float) -> float:
+        """Return the lead speed [m/s]."""
+        return float(np.interp(time_s + self.times_s[0], self.times_s, self.speeds_mps))
+
+    @property
+    def mean_mps(self) -> float:
+        """Mean speed of the trace (the paper's set speed for highD cases)."""
+        return float(np.mean(self.speeds_mps))
+
+
+def load_csv(path: Path | str) -> Trace:
+    """Read a ``time_s,speed_mps`` CSV file.
+
+    Raises:
+        ProfileError: if the file is missing, lacks the columns or has bad values.
+    """
+    path = Path(path)
+    try:
+        with path.open(newline='') as f:
+            reader = csv.DictReader(f)
+            if reader.fieldnames is None or not {'time_s', 'speed_mps'} <= set(reader.fieldnames):
+                raise ProfileError(f'{path}: needs columns time_s,speed_mps')
+            rows = [(float(r['time_s']), float(r['speed_mps'])) for r in reader]
+    except OSError as exc:
+        raise ProfileError(f'cannot read {path}: {exc}') from exc
+    except ValueError as exc:
+        raise ProfileError(f'{path}: non-numeric value ({exc})') from exc
+    arr = np.array(rows, float).reshape(-1, 2)
+    return Trace(arr[:, 0], arr[:, 1], label=f'csv:{path.name}')
+
+
+def load_highd(directory: Path | str, recording: int | None = None, *,
+               min_std_mps: float = HIGHD_MIN_STD_MPS) -> list[Trace]:
+    """Read highD recordings and return the lead-speed traces worth testing on.
+
+    Reads ``NN_tracks.csv``, ``NN_tracksMeta.csv`` and ``NN_recordingMeta.csv`` for each
+    recording NN in ``directory`` (or only ``recording``), takes every vehicle's
+    longitudinal speed |xVelocity| at the recording's ``frameRate`` and keeps, as the
+    paper does, the traces whose standard deviation exceeds ``min_std_mps``.
+
+    Raises:
+        ProfileError: if no recording is found or a file lacks a needed column.
+    """
+    directory = Path(directory)
+    ids = [recording] if recording is not None else sorted(
+        int(p.name.split('_')[0]) for p in directory.glob('*_tracks.csv'))
+    if not ids:
+        raise ProfileError(f'no highD recordings (NN_tracks.csv) in {directory}')
+    traces: list[Trace] = []
+    for rec in ids:
+        stem = f'{rec:02d}'
+        meta = _read_csv(directory / f'{stem}_recordingMeta.csv', ('frameRate',))
+        rate = float(meta[0]['frameRate'])
+        tracks = _read_csv(directory / f'{stem}_tracks.csv', ('frame', 'id', 'xVelocity'))
+        by_id: dict[int, list[tuple[int, float]]] = {}
+        for row in tracks:
+            by_id.setdefault(int(row['id']), []).append((int(row['frame']),
+                                                         abs(float(row['xVelocity']))))
+        for vid, samples in sorted(by_id.items()):
+            samples.sort()
+            frames = np.array([s[0] for s in samples], float)
+            speeds = np.array([s[1] for s in samples], float)
+            if speeds.size < 2 or float(np.std(speeds)) <= min_std_mps:
+                continue
+            traces.append(Trace((frames - frames[0]) / rate, speeds,
+                                label=f'highD:{stem}:{vid}'))
+    return traces
+
+
+def _read_csv(path: Path, needed: tuple[str, ...]) -> list[dict[str, str]]:
+    try:
+        with path.open(newline='') as f:
+            reader = csv.DictReader(f)
+            missing = set(needed) - set(reader.fieldnames or ())
+            if missing:
+                raise ProfileError(f'{path}: missing columns {sorted(missing)}')
+            return list(reader)
+    except OSError as exc:
+        raise ProfileError(f'cannot read {path}: {exc}') from exc
+
+
+def synthetic_trace(seed: int, *, duration_s: float = 120.0, rate_hz: float = 25.0,
+                    mean_speed_mps: float | None = None) -> Trace:
+    """Generate a naturalistic highway lead-speed trace (SYNTHETIC, not highD data).
+
+    The generator strings together manoeuvres drawn from a seeded generator: cruising
+    with Ornstein-Uhlenbeck speed noise, smooth speed changes of 3-10 m/s, hard braking
+    and stop-and-go episodes (slow to 0-6 m/s, wait, pull away). Accelerations are
+    drawn within [-6, 6] m/s^2 (mostly within [-2.5, 2]), speeds stay in [0, 34] m/s.
+    """
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / rate_hz
+    n = int(round(duration_s * rate_hz)) + 1
+    v = float(mean_speed_mps if mean_speed_mps is not None else rng.uniform(12, 28))
+    cruise = v
+    speeds = np.empty(n)
+    i = 0
+    while i < n:
+        kind = rng.choice(['cruise', 'change', 'brake', 'stop_and_go'], p=[0.3, 0.4, 0.15, 0.15])
+        targets: list[tuple[float, float, float]] = []   # (target speed, accel, hold s)
+        if kind == 'cruise':
+            targets = [(v, 1.0, rng.uniform(3, 10))]
+        elif kind == 'change':
+            tgt = float(np.clip(cruise + rng.uniform(-9, 9), 5, SPEED_MAX_MPS))
+            targets = [(tgt, rng.uniform(0.6, 2.0), rng.uniform(1, 5))]
+        elif kind == 'brake':
+            tgt = max(0.0, v - rng.uniform(5, 12))
+            targets = [(tgt, rng.uniform(3.0, 6.0), rng.uniform(1, 3)),
+                       (cruise, rng.uniform(1.0, 2.0), 1.0)]
+        else:
+            low = rng.uniform(0, 6)
+            targets = [(low, rng.uniform(1.5, 3.5), rng.uniform(1, 6)),
+                       (rng.uniform(8, 15), rng.uniform(1.0, 2.0), rng.uniform(1, 4)),
+                       (low, rng.uniform(1.5, 3.5), rng.uniform(0.5, 3)),
+                       (cruise, rng.uniform(1.0, 2.0), 1.0)]
+        for tgt, acc, hold in targets:
+            while i < n and abs(v - tgt) > 1e-9:
+                step = min(acc * dt, abs(tgt - v))
+                v += step if tgt > v else -step
+                speeds[i] = v
+                i += 1
+            for _ in range(int(hold * rate_hz)):
+                if i >= n:
+                    break
+                v = float(np.clip(v + rng.normal(0, 0.05), SPEED_MIN_MPS, SPEED_MAX_MPS))
+                speeds[i] = v
+                i += 1
+    speeds = np.clip(speeds, SPEED_MIN_MPS, SPEED_MAX_MPS)
+    return Trace(np.arange(n) * dt, speeds, label=f'synthetic:{seed}')
+
+
+def synthetic_batch(count: int, seed: int, *, duration_s: float = 120.0,
+                    min_std_mps: float = HIGHD_MIN_STD_MPS) -> list[Trace]:
+    """Draw ``count`` synthetic traces with std > ``min_std_mps``, as the paper selects
+    highD traces."""
+    out: list[Trace] = []
+    k = 0
+    while len(out) < count:
+        trace = synthetic_trace(seed * 100_003 + k, duration_s=duration_s)
+        k += 1
+        if float(np.std(trace.speeds_mps)) > min_std_mps:
+            out.append(trace)
+    return out
+
+
+PROFILE_KINDS = ('constant', 'step', 'sine', 'csv', 'highd', 'synthetic')
+
+
+def build_profile(spec: dict[str, Any], *, base_dir: Path | None = None) -> SpeedProfile:
+    """Build a profile from a scenario's ``lead`` mapping.
+
+    Raises:
+        ProfileError: on an unknown kind, a missing or unknown key or a bad value.
+    """
+    spec = dict(spec)
+    kind = spec.pop('profile', None)
+    if kind not in PROFILE_KINDS:
+        raise ProfileError(f'lead.profile must be one of {PROFILE_KINDS}, got {kind!r}')
+
+    def take(key: str, default: Any = ...) -> Any:
+        if key not in spec:
+            if default is ...:
+                raise ProfileError(f'lead.{key} is required for profile {kind!r}')
+            return default
+        return spec.pop(key)
+
+    def path(key: str) -> Path:
+        p = Path(str(take(key)))
+        return p if p.is_absolute() or base_dir is None else base_dir / p
+
+    profile: SpeedProfile
+    if kind == 'constant':
+        profile = Constant(float(take('speed_mps')))
+    elif kind == 'step':
+        profile = Step(float(take('speed_mps')), float(take('speed_after_mps')),
+                       float(take('step_time_s')), float(take('accel_mps2', 2.0)))
+    elif kind == 'sine':
+        profile = Sine(float(take('mean_mps')), float(take('amplitude_mps')),
+                       float(take('period_s')))
+    elif kind == 'csv':
+        profile = load_csv(path('csv'))
+    elif kind == 'highd':
+        traces = load_highd(path('directory'), take('recording', None))
+        index = int(take('index', 0))
+        if not 0 <= index < len(traces):
+            raise ProfileError(f'lead.index {index} outside the {len(traces)} selected traces')
+        profile = traces[index]
+    else:
+        profile = synthetic_trace(int(take('seed', 0)),
+                                  duration_s=float(take('duration_s', 120.0)))
+    if spec:
+        raise ProfileError(f'unknown key(s) lead.{", lead.".join(sorted(spec))} '
+                           f'for profile {kind!r}')
+    return profile
