@@ -1,0 +1,117 @@
+"""MPC parameters, validated in one place; defaults are the paper's (Section IV-B)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+from acc_controller.errors import ParameterError
+
+
+@dataclass(frozen=True)
+class MpcParams:
+    """Stochastic MPC settings (Prop. 3). Units are in the names."""
+
+    horizon_steps: int = 3
+    step_s: float = 1.0
+    stop_distance_m: float = 15.0
+    time_headway_s: float = 0.0
+    r1: float = 1.0
+    r2: float = 5.0
+    q1: float = 5.0
+    q2: float = 1.0
+    rho: float = 50.0
+    epsilon: tuple[float, ...] = (0.2, 0.4, 0.6)
+    speed_min_mps: float = 0.0
+    speed_max_mps: float = 34.0
+    accel_min_mps2: float = -6.0
+    accel_max_mps2: float = 6.0
+    fallback_accel_mps2: float = -2.0
+    solver_eps: float = 1e-7
+    solver_max_iter: int = 20000
+
+    def __post_init__(self) -> None:
+        """Check every parameter; raise :class:`ParameterError` naming the first bad one."""
+        if not isinstance(self.horizon_steps, int) or self.horizon_steps < 1:
+            raise ParameterError(f'horizon_steps must be an integer >= 1, got {self.horizon_steps}')
+        object.__setattr__(self, 'epsilon', tuple(float(e) for e in self.epsilon))
+        for name in ('step_s', 'stop_distance_m', 'time_headway_s', 'r1', 'r2', 'q1', 'q2',
+                     'rho', 'speed_min_mps', 'speed_max_mps', 'accel_min_mps2',
+                     'accel_max_mps2', 'fallback_accel_mps2', 'solver_eps'):
+            if not math.isfinite(getattr(self, name)):
+                raise ParameterError(f'{name} must be finite, got {getattr(self, name)}')
+        if self.step_s <= 0:
+            raise ParameterError(f'step_s must be > 0, got {self.step_s}')
+        for name in ('r1', 'r2', 'q1', 'q2', 'rho'):
+            if getattr(self, name) <= 0:
+                raise ParameterError(f'{name} must be > 0, got {getattr(self, name)}')
+        if self.stop_distance_m < 0 or self.time_headway_s < 0:
+            raise ParameterError('stop_distance_m and time_headway_s must be >= 0')
+        if len(self.epsilon) != self.horizon_steps:
+            raise ParameterError(f'epsilon needs {self.horizon_steps} values (one per step), '
+                                 f'got {len(self.epsilon)}')
+        for i, e in enumerate(self.epsilon):
+            if not 0.0 < e <= 1.0:
+                raise ParameterError(f'epsilon[{i}] must be in (0, 1], got {e}')
+        if not self.accel_min_mps2 < 0 < self.accel_max_mps2:
+            raise ParameterError(f'need accel_min_mps2 < 0 < accel_max_mps2, got '
+                                 f'{self.accel_min_mps2}, {self.accel_max_mps2}')
+        if not self.speed_min_mps < self.speed_max_mps:
+            raise ParameterError(f'need speed_min_mps < speed_max_mps, got '
+                                 f'{self.speed_min_mps}, {self.speed_max_mps}')
+        if not self.accel_min_mps2 <= self.fallback_accel_mps2 <= 0:
+            raise ParameterError('fallback_accel_mps2 must be in [accel_min_mps2, 0]')
+        if self.solver_eps <= 0 or self.solver_max_iter < 1:
+            raise ParameterError('solver_eps must be > 0 and solver_max_iter >= 1')
+
+    @classmethod
+    def from_mapping(cls, values: dict[str, Any], base: MpcParams | None = None) -> MpcParams:
+        """Override ``base`` (default: the paper's) with ``values``.
+
+        Raises:
+            ParameterError: on an unknown key or a bad value.
+        """
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise ParameterError(f'unknown parameter(s): {", ".join(sorted(unknown))}')
+        conv: dict[str, Any] = {}
+        for k, v in values.items():
+            if k == 'epsilon':
+                conv[k] = tuple(float(x) for x in v)
+            elif k in ('horizon_steps', 'solver_max_iter'):
+                if isinstance(v, bool) or not float(v).is_integer():
+                    raise ParameterError(f'{k} must be an integer, got {v!r}')
+                conv[k] = int(v)
+            else:
+                try:
+                    conv[k] = float(v)
+                except (TypeError, ValueError) as exc:
+                    raise ParameterError(f'{k} must be a number, got {v!r}') from exc
+        base = base or cls()
+        if 'horizon_steps' in conv and 'epsilon' not in conv \
+                and conv['horizon_steps'] != base.horizon_steps:
+            raise ParameterError('changing horizon_steps needs an epsilon list of that length')
+        return replace(base, **conv)
+
+
+PARAM_DOCS: dict[str, str] = {
+    'horizon_steps': 'prediction horizon N [steps]',
+    'step_s': 'prediction step Dt [s] (also the gap between the two estimates of Prop. 2)',
+    'stop_distance_m': 'ACC stopping distance d_s [m]',
+    'time_headway_s': 'constant time headway T_s [s]',
+    'r1': 'weight of a^2 (effort)',
+    'r2': 'weight of (a_i - a_{i-1})^2 (comfort)',
+    'q1': 'weight of (v - v_s)^2 (speed tracking)',
+    'q2': 'weight of the mean relative speed squared (following)',
+    'rho': 'weight of the safety slack delta',
+    'epsilon': 'chance-constraint risk per step eps_i in (0, 1]',
+    'speed_min_mps': 'v_min [m/s]',
+    'speed_max_mps': 'v_max [m/s]',
+    'accel_min_mps2': 'a_min [m/s^2]',
+    'accel_max_mps2': 'a_max [m/s^2]',
+    'fallback_accel_mps2': 'command used when the QP cannot be solved [m/s^2]',
+    'solver_eps': 'OSQP absolute and relative tolerance',
+    'solver_max_iter': 'OSQP iteration limit',
+}

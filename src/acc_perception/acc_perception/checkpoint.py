@@ -1,0 +1,120 @@
+"""Ensemble checkpoints: safetensors weights plus a JSON manifest (never pickle).
+
+A checkpoint is a directory holding ``weights.safetensors`` and ``manifest.json``. The
+manifest records the preset, member architectures, input size, normalisation, the
+training dataset's manifest, the seed, the code version, evaluation metrics, and the
+SHA-256, tensor names and shapes of the weights. Loading recomputes the hash, rebuilds
+the ensemble from the manifest and loads the tensors strictly, so a corrupted, swapped
+or mismatched file is refused with :class:`CheckpointError`. safetensors files hold only
+tensors, so loading an untrusted checkpoint cannot run code.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+
+from acc_perception.errors import CheckpointError
+from acc_perception.model import IMAGENET_MEAN, IMAGENET_STD, Ensemble
+
+FORMAT = 'acc-ensemble/1'
+WEIGHTS = 'weights.safetensors'
+MANIFEST = 'manifest.json'
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / 'models' / 'compact'
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open('rb') as f:
+        for block in iter(lambda: f.read(1 << 20), b''):
+            h.update(block)
+    return h.hexdigest()
+
+
+def save_checkpoint(ensemble: Ensemble, path: Path | str, *, info: dict[str, Any],
+                    dtype: torch.dtype = torch.float32) -> Path:
+    """Write ``ensemble`` to the checkpoint directory ``path``.
+
+    Args:
+        ensemble: the model.
+        path: directory (created).
+        info: extra manifest fields (preset, dataset manifest, seed, metrics, ...).
+        dtype: storage dtype of floating tensors (float16 halves the file; loading
+            always returns float32).
+    """
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    state = {k: (v.to(dtype) if v.is_floating_point() else v).contiguous().clone()
+             for k, v in ensemble.state_dict().items()}
+    save_file(state, str(path / WEIGHTS))
+    manifest = {
+        'format': FORMAT, 'archs': list(ensemble.archs), 'image_size': ensemble.image_size,
+        'normalisation': {'mean': list(IMAGENET_MEAN), 'std': list(IMAGENET_STD)},
+        'storage_dtype': str(dtype).replace('torch.', ''),
+        'tensors': {k: list(v.shape) for k, v in state.items()},
+        'sha256': _sha256(path / WEIGHTS), **info,
+    }
+    (path / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True))
+    return path
+
+
+def read_manifest(path: Path | str) -> dict[str, Any]:
+    """Read and check a checkpoint's manifest.
+
+    Raises:
+        CheckpointError: if it is missing, unreadable or of another format.
+    """
+    mpath = Path(path) / MANIFEST
+    try:
+        manifest = json.loads(mpath.read_text())
+    except FileNotFoundError as exc:
+        raise CheckpointError(f'{path}: no {MANIFEST} (not a checkpoint directory)') from exc
+    except (OSError, ValueError) as exc:
+        raise CheckpointError(f'{mpath}: unreadable manifest ({exc})') from exc
+    if not isinstance(manifest, dict) or manifest.get('format') != FORMAT:
+        raise CheckpointError(f'{mpath}: format is not {FORMAT}')
+    for key in ('archs', 'image_size', 'sha256', 'tensors'):
+        if key not in manifest:
+            raise CheckpointError(f'{mpath}: manifest lacks {key!r}')
+    return manifest
+
+
+def load_checkpoint(path: Path | str | None = None, *, map_location: str = 'cpu'
+                    ) -> tuple[Ensemble, dict[str, Any]]:
+    """Load a checkpoint (default: the shipped compact ensemble).
+
+    Raises:
+        CheckpointError: if the manifest is bad, the weights' hash differs, or the
+            tensors do not match the architectures the manifest names.
+    """
+    path = Path(path) if path is not None else DEFAULT_CHECKPOINT
+    manifest = read_manifest(path)
+    wpath = path / WEIGHTS
+    if not wpath.exists():
+        raise CheckpointError(f'{path}: missing {WEIGHTS}')
+    digest = _sha256(wpath)
+    if digest != manifest['sha256']:
+        raise CheckpointError(f'{wpath}: SHA-256 {digest[:12]}... does not match the '
+                              f'manifest ({str(manifest["sha256"])[:12]}...): corrupted or '
+                              'replaced')
+    try:
+        state = load_file(str(wpath), device=map_location)
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise CheckpointError(f'{wpath}: unreadable safetensors file ({exc})') from exc
+    shapes = {k: list(v.shape) for k, v in state.items()}
+    if shapes != manifest['tensors']:
+        raise CheckpointError(f'{wpath}: tensors differ from the manifest')
+    try:
+        ensemble = Ensemble(manifest['archs'], int(manifest['image_size']))
+        ensemble.load_state_dict({k: v.float() if v.is_floating_point() else v
+                                  for k, v in state.items()}, strict=True)
+    except (RuntimeError, ValueError) as exc:
+        raise CheckpointError(f'{path}: weights do not fit architectures '
+                              f'{manifest["archs"]}: {exc}') from exc
+    return ensemble.eval(), manifest

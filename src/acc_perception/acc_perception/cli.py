@@ -1,0 +1,80 @@
+"""``acc train`` and ``acc evaluate``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+
+def _threads(n: int | None) -> None:
+    import torch
+
+    if n:
+        torch.set_num_threads(n)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from acc_perception.train import config_for, train_ensemble
+
+    _threads(args.threads)
+    cfg = config_for(args.preset, epochs=args.epochs, lr=args.lr, seed=args.seed,
+                     max_steps_per_epoch=args.max_steps)
+    members = tuple(args.members.split(',')) if args.members else None
+    bar = tqdm(bar_format='{desc}', disable=args.quiet)
+
+    def progress(msg: str) -> None:
+        bar.set_description_str(msg)
+        if 'val NLL' in msg:
+            tqdm.write(msg)
+
+    out = train_ensemble(args.data, args.out, cfg, members=members, progress=progress)
+    bar.close()
+    print(json.dumps({'checkpoint': str(out)}))
+    return 0
+
+
+def register_train(sub: Any) -> None:
+    """Add ``acc train``."""
+    p = sub.add_parser('train', help='train the deep ensemble',
+                       description='Train every member of a preset on a dataset written by '
+                                   '`acc dataset`, then write a checkpoint directory. Rerun '
+                                   'the same command to resume after an interruption.')
+    p.add_argument('--data', type=Path, required=True, help='dataset directory')
+    p.add_argument('--out', type=Path, required=True, help='checkpoint directory')
+    p.add_argument('--preset', choices=['compact', 'paper'], default='compact')
+    p.add_argument('--epochs', type=int, help='override the preset\'s epochs')
+    p.add_argument('--lr', type=float, help='override the preset\'s learning rate')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--members', help='comma-separated subset of architectures')
+    p.add_argument('--max-steps', type=int, help='cap optimizer steps per epoch (smoke tests)')
+    p.add_argument('--threads', type=int, help='torch CPU threads')
+    p.add_argument('--quiet', action='store_true')
+    p.set_defaults(func=_train)
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from acc_perception.evaluate import evaluate_cli
+
+    _threads(args.threads)
+    return evaluate_cli(args)
+
+
+def register_evaluate(sub: Any) -> None:
+    """Add ``acc evaluate``."""
+    p = sub.add_parser('evaluate', help='evaluate an ensemble on a dataset',
+                       description='RMSE, MAE, NLL and 1/2/3-sigma coverage of the ensemble and '
+                                   'each member, overall and per distance bin.')
+    p.add_argument('--checkpoint', type=Path, help='checkpoint (default: the shipped one)')
+    p.add_argument('--data', type=Path, required=True)
+    p.add_argument('--json', type=Path, required=True, help='metrics output')
+    p.add_argument('--predictions', type=Path, help='per-sample CSV output')
+    p.add_argument('--plot', type=Path, help='Fig. 3-style plot output (PNG)')
+    p.add_argument('--ood-data', type=Path, help='second dataset for the OOD comparison plot')
+    p.add_argument('--trajectory-data', type=Path,
+                   help='dataset holding a 20 s test trajectory for the plot')
+    p.add_argument('--threads', type=int)
+    p.set_defaults(func=_evaluate)

@@ -1,0 +1,153 @@
+"""Deep-ensemble headway estimator (the paper's Section III-A), pure PyTorch.
+
+Member i (Fig. 2a of the paper): a siamese encoder f_cnn(. | Theta_i) with shared
+weights embeds the left and right images into z_l, z_r in R^1280; the MLP of Eq. (5)
+maps [z_l; z_r] in R^2560 through Linear(2560, 512) -> ReLU -> Linear(512, 2) to the
+raw outputs (p_i, s_i).
+
+Output scaling: the network works in normalised units. The head's first output is
+mapped to metres as p_i = mu_d + std_d * out_0, and the variance as
+sigma_i^2 = 1e-6 + std_d^2 * softplus(out_1), i.e. the paper's positivity assignment
+with its 1e-6 floor, applied in m^2. mu_d and std_d are the training set's headway
+statistics, stored as buffers in the checkpoint. This affine rescaling changes nothing
+the network can represent; it only starts training near the data instead of at 0 m.
+
+The ensemble combines members as the Gaussian mixture of Eq. (8) (:func:`mixture`).
+
+References:
+    X. Li, H. E. Tseng, A. Girard, I. Kolmanovsky, "Autonomous Driving With Perception
+    Uncertainties: Deep-Ensemble Based Adaptive Cruise Control".
+    B. Lakshminarayanan, A. Pritzel, C. Blundell, "Simple and Scalable Predictive
+    Uncertainty Estimation using Deep Ensembles", NeurIPS 2017.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Sequence
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from torch import nn
+
+from acc_perception.backbones import EMBED_DIM, build_encoder
+from acc_perception.errors import ModelConfigError
+
+VAR_FLOOR_M2 = 1e-6
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+class Preprocess(nn.Module):
+    """uint8 RGB (B, H, W, 3) -> normalised float (B, 3, S, S), channels_last.
+
+    Resizing uses area averaging (``F.interpolate(mode='area')``) whenever the input is
+    not already S x S; training pre-resizes its data with this same module, so training
+    and inference see identical pixels.
+    """
+
+    def __init__(self, image_size: int) -> None:
+        """Set the model's input size S."""
+        super().__init__()
+        self.image_size = image_size
+        self.register_buffer('mean', torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1) * 255.0)
+        self.register_buffer('std', torch.tensor(IMAGENET_STD).view(1, 3, 1, 1) * 255.0)
+
+    def resize_u8(self, images: torch.Tensor) -> torch.Tensor:
+        """Resize uint8 (B, H, W, 3) images to (B, S, S, 3) uint8 (rounded)."""
+        if images.shape[1] == self.image_size and images.shape[2] == self.image_size:
+            return images
+        x = images.permute(0, 3, 1, 2).float()
+        x = F.interpolate(x, size=(self.image_size, self.image_size), mode='area')
+        return x.round().clamp(0, 255).to(torch.uint8).permute(0, 2, 3, 1)
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        """Normalise (and resize if needed) a uint8 batch."""
+        x = self.resize_u8(images).permute(0, 3, 1, 2).float()
+        x = (x - self.mean) / self.std
+        return x.contiguous(memory_format=torch.channels_last)
+
+
+class Member(nn.Module):
+    """One ensemble member: siamese encoder + the paper's 2560-512-2 MLP head."""
+
+    def __init__(self, arch: str) -> None:
+        """Build a randomly initialised member with encoder ``arch``."""
+        super().__init__()
+        self.arch = arch
+        self.encoder = build_encoder(arch)
+        self.head = nn.Sequential(nn.Linear(2 * EMBED_DIM, 512), nn.ReLU(inplace=True),
+                                  nn.Linear(512, 2))
+        self.register_buffer('target_mean_m', torch.tensor(13.0))
+        self.register_buffer('target_std_m', torch.tensor(7.0))
+
+    def set_target_scale(self, mean_m: float, std_m: float) -> None:
+        """Set the headway statistics used to map outputs to metres."""
+        self.target_mean_m.fill_(mean_m)
+        self.target_std_m.fill_(std_m)
+
+    def forward(self, left: torch.Tensor, right: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Return (p_i, sigma_i^2) in (m, m^2) for normalised image batches (B, 3, S, S)."""
+        b = left.shape[0]
+        z = self.encoder(torch.cat([left, right], 0))       # one pass for both images
+        out = self.head(torch.cat([z[:b], z[b:]], 1)).float()
+        mean = self.target_mean_m + self.target_std_m * out[:, 0]
+        var = VAR_FLOOR_M2 + self.target_std_m ** 2 * F.softplus(out[:, 1])
+        return mean, var
+
+
+class Mixture(NamedTuple):
+    """Ensemble estimate: mixture mean/variance and its split (all per sample)."""
+
+    mean_m: torch.Tensor
+    var_m2: torch.Tensor
+    aleatoric_m2: torch.Tensor
+    epistemic_m2: torch.Tensor
+
+
+def mixture(means: torch.Tensor, variances: torch.Tensor) -> Mixture:
+    """Combine member Gaussians (n, B) into the moments of their equal-weight mixture.
+
+    Eq. (8) of the paper: p = mean_i p_i, sigma^2 = mean_i (sigma_i^2 + p_i^2) - p^2.
+    The variance splits exactly into an aleatoric part mean_i sigma_i^2 and an epistemic
+    part var_i p_i (population variance); the sum is computed in that form, which equals
+    Eq. (8) but cannot go negative through cancellation.
+    """
+    if means.shape != variances.shape or means.ndim != 2 or means.shape[0] < 1:
+        raise ModelConfigError(f'means {tuple(means.shape)} and variances '
+                               f'{tuple(variances.shape)} must both be (n, B)')
+    mean = means.mean(0)
+    aleatoric = variances.mean(0)
+    epistemic = (means - mean).square().mean(0)
+    return Mixture(mean, aleatoric + epistemic, aleatoric, epistemic)
+
+
+def gaussian_nll(mean: torch.Tensor, var: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Prop. 1's loss averaged over the mini-batch: log sigma^2 + (d - p)^2 / sigma^2."""
+    return (torch.log(var) + (target - mean).square() / var).mean()
+
+
+class Ensemble(nn.Module):
+    """A deep ensemble of heterogeneous members sharing one preprocessing."""
+
+    def __init__(self, archs: Sequence[str], image_size: int) -> None:
+        """Build members (randomly initialised) for ``archs`` at input ``image_size``.
+
+        Raises:
+            ModelConfigError: on an empty member list or unknown architecture.
+        """
+        super().__init__()
+        if not archs:
+            raise ModelConfigError('an ensemble needs at least one member')
+        self.archs = tuple(archs)
+        self.image_size = image_size
+        self.preprocess = Preprocess(image_size)
+        self.members = nn.ModuleList(Member(a) for a in archs)
+
+    def forward(self, left_u8: torch.Tensor, right_u8: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Return member means and variances, each (n, B), for uint8 (B, H, W, 3) pairs."""
+        b = left_u8.shape[0]
+        x = self.preprocess(torch.cat([left_u8, right_u8], 0))
+        left, right = x[:b], x[b:]
+        outs = [m(left, right) for m in self.members]
+        return torch.stack([o[0] for o in outs]), torch.stack([o[1] for o in outs])

@@ -1,0 +1,228 @@
+"""Train the ensemble members (the paper's Section IV-A recipe), resumably.
+
+Per member, as the paper: SGD with momentum 0.9, an independent random 80/20
+train/validation split and an independent random initialisation (both from
+``seed`` and the member index), ImageNet normalisation, the Gaussian NLL of Prop. 1,
+and the weights with the best validation NLL kept.
+
+Work state lives in ``<out>/work/member_<i>/``: the best and the last weights, the
+optimizer's momentum buffers (safetensors) and ``state.json`` with the epoch reached
+and the per-epoch log. Rerunning the same command resumes after the last finished
+epoch and skips finished members; each epoch's shuffle is drawn from
+(seed, member, epoch), so an interrupted run ends with the same weights as an
+uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+
+from acc_msgs_py.dataset import Dataset, load_dataset
+from acc_msgs_py.version import code_version
+from acc_perception.backbones import PAPER_BATCH_SIZES, Preset, architectures
+from acc_perception.checkpoint import save_checkpoint
+from acc_perception.errors import TrainingError
+from acc_perception.model import Ensemble, Member, Preprocess, gaussian_nll
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training recipe of one preset."""
+
+    preset: str
+    image_size: int
+    epochs: int
+    lr: float
+    batch_sizes: dict[str, int]
+    momentum: float = 0.9
+    val_fraction: float = 0.2
+    lr_schedule: str = 'constant'        # constant | cosine
+    grad_clip_norm: float = 10.0
+    weight_storage: str = 'float32'
+    max_steps_per_epoch: int = 0         # 0 = full epochs (tests use a few steps)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        """Validate the recipe."""
+        if self.epochs < 1 or self.lr <= 0 or not 0 < self.val_fraction < 1:
+            raise TrainingError('need epochs >= 1, lr > 0, 0 < val_fraction < 1')
+        if self.lr_schedule not in ('constant', 'cosine'):
+            raise TrainingError(f'unknown lr_schedule {self.lr_schedule!r}')
+        Preset(self.preset)
+
+
+PRESETS: dict[str, TrainConfig] = {
+    # The paper: 100 epochs, lr 1e-3, its batch sizes, full 224 x 224 input.
+    'paper': TrainConfig(preset='paper', image_size=224, epochs=100, lr=1e-3,
+                         batch_sizes=dict(PAPER_BATCH_SIZES)),
+    # CPU-sized: 128 x 128 input, 8 epochs, the paper's rate decayed to zero (cosine).
+    'compact': TrainConfig(preset='compact', image_size=128, epochs=8, lr=1e-3,
+                           batch_sizes={a: 64 for a in architectures(Preset.COMPACT)},
+                           lr_schedule='cosine', weight_storage='float16'),
+}
+
+
+@dataclass
+class MemberLog:
+    """Per-epoch record of one member's training."""
+
+    arch: str
+    epochs: list[dict[str, float]] = field(default_factory=list)
+    best_val_nll: float = math.inf
+    best_epoch: int = -1
+    done: bool = False
+
+
+def resize_dataset(ds: Dataset, size: int, *, chunk: int = 512) -> tuple[torch.Tensor, torch.Tensor]:
+    """Load both image stacks into memory at the model's input size (uint8)."""
+    pre = Preprocess(size)
+    n = len(ds)
+    left = torch.empty((n, size, size, 3), dtype=torch.uint8)
+    right = torch.empty_like(left)
+    for s in range(0, n, chunk):
+        e = min(s + chunk, n)
+        left[s:e] = pre.resize_u8(torch.from_numpy(np.array(ds.left[s:e])))
+        right[s:e] = pre.resize_u8(torch.from_numpy(np.array(ds.right[s:e])))
+    return left, right
+
+
+def member_split(n: int, seed: int, index: int, val_fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """The member's own random train/validation split (indices)."""
+    perm = np.random.default_rng([seed, index, 17]).permutation(n)
+    n_val = max(1, int(round(n * val_fraction)))
+    return np.sort(perm[n_val:]), np.sort(perm[:n_val])
+
+
+def _evaluate(member: Member, pre: Preprocess, left: torch.Tensor, right: torch.Tensor,
+              target: torch.Tensor, idx: np.ndarray, batch: int) -> float:
+    member.eval()
+    total, count = 0.0, 0
+    with torch.inference_mode():
+        for s in range(0, len(idx), batch * 4):
+            b = torch.from_numpy(idx[s:s + batch * 4])
+            mean, var = member(pre(left[b]), pre(right[b]))
+            total += float(gaussian_nll(mean, var, target[b])) * len(b)
+            count += len(b)
+    return total / max(count, 1)
+
+
+def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
+                 right: torch.Tensor, target: torch.Tensor, work: Path, *,
+                 progress: Callable[[str], None] | None = None) -> Member:
+    """Train (or resume) member ``index`` and return it with its best weights."""
+    work.mkdir(parents=True, exist_ok=True)
+    state_path = work / 'state.json'
+    torch.manual_seed(cfg.seed * 1000 + index)
+    member = Member(arch).to(memory_format=torch.channels_last)
+    train_idx, val_idx = member_split(len(target), cfg.seed, index, cfg.val_fraction)
+    tr = target[torch.from_numpy(train_idx)]
+    member.set_target_scale(float(tr.mean()), float(tr.std()))
+    pre = Preprocess(cfg.image_size)
+    batch = cfg.batch_sizes.get(arch, 64)
+    opt = torch.optim.SGD(member.parameters(), lr=cfg.lr, momentum=cfg.momentum)
+    log = MemberLog(arch)
+    if state_path.exists():
+        saved = json.loads(state_path.read_text())
+        if saved.get('arch') != arch:
+            raise TrainingError(f'{work}: holds member {saved.get("arch")!r}, not {arch!r}')
+        log = MemberLog(arch, saved['epochs'], saved['best_val_nll'], saved['best_epoch'],
+                        saved['done'])
+        if log.done:
+            member.load_state_dict(load_file(str(work / 'best.safetensors')))
+            return member
+        last = load_file(str(work / 'last.safetensors'))
+        member.load_state_dict({k[6:]: v for k, v in last.items() if k.startswith('model.')})
+        for i, p in enumerate(member.parameters()):
+            key = f'momentum.{i}'
+            if key in last:
+                opt.state[p]['momentum_buffer'] = last[key].clone()
+    steps_per_epoch = math.ceil(len(train_idx) / batch)
+    if cfg.max_steps_per_epoch:
+        steps_per_epoch = min(steps_per_epoch, cfg.max_steps_per_epoch)
+    total_steps = steps_per_epoch * cfg.epochs
+    for epoch in range(len(log.epochs), cfg.epochs):
+        member.train()
+        order = np.random.default_rng([cfg.seed, index, epoch]).permutation(train_idx)
+        t0, loss_sum = time.perf_counter(), 0.0
+        for step in range(steps_per_epoch):
+            if cfg.lr_schedule == 'cosine':
+                k = epoch * steps_per_epoch + step
+                for g in opt.param_groups:
+                    g['lr'] = 0.5 * cfg.lr * (1 + math.cos(math.pi * k / total_steps))
+            b = torch.from_numpy(order[step * batch:(step + 1) * batch])
+            mean, var = member(pre(left[b]), pre(right[b]))
+            loss = gaussian_nll(mean, var, target[b])
+            if not torch.isfinite(loss):
+                raise TrainingError(f'member {index} ({arch}): loss became {float(loss)} '
+                                    f'at epoch {epoch} step {step}')
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(member.parameters(), cfg.grad_clip_norm)
+            opt.step()
+            loss_sum += float(loss.detach())
+            if progress and step % 20 == 0:
+                progress(f'member {index} {arch} epoch {epoch + 1}/{cfg.epochs} '
+                         f'step {step + 1}/{steps_per_epoch} loss {float(loss):.3f}')
+        val_nll = _evaluate(member, pre, left, right, target, val_idx, batch)
+        log.epochs.append({'epoch': epoch + 1, 'train_nll': loss_sum / steps_per_epoch,
+                           'val_nll': val_nll, 'seconds': time.perf_counter() - t0})
+        if val_nll < log.best_val_nll:
+            log.best_val_nll, log.best_epoch = val_nll, epoch + 1
+            save_file({k: v.contiguous() for k, v in member.state_dict().items()},
+                      str(work / 'best.safetensors'))
+        last = {f'model.{k}': v.contiguous() for k, v in member.state_dict().items()}
+        for i, p in enumerate(member.parameters()):
+            buf = opt.state.get(p, {}).get('momentum_buffer')
+            if buf is not None:
+                last[f'momentum.{i}'] = buf.contiguous()
+        save_file(last, str(work / 'last.safetensors'))
+        log.done = epoch + 1 == cfg.epochs
+        state_path.write_text(json.dumps({**asdict(log)}, indent=2))
+        if progress:
+            progress(f'member {index} {arch} epoch {epoch + 1}: train NLL '
+                     f'{log.epochs[-1]["train_nll"]:.3f} val NLL {val_nll:.3f} '
+                     f'({log.epochs[-1]["seconds"]:.0f}s)')
+    member.load_state_dict(load_file(str(work / 'best.safetensors')))
+    return member
+
+
+def train_ensemble(data_dir: Path | str, out: Path | str, cfg: TrainConfig, *,
+                   members: tuple[str, ...] | None = None,
+                   progress: Callable[[str], None] | None = None) -> Path:
+    """Train every member of ``cfg.preset`` on ``data_dir`` and write the checkpoint."""
+    out = Path(out)
+    ds = load_dataset(data_dir)
+    archs = members or architectures(Preset(cfg.preset))
+    left, right = resize_dataset(ds, cfg.image_size)
+    target = torch.from_numpy(np.ascontiguousarray(ds.headway_m)).float()
+    ensemble = Ensemble(archs, cfg.image_size)
+    logs = []
+    for i, arch in enumerate(archs):
+        trained = train_member(i, arch, cfg, left, right, target, out / 'work' / f'member_{i}',
+                               progress=progress)
+        ensemble.members[i].load_state_dict(trained.state_dict())
+        logs.append(json.loads((out / 'work' / f'member_{i}' / 'state.json').read_text()))
+    info: dict[str, Any] = {
+        'preset': cfg.preset, 'seed': cfg.seed, 'code_version': code_version(),
+        'train_config': asdict(cfg), 'dataset': ds.manifest, 'dataset_path': str(data_dir),
+        'training_logs': logs,
+    }
+    save_checkpoint(ensemble.eval(), out, info=info,
+                    dtype=getattr(torch, cfg.weight_storage))
+    return out
+
+
+def config_for(preset: str, **overrides: Any) -> TrainConfig:
+    """The preset's recipe with ``overrides`` (only keys that are not None)."""
+    if preset not in PRESETS:
+        raise TrainingError(f'unknown preset {preset!r}; known: {", ".join(PRESETS)}')
+    return replace(PRESETS[preset], **{k: v for k, v in overrides.items() if v is not None})

@@ -1,0 +1,103 @@
+"""``acc`` subcommands of the simulator package: render, dataset, run, replay."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from acc_sim.camera import Side, StereoRig
+from acc_sim.errors import SimError
+from acc_sim.render import SceneState, StereoRenderer, VehicleModel, WeatherName
+
+_VEHICLES = [v.value for v in VehicleModel]
+_WEATHERS = [w.value for w in WeatherName]
+
+
+def _render(args: argparse.Namespace) -> int:
+    import cv2
+
+    rig = StereoRig()
+    renderer = StereoRenderer(rig, vehicle=VehicleModel(args.vehicle),
+                              weather=WeatherName(args.weather), noise=not args.no_noise)
+    state = SceneState(args.distance, args.lateral_offset, 0.0, 0.0, not args.no_lead)
+    rng = np.random.default_rng(args.seed)
+    try:
+        left, right = renderer.render(state, rng)
+    except SimError as exc:
+        print(json.dumps({'error': str(exc)}))
+        return 2
+    out: dict[str, Any] = {'intrinsics': rig.intrinsics(), 'distance_m': args.distance,
+                           'vehicle': args.vehicle, 'weather': args.weather, 'files': {}}
+    prefix = Path(args.out)
+    prefix.parent.mkdir(parents=True, exist_ok=True)
+    for side, img in ((Side.LEFT, left), (Side.RIGHT, right)):
+        path = f'{prefix}_{side.value}.png'
+        cv2.imwrite(path, cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+        out['files'][side.value] = path
+        if not args.no_lead:
+            u0, v0, u1, v1 = renderer.lead_bbox(side, state)
+            out.setdefault('bbox', {})[side.value] = {'u_min': u0, 'v_min': v0,
+                                                      'u_max': u1, 'v_max': v1}
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+def register_render(sub: Any) -> None:
+    """Add ``acc render``."""
+    p = sub.add_parser('render', help='render one stereo pair to PNG files',
+                       description='Render the left/right images of a lead at headway D and '
+                                   'print the intrinsics and the lead\'s bounding boxes as JSON.')
+    p.add_argument('--distance', type=float, required=True, help='headway d [m], bumper to bumper')
+    p.add_argument('--vehicle', choices=_VEHICLES, default='sedan')
+    p.add_argument('--weather', choices=_WEATHERS, default='ClearNoon')
+    p.add_argument('--lateral-offset', type=float, default=0.0,
+                   help='lead centre right of the ego centre line [m]')
+    p.add_argument('--no-lead', action='store_true', help='render the empty road')
+    p.add_argument('--no-noise', action='store_true', help='no sensor noise or lens effects')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--out', required=True, help='output prefix: writes PREFIX_left/right.png')
+    p.set_defaults(func=_render)
+
+
+def _dataset(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from acc_sim.datagen import DatasetSpec, generate
+
+    spec = DatasetSpec(count=args.count, seed=args.seed, vehicle=args.vehicle,
+                       weather=args.weather, min_distance_m=args.min_distance,
+                       max_distance_m=args.max_distance)
+    bar = tqdm(total=args.count, unit='pair', desc='rendering', disable=args.quiet)
+    generate(args.out, spec, workers=args.workers, progress=lambda n, _t: bar.update(n))
+    bar.close()
+    print(json.dumps({'out': str(args.out), 'count': args.count}))
+    return 0
+
+
+def register_dataset(sub: Any) -> None:
+    """Add ``acc dataset``."""
+    p = sub.add_parser('dataset', help='generate (d, left, right) training triplets',
+                       description='Render a dataset of stereo pairs with their headways into '
+                                   'DIR (memory-mapped uint8 arrays + manifest). Rerunning the '
+                                   'same command resumes an interrupted generation.')
+    p.add_argument('--out', type=Path, required=True)
+    p.add_argument('--count', type=int, default=20706)
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--vehicle', choices=_VEHICLES, default='sedan')
+    p.add_argument('--weather', choices=_WEATHERS, default='ClearNoon')
+    p.add_argument('--min-distance', type=float, default=1.0)
+    p.add_argument('--max-distance', type=float, default=25.0)
+    p.add_argument('--workers', type=int, default=2)
+    p.add_argument('--quiet', action='store_true')
+    p.set_defaults(func=_dataset)
+
+
+if __name__ == '__main__':
+    from acc_msgs_py.cli import main
+
+    sys.exit(main())

@@ -1,0 +1,195 @@
+"""The OSQP MPC against an independent cvxpy/Clarabel formulation, and hand cases."""
+
+from __future__ import annotations
+
+import math
+
+import cvxpy as cp
+import numpy as np
+import pytest
+from scipy.special import erfinv
+
+from acc_controller.errors import InputError, ParameterError
+from acc_controller.mpc import MpcInput, StochasticMpc
+from acc_controller.params import MpcParams
+from acc_controller.prediction import Estimate
+
+
+def reference_first_action(params: MpcParams, inp: MpcInput) -> tuple[float, np.ndarray, np.ndarray]:
+    """Solve Prop. 3 with explicit state variables (not condensed) using Clarabel."""
+    n, dt = params.horizon_steps, params.step_s
+    a = cp.Variable(n)
+    delta = cp.Variable(n)
+    v = cp.Variable(n + 1)
+    pm = cp.Variable(n + 1)
+    rel = cp.Variable(n + 1)
+    rel_k = (inp.cur.mean_m - inp.prev.mean_m) / dt - inp.accel_prev_mps2 * dt / 2
+    s2, sr2 = inp.cur.var_m2, (inp.cur.var_m2 + inp.prev.var_m2) / dt ** 2
+    var = []
+    for _ in range(n):
+        s2, sr2 = s2 + dt * dt * sr2, 2 / dt ** 2 * s2 + sr2
+        var.append(s2)
+    cons = [v[0] == inp.speed_mps, pm[0] == inp.cur.mean_m, rel[0] == rel_k, delta >= 0,
+            a >= params.accel_min_mps2, a <= params.accel_max_mps2]
+    cost = 0
+    a_before = inp.accel_prev_mps2
+    for i in range(n):
+        cons += [pm[i + 1] == pm[i] + rel[i] * dt - a[i] * dt ** 2 / 2,
+                 rel[i + 1] == rel[i] - a[i] * dt, v[i + 1] == v[i] + a[i] * dt,
+                 v[i + 1] >= params.speed_min_mps, v[i + 1] <= params.speed_max_mps]
+        eps = params.epsilon[i]
+        if eps < 1:
+            margin = math.sqrt(2 * var[i]) * erfinv(1 - 2 * eps)
+            cons.append(pm[i + 1] >= params.stop_distance_m + params.time_headway_s * v[i + 1]
+                        + margin - delta[i])
+        cost += params.r1 * cp.square(a[i]) + params.r2 * cp.square(a[i] - a_before)
+        a_before = a[i]
+        cost += (params.q1 * cp.square(v[i + 1] - inp.set_speed_mps)
+                 + params.q2 * cp.square(rel[i + 1]) + params.rho * delta[i])
+    prob = cp.Problem(cp.Minimize(cost), cons)
+    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10)
+    assert prob.status == cp.OPTIMAL
+    return float(a.value[0]), np.array(a.value), np.array(delta.value)
+
+
+def random_instance(rng: np.random.Generator) -> tuple[MpcParams, MpcInput]:
+    """A random but plausible car-following state (and sometimes other parameters)."""
+    params = MpcParams()
+    if rng.random() < 0.3:
+        n = int(rng.integers(1, 6))
+        eps = tuple(np.sort(rng.uniform(0.05, 1.0, n)).tolist())
+        params = MpcParams(horizon_steps=n, epsilon=eps, time_headway_s=float(rng.uniform(0, 2)),
+                           step_s=float(rng.choice([0.5, 1.0])))
+    d = float(rng.uniform(2, 60))
+    dv = float(rng.uniform(-8, 8))
+    inp = MpcInput(Estimate(d - dv * params.step_s, float(rng.uniform(0, 4))),
+                   Estimate(d, float(rng.uniform(0, 4))), float(rng.uniform(-3, 3)),
+                   float(rng.uniform(0, 34)), float(rng.uniform(5, 34)))
+    return params, inp
+
+
+def test_matches_independent_solver_on_200_instances() -> None:
+    """First action within 1e-4 of Clarabel, constraints met, zero slack when feasible."""
+    rng = np.random.default_rng(2024)
+    cache: dict[MpcParams, StochasticMpc] = {}
+    for _ in range(200):
+        params, inp = random_instance(rng)
+        mpc = cache.setdefault(params, StochasticMpc(params))
+        res = mpc.solve(inp)
+        assert res.ok, res.status
+        a_ref, _a_all, delta_ref = reference_first_action(params, inp)
+        assert res.command_mps2 == pytest.approx(a_ref, abs=1e-4)
+        a = np.array(res.accel_mps2)
+        assert np.all(a >= params.accel_min_mps2 - 1e-6)
+        assert np.all(a <= params.accel_max_mps2 + 1e-6)
+        assert np.all(np.array(res.speed_mps) >= params.speed_min_mps - 1e-5)
+        assert np.all(np.array(res.speed_mps) <= params.speed_max_mps + 1e-5)
+        if np.all(delta_ref < 1e-6):
+            assert max(res.slack_m) < 1e-4
+
+
+def test_far_lead_converges_to_set_speed() -> None:
+    """Far lead, sigma = 0: repeated steps drive the speed to v_s."""
+    mpc = StochasticMpc()
+    v, a_prev = 10.0, 0.0
+    for _ in range(40):
+        res = mpc.solve(MpcInput(Estimate(500.0, 0.0), Estimate(500.0, 0.0), a_prev, v, 20.0))
+        a_prev = res.command_mps2
+        v += 0.5 * a_prev
+    assert v == pytest.approx(20.0, abs=0.05)
+
+
+def test_close_fast_ego_brakes() -> None:
+    """d = 5 m with the ego 5 m/s faster: the paper's weights brake hard and use slack."""
+    res = StochasticMpc().solve(MpcInput(Estimate(10.0, 0.05), Estimate(5.0, 0.05), 0.0,
+                                         20.0, 20.0))
+    assert res.ok
+    assert res.command_mps2 < -3.0
+    assert res.slack_m[0] > 0
+
+
+def test_slack_only_where_unavoidable() -> None:
+    """With a dominant slack weight, slack_i equals the shortfall left by full braking."""
+    params = MpcParams(rho=2000.0)
+    inp = MpcInput(Estimate(10.0, 0.05), Estimate(5.0, 0.05), 0.0, 20.0, 20.0)
+    res = StochasticMpc(params).solve(inp)
+    assert res.ok
+    assert res.command_mps2 == pytest.approx(-6.0, abs=1e-3)
+    # best headway reachable at each step: brake at a_min all the way
+    full = StochasticMpc(params).build(inp)[3]
+    p_max = full.p0 + full.Fp @ np.full(3, params.accel_min_mps2)
+    for i, eps in enumerate(params.epsilon):
+        need = 15.0 + math.sqrt(2 * full.var_p[i]) * erfinv(1 - 2 * eps)
+        assert res.slack_m[i] == pytest.approx(max(need - p_max[i], 0.0), abs=1e-3)
+
+
+@pytest.mark.parametrize('d', [12.0, 20.0, 30.0])
+def test_first_action_monotone_in_variance(d: float) -> None:
+    """With every eps_i <= 0.5, more uncertainty never gives a larger first acceleration."""
+    mpc = StochasticMpc(MpcParams(epsilon=(0.2, 0.4, 0.5)))
+    last = math.inf
+    for var in [0.0, 0.1, 0.5, 1.0, 2.0, 4.0, 8.0]:
+        res = mpc.solve(MpcInput(Estimate(d + 1.0, var), Estimate(d, var), 0.0, 18.0, 20.0))
+        assert res.command_mps2 <= last + 1e-5
+        last = res.command_mps2
+
+
+def test_paper_eps_above_half_loosens_with_variance() -> None:
+    """The paper's eps_3 = 0.6 > 0.5 gives a negative margin, so a larger variance can
+    raise the first action (documented in the README)."""
+    mpc = StochasticMpc()
+    low = mpc.solve(MpcInput(Estimate(13.0, 0.1), Estimate(12.0, 0.1), 0.0, 18.0, 20.0))
+    high = mpc.solve(MpcInput(Estimate(13.0, 4.0), Estimate(12.0, 4.0), 0.0, 18.0, 20.0))
+    assert high.command_mps2 > low.command_mps2
+
+
+def test_warm_start_does_not_change_answer() -> None:
+    """A warm-started solve equals a cold solve of the same problem."""
+    inp = MpcInput(Estimate(26.0, 0.7), Estimate(25.0, 0.6), 0.3, 17.0, 20.0)
+    warm = StochasticMpc()
+    warm.solve(MpcInput(Estimate(40.0, 0.1), Estimate(39.0, 0.1), 0.0, 17.0, 20.0))
+    assert warm.solve(inp).command_mps2 == pytest.approx(StochasticMpc().solve(inp).command_mps2,
+                                                         abs=1e-6)
+
+
+def test_infeasible_speed_gives_braking_fallback() -> None:
+    """A speed no acceleration can bring inside the limits falls back, never NaN or > 0."""
+    mpc = StochasticMpc()
+    res = mpc.solve(MpcInput(Estimate(50.0, 0.1), Estimate(50.0, 0.1), 0.0, 45.0, 20.0))
+    assert res.status.startswith('fallback:')
+    assert all(math.isfinite(a) and a <= 0 for a in res.accel_mps2)
+    res = mpc.solve(MpcInput(Estimate(5.0, 0.1), Estimate(5.0, 0.1), 0.0, 45.0, 20.0))
+    assert res.command_mps2 == -6.0   # inside d_s: the fallback brakes at a_min
+
+
+def test_bad_inputs_raise_named_errors() -> None:
+    """NaN speeds and negative variances raise InputError."""
+    mpc = StochasticMpc()
+    with pytest.raises(InputError):
+        mpc.solve(MpcInput(Estimate(5.0, 0.1), Estimate(5.0, -0.1), 0.0, 10.0, 20.0))
+    with pytest.raises(InputError):
+        mpc.solve(MpcInput(Estimate(5.0, 0.1), Estimate(5.0, 0.1), 0.0, math.nan, 20.0))
+    with pytest.raises(InputError):
+        mpc.solve(MpcInput(Estimate(5.0, 0.1), Estimate(5.0, 0.1), 0.0, 10.0, math.inf))
+
+
+@pytest.mark.parametrize(('kwargs', 'name'), [
+    ({'horizon_steps': 0}, 'horizon_steps'), ({'step_s': 0.0}, 'step_s'),
+    ({'epsilon': (0.0, 0.4, 0.6)}, 'epsilon'), ({'epsilon': (0.2, 0.4)}, 'epsilon'),
+    ({'epsilon': (0.2, 0.4, 1.5)}, 'epsilon'), ({'accel_min_mps2': 1.0}, 'accel_min'),
+    ({'accel_max_mps2': -1.0}, 'accel_m'), ({'speed_min_mps': 40.0}, 'speed_min'),
+    ({'r1': 0.0}, 'r1'), ({'rho': -1.0}, 'rho'), ({'q2': math.nan}, 'q2'),
+])
+def test_parameter_validation(kwargs: dict[str, object], name: str) -> None:
+    """Each invalid parameter raises ParameterError naming it."""
+    with pytest.raises(ParameterError, match=name):
+        MpcParams(**kwargs)  # type: ignore[arg-type]
+
+
+def test_paper_defaults() -> None:
+    """Defaults are the paper's values."""
+    p = MpcParams()
+    assert (p.horizon_steps, p.step_s, p.stop_distance_m, p.time_headway_s) == (3, 1.0, 15.0, 0.0)
+    assert (p.r1, p.r2, p.q1, p.q2, p.rho) == (1.0, 5.0, 5.0, 1.0, 50.0)
+    assert p.epsilon == (0.2, 0.4, 0.6)
+    assert (p.speed_min_mps, p.speed_max_mps, p.accel_min_mps2, p.accel_max_mps2) == (0, 34, -6, 6)
