@@ -1,0 +1,168 @@
+"""``controller_node``: the stochastic MPC as a ROS 2 node (a thin adapter).
+
+Subscribes ``/perception/headway``, ``/vehicle/odom`` and ``/acc/set_speed``; every
+``control_period_s`` (on sim time when ``use_sim_time`` is set) asks the
+:class:`~acc_controller.supervisor.Supervisor` for a command and publishes it on
+``/control/accel_cmd`` stamped with the tick's time, plus ``/diagnostics``.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from acc_controller.errors import ControllerError
+from acc_controller.params import PARAM_DOCS, MpcParams
+from acc_controller.supervisor import Supervisor, SupervisorParams, TickResult, TickStatus
+from acc_msgs_py import contract, convert
+from acc_msgs_py.errors import ContractError
+from acc_msgs_py.node_util import Counter, declare_dataclass, diagnostic_status, run_node
+
+SUPERVISOR_DOCS = {
+    'control_period_s': 'time between MPC solves [s] (paper: 0.5)',
+    'estimate_timeout_s': 'newest estimate older than this -> fallback braking [s]',
+    'odom_timeout_s': 'ego speed older than this -> fallback braking [s]',
+    'min_gap_s': 'shortest estimate gap usable before one Dt old exists [s]',
+    'gap_tolerance_s': 'how far from Dt the previous estimate may be [s]',
+    'history_s': 'how much estimate and command history to keep [s]',
+    'set_speed_mps': 'driver-set speed v_s until /acc/set_speed says otherwise [m/s]',
+}
+
+
+class ControllerNode(Node):
+    """Adapter between ROS messages and the supervisor."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Declare parameters, create the supervisor, wire topics and the timer."""
+        super().__init__('controller_node', **kwargs)
+        mpc_params = declare_dataclass(self, MpcParams, PARAM_DOCS)
+        sup_params = declare_dataclass(self, SupervisorParams, SUPERVISOR_DOCS)
+        self.await_s = float(self.declare_parameter(
+            'lockstep_await_s', 0.0, ParameterDescriptor(
+                description='lockstep simulation: when a tick finds no estimate or speed '
+                            'with the tick\'s stamp yet, wait up to this long (wall) for '
+                            'them before solving (0 = never wait, for real vehicles)')).value)
+        self._pending_tick: int | None = None
+        self._pending_deadline = 0.0
+        self.supervisor = Supervisor(mpc_params, sup_params)
+        self.rejections = Counter(self.get_logger())
+        self.last: TickResult | None = None
+        self.ticks = 0
+        self.fallbacks = 0
+        self.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name,
+                                 self.on_headway, contract.HEADWAY.qos.to_rclpy())
+        self.create_subscription(contract.EGO_ODOM.python_type(), contract.EGO_ODOM.name,
+                                 self.on_odom, contract.EGO_ODOM.qos.to_rclpy())
+        self.create_subscription(contract.SET_SPEED.python_type(), contract.SET_SPEED.name,
+                                 self.on_set_speed, contract.SET_SPEED.qos.to_rclpy())
+        self.cmd_pub = self.create_publisher(contract.ACCEL_CMD.python_type(),
+                                             contract.ACCEL_CMD.name,
+                                             contract.ACCEL_CMD.qos.to_rclpy())
+        self.diag_pub = self.create_publisher(contract.DIAGNOSTICS.python_type(),
+                                              contract.DIAGNOSTICS.name,
+                                              contract.DIAGNOSTICS.qos.to_rclpy())
+        self.timer = self.create_timer(sup_params.control_period_s, self.on_tick)
+        self._wait_timer = self.create_timer(0.05, self.on_wait_timer,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def on_headway(self, msg: Any) -> None:
+        """Store a headway estimate (and run a tick that was waiting for it)."""
+        try:
+            est = convert.headway_from_msg(msg)
+            self.supervisor.add_estimate(est.stamp_ns, est.mean_m, est.var_m2)
+        except (ContractError, ControllerError) as exc:
+            self.rejections.reject('headway', str(exc))
+        self._run_pending()
+
+    def _inputs_ready(self, now_ns: int) -> bool:
+        sup = self.supervisor
+        return (sup.newest_estimate_ns is not None and sup.newest_estimate_ns >= now_ns
+                and sup.speed_stamp_ns is not None and sup.speed_stamp_ns >= now_ns)
+
+    def _run_pending(self) -> None:
+        if self._pending_tick is None:
+            return
+        if self._inputs_ready(self._pending_tick) or time.monotonic() > self._pending_deadline:
+            now_ns, self._pending_tick = self._pending_tick, None
+            self._solve_and_publish(now_ns)
+
+    def on_odom(self, msg: Any) -> None:
+        """Store the ego speed."""
+        try:
+            self.supervisor.set_speed(convert.stamp_to_ns(msg.header.stamp),
+                                      float(msg.twist.twist.linear.x))
+        except ControllerError as exc:
+            self.rejections.reject('odometry', str(exc))
+        self._run_pending()
+
+    def on_set_speed(self, msg: Any) -> None:
+        """Change v_s."""
+        try:
+            self.supervisor.set_set_speed(float(msg.data))
+        except ControllerError as exc:
+            self.rejections.reject('set_speed', str(exc))
+
+    def on_tick(self) -> None:
+        """Solve and publish one command (never raises)."""
+        now_ns = self.get_clock().now().nanoseconds
+        if self._pending_tick is not None:          # the previous tick never got its inputs
+            self._solve_and_publish(self._pending_tick)
+            self._pending_tick = None
+        if self.await_s > 0 and not self._inputs_ready(now_ns):
+            self._pending_tick = now_ns
+            self._pending_deadline = time.monotonic() + self.await_s
+            self._wait_timer.reset()
+            return
+        self._solve_and_publish(now_ns)
+
+    def on_wait_timer(self) -> None:
+        """Give up waiting for a pending tick's inputs after ``lockstep_await_s``."""
+        self._run_pending()
+
+    def _solve_and_publish(self, now_ns: int) -> None:
+        try:
+            result = self.supervisor.tick(now_ns)
+            self.cmd_pub.publish(convert.accel_to_msg(convert.AccelCommand(now_ns,
+                                                                           result.accel_mps2)))
+        except (ContractError, ControllerError) as exc:
+            self.rejections.reject('tick', str(exc))
+            return
+        self.ticks += 1
+        self.last = result
+        if result.status is not TickStatus.SOLVED:
+            self.fallbacks += 1
+            self.get_logger().warning(f'fallback {result.status.value}: {result.detail}',
+                                      throttle_duration_sec=2.0)
+        self._publish_diagnostics(result)
+
+    def _publish_diagnostics(self, r: TickResult) -> None:
+        msg = contract.DIAGNOSTICS.python_type()()
+        convert.set_stamp(msg.header, r.stamp_ns)
+        level = 0 if r.status is TickStatus.SOLVED else 1
+        values: dict[str, Any] = {
+            'status': r.status.value, 'accel_mps2': r.accel_mps2,
+            'solve_time_us': r.mpc.solve_time_us if r.mpc else float('nan'),
+            'slack_m': r.mpc.slack_m[0] if r.mpc else float('nan'),
+            'fallback': r.status is not TickStatus.SOLVED, 'fallbacks': self.fallbacks,
+            'estimate_age_s': r.estimate_age_s, 'odom_age_s': r.odom_age_s,
+            'estimate_gap_s': r.gap_s, 'accel_prev_kinematic_mps2': r.accel_prev_kinematic_mps2,
+            'set_speed_mps': self.supervisor.set_speed_mps,
+            'rejected_inputs': self.rejections.total, 'ticks': self.ticks,
+        }
+        msg.status = [diagnostic_status('acc/controller', level, r.detail or r.status.value,
+                                        values)]
+        self.diag_pub.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the controller node."""
+    return run_node(ControllerNode, 'Chance-constrained stochastic MPC adaptive cruise '
+                                    'controller (publishes /control/accel_cmd).', args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

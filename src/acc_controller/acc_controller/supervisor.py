@@ -1,0 +1,249 @@
+"""The controller's timing logic around the MPC, ROS-free (used by the node and the engine).
+
+Every control tick (0.5 s by default) the supervisor:
+
+1. picks the newest headway estimate (p_k, s_k^2) stamped no later than the tick, and the
+   estimate closest to Dt earlier as (p_{k-1}, s_{k-1}^2);
+2. defines a_{k-1} of Prop. 2 as the acceleration that makes Prop. 2 exact for the
+   piecewise-constant commands actually sent between the two estimates:
+   a_eff = (2 / tau^2) * integral_{t0}^{t1} a(u) (u - t0) du (for a constant command this
+   is that command; with two 0.5 s commands a1 then a2 over Dt = 1 s it is
+   (a1 + 3 a2) / 4). The comfort term r2 (a_k - a_{k-1})^2 uses the last command sent;
+3. solves the MPC, or takes the documented fallback.
+
+Before an estimate Dt old exists (the first second of a run), the oldest estimate at
+least ``min_gap_s`` older is used with its actual gap tau in place of Dt in the first
+line of Prop. 2; with no such estimate the tick brakes (``no_history`` fallback).
+
+Watchdog: no estimate, the newest estimate older than ``estimate_timeout_s``, or no
+ego speed newer than ``odom_timeout_s`` -> fallback braking (``fallback_accel_mps2``,
+or a_min when the last known mean headway is inside d_s + T_s v), flagged in the status.
+It never acts on stale data silently.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections import deque
+from dataclasses import dataclass
+from enum import Enum
+from typing import NamedTuple
+
+from acc_controller.errors import InputError, ParameterError
+from acc_controller.mpc import MpcInput, MpcResult, StochasticMpc
+from acc_controller.params import MpcParams
+from acc_controller.prediction import Estimate
+
+NS = 1_000_000_000
+
+
+class TickStatus(Enum):
+    """Why a tick commanded what it did."""
+
+    SOLVED = 'solved'
+    SOLVER_FALLBACK = 'solver_fallback'
+    NO_ESTIMATE = 'no_estimate'
+    STALE_ESTIMATE = 'stale_estimate'
+    NO_HISTORY = 'no_history'
+    NO_ODOMETRY = 'no_odometry'
+    BAD_INPUT = 'bad_input'
+
+
+@dataclass(frozen=True)
+class SupervisorParams:
+    """Timing and watchdog settings of the controller (SI units)."""
+
+    control_period_s: float = 0.5
+    estimate_timeout_s: float = 1.0
+    odom_timeout_s: float = 1.0
+    min_gap_s: float = 0.2
+    gap_tolerance_s: float = 0.06
+    history_s: float = 5.0
+    set_speed_mps: float = 20.0
+
+    def __post_init__(self) -> None:
+        """Validate the settings."""
+        for name in ('control_period_s', 'estimate_timeout_s', 'odom_timeout_s', 'min_gap_s',
+                     'history_s'):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val > 0):
+                raise ParameterError(f'{name} must be > 0, got {val}')
+        if not 0 <= self.gap_tolerance_s < self.min_gap_s:
+            raise ParameterError('need 0 <= gap_tolerance_s < min_gap_s')
+        if not math.isfinite(self.set_speed_mps) or self.set_speed_mps < 0:
+            raise ParameterError(f'set_speed_mps must be >= 0, got {self.set_speed_mps}')
+
+
+class TickResult(NamedTuple):
+    """What a control tick decided, with the facts diagnostics report."""
+
+    stamp_ns: int
+    accel_mps2: float
+    status: TickStatus
+    mpc: MpcResult | None
+    estimate_age_s: float
+    odom_age_s: float
+    gap_s: float
+    accel_prev_kinematic_mps2: float
+    detail: str = ''
+
+
+def effective_accel(commands: list[tuple[int, float]], t0_ns: int, t1_ns: int) -> float:
+    """a_eff over [t0, t1] for zero-order-held commands [(stamp_ns, accel), ...] (sorted).
+
+    Time before the first command counts as 0 m/s^2.
+    """
+    tau = (t1_ns - t0_ns) / NS
+    if tau <= 0:
+        return commands[-1][1] if commands else 0.0
+    total = 0.0
+    stamps = [c[0] for c in commands]
+    i = bisect.bisect_right(stamps, t0_ns) - 1
+    seg_start = t0_ns
+    accel = commands[i][1] if i >= 0 else 0.0
+    for j in range(i + 1, len(commands)):
+        if commands[j][0] >= t1_ns:
+            break
+        s, e = (seg_start - t0_ns) / NS, (commands[j][0] - t0_ns) / NS
+        total += accel * (e * e - s * s) / 2.0
+        seg_start, accel = commands[j][0], commands[j][1]
+    s, e = (seg_start - t0_ns) / NS, tau
+    total += accel * (e * e - s * s) / 2.0
+    return 2.0 * total / (tau * tau)
+
+
+class Supervisor:
+    """Estimate history, command history, watchdog and the MPC in one object."""
+
+    def __init__(self, mpc_params: MpcParams | None = None,
+                 params: SupervisorParams | None = None) -> None:
+        """Create the supervisor and its MPC workspace."""
+        self.params = params or SupervisorParams()
+        self.mpc = StochasticMpc(mpc_params)
+        self.set_speed_mps = self.params.set_speed_mps
+        self._estimates: deque[tuple[int, Estimate]] = deque()
+        self._commands: list[tuple[int, float]] = []
+        self._speed: tuple[int, float] | None = None
+        self.rejected_inputs = 0
+
+    @property
+    def newest_estimate_ns(self) -> int | None:
+        """Stamp of the newest stored estimate."""
+        return self._estimates[-1][0] if self._estimates else None
+
+    @property
+    def speed_stamp_ns(self) -> int | None:
+        """Stamp of the newest ego speed."""
+        return self._speed[0] if self._speed else None
+
+    @property
+    def dt_s(self) -> float:
+        """Prediction step Dt [s]."""
+        return self.mpc.params.step_s
+
+    def add_estimate(self, stamp_ns: int, mean_m: float, var_m2: float) -> None:
+        """Store an estimate (out-of-order ones are inserted in place).
+
+        Raises:
+            InputError: for a non-finite mean or a non-finite or negative variance.
+        """
+        if not (math.isfinite(mean_m) and math.isfinite(var_m2)) or var_m2 < 0:
+            self.rejected_inputs += 1
+            raise InputError(f'estimate ({mean_m}, {var_m2}) rejected')
+        est = (stamp_ns, Estimate(mean_m, var_m2))
+        if self._estimates and stamp_ns < self._estimates[-1][0]:
+            items = sorted([*self._estimates, est], key=lambda x: x[0])
+            self._estimates = deque(items)
+        else:
+            self._estimates.append(est)
+        horizon = self._estimates[-1][0] - int(self.params.history_s * NS)
+        while len(self._estimates) > 2 and self._estimates[0][0] < horizon:
+            self._estimates.popleft()
+
+    def set_speed(self, stamp_ns: int, speed_mps: float) -> None:
+        """Store the newest ego speed.
+
+        Raises:
+            InputError: for a NaN, infinite or negative speed.
+        """
+        if not math.isfinite(speed_mps) or speed_mps < -1e-6:
+            self.rejected_inputs += 1
+            raise InputError(f'ego speed {speed_mps} rejected')
+        self._speed = (stamp_ns, max(speed_mps, 0.0))
+
+    def set_set_speed(self, speed_mps: float) -> None:
+        """Change the driver-set speed v_s.
+
+        Raises:
+            InputError: for a NaN, infinite or negative value.
+        """
+        if not math.isfinite(speed_mps) or speed_mps < 0:
+            self.rejected_inputs += 1
+            raise InputError(f'set speed {speed_mps} rejected')
+        self.set_speed_mps = speed_mps
+
+    def _select(self, now_ns: int) -> tuple[tuple[int, Estimate] | None, tuple[int, Estimate] | None]:
+        usable = [e for e in self._estimates if e[0] <= now_ns]
+        if not usable:
+            return None, None
+        cur = usable[-1]
+        target = cur[0] - int(self.dt_s * NS)
+        tol = int(self.params.gap_tolerance_s * NS)
+        best = min(usable, key=lambda e: abs(e[0] - target))
+        if abs(best[0] - target) <= tol:
+            return cur, best
+        older = [e for e in usable if cur[0] - e[0] >= int(self.params.min_gap_s * NS)]
+        return cur, (older[0] if older else None)
+
+    def _fallback(self, now_ns: int, status: TickStatus, est_age: float, odom_age: float,
+                  detail: str) -> TickResult:
+        p = self.mpc.params
+        accel = p.fallback_accel_mps2
+        if self._estimates:
+            speed = self._speed[1] if self._speed else 0.0
+            if self._estimates[-1][1].mean_m < p.stop_distance_m + p.time_headway_s * speed:
+                accel = p.accel_min_mps2
+        self.mpc.reset()
+        return TickResult(now_ns, accel, status, None, est_age, odom_age, math.nan, math.nan,
+                          detail)
+
+    def tick(self, now_ns: int) -> TickResult:
+        """Decide the command for the tick at ``now_ns`` (and remember it as sent)."""
+        result = self._decide(now_ns)
+        self._commands.append((now_ns, result.accel_mps2))
+        keep = now_ns - int(self.params.history_s * NS)
+        while len(self._commands) > 2 and self._commands[1][0] < keep:
+            self._commands.pop(0)
+        return result
+
+    def _decide(self, now_ns: int) -> TickResult:
+        sp = self.params
+        odom_age = (now_ns - self._speed[0]) / NS if self._speed else math.inf
+        cur, prev = self._select(now_ns)
+        est_age = (now_ns - cur[0]) / NS if cur else math.inf
+        if cur is None:
+            return self._fallback(now_ns, TickStatus.NO_ESTIMATE, est_age, odom_age,
+                                  'no headway estimate received yet')
+        if est_age > sp.estimate_timeout_s:
+            return self._fallback(now_ns, TickStatus.STALE_ESTIMATE, est_age, odom_age,
+                                  f'newest estimate is {est_age:.2f} s old')
+        if self._speed is None or odom_age > sp.odom_timeout_s:
+            return self._fallback(now_ns, TickStatus.NO_ODOMETRY, est_age, odom_age,
+                                  'no recent ego speed')
+        if prev is None:
+            return self._fallback(now_ns, TickStatus.NO_HISTORY, est_age, odom_age,
+                                  'no estimate old enough for the relative speed')
+        gap = (cur[0] - prev[0]) / NS
+        a_last = self._commands[-1][1] if self._commands else 0.0
+        a_kin = effective_accel(self._commands, prev[0], cur[0])
+        try:
+            res = self.mpc.solve(MpcInput(prev[1], cur[1], a_last, self._speed[1],
+                                          self.set_speed_mps, gap_s=gap,
+                                          accel_prev_kinematic_mps2=a_kin))
+        except InputError as exc:
+            self.rejected_inputs += 1
+            return self._fallback(now_ns, TickStatus.BAD_INPUT, est_age, odom_age, str(exc))
+        status = TickStatus.SOLVED if res.ok else TickStatus.SOLVER_FALLBACK
+        return TickResult(now_ns, res.command_mps2, status, res, est_age, odom_age, gap, a_kin,
+                          res.status)

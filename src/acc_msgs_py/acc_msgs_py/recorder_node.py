@@ -1,0 +1,124 @@
+"""``recorder_node``: record every contract topic to a rosbag2 MCAP bag.
+
+Subscribes to each topic as serialized messages (no deserialization on the hot path)
+and writes them through :mod:`acc_msgs_py.bag`. The log time of a message is its
+header stamp (so sim-time bags are reproducible), the stamp embedded in the members
+array's layout, or, for header-less messages, the node's clock. The QoS recorded per
+topic is the one its publisher offered (looked up when the topic's first message
+arrives; the contract's profile if the graph does not say). The bag's finished chunks
+are flushed to disk every ``flush_period_s``; SIGINT/SIGTERM close the bag cleanly, and
+nothing already received is lost.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from acc_msgs_py import contract
+from acc_msgs_py.bag import BagWriter, stamp_from_cdr
+from acc_msgs_py.errors import BagError
+from acc_msgs_py.node_util import Counter, run_node
+
+
+def qos_from_endpoint(profile: Any, fallback: contract.QosSpec) -> contract.QosSpec:
+    """Translate an rclpy QoSProfile into the contract's ROS-free QosSpec."""
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    try:
+        rel = (contract.Reliability.BEST_EFFORT
+               if profile.reliability == ReliabilityPolicy.BEST_EFFORT
+               else contract.Reliability.RELIABLE)
+        dur = (contract.Durability.TRANSIENT_LOCAL
+               if profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+               else contract.Durability.VOLATILE)
+        depth = int(profile.depth) or fallback.depth
+    except (AttributeError, TypeError, ValueError):
+        return fallback
+    return contract.QosSpec(depth=depth, reliability=rel, durability=dur)
+
+
+class RecorderNode(Node):
+    """Write the contract topics into one bag."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Open the bag and subscribe to every contract topic."""
+        super().__init__('recorder_node', **kwargs)
+        default = f'bags/recording-{datetime.now():%Y%m%d-%H%M%S}'
+        out = self.declare_parameter('output', default, ParameterDescriptor(
+            description='bag directory to create')).value
+        flush = float(self.declare_parameter('flush_period_s', 1.0, ParameterDescriptor(
+            description='wall time between flushes of finished chunks [s]')).value)
+        self.path = Path(out)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.writer = BagWriter(self.path)
+        self.rejections = Counter(self.get_logger())
+        self.received = 0
+        self._closed = False
+        for topic in contract.ALL_TOPICS:
+            self.create_subscription(topic.python_type(), topic.name,
+                                     lambda data, t=topic: self.on_message(t, data),
+                                     topic.qos.to_rclpy(), raw=True)
+        self._flush_timer = self.create_timer(flush, self.writer.flush,
+                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f'recording to {self.path}')
+
+    def _register(self, topic: contract.Topic) -> None:
+        qos = topic.qos
+        try:
+            infos = self.get_publishers_info_by_topic(topic.name)
+            if infos:
+                qos = qos_from_endpoint(infos[0].qos_profile, topic.qos)
+        except Exception as exc:  # noqa: BLE001 - graph queries must not stop recording
+            self.get_logger().warning(f'no publisher QoS for {topic.name}: {exc}')
+        self.writer.add_topic(topic.name, topic.msgtype, qos)
+
+    def _log_time(self, topic: contract.Topic, data: bytes) -> int:
+        stamp = stamp_from_cdr(topic.msgtype, data)
+        if stamp is not None:
+            return stamp
+        if topic is contract.HEADWAY_MEMBERS:
+            from rclpy.serialization import deserialize_message
+
+            from acc_msgs_py.convert import members_from_msg
+            try:
+                members, _ = members_from_msg(deserialize_message(data, topic.python_type()))
+                if members.stamp_ns:
+                    return members.stamp_ns
+            except Exception:  # noqa: BLE001 - fall back to the clock
+                pass
+        return self.get_clock().now().nanoseconds
+
+    def on_message(self, topic: contract.Topic, data: bytes) -> None:
+        """Write one serialized message."""
+        if self._closed:
+            return
+        try:
+            if topic.name not in self.writer.counts:
+                self._register(topic)
+            self.writer.write(topic.name, self._log_time(topic, data), data)
+            self.received += 1
+        except BagError as exc:
+            self.rejections.reject(topic.name, str(exc))
+
+    def close(self) -> None:
+        """Close the bag (idempotent)."""
+        if not self._closed:
+            self._closed = True
+            self.writer.close()
+            self.get_logger().info(f'closed {self.path} with {self.received} messages')
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the recorder until SIGINT/SIGTERM."""
+    return run_node(RecorderNode, 'Record every ACC contract topic to a rosbag2 MCAP bag.',
+                    args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

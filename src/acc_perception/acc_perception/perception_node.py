@@ -1,0 +1,143 @@
+"""``perception_node``: the deep ensemble as a ROS 2 node (a thin adapter).
+
+Pairs ``/camera/{left,right}/image_raw`` by exact stamp, runs the ensemble on the newest
+complete pair in a worker thread (older pairs are skipped and counted, never queued),
+and publishes ``/perception/headway`` (stamped with the pair's stamp),
+``/perception/headway/members`` and ``/diagnostics``.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+from rclpy.node import Node
+
+from acc_msgs_py import contract, convert
+from acc_msgs_py.errors import ContractError
+from acc_msgs_py.node_util import Counter, declare_dataclass, diagnostic_status, run_node
+from acc_perception.errors import PerceptionError
+from acc_perception.inference import HeadwayEstimator, InferenceOptions, PairEstimate
+from acc_perception.pairing import StereoPairer
+
+
+@dataclass(frozen=True)
+class PerceptionParams:
+    """Node parameters."""
+
+    checkpoint: str = ''          # '' = the shipped compact ensemble
+    device: str = 'cpu'
+    threads: int = 0
+    bf16: bool = False
+    pair_buffer: int = 8
+
+    def __post_init__(self) -> None:
+        """Validate."""
+        if self.threads < 0 or self.pair_buffer < 1:
+            raise PerceptionError('threads must be >= 0 and pair_buffer >= 1')
+
+
+DOCS = {'checkpoint': 'checkpoint directory ("" = the shipped compact ensemble)',
+        'device': 'torch device (cpu or cuda)', 'threads': 'torch CPU threads (0 = default)',
+        'bf16': 'bf16 autocast where the CPU supports it natively',
+        'pair_buffer': 'half pairs kept while waiting for the other image'}
+
+
+class PerceptionNode(Node):
+    """Adapter between camera messages and the headway estimator."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Load the model, wire topics and start the inference worker."""
+        super().__init__('perception_node', **kwargs)
+        self.params = declare_dataclass(self, PerceptionParams, DOCS)
+        self.estimator = HeadwayEstimator(self.params.checkpoint or None,
+                                          InferenceOptions(self.params.device,
+                                                           self.params.threads,
+                                                           self.params.bf16))
+        self.pairer: StereoPairer[Any] = StereoPairer(self.params.pair_buffer)
+        self.rejections = Counter(self.get_logger())
+        self.processed = 0
+        self.last_latency_s = float('nan')
+        self.epistemic_share_sum = 0.0
+        for topic, side in ((contract.LEFT_IMAGE, 'left'), (contract.RIGHT_IMAGE, 'right')):
+            self.create_subscription(topic.python_type(), topic.name,
+                                     lambda msg, s=side: self.on_image(s, msg),
+                                     topic.qos.to_rclpy())
+        self.headway_pub = self.create_publisher(contract.HEADWAY.python_type(),
+                                                 contract.HEADWAY.name,
+                                                 contract.HEADWAY.qos.to_rclpy())
+        self.members_pub = self.create_publisher(contract.HEADWAY_MEMBERS.python_type(),
+                                                 contract.HEADWAY_MEMBERS.name,
+                                                 contract.HEADWAY_MEMBERS.qos.to_rclpy())
+        self.diag_pub = self.create_publisher(contract.DIAGNOSTICS.python_type(),
+                                              contract.DIAGNOSTICS.name,
+                                              contract.DIAGNOSTICS.qos.to_rclpy())
+        self._stop = threading.Event()
+        self._worker = threading.Thread(target=self._work, name='perception-worker', daemon=True)
+        self._worker.start()
+        self.get_logger().info(f'ensemble {",".join(self.estimator.names)} at '
+                               f'{self.estimator.manifest["image_size"]} px ready')
+
+    def on_image(self, side: str, msg: Any) -> None:
+        """Convert and buffer one image (bad images are rejected and counted)."""
+        try:
+            rgb = convert.image_to_rgb(msg)
+        except ContractError as exc:
+            self.rejections.reject(f'{side}_image', str(exc))
+            return
+        self.pairer.add(side, convert.stamp_to_ns(msg.header.stamp), rgb)
+
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            pair = self.pairer.take(timeout_s=0.2)
+            if pair is None:
+                continue
+            try:
+                if pair.left.shape != pair.right.shape:
+                    raise PerceptionError(f'left {pair.left.shape} and right '
+                                          f'{pair.right.shape} differ in size')
+                est = self.estimator.estimate(pair.left, pair.right)
+                self._publish(pair.stamp_ns, est)
+            except (PerceptionError, ContractError) as exc:
+                self.rejections.reject('pair', str(exc))
+            except Exception as exc:  # noqa: BLE001 - the worker must survive anything
+                if self._stop.is_set():
+                    return
+                self.rejections.reject('inference', f'{type(exc).__name__}: {exc}')
+
+    def _publish(self, stamp_ns: int, est: PairEstimate) -> None:
+        self.headway_pub.publish(convert.headway_to_msg(
+            convert.HeadwayEstimate(stamp_ns, est.mean_m, est.var_m2)))
+        self.members_pub.publish(convert.members_to_msg(
+            convert.MemberEstimates(stamp_ns, est.member_means_m, est.member_vars_m2),
+            names=self.estimator.names))
+        self.processed += 1
+        self.last_latency_s = est.latency_s
+        share = est.epistemic_m2 / est.var_m2 if est.var_m2 > 0 else 0.0
+        self.epistemic_share_sum += share
+        diag = contract.DIAGNOSTICS.python_type()()
+        convert.set_stamp(diag.header, stamp_ns)
+        diag.status = [diagnostic_status('acc/perception', 0, 'ok', {
+            'inference_latency_s': est.latency_s, 'processed_pairs': self.processed,
+            'skipped_pairs': self.pairer.skipped, 'unpaired_frames': self.pairer.unpaired,
+            'rejected_inputs': self.rejections.total, 'epistemic_share': share,
+            'mean_epistemic_share': self.epistemic_share_sum / self.processed,
+            'mean_m': est.mean_m, 'var_m2': est.var_m2})]
+        self.diag_pub.publish(diag)
+
+    def close(self) -> None:
+        """Stop the worker thread."""
+        self._stop.set()
+        self.pairer.wake()
+        self._worker.join(timeout=5.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the perception node."""
+    return run_node(PerceptionNode, 'Deep-ensemble stereo headway estimator (publishes '
+                                    '/perception/headway with its variance).', args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,7 @@
+perception_node:
+  ros__parameters:
+    checkpoint: ""      # "" = the shipped compact ensemble
+    device: cpu
+    threads: 0          # 0 = torch default
+    bf16: false         # only takes effect on CPUs with native bf16
+    pair_buffer: 8

@@ -1,0 +1,17 @@
+# The paper's Fig. 5 example: the lead drives slower than the set speed (car following),
+# then steps to a speed above it (speed tracking).
+name: step
+duration_s: 60.0
+set_speed_mps: 20.0
+initial_headway_m: 25.0
+initial_relative_speed_mps: -5.0     # lead 15 m/s, ego 20 m/s
+lead:
+  profile: step
+  speed_mps: 15.0
+  speed_after_mps: 25.0
+  step_time_s: 30.0
+  accel_mps2: 2.0
+camera:
+  vehicle: sedan
+  weather: ClearNoon
+seed: 7

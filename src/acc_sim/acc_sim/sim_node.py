@@ -1,0 +1,248 @@
+"""``sim_node``: the simulator as a ROS 2 node.
+
+Publishes ``/clock``, both camera images and camera infos at the camera rate,
+``/ground_truth/headway``, ``/ground_truth/lead/odom``, ``/vehicle/odom`` and
+``/acc/set_speed``; applies ``/control/accel_cmd`` with a zero-order hold.
+
+``lockstep`` (default): deterministic. For each frame the node publishes the frame,
+waits for the ``/perception/headway`` estimate with that frame's stamp, then publishes
+``/clock`` at the frame's time; on a control tick it waits for the command stamped with
+the tick's time before stepping on. A wait longer than ``deadline_s`` (wall) is a missed
+deadline, counted in diagnostics; the run goes on with what it has.
+``realtime``: paced by the wall clock times ``rate``; nothing waits.
+
+The node exits when the scenario ends or on a collision (``exit_on_finish``), after
+publishing a final diagnostics message with the outcome.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from rclpy.node import Node
+
+from acc_msgs_py import contract, convert
+from acc_msgs_py.errors import ContractError
+from acc_msgs_py.node_util import Counter, declare_dataclass, diagnostic_status, run_node
+from acc_sim import messages
+from acc_sim.errors import SimError
+from acc_sim.scenario import load_scenario
+from acc_sim.simcore import SimCore
+
+
+@dataclass(frozen=True)
+class SimNodeParams:
+    """Node parameters."""
+
+    scenario: str = 'step'
+    mode: str = 'lockstep'
+    rate: float = 1.0
+    deadline_s: float = 30.0
+    wait_for_nodes: tuple[str, ...] = field(default=())
+    startup_timeout_s: float = 60.0
+    settle_s: float = 1.0
+    exit_on_finish: bool = True
+
+    def __post_init__(self) -> None:
+        """Validate."""
+        if self.mode not in ('lockstep', 'realtime'):
+            raise SimError(f'mode must be lockstep or realtime, got {self.mode!r}')
+        if self.rate <= 0 or self.deadline_s <= 0 or self.startup_timeout_s <= 0:
+            raise SimError('rate, deadline_s and startup_timeout_s must be > 0')
+
+
+DOCS = {'scenario': 'shipped scenario name or path to a scenario YAML',
+        'mode': 'lockstep (deterministic, waits for estimates and commands) or realtime',
+        'rate': 'real-time factor in realtime mode',
+        'deadline_s': 'lockstep: wall-clock wait for an estimate or command before it counts '
+                      'as a missed deadline [s]',
+        'wait_for_nodes': 'node names that must be up before the simulation starts',
+        'startup_timeout_s': 'how long to wait for those nodes [s]',
+        'settle_s': 'extra wall time after they appear, for discovery to finish [s]',
+        'exit_on_finish': 'shut down when the scenario ends'}
+
+
+class _Waiter:
+    """A stamp-keyed event: callbacks post stamps, the sim loop waits for one."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._seen: dict[int, float] = {}
+
+    def post(self, stamp_ns: int, value: float) -> None:
+        with self._cond:
+            self._seen[stamp_ns] = value
+            self._cond.notify_all()
+
+    def wait(self, stamp_ns: int, timeout_s: float, stop: threading.Event) -> float | None:
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while stamp_ns not in self._seen and not stop.is_set():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._cond.wait(min(left, 0.1))
+            value = self._seen.pop(stamp_ns, None)
+            for old in [s for s in self._seen if s < stamp_ns]:
+                del self._seen[old]
+            return value
+
+
+class SimNode(Node):
+    """Run a scenario and talk the contract."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Load the scenario, create publishers and start the simulation thread."""
+        super().__init__('sim_node', **kwargs)
+        self.params = declare_dataclass(self, SimNodeParams, DOCS)
+        self.scenario = load_scenario(self.params.scenario)
+        self.core = SimCore(self.scenario)
+        self.rejections = Counter(self.get_logger())
+        self.pubs = {t.name: self.create_publisher(t.python_type(), t.name, t.qos.to_rclpy())
+                     for t in (contract.CLOCK, contract.LEFT_IMAGE, contract.RIGHT_IMAGE,
+                               contract.LEFT_INFO, contract.RIGHT_INFO, contract.EGO_ODOM,
+                               contract.GT_LEAD_ODOM, contract.GT_HEADWAY, contract.SET_SPEED,
+                               contract.DIAGNOSTICS)}
+        self._estimates = _Waiter()
+        self._commands = _Waiter()
+        self._latest_cmd: float | None = None
+        self.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name,
+                                 self.on_headway, contract.HEADWAY.qos.to_rclpy())
+        self.create_subscription(contract.ACCEL_CMD.python_type(), contract.ACCEL_CMD.name,
+                                 self.on_accel_cmd, contract.ACCEL_CMD.qos.to_rclpy())
+        self.missed_estimates = 0
+        self.missed_commands = 0
+        self.finished = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='sim-loop', daemon=True)
+        self._thread.start()
+
+    def on_headway(self, msg: Any) -> None:
+        """Note that the estimate for a frame arrived."""
+        try:
+            est = convert.headway_from_msg(msg)
+        except ContractError as exc:
+            self.rejections.reject('headway', str(exc))
+            return
+        self._estimates.post(est.stamp_ns, est.mean_m)
+
+    def on_accel_cmd(self, msg: Any) -> None:
+        """Receive a command (held until the next)."""
+        try:
+            cmd = convert.accel_from_msg(msg)
+        except ContractError as exc:
+            self.rejections.reject('accel_cmd', str(exc))
+            return
+        self._latest_cmd = cmd.accel_mps2
+        self._commands.post(cmd.stamp_ns, cmd.accel_mps2)
+
+    def _publish(self, topic: contract.Topic, msg: Any) -> None:
+        self.pubs[topic.name].publish(msg)
+
+    def _wait_for_peers(self) -> None:
+        wanted = set(self.params.wait_for_nodes)
+        deadline = time.monotonic() + self.params.startup_timeout_s
+        while wanted and not self._stop.is_set():
+            missing = wanted - set(self.get_node_names())
+            if not missing:
+                break
+            if time.monotonic() > deadline:
+                raise SimError(f'nodes never appeared: {", ".join(sorted(missing))}')
+            time.sleep(0.05)
+        if wanted:
+            time.sleep(self.params.settle_s)
+
+    def _run(self) -> None:
+        try:
+            self._wait_for_peers()
+            self._simulate()
+        except SimError as exc:
+            self.get_logger().error(str(exc))
+            self._final_diagnostics(f'error: {exc}')
+        finally:
+            self.finished.set()
+
+    def _simulate(self) -> None:
+        core, lockstep = self.core, self.params.mode == 'lockstep'
+        rig = core.params.rig
+        self._publish(contract.SET_SPEED, messages.set_speed(self.scenario.set_speed_mps))
+        wall0 = time.monotonic()
+        while not core.done and not self._stop.is_set():
+            frame = core.frame()
+            if not lockstep:
+                target = wall0 + frame.stamp_ns / 1e9 / self.params.rate
+                time.sleep(max(0.0, target - time.monotonic()))
+                self._publish(contract.CLOCK, messages.clock(frame.stamp_ns))
+            for topic, msg in messages.frame_messages(frame, rig):
+                self._publish(topic, msg)
+            if lockstep:
+                if self._estimates.wait(frame.stamp_ns, self.params.deadline_s, self._stop) is None:
+                    self.missed_estimates += 1
+                    self.get_logger().warning(f'missed estimate deadline at {frame.stamp_ns} ns')
+                self._publish(contract.CLOCK, messages.clock(frame.stamp_ns))
+                if frame.is_control_tick:
+                    cmd = self._commands.wait(frame.stamp_ns, self.params.deadline_s, self._stop)
+                    if cmd is None:
+                        self.missed_commands += 1
+                        self.get_logger().warning(f'missed command deadline at {frame.stamp_ns} ns')
+                    else:
+                        core.set_command(cmd)
+            elif self._latest_cmd is not None:
+                core.set_command(self._latest_cmd)
+            if frame.index % 10 == 0:
+                self._diagnostics(frame.stamp_ns, 'running')
+            core.advance()
+        outcome = 'collision' if core.collision else 'finished'
+        self._final_diagnostics(outcome)
+        self.get_logger().info(f'scenario {self.scenario.name} {outcome} at '
+                               f'{core.stamp_ns / 1e9:.2f} s')
+
+    def _values(self) -> dict[str, Any]:
+        c = self.core.collision
+        return {'sim_time_s': self.core.stamp_ns / 1e9, 'frames': self.core.frame_index,
+                'missed_estimate_deadlines': self.missed_estimates,
+                'missed_command_deadlines': self.missed_commands,
+                'collision': c is not None, 'collision_time_s': c.time_s if c else float('nan'),
+                'rejected_inputs': self.rejections.total, 'scenario': self.scenario.name}
+
+    def _diagnostics(self, stamp_ns: int, message: str, level: int = 0) -> None:
+        msg = contract.DIAGNOSTICS.python_type()()
+        convert.set_stamp(msg.header, stamp_ns)
+        msg.status = [diagnostic_status('acc/sim', level, message, self._values())]
+        self._publish(contract.DIAGNOSTICS, msg)
+
+    def _final_diagnostics(self, outcome: str) -> None:
+        self._diagnostics(self.core.stamp_ns, outcome, 0 if outcome == 'finished' else 1)
+
+    def close(self) -> None:
+        """Stop the simulation thread."""
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the simulator node (exits when the scenario ends, if ``exit_on_finish``)."""
+    import rclpy
+
+    holder: list[SimNode] = []
+
+    def factory() -> SimNode:
+        node = SimNode()
+        holder.append(node)
+        if node.params.exit_on_finish:
+            def watch() -> None:
+                node.finished.wait()
+                time.sleep(0.5)    # let the last messages leave
+                rclpy.try_shutdown()
+            threading.Thread(target=watch, daemon=True).start()
+        return node
+
+    return run_node(factory, 'Car-following simulator with stereo cameras (publishes the '
+                             'contract topics; lockstep or real time).', args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,118 @@
+"""The simulation time line shared by ``sim_node`` and the in-process engine.
+
+The plant steps at 100 Hz; a camera frame is rendered every ``1 / camera_rate_hz`` s
+(10 Hz by default) from a seeded generator, so the same scenario gives the same frames
+in every mode. Controllers tick every 0.5 s starting at t = 0.5 s (a ROS timer created
+at t = 0 first fires one period later); before the first command the ego holds 0 m/s^2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from acc_sim.camera import StereoRig
+from acc_sim.errors import SimError
+from acc_sim.plant import CarFollowingPlant, Collision, PlantParams, VehicleState
+from acc_sim.render import SceneState, StereoRenderer
+from acc_sim.scenario import Scenario
+
+NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Rates and models of a run."""
+
+    camera_rate_hz: float = 10.0
+    control_period_s: float = 0.5
+    plant: PlantParams = PlantParams()
+    rig: StereoRig = StereoRig()
+
+    def __post_init__(self) -> None:
+        """Check that frames and ticks fall on plant steps."""
+        steps_per_frame = 1.0 / (self.camera_rate_hz * self.plant.step_s)
+        if abs(steps_per_frame - round(steps_per_frame)) > 1e-9 or steps_per_frame < 1:
+            raise SimError('camera period must be a whole number of plant steps')
+        frames_per_tick = self.control_period_s * self.camera_rate_hz
+        if abs(frames_per_tick - round(frames_per_tick)) > 1e-9 or frames_per_tick < 1:
+            raise SimError('control period must be a whole number of camera periods')
+
+    @property
+    def steps_per_frame(self) -> int:
+        """Plant steps between two camera frames."""
+        return int(round(1.0 / (self.camera_rate_hz * self.plant.step_s)))
+
+    @property
+    def frames_per_tick(self) -> int:
+        """Camera frames between two control ticks."""
+        return int(round(self.control_period_s * self.camera_rate_hz))
+
+
+class Frame(NamedTuple):
+    """One camera frame and the ground truth at its stamp."""
+
+    index: int
+    stamp_ns: int
+    left: np.ndarray
+    right: np.ndarray
+    headway_m: float
+    ego: VehicleState
+    lead: VehicleState
+    is_control_tick: bool
+
+
+class SimCore:
+    """Plant + renderer stepping frame by frame."""
+
+    def __init__(self, scenario: Scenario, params: SimParams | None = None) -> None:
+        """Place the vehicles as the scenario says and seed the frame noise."""
+        self.scenario = scenario
+        self.params = params or SimParams()
+        self.plant = CarFollowingPlant(self.params.plant, headway_m=scenario.initial_headway_m,
+                                       ego_speed_mps=scenario.initial_ego_speed_mps,
+                                       lead_speed_mps=scenario.initial_lead_speed_mps)
+        self.renderer = StereoRenderer(self.params.rig, vehicle=scenario.vehicle,
+                                       weather=scenario.weather)
+        self.rng = np.random.default_rng(scenario.seed)
+        self.frame_index = 0
+
+    @property
+    def stamp_ns(self) -> int:
+        """Simulated time of the current frame [ns] (exact, integer)."""
+        return self.plant.steps * int(round(self.params.plant.step_s * NS))
+
+    @property
+    def collision(self) -> Collision | None:
+        """The collision, if one happened."""
+        return self.plant.collision
+
+    @property
+    def done(self) -> bool:
+        """True once the scenario's duration has passed or the vehicles collided."""
+        return (self.plant.collision is not None
+                or self.stamp_ns >= int(round(self.scenario.duration_s * NS)))
+
+    def frame(self) -> Frame:
+        """Render the current state (consumes the frame-noise generator once)."""
+        d = self.plant.headway_m
+        state = SceneState(headway_m=d, ego_position_m=self.plant.ego.position_m)
+        left, right = self.renderer.render(state, self.rng)
+        tick = self.frame_index > 0 and self.frame_index % self.params.frames_per_tick == 0
+        return Frame(self.frame_index, self.stamp_ns, left, right, d, self.plant.ego,
+                     self.plant.lead, tick)
+
+    def set_command(self, accel_mps2: float) -> None:
+        """Apply a new commanded acceleration (held until the next)."""
+        self.plant.set_command(accel_mps2)
+
+    def advance(self) -> None:
+        """Step the plant to the next camera frame (stops early on a collision)."""
+        dt = self.params.plant.step_s
+        for _ in range(self.params.steps_per_frame):
+            if self.plant.collision is not None:
+                break
+            self.plant.step(self.scenario.profile.speed_at(self.plant.time_s + dt))
+        self.frame_index += 1
