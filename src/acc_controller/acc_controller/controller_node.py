@@ -15,12 +15,13 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from acc_controller.diagnostics import tick_diagnostics
 from acc_controller.errors import ControllerError
 from acc_controller.params import PARAM_DOCS, MpcParams
 from acc_controller.supervisor import Supervisor, SupervisorParams, TickResult, TickStatus
 from acc_msgs_py import contract, convert
 from acc_msgs_py.errors import ContractError
-from acc_msgs_py.node_util import Counter, declare_dataclass, diagnostic_status, run_node
+from acc_msgs_py.node_util import Counter, declare_dataclass, run_node
 
 SUPERVISOR_DOCS = {
     'control_period_s': 'time between MPC solves [s] (paper: 0.5)',
@@ -140,22 +141,9 @@ class ControllerNode(Node):
         self._publish_diagnostics(result)
 
     def _publish_diagnostics(self, r: TickResult) -> None:
-        msg = contract.DIAGNOSTICS.python_type()()
-        convert.set_stamp(msg.header, r.stamp_ns)
-        level = 0 if r.status is TickStatus.SOLVED else 1
-        values: dict[str, Any] = {
-            'status': r.status.value, 'accel_mps2': r.accel_mps2,
-            'solve_time_us': r.mpc.solve_time_us if r.mpc else float('nan'),
-            'slack_m': r.mpc.slack_m[0] if r.mpc else float('nan'),
-            'fallback': r.status is not TickStatus.SOLVED, 'fallbacks': self.fallbacks,
-            'estimate_age_s': r.estimate_age_s, 'odom_age_s': r.odom_age_s,
-            'estimate_gap_s': r.gap_s, 'accel_prev_kinematic_mps2': r.accel_prev_kinematic_mps2,
-            'set_speed_mps': self.supervisor.set_speed_mps,
-            'rejected_inputs': self.rejections.total, 'ticks': self.ticks,
-        }
-        msg.status = [diagnostic_status('acc/controller', level, r.detail or r.status.value,
-                                        values)]
-        self.diag_pub.publish(msg)
+        self.diag_pub.publish(tick_diagnostics(
+            r, set_speed_mps=self.supervisor.set_speed_mps, fallbacks=self.fallbacks,
+            rejected=self.rejections.total, ticks=self.ticks))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -16,7 +16,8 @@ from rclpy.node import Node
 
 from acc_msgs_py import contract, convert
 from acc_msgs_py.errors import ContractError
-from acc_msgs_py.node_util import Counter, declare_dataclass, diagnostic_status, run_node
+from acc_msgs_py.node_util import Counter, declare_dataclass, run_node
+from acc_perception.diagnostics import epistemic_share, estimate_messages, pair_diagnostics
 from acc_perception.errors import PerceptionError
 from acc_perception.inference import HeadwayEstimator, InferenceOptions, PairEstimate
 from acc_perception.pairing import StereoPairer
@@ -107,24 +108,16 @@ class PerceptionNode(Node):
                 self.rejections.reject('inference', f'{type(exc).__name__}: {exc}')
 
     def _publish(self, stamp_ns: int, est: PairEstimate) -> None:
-        self.headway_pub.publish(convert.headway_to_msg(
-            convert.HeadwayEstimate(stamp_ns, est.mean_m, est.var_m2)))
-        self.members_pub.publish(convert.members_to_msg(
-            convert.MemberEstimates(stamp_ns, est.member_means_m, est.member_vars_m2),
-            names=self.estimator.names))
+        headway, members = estimate_messages(stamp_ns, est, self.estimator.names)
+        self.headway_pub.publish(headway)
+        self.members_pub.publish(members)
         self.processed += 1
         self.last_latency_s = est.latency_s
-        share = est.epistemic_m2 / est.var_m2 if est.var_m2 > 0 else 0.0
-        self.epistemic_share_sum += share
-        diag = contract.DIAGNOSTICS.python_type()()
-        convert.set_stamp(diag.header, stamp_ns)
-        diag.status = [diagnostic_status('acc/perception', 0, 'ok', {
-            'inference_latency_s': est.latency_s, 'processed_pairs': self.processed,
-            'skipped_pairs': self.pairer.skipped, 'unpaired_frames': self.pairer.unpaired,
-            'rejected_inputs': self.rejections.total, 'epistemic_share': share,
-            'mean_epistemic_share': self.epistemic_share_sum / self.processed,
-            'mean_m': est.mean_m, 'var_m2': est.var_m2})]
-        self.diag_pub.publish(diag)
+        self.epistemic_share_sum += epistemic_share(est)
+        self.diag_pub.publish(pair_diagnostics(
+            stamp_ns, est, processed=self.processed, skipped=self.pairer.skipped,
+            unpaired=self.pairer.unpaired, rejected=self.rejections.total,
+            mean_epistemic_share=self.epistemic_share_sum / self.processed))
 
     def close(self) -> None:
         """Stop the worker thread."""

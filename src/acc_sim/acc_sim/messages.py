@@ -9,9 +9,10 @@ from __future__ import annotations
 from typing import Any
 
 from acc_msgs_py import contract, convert
+from acc_msgs_py.node_util import diagnostic_status
 from acc_sim.camera import Side, StereoRig
 from acc_sim.plant import VehicleState
-from acc_sim.simcore import Frame
+from acc_sim.simcore import Frame, SimCore
 
 
 def camera_info(rig: StereoRig, side: Side, stamp_ns: int) -> Any:
@@ -93,3 +94,18 @@ def frame_messages(frame: Frame, rig: StereoRig) -> list[tuple[contract.Topic, A
         (contract.RIGHT_IMAGE, convert.rgb_to_image(frame.right, stamp_ns=s,
                                                     frame_id=contract.FRAME_RIGHT_CAMERA)),
     ]
+
+
+def sim_diagnostics(core: SimCore, stamp_ns: int, message: str, *, missed_estimates: int,
+                    missed_commands: int, rejected: int, level: int = 0) -> Any:
+    """The simulator's DiagnosticArray (progress, deadlines and the outcome)."""
+    c = core.collision
+    msg = contract.DIAGNOSTICS.python_type()()
+    convert.set_stamp(msg.header, stamp_ns)
+    msg.status = [diagnostic_status('acc/sim', level, message, {
+        'sim_time_s': core.stamp_ns / 1e9, 'frames': core.frame_index,
+        'missed_estimate_deadlines': missed_estimates,
+        'missed_command_deadlines': missed_commands, 'collision': c is not None,
+        'collision_time_s': c.time_s if c else float('nan'), 'rejected_inputs': rejected,
+        'scenario': core.scenario.name})]
+    return msg

@@ -26,7 +26,7 @@ from rclpy.node import Node
 
 from acc_msgs_py import contract, convert
 from acc_msgs_py.errors import ContractError
-from acc_msgs_py.node_util import Counter, declare_dataclass, diagnostic_status, run_node
+from acc_msgs_py.node_util import Counter, declare_dataclass, run_node
 from acc_sim import messages
 from acc_sim.errors import SimError
 from acc_sim.scenario import load_scenario
@@ -200,19 +200,10 @@ class SimNode(Node):
         self.get_logger().info(f'scenario {self.scenario.name} {outcome} at '
                                f'{core.stamp_ns / 1e9:.2f} s')
 
-    def _values(self) -> dict[str, Any]:
-        c = self.core.collision
-        return {'sim_time_s': self.core.stamp_ns / 1e9, 'frames': self.core.frame_index,
-                'missed_estimate_deadlines': self.missed_estimates,
-                'missed_command_deadlines': self.missed_commands,
-                'collision': c is not None, 'collision_time_s': c.time_s if c else float('nan'),
-                'rejected_inputs': self.rejections.total, 'scenario': self.scenario.name}
-
     def _diagnostics(self, stamp_ns: int, message: str, level: int = 0) -> None:
-        msg = contract.DIAGNOSTICS.python_type()()
-        convert.set_stamp(msg.header, stamp_ns)
-        msg.status = [diagnostic_status('acc/sim', level, message, self._values())]
-        self._publish(contract.DIAGNOSTICS, msg)
+        self._publish(contract.DIAGNOSTICS, messages.sim_diagnostics(
+            self.core, stamp_ns, message, missed_estimates=self.missed_estimates,
+            missed_commands=self.missed_commands, rejected=self.rejections.total, level=level))
 
     def _final_diagnostics(self, outcome: str) -> None:
         self._diagnostics(self.core.stamp_ns, outcome, 0 if outcome == 'finished' else 1)

@@ -1,0 +1,28 @@
+"""The controller's ``/diagnostics`` message, shared by the node and the in-process engine."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from acc_controller.supervisor import TickResult, TickStatus
+from acc_msgs_py import contract, convert
+from acc_msgs_py.node_util import diagnostic_status
+
+
+def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rejected: int,
+                     ticks: int) -> Any:
+    """Build the DiagnosticArray reporting one control tick."""
+    msg = contract.DIAGNOSTICS.python_type()()
+    convert.set_stamp(msg.header, r.stamp_ns)
+    level = 0 if r.status is TickStatus.SOLVED else 1
+    values: dict[str, Any] = {
+        'status': r.status.value, 'accel_mps2': r.accel_mps2,
+        'solve_time_us': r.mpc.solve_time_us if r.mpc else float('nan'),
+        'slack_m': r.mpc.slack_m[0] if r.mpc else float('nan'),
+        'fallback': r.status is not TickStatus.SOLVED, 'fallbacks': fallbacks,
+        'estimate_age_s': r.estimate_age_s, 'odom_age_s': r.odom_age_s,
+        'estimate_gap_s': r.gap_s, 'accel_prev_kinematic_mps2': r.accel_prev_kinematic_mps2,
+        'set_speed_mps': set_speed_mps, 'rejected_inputs': rejected, 'ticks': ticks,
+    }
+    msg.status = [diagnostic_status('acc/controller', level, r.detail or r.status.value, values)]
+    return msg

@@ -1,0 +1,282 @@
+"""Run metrics and the Fig. 5-style plot, computed from any bag with the contract topics.
+
+``acc report BAG`` and ``acc run`` (over DDS or in process) all call :func:`summarize`
+and :func:`plot_run`, so every run is judged by the same code.
+
+Definitions (ground truth from ``/ground_truth/*`` and ``/vehicle/odom``, 10 Hz):
+
+* time to collision: d / (v_ego - v_lead) while the ego is faster (closing);
+* time to safety: the first time d >= d_s + T_s v (0 if it holds at the start);
+* unsafe share: the fraction of samples with d < d_s + T_s v;
+* jerk: second difference of the ego speed from odometry;
+* speed-tracking RMSE: RMSE of v_ego - v_s over samples where the lead is faster than v_s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from acc_msgs_py import contract, convert
+from acc_msgs_py.bag import BagReader
+
+
+@dataclass
+class RunSeries:
+    """Time series read from a bag (times in seconds)."""
+
+    gt_t: list[float] = field(default_factory=list)
+    gt_d: list[float] = field(default_factory=list)
+    ego_t: list[float] = field(default_factory=list)
+    ego_v: list[float] = field(default_factory=list)
+    lead_t: list[float] = field(default_factory=list)
+    lead_v: list[float] = field(default_factory=list)
+    est_t: list[float] = field(default_factory=list)
+    est_mean: list[float] = field(default_factory=list)
+    est_var: list[float] = field(default_factory=list)
+    cmd_t: list[float] = field(default_factory=list)
+    cmd_a: list[float] = field(default_factory=list)
+    set_speed: float = math.nan
+    diagnostics: dict[str, list[dict[str, str]]] = field(default_factory=dict)
+    truncated: bool = False
+
+
+def read_series(bag: Path | str) -> RunSeries:
+    """Collect the series the metrics need from ``bag``."""
+    reader = BagReader(bag)
+    s = RunSeries()
+    topics = [contract.GT_HEADWAY.name, contract.EGO_ODOM.name, contract.GT_LEAD_ODOM.name,
+              contract.HEADWAY.name, contract.ACCEL_CMD.name, contract.SET_SPEED.name,
+              contract.DIAGNOSTICS.name]
+    for topic, stamp, msg in reader.messages(topics):
+        t = stamp / 1e9
+        if topic == contract.GT_HEADWAY.name:
+            s.gt_t.append(convert.stamp_to_ns(msg.header.stamp) / 1e9)
+            s.gt_d.append(float(msg.range))
+        elif topic == contract.EGO_ODOM.name:
+            s.ego_t.append(convert.stamp_to_ns(msg.header.stamp) / 1e9)
+            s.ego_v.append(float(msg.twist.twist.linear.x))
+        elif topic == contract.GT_LEAD_ODOM.name:
+            s.lead_t.append(convert.stamp_to_ns(msg.header.stamp) / 1e9)
+            s.lead_v.append(float(msg.twist.twist.linear.x))
+        elif topic == contract.HEADWAY.name:
+            est = convert.headway_from_msg(msg)
+            s.est_t.append(est.stamp_ns / 1e9)
+            s.est_mean.append(est.mean_m)
+            s.est_var.append(est.var_m2)
+        elif topic == contract.ACCEL_CMD.name:
+            cmd = convert.accel_from_msg(msg)
+            s.cmd_t.append(cmd.stamp_ns / 1e9)
+            s.cmd_a.append(cmd.accel_mps2)
+        elif topic == contract.SET_SPEED.name:
+            s.set_speed = float(msg.data)
+        else:
+            for st in msg.status:
+                s.diagnostics.setdefault(st.name, []).append(
+                    {'t': f'{t}', 'message': st.message,
+                     **{kv.key: kv.value for kv in st.values}})
+    s.truncated = reader.truncated
+    return s
+
+
+def _stats(values: list[float]) -> dict[str, float]:
+    arr = np.array([v for v in values if math.isfinite(v)], float)
+    if arr.size == 0:
+        return {'count': 0}
+    return {'count': int(arr.size), 'median': float(np.median(arr)),
+            'p95': float(np.percentile(arr, 95)), 'p99': float(np.percentile(arr, 99)),
+            'max': float(arr.max())}
+
+
+def _diag_values(s: RunSeries, name: str, key: str) -> list[float]:
+    out = []
+    for row in s.diagnostics.get(name, []):
+        try:
+            out.append(float(row[key]))
+        except (KeyError, ValueError):
+            continue
+    return out
+
+
+def summarize(series: RunSeries, *, stop_distance_m: float = 15.0,
+              time_headway_s: float = 0.0) -> dict[str, Any]:
+    """Compute the run metrics (see the module docstring)."""
+    s = series
+    t = np.array(s.gt_t)
+    d = np.array(s.gt_d)
+    n = min(len(t), len(s.ego_v), len(s.lead_v))
+    t, d = t[:n], d[:n]
+    v = np.array(s.ego_v[:n])
+    vl = np.array(s.lead_v[:n])
+    out: dict[str, Any] = {'duration_s': float(t[-1] - t[0]) if n else 0.0, 'samples': n,
+                           'bag_truncated': s.truncated}
+    sim_final = (s.diagnostics.get('acc/sim') or [{}])[-1]
+    collided = bool(n and d.min() <= 0) or sim_final.get('message') == 'collision'
+    out['collision'] = collided
+    out['collision_time_s'] = float(t[np.argmax(d <= 0)]) if n and d.min() <= 0 else (
+        float(sim_final['collision_time_s']) if collided and 'collision_time_s' in sim_final
+        else None)
+    if n:
+        closing = v - vl
+        ttc = np.where(closing > 1e-6, d / np.maximum(closing, 1e-9), np.inf)
+        safe_line = stop_distance_m + time_headway_s * v
+        safe = d >= safe_line
+        out['min_headway_m'] = float(d.min())
+        out['min_ttc_s'] = float(ttc.min()) if np.isfinite(ttc).any() else None
+        out['ttc_below_2s_share'] = float(np.mean(ttc < 2.0))
+        out['ttc_below_4s_share'] = float(np.mean(ttc < 4.0))
+        out['time_to_safety_s'] = float(t[np.argmax(safe)] - t[0]) if safe.any() else None
+        out['unsafe_share'] = float(np.mean(~safe))
+        if n >= 3:
+            dt = np.diff(t)
+            acc = np.diff(v) / dt
+            jerk = np.diff(acc) / dt[1:]
+            out['jerk_max_abs_mps3'] = float(np.max(np.abs(jerk)))
+            out['jerk_p95_abs_mps3'] = float(np.percentile(np.abs(jerk), 95))
+            out['accel_max_abs_mps2'] = float(np.max(np.abs(acc)))
+        vs = s.set_speed
+        faster = vl > vs if math.isfinite(vs) else np.zeros(n, bool)
+        out['set_speed_mps'] = vs if math.isfinite(vs) else None
+        out['speed_tracking_rmse_mps'] = (float(np.sqrt(np.mean((v[faster] - vs) ** 2)))
+                                          if faster.any() else None)
+    if s.cmd_a:
+        a = np.array(s.cmd_a)
+        out['command'] = {'count': int(a.size), 'min_mps2': float(a.min()),
+                          'max_mps2': float(a.max())}
+    if s.est_t and n:
+        truth = np.interp(s.est_t, t, d)
+        err = np.array(s.est_mean) - truth
+        sd = np.sqrt(np.maximum(np.array(s.est_var), 1e-12))
+        out['estimation'] = {'count': len(s.est_t), 'rmse_m': float(np.sqrt(np.mean(err ** 2))),
+                             'mean_sigma_m': float(np.mean(sd)),
+                             'coverage_1sigma': float(np.mean(np.abs(err) <= sd)),
+                             'coverage_2sigma': float(np.mean(np.abs(err) <= 2 * sd))}
+    out['missed_deadlines'] = {
+        'estimates': int(float(sim_final.get('missed_estimate_deadlines', 0) or 0)),
+        'commands': int(float(sim_final.get('missed_command_deadlines', 0) or 0))}
+    out['inference_latency_s'] = _stats(_diag_values(s, 'acc/perception', 'inference_latency_s'))
+    out['solve_time_us'] = _stats(_diag_values(s, 'acc/controller', 'solve_time_us'))
+    statuses = [r.get('status', '') for r in s.diagnostics.get('acc/controller', [])]
+    out['controller_fallback_ticks'] = int(sum(1 for x in statuses if x and x != 'solved'))
+    return out
+
+
+def plot_run(series: RunSeries, path: Path | str, *, title: str = '',
+             stop_distance_m: float = 15.0, time_headway_s: float = 0.0) -> Path:
+    """Draw the paper's Fig. 5 panels: (a) estimate vs truth with 1/2/3-sigma bands,
+    (b) unsafe region and trajectory, (c) lead and ego speeds, (d) commanded acceleration."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    s = series
+    fig, ax = plt.subplots(4, 1, figsize=(8, 11), sharex=False)
+    et, em = np.array(s.est_t), np.array(s.est_mean)
+    sd = np.sqrt(np.maximum(np.array(s.est_var), 0.0))
+    for k, alpha in ((3, 0.15), (2, 0.25), (1, 0.4)):
+        ax[0].fill_between(et, em - k * sd, em + k * sd, color='tab:purple', alpha=alpha,
+                           lw=0, label=f'{k}$\\sigma$')
+    ax[0].plot(et, em, color='tab:blue', lw=1.2, label='estimate $p_k$')
+    ax[0].plot(s.gt_t, s.gt_d, color='tab:red', lw=1.2, label='true $d_k$')
+    ax[0].set_ylabel('headway [m]')
+    ax[0].set_xlabel('time [s]')
+    ax[0].legend(loc='upper right', fontsize=8, ncol=3)
+    ax[0].set_title('(a) headway estimate', fontsize=10)
+    n = min(len(s.gt_d), len(s.ego_v), len(s.lead_v))
+    if n:
+        dv = np.array(s.lead_v[:n]) - np.array(s.ego_v[:n])
+        d = np.array(s.gt_d[:n])
+        vmax = max(float(np.max(s.ego_v[:n])), 1.0)
+        ax[1].fill_between([-12, 12], [0, 0],
+                           [stop_distance_m + time_headway_s * vmax] * 2, color='tab:red',
+                           alpha=0.2, label='unsafe: $d < d_s + T_s v$')
+        ax[1].plot(dv, d, color='tab:blue', lw=1.2, label='trajectory')
+        ax[1].plot(dv[:1], d[:1], 'o', color='tab:green', label='start')
+        ax[1].set_xlabel('relative speed $v^{(l)} - v$ [m/s]')
+        ax[1].set_ylabel('headway [m]')
+        ax[1].set_xlim(min(-6, dv.min() - 1), max(6, dv.max() + 1))
+        ax[1].legend(fontsize=8)
+        ax[1].set_title('(b) unsafe region and trajectory', fontsize=10)
+    ax[2].plot(s.lead_t, s.lead_v, color='tab:orange', label='lead')
+    ax[2].plot(s.ego_t, s.ego_v, color='tab:blue', label='ego')
+    if math.isfinite(s.set_speed):
+        ax[2].axhline(s.set_speed, color='k', ls='--', lw=0.8, label='$v_s$')
+    ax[2].set_ylabel('speed [m/s]')
+    ax[2].set_xlabel('time [s]')
+    ax[2].legend(fontsize=8)
+    ax[2].set_title('(c) speeds', fontsize=10)
+    ax[3].step(s.cmd_t, s.cmd_a, where='post', color='tab:blue')
+    ax[3].set_ylabel('command [m/s$^2$]')
+    ax[3].set_xlabel('time [s]')
+    ax[3].set_title('(d) commanded acceleration', fontsize=10)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def report(bag: Path | str, *, out_dir: Path | str | None = None, title: str = '',
+           stop_distance_m: float = 15.0, time_headway_s: float = 0.0,
+           plot: bool = True) -> dict[str, Any]:
+    """Write ``summary.json`` (and ``run.png``) for ``bag`` into ``out_dir``; return the summary."""
+    series = read_series(bag)
+    summary = summarize(series, stop_distance_m=stop_distance_m, time_headway_s=time_headway_s)
+    out = Path(out_dir) if out_dir is not None else Path(bag).parent
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'summary.json').write_text(json.dumps(summary, indent=2, sort_keys=True))
+    if plot:
+        plot_run(series, out / 'run.png', title=title, stop_distance_m=stop_distance_m,
+                 time_headway_s=time_headway_s)
+    return summary
+
+
+def human_summary(summary: dict[str, Any]) -> str:
+    """A few lines for people."""
+    def f(key: str, fmt: str = '{:.2f}') -> str:
+        val = summary.get(key)
+        return 'n/a' if val is None else fmt.format(val)
+
+    est = summary.get('estimation', {})
+    lines = [
+        f"collision: {'YES at ' + f('collision_time_s') + ' s' if summary.get('collision') else 'no'}",
+        f"min headway {f('min_headway_m')} m, min TTC {f('min_ttc_s')} s, "
+        f"time to safety {f('time_to_safety_s')} s, unsafe share {f('unsafe_share', '{:.1%}')}",
+        f"jerk max {f('jerk_max_abs_mps3')} / p95 {f('jerk_p95_abs_mps3')} m/s^3, "
+        f"speed-tracking RMSE {f('speed_tracking_rmse_mps')} m/s",
+    ]
+    if est:
+        lines.append(f"estimate RMSE {est['rmse_m']:.2f} m, mean sigma {est['mean_sigma_m']:.2f} m, "
+                     f"1/2-sigma coverage {est['coverage_1sigma']:.0%}/{est['coverage_2sigma']:.0%}")
+    md = summary.get('missed_deadlines', {})
+    lines.append(f"missed deadlines: {md.get('estimates', 0)} estimates, "
+                 f"{md.get('commands', 0)} commands; fallback ticks "
+                 f"{summary.get('controller_fallback_ticks', 0)}")
+    return '\n'.join(lines)
+
+
+def _report_cmd(args: argparse.Namespace) -> int:
+    summary = report(args.bag, out_dir=args.out, plot=not args.no_plot)
+    print(json.dumps(summary, indent=2, sort_keys=True) if args.json else human_summary(summary))
+    return 0
+
+
+def register(sub: Any) -> None:
+    """Add ``acc report``."""
+    p = sub.add_parser('report', help='metrics and plot of a recorded run',
+                       description='Compute summary.json and run.png from any bag carrying the '
+                                   'contract topics.')
+    p.add_argument('bag', type=Path)
+    p.add_argument('--out', type=Path, help='output folder (default: next to the bag)')
+    p.add_argument('--no-plot', action='store_true')
+    p.add_argument('--json', action='store_true', help='print the summary as JSON')
+    p.set_defaults(func=_report_cmd)

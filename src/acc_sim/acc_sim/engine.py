@@ -1,0 +1,98 @@
+"""The in-process closed loop: plant, renderer, ensemble and MPC without DDS.
+
+It runs the same core objects with the same timing as the three nodes in lockstep
+(100 Hz plant, a frame every camera period, an estimate per frame, a control tick every
+0.5 s using the supervisor's estimate selection) and writes the same messages into a
+bag of the same layout, so ``acc report`` treats both alike and a test can require the
+same acceleration commands from both.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from acc_controller.diagnostics import tick_diagnostics
+from acc_controller.params import MpcParams
+from acc_controller.supervisor import Supervisor, SupervisorParams, TickStatus
+from acc_msgs_py import contract, convert
+from acc_msgs_py.bag import BagWriter
+from acc_perception.diagnostics import epistemic_share, estimate_messages, pair_diagnostics
+from acc_perception.inference import HeadwayEstimator
+from acc_sim import messages
+from acc_sim.scenario import Scenario
+from acc_sim.simcore import SimCore, SimParams
+
+
+@dataclass
+class EngineResult:
+    """What an in-process run produced."""
+
+    bag: Path
+    commands: list[tuple[int, float]]
+    collision_time_s: float | None
+    wall_s: float
+    sim_s: float
+
+
+def run_in_process(scenario: Scenario, bag_path: Path | str, *,
+                   estimator: HeadwayEstimator, mpc_params: MpcParams | None = None,
+                   sup_params: SupervisorParams | None = None,
+                   sim_params: SimParams | None = None,
+                   progress: Callable[[float, float], None] | None = None,
+                   record_images: bool = True) -> EngineResult:
+    """Run ``scenario`` closed loop in this process and record it to ``bag_path``."""
+    sup_params = sup_params or SupervisorParams(set_speed_mps=scenario.set_speed_mps)
+    core = SimCore(scenario, sim_params)
+    supervisor = Supervisor(mpc_params, sup_params)
+    supervisor.set_set_speed(scenario.set_speed_mps)
+    rig = core.params.rig
+    commands: list[tuple[int, float]] = []
+    processed, share_sum, fallbacks, ticks = 0, 0.0, 0, 0
+    wall0 = time.perf_counter()
+    with BagWriter(bag_path) as bag:
+        bag.write_message(contract.SET_SPEED.name, 0, messages.set_speed(scenario.set_speed_mps))
+        while not core.done:
+            frame = core.frame()
+            s = frame.stamp_ns
+            for topic, msg in messages.frame_messages(frame, rig):
+                if record_images or topic not in (contract.LEFT_IMAGE, contract.RIGHT_IMAGE):
+                    bag.write_message(topic.name, s, msg)
+            est = estimator.estimate(frame.left, frame.right)
+            processed += 1
+            share_sum += epistemic_share(est)
+            headway, members = estimate_messages(s, est, estimator.names)
+            bag.write_message(contract.HEADWAY.name, s, headway)
+            bag.write_message(contract.HEADWAY_MEMBERS.name, s, members)
+            bag.write_message(contract.DIAGNOSTICS.name, s, pair_diagnostics(
+                s, est, processed=processed, skipped=0, unpaired=0, rejected=0,
+                mean_epistemic_share=share_sum / processed))
+            supervisor.add_estimate(s, est.mean_m, est.var_m2)
+            supervisor.set_speed(s, frame.ego.speed_mps)
+            bag.write_message(contract.CLOCK.name, s, messages.clock(s))
+            if frame.is_control_tick:
+                result = supervisor.tick(s)
+                ticks += 1
+                fallbacks += result.status is not TickStatus.SOLVED
+                core.set_command(result.accel_mps2)
+                commands.append((s, result.accel_mps2))
+                bag.write_message(contract.ACCEL_CMD.name, s, convert.accel_to_msg(
+                    convert.AccelCommand(s, result.accel_mps2)))
+                bag.write_message(contract.DIAGNOSTICS.name, s, tick_diagnostics(
+                    result, set_speed_mps=supervisor.set_speed_mps, fallbacks=fallbacks,
+                    rejected=supervisor.rejected_inputs, ticks=ticks))
+            if frame.index % 10 == 0:
+                bag.write_message(contract.DIAGNOSTICS.name, s, messages.sim_diagnostics(
+                    core, s, 'running', missed_estimates=0, missed_commands=0, rejected=0))
+                if progress:
+                    progress(s / 1e9, time.perf_counter() - wall0)
+            core.advance()
+        outcome = 'collision' if core.collision else 'finished'
+        bag.write_message(contract.DIAGNOSTICS.name, core.stamp_ns, messages.sim_diagnostics(
+            core, core.stamp_ns, outcome, missed_estimates=0, missed_commands=0, rejected=0,
+            level=0 if outcome == 'finished' else 1))
+    return EngineResult(Path(bag_path), commands,
+                        core.collision.time_s if core.collision else None,
+                        time.perf_counter() - wall0, core.stamp_ns / 1e9)
