@@ -21,10 +21,15 @@ def declare_dataclass(node: Any, cls: type[T], docs: dict[str, str], *, prefix: 
     """
     from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
-    base = defaults if defaults is not None else cls()
     values: dict[str, Any] = {}
     for f in dataclasses.fields(cls):  # type: ignore[arg-type]
-        default = getattr(base, f.name)
+        if defaults is not None:
+            default = getattr(defaults, f.name)
+        elif f.default is not dataclasses.MISSING:
+            default = f.default
+        else:
+            default = f.default_factory()  # type: ignore[misc]
+        original = default
         desc = ParameterDescriptor(description=docs.get(f.name, f.name))
         is_str_list = isinstance(default, tuple) and 'str' in str(f.type)
         if is_str_list:
@@ -43,9 +48,9 @@ def declare_dataclass(node: Any, cls: type[T], docs: dict[str, str], *, prefix: 
             value = node.declare_parameter(prefix + f.name, default, desc).value
         if is_str_list:
             value = tuple(str(x) for x in value)
-        elif isinstance(getattr(base, f.name), tuple):
+        elif isinstance(original, tuple):
             value = tuple(float(x) for x in value)
-        elif isinstance(getattr(base, f.name), float) and isinstance(value, int):
+        elif isinstance(original, float) and isinstance(value, int):
             value = float(value)
         values[f.name] = value
     return cls(**values)

@@ -97,6 +97,44 @@ def register_dataset(sub: Any) -> None:
     p.set_defaults(func=_dataset)
 
 
+def register_run(sub: Any) -> None:
+    """Add ``acc run``."""
+    from acc_sim.run import run_cli
+
+    p = sub.add_parser('run', help='run the closed loop (sim, perception, controller) and record it',
+                       description='Start sim_node, perception_node, controller_node and a '
+                                   'recorder as separate processes on an isolated ROS domain, '
+                                   'run a scenario, and write DIR/bag, DIR/summary.json and '
+                                   'DIR/run.png. --in-process runs the same loop without DDS.')
+    p.add_argument('--scenario', default='step',
+                   help='shipped scenario (step, ood_step, short) or a scenario YAML')
+    p.add_argument('--out', type=Path, help='output folder (default bags/<scenario>-<time>)')
+    p.add_argument('--checkpoint', help='ensemble checkpoint (default: the shipped one)')
+    p.add_argument('--mode', choices=['lockstep', 'realtime'], default='lockstep')
+    p.add_argument('--in-process', action='store_true', help='no DDS: one process')
+    p.add_argument('--deadline', type=float, default=30.0,
+                   help='lockstep wall-clock deadline per estimate/command [s]')
+    p.add_argument('--json', action='store_true', help='print the summary as JSON')
+    p.set_defaults(func=run_cli)
+
+
+def register_replay(sub: Any) -> None:
+    """Add ``acc replay``."""
+    from acc_sim.run import replay_cli
+
+    p = sub.add_parser('replay', help='replay a bag through the perception node',
+                       description='Publish a bag\'s camera, odometry and ground-truth topics '
+                                   'with their stamps and /clock, run perception_node on them '
+                                   'and record a new bag with the new estimates (DIR/bag, '
+                                   'DIR/summary.json).')
+    p.add_argument('bag', type=Path)
+    p.add_argument('--out', type=Path, required=True)
+    p.add_argument('--rate', type=float, default=1.0, help='realtime playback factor')
+    p.add_argument('--mode', choices=['lockstep', 'realtime'], default='lockstep')
+    p.add_argument('--checkpoint', help='ensemble checkpoint (default: the shipped one)')
+    p.set_defaults(func=replay_cli)
+
+
 if __name__ == '__main__':
     from acc_msgs_py.cli import main
 

@@ -194,6 +194,10 @@ class SimNode(Node):
                 core.set_command(self._latest_cmd)
             if frame.index % 10 == 0:
                 self._diagnostics(frame.stamp_ns, 'running')
+            if frame.index % 50 == 0:
+                sim_s = frame.stamp_ns / 1e9
+                self.get_logger().info(f'progress sim_time_s={sim_s:.1f} real_time_factor='
+                                       f'{sim_s / max(time.monotonic() - wall0, 1e-9):.2f}')
             core.advance()
         outcome = 'collision' if core.collision else 'finished'
         self._final_diagnostics(outcome)

@@ -1,0 +1,180 @@
+"""Start, watch and stop the ROS 2 graph as separate OS processes (``acc run``/``acc replay``).
+
+Executables are found the way ``ros2 run`` finds them: ``<prefix>/lib/<pkg>/<exe>`` for
+a package prefix from the ament index (``AMENT_PREFIX_PATH``), falling back to the
+console scripts next to the running Python (the project's virtual environment).
+Parameter files come from each package's ``share/<pkg>/config`` (or the source tree).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+from acc_sim.errors import RunError
+
+
+def find_executable(package: str, executable: str) -> Path:
+    """Locate a node executable like ``ros2 run`` does.
+
+    Raises:
+        RunError: if neither the ament index nor this environment has it.
+    """
+    if os.environ.get('AMENT_PREFIX_PATH'):
+        from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+        try:
+            candidate = Path(get_package_prefix(package)) / 'lib' / package / executable
+            if candidate.is_file() and os.access(candidate, os.X_OK):
+                return candidate
+        except PackageNotFoundError:
+            pass
+    local = Path(sys.executable).parent / executable
+    if local.is_file():
+        return local
+    found = shutil.which(executable)
+    if found:
+        return Path(found)
+    raise RunError(f'executable {executable!r} of package {package!r} not found '
+                   '(run `make setup`, or source a colcon install)')
+
+
+def config_file(package: str, name: str) -> Path | None:
+    """The package's ``config/<name>`` from its share directory or source tree."""
+    if os.environ.get('AMENT_PREFIX_PATH'):
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+        try:
+            path = Path(get_package_share_directory(package)) / 'config' / name
+            if path.exists():
+                return path
+        except PackageNotFoundError:
+            pass
+    import importlib
+
+    module = importlib.import_module(package)
+    path = Path(module.__file__ or '').resolve().parent.parent / 'config' / name
+    return path if path.exists() else None
+
+
+def pick_domain_id() -> int:
+    """A ROS domain for this run, away from the default 0 (override with ROS_DOMAIN_ID)."""
+    env = os.environ.get('ACC_RUN_DOMAIN_ID')
+    return int(env) if env else random.Random(os.getpid() ^ time.time_ns()).randint(120, 230)
+
+
+@dataclass
+class Proc:
+    """One started node."""
+
+    name: str
+    popen: subprocess.Popen[bytes]
+    log_path: Path
+    log: IO[bytes]
+
+    def tail(self, lines: int = 15) -> str:
+        """Last lines of the node's log."""
+        self.log.flush()
+        try:
+            text = self.log_path.read_text(errors='replace')
+        except OSError:
+            return ''
+        return '\n'.join(text.splitlines()[-lines:])
+
+
+@dataclass
+class Graph:
+    """A set of node processes on one isolated ROS domain."""
+
+    log_dir: Path
+    domain_id: int = field(default_factory=pick_domain_id)
+    procs: list[Proc] = field(default_factory=list)
+
+    def env(self) -> dict[str, str]:
+        """Environment of every child: the run's domain, localhost discovery."""
+        env = dict(os.environ)
+        env['ROS_DOMAIN_ID'] = str(self.domain_id)
+        env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        env['PYTHONUNBUFFERED'] = '1'
+        env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+        return env
+
+    def start(self, name: str, package: str, executable: str, ros_args: list[str]) -> Proc:
+        """Start ``executable`` with ``--ros-args ...``; output goes to ``<log_dir>/<name>.log``."""
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        path = self.log_dir / f'{name}.log'
+        log = path.open('wb')
+        cmd = [str(find_executable(package, executable)), '--ros-args', *ros_args]
+        log.write((' '.join(cmd) + '\n').encode())
+        log.flush()
+        popen = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env(),
+                                 start_new_session=True)
+        proc = Proc(name, popen, path, log)
+        self.procs.append(proc)
+        return proc
+
+    def dead(self, exclude: tuple[str, ...] = ()) -> Proc | None:
+        """A process (other than ``exclude``) that exited, if any."""
+        for proc in self.procs:
+            if proc.name not in exclude and proc.popen.poll() is not None:
+                return proc
+        return None
+
+    def stop(self, names: list[str] | None = None, timeout_s: float = 10.0) -> None:
+        """SIGINT the named processes (all by default), then SIGTERM, then SIGKILL."""
+        targets = [p for p in self.procs if names is None or p.name in names]
+        for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 5.0),
+                          (signal.SIGKILL, 5.0)):
+            alive = [p for p in targets if p.popen.poll() is None]
+            if not alive:
+                break
+            for p in alive:
+                try:
+                    os.killpg(p.popen.pid, sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + wait
+            while time.monotonic() < deadline and any(p.popen.poll() is None for p in alive):
+                time.sleep(0.05)
+        for p in targets:
+            p.popen.wait(timeout=5.0) if p.popen.poll() is None else None
+            p.log.close()
+
+    def wait_for_nodes(self, names: list[str], timeout_s: float,
+                       watch: tuple[str, ...] = ()) -> None:
+        """Block until ``names`` appear in the ROS graph (checked by a probe node).
+
+        Raises:
+            RunError: on a timeout or if a watched process dies meanwhile.
+        """
+        import rclpy
+        from rclpy.context import Context
+
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=self.domain_id)
+        try:
+            node = rclpy.create_node('acc_run_probe', context=ctx)
+            deadline = time.monotonic() + timeout_s
+            while True:
+                missing = set(names) - set(node.get_node_names())
+                if not missing:
+                    return
+                dead = self.dead()
+                if dead is not None and (not watch or dead.name in watch):
+                    raise RunError(f'{dead.name} exited with status {dead.popen.returncode} '
+                                   f'during start-up:\n{dead.tail()}')
+                if time.monotonic() > deadline:
+                    raise RunError(f'nodes not up after {timeout_s:.0f} s: '
+                                   f'{", ".join(sorted(missing))}')
+                time.sleep(0.1)
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown(context=ctx)

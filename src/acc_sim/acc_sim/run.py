@@ -1,0 +1,189 @@
+"""``acc run``: the closed loop as separate processes over DDS (or in process), recorded.
+
+Over DDS it starts ``recorder_node``, ``perception_node``, ``controller_node`` and
+``sim_node`` (the executables ``ros2 run`` would start) on an isolated domain with the
+packages' ``config/*.yaml``, waits until every node is in the graph, runs the scenario,
+and stops everything when the simulator finishes, on a collision (the simulator ends the
+episode), on Ctrl-C, or when any node dies (reported with its exit status and log tail).
+It writes ``DIR/bag`` (rosbag2, MCAP), ``DIR/summary.json``, ``DIR/run.png`` and
+``DIR/logs/``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from acc_msgs_py.report import human_summary, report
+from acc_sim.errors import RunError
+from acc_sim.launcher import Graph, config_file
+from acc_sim.scenario import Scenario, load_scenario
+
+NODES = ('recorder_node', 'perception_node', 'controller_node')
+
+
+def default_out(scenario: Scenario) -> Path:
+    """``bags/<scenario>-<time>``."""
+    return Path('bags') / f'{scenario.name}-{datetime.now():%Y%m%d-%H%M%S}'
+
+
+def _params(package: str, name: str) -> list[str]:
+    path = config_file(package, name)
+    return ['--params-file', str(path)] if path else []
+
+
+def run_dds(scenario_arg: str, out: Path, *, checkpoint: str | None, mode: str,
+            startup_timeout_s: float = 120.0, deadline_s: float = 30.0,
+            echo: bool = True) -> dict[str, Any]:
+    """Run the graph over DDS; return the summary.
+
+    Raises:
+        RunError: if a node dies or does not come up (everything is stopped first).
+    """
+    scenario = load_scenario(scenario_arg)
+    scenario_path = Path(scenario_arg)
+    scenario_param = str(scenario_path.resolve()) if scenario_path.exists() else scenario_arg
+    out.mkdir(parents=True, exist_ok=True)
+    graph = Graph(out / 'logs')
+    lockstep = mode == 'lockstep'
+    sim_time = ['-p', 'use_sim_time:=true']
+    say = print if echo else (lambda *_a, **_k: None)
+    try:
+        graph.start('recorder_node', 'acc_msgs_py', 'recorder_node',
+                    ['-p', f'output:={(out / "bag").resolve()}', *sim_time])
+        graph.start('perception_node', 'acc_perception', 'perception_node',
+                    [*_params('acc_perception', 'perception.yaml'),
+                     *(['-p', f'checkpoint:={Path(checkpoint).resolve()}'] if checkpoint else [])])
+        graph.start('controller_node', 'acc_controller', 'controller_node',
+                    [*_params('acc_controller', 'controller.yaml'), *sim_time,
+                     '-p', f'set_speed_mps:={scenario.set_speed_mps}',
+                     '-p', f'lockstep_await_s:={deadline_s if lockstep else 0.0}'])
+        say(f'[acc run] domain {graph.domain_id}: waiting for {", ".join(NODES)} ...')
+        graph.wait_for_nodes(list(NODES), startup_timeout_s)
+        say('[acc run] all nodes up; starting sim_node')
+        graph.start('sim_node', 'acc_sim', 'sim_node',
+                    [*_params('acc_sim', 'sim.yaml'), '-p', f'scenario:={scenario_param}',
+                     '-p', f'mode:={mode}', '-p', f'deadline_s:={deadline_s}',
+                     '-p', 'wait_for_nodes:=[perception_node, controller_node, recorder_node]'])
+        _watch(graph, scenario, say)
+    finally:
+        graph.stop(['sim_node', 'perception_node', 'controller_node'])
+        graph.stop(['recorder_node'])
+    return _finish(out, scenario, say)
+
+
+def _watch(graph: Graph, scenario: Scenario, say: Any) -> None:
+    """Wait for the simulator to end; fail fast if another node dies."""
+    sim = next(p for p in graph.procs if p.name == 'sim_node')
+    wall0 = time.monotonic()
+    last = 0.0
+    while sim.popen.poll() is None:
+        dead = graph.dead(exclude=('sim_node',))
+        if dead is not None:
+            raise RunError(f'{dead.name} died with exit status {dead.popen.returncode}; '
+                           f'stopping the run. Last log lines:\n{dead.tail()}')
+        if time.monotonic() - last > 5.0:
+            last = time.monotonic()
+            lines = [x for x in sim.tail(40).splitlines() if 'progress' in x]
+            state = lines[-1].split('progress', 1)[1].strip() if lines else 'starting'
+            say(f'[acc run] {scenario.name}: {state} ({last - wall0:.0f} s wall)')
+        time.sleep(0.1)
+    if sim.popen.returncode != 0:
+        raise RunError(f'sim_node exited with status {sim.popen.returncode}:\n{sim.tail()}')
+
+
+def _finish(out: Path, scenario: Scenario, say: Any) -> dict[str, Any]:
+    summary = report(out / 'bag', out_dir=out, title=f'{scenario.name}')
+    say(human_summary(summary))
+    say(f'[acc run] wrote {out}/bag, {out}/summary.json, {out}/run.png')
+    return summary
+
+
+def run_in_process_cli(scenario_arg: str, out: Path, *, checkpoint: str | None,
+                       echo: bool = True) -> dict[str, Any]:
+    """``acc run --in-process``: the same loop without DDS, the same outputs."""
+    from acc_perception.inference import HeadwayEstimator
+    from acc_sim.engine import run_in_process
+
+    scenario = load_scenario(scenario_arg)
+    out.mkdir(parents=True, exist_ok=True)
+    say = print if echo else (lambda *_a, **_k: None)
+    estimator = HeadwayEstimator(checkpoint)
+
+    def progress(sim_s: float, wall_s: float) -> None:
+        if int(sim_s * 10) % 50 == 0:
+            say(f'[acc run] {scenario.name}: sim {sim_s:.1f} s, real-time factor '
+                f'{sim_s / max(wall_s, 1e-9):.2f}')
+
+    run_in_process(scenario, out / 'bag', estimator=estimator, progress=progress)
+    return _finish(out, scenario, say)
+
+
+def run_cli(args: Any) -> int:
+    """Entry of ``acc run``."""
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else default_out(scenario)
+    if (out / 'bag').exists():
+        raise RunError(f'{out}/bag exists; choose another --out')
+    try:
+        if args.in_process:
+            summary = run_in_process_cli(args.scenario, out, checkpoint=args.checkpoint)
+        else:
+            summary = run_dds(args.scenario, out, checkpoint=args.checkpoint, mode=args.mode,
+                              deadline_s=args.deadline)
+    except RunError as exc:
+        print(f'[acc run] FAILED: {exc}')
+        (out / 'error.txt').write_text(str(exc))
+        return 1
+    except KeyboardInterrupt:
+        print('[acc run] interrupted: nodes stopped, bag closed')
+        if (out / 'bag' / 'metadata.yaml').exists():
+            report(out / 'bag', out_dir=out, title=f'{scenario.name} (interrupted)')
+        return 130
+    if args.json:
+        print(json.dumps(summary, indent=2, sort_keys=True))
+    return 0
+
+
+def replay_cli(args: Any) -> int:
+    """Entry of ``acc replay``: replay a bag through perception and record the result."""
+    out = Path(args.out)
+    if (out / 'bag').exists():
+        print(f'[acc replay] FAILED: {out}/bag exists')
+        return 1
+    out.mkdir(parents=True, exist_ok=True)
+    graph = Graph(out / 'logs')
+    try:
+        graph.start('recorder_node', 'acc_msgs_py', 'recorder_node',
+                    ['-p', f'output:={(out / "bag").resolve()}', '-p', 'use_sim_time:=true'])
+        graph.start('perception_node', 'acc_perception', 'perception_node',
+                    [*_params('acc_perception', 'perception.yaml'),
+                     *(['-p', f'checkpoint:={Path(args.checkpoint).resolve()}']
+                       if args.checkpoint else [])])
+        graph.wait_for_nodes(['recorder_node', 'perception_node'], 120.0)
+        graph.start('replay_node', 'acc_sim', 'replay_node',
+                    ['-p', f'bag:={Path(args.bag).resolve()}', '-p', f'mode:={args.mode}',
+                     '-p', f'rate:={args.rate}',
+                     '-p', 'wait_for_nodes:=[perception_node, recorder_node]'])
+        rep = graph.procs[-1]
+        while rep.popen.poll() is None:
+            dead = graph.dead(exclude=('replay_node',))
+            if dead is not None:
+                raise RunError(f'{dead.name} died with status {dead.popen.returncode}:\n'
+                               f'{dead.tail()}')
+            time.sleep(0.1)
+        if rep.popen.returncode != 0:
+            raise RunError(f'replay_node exited with {rep.popen.returncode}:\n{rep.tail()}')
+    except RunError as exc:
+        print(f'[acc replay] FAILED: {exc}')
+        return 1
+    finally:
+        graph.stop(['replay_node', 'perception_node'])
+        graph.stop(['recorder_node'])
+    summary = report(out / 'bag', out_dir=out, title=f'replay of {args.bag}')
+    print(human_summary(summary))
+    print(f'[acc replay] wrote {out}/bag, {out}/summary.json, {out}/run.png')
+    return 0
