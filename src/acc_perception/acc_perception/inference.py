@@ -72,8 +72,8 @@ class HeadwayEstimator:
     def predict_batch(self, left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8]
                       ) -> tuple[torch.Tensor, torch.Tensor]:
         """Member means and variances (n, B) for uint8 batches (B, H, W, 3)."""
-        lt = torch.from_numpy(np.ascontiguousarray(left)).to(self.device)
-        rt = torch.from_numpy(np.ascontiguousarray(right)).to(self.device)
+        lt = torch.from_numpy(np.array(left, dtype=np.uint8, order='C')).to(self.device)
+        rt = torch.from_numpy(np.array(right, dtype=np.uint8, order='C')).to(self.device)
         with torch.inference_mode(), torch.autocast(self.device.type, dtype=torch.bfloat16,
                                                     enabled=self.use_bf16):
             means, variances = self._forward(lt, rt)

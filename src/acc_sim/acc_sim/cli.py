@@ -71,11 +71,12 @@ def _dataset(args: argparse.Namespace) -> int:
 
     spec = DatasetSpec(count=args.count, seed=args.seed, vehicle=args.vehicle,
                        weather=args.weather, min_distance_m=args.min_distance,
-                       max_distance_m=args.max_distance)
+                       max_distance_m=args.max_distance, trajectory=args.trajectory)
     bar = tqdm(total=args.count, unit='pair', desc='rendering', disable=args.quiet)
     generate(args.out, spec, workers=args.workers, progress=lambda n, _t: bar.update(n))
     bar.close()
-    print(json.dumps({'out': str(args.out), 'count': args.count}))
+    if not args.quiet:
+        print(json.dumps({'out': str(args.out), 'count': args.count}))
     return 0
 
 
@@ -92,6 +93,8 @@ def register_dataset(sub: Any) -> None:
     p.add_argument('--weather', choices=_WEATHERS, default='ClearNoon')
     p.add_argument('--min-distance', type=float, default=1.0)
     p.add_argument('--max-distance', type=float, default=25.0)
+    p.add_argument('--trajectory', action='store_true',
+                   help='a 10 Hz drive sweeping the headway range every 20 s (test trajectory)')
     p.add_argument('--workers', type=int, default=2)
     p.add_argument('--quiet', action='store_true')
     p.set_defaults(func=_dataset)

@@ -1,6 +1,7 @@
 """Generate (d_k, I_left, I_right) training triplets with the stereo renderer.
 
-Sample i is drawn from ``numpy.random.default_rng([seed, i])``, so the dataset is the
+In ``trajectory`` mode the samples form a 10 Hz drive along a smooth headway sweep
+(the paper's 20 s test trajectory of Fig. 3). Otherwise sample i is drawn from ``numpy.random.default_rng([seed, i])``, so the dataset is the
 same whatever the number of workers and however often generation was interrupted and
 resumed. Headways are uniform in [min_distance, max_distance]; ego speed, the lead's
 lateral offset within the lane, the odometer (lane-dash phase) and the rig's pitch
@@ -39,6 +40,7 @@ class DatasetSpec:
     lateral_max_m: float = 0.6
     pitch_jitter_sigma_deg: float = 0.3
     ego_speed_max_mps: float = 34.0
+    trajectory: bool = False     # a 10 Hz drive-by instead of independent samples
 
     def __post_init__(self) -> None:
         """Validate the settings."""
@@ -53,6 +55,14 @@ class DatasetSpec:
 def sample_scene(spec: DatasetSpec, index: int) -> tuple[SceneState, float, np.random.Generator]:
     """Draw sample ``index``: its scene, ego speed and the generator for its noise."""
     rng = np.random.default_rng([spec.seed, index])
+    if spec.trajectory:
+        # a smooth approach and retreat sweeping the whole range once per 20 s, at 10 Hz
+        t = index * 0.1
+        lo, hi = spec.min_distance_m, spec.max_distance_m
+        d = lo + (hi - lo) * 0.5 * (1 - np.cos(2 * np.pi * t / 20.0))
+        state = SceneState(headway_m=float(max(d, lo)), lateral_offset_m=0.1 * np.sin(t / 3),
+                           ego_position_m=15.0 * t, pitch_jitter_deg=0.0)
+        return state, 15.0, rng
     d = rng.uniform(spec.min_distance_m, spec.max_distance_m)
     lateral = float(np.clip(rng.normal(0, spec.lateral_sigma_m), -spec.lateral_max_m,
                             spec.lateral_max_m))

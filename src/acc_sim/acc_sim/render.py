@@ -100,6 +100,37 @@ WEATHERS: dict[WeatherName, Weather] = {
 }
 
 
+# OpenCV's anti-aliased fill spreads every edge outward by about this much (measured:
+# a 10 px wide rectangle covers 11.4 px, a 25 px tall one 26.1 px); polygons are inset
+# by it so that coverage matches the true projected area.
+_AA_SPREAD_X, _AA_SPREAD_Y = 0.70, 0.55
+
+
+def _inset(quads: np.ndarray) -> np.ndarray:
+    """Move every edge of each convex quad (P, 4, 2) inward by the AA spread."""
+    p = quads
+    area = 0.5 * np.sum(p[:, :, 0] * np.roll(p[:, :, 1], -1, 1)
+                        - np.roll(p[:, :, 0], -1, 1) * p[:, :, 1], axis=1)
+    sign = np.where(area >= 0, 1.0, -1.0)[:, None]
+    e = np.roll(p, -1, 1) - p                          # edge i: p_i -> p_{i+1}
+    length = np.maximum(np.hypot(e[..., 0], e[..., 1]), 1e-9)
+    # inward normal (for counter-clockwise order in a y-down image: (e_y, -e_x) * sign)
+    n = np.stack([-e[..., 1], e[..., 0]], -1) / length[..., None] * sign[..., None]
+    w = np.ptp(p[..., 0], axis=1)[:, None]
+    h = np.ptp(p[..., 1], axis=1)[:, None]
+    d = (np.minimum(_AA_SPREAD_X, 0.3 * w) * np.abs(n[..., 0])
+         + np.minimum(_AA_SPREAD_Y, 0.3 * h) * np.abs(n[..., 1]))
+    c = np.sum(n * p, -1) + d                         # offset lines n_i . x = c_i
+    n_prev, c_prev = np.roll(n, 1, 1), np.roll(c, 1, 1)
+    det = n_prev[..., 0] * n[..., 1] - n_prev[..., 1] * n[..., 0]
+    ok = np.abs(det) > 1e-6
+    safe = np.where(ok, det, 1.0)
+    x = (c_prev * n[..., 1] - c * n_prev[..., 1]) / safe
+    y = (n_prev[..., 0] * c - n[..., 0] * c_prev) / safe
+    out = np.where(ok[..., None], np.stack([x, y], -1), p)
+    return out
+
+
 class Part(NamedTuple):
     """A planar quad of the vehicle in its own frame (lateral, up, forward from the rear)."""
 
@@ -414,11 +445,12 @@ class StereoRenderer:
         z0 = state.headway_m + self.rig.camera_to_front_bumper_m
         u, v = self.rig.project(side, corners[:, 0] + state.lateral_offset_m, corners[:, 1],
                                 corners[:, 2] + z0, self.rig.pitch_deg + state.pitch_jitter_deg)
+        quads = _inset(np.stack([u, v], axis=1).reshape(len(parts), 4, 2))
         # cv2 puts integer coordinates at pixel centres: shift by half a pixel
-        pts = np.empty((u.size, 2), np.int32)
-        pts[:, 0] = np.round((u - 0.5) * _SCALE)
-        pts[:, 1] = np.round((v - 0.5 + _MARGIN) * _SCALE)
-        return parts, pts.reshape(len(parts), 4, 2)
+        pts = np.empty(quads.shape, np.int32)
+        pts[..., 0] = np.round((quads[..., 0] - 0.5) * _SCALE)
+        pts[..., 1] = np.round((quads[..., 1] - 0.5 + _MARGIN) * _SCALE)
+        return parts, pts
 
     def _draw_lead(self, img: Image, side: Side, state: SceneState) -> None:
         z = state.headway_m + self.rig.camera_to_front_bumper_m
