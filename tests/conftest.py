@@ -30,3 +30,23 @@ def rclpy_context(ros_domain: int) -> Iterator[object]:
         yield ctx
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture(scope='session')
+def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> object:
+    """A 48-sample sedan/ClearNoon dataset (rendered once per session)."""
+    from acc_sim.datagen import DatasetSpec, generate
+
+    path = tmp_path_factory.mktemp('data') / 'tiny'
+    generate(path, DatasetSpec(count=48, seed=11), workers=1)
+    return path
+
+
+@pytest.fixture(scope='session')
+def tiny_checkpoint(tiny_dataset: object, tmp_path_factory: pytest.TempPathFactory) -> object:
+    """A compact ensemble trained for two steps: real weights, fast, not accurate."""
+    from acc_perception.train import config_for, train_ensemble
+
+    out = tmp_path_factory.mktemp('ckpt') / 'compact'
+    train_ensemble(tiny_dataset, out, config_for('compact', epochs=1, max_steps_per_epoch=2))
+    return out

@@ -1,0 +1,101 @@
+"""controller_node in one executor with fake inputs (no other processes)."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+
+from acc_controller.controller_node import ControllerNode
+from acc_msgs_py import contract, convert
+
+
+class _Harness:
+    def __init__(self, ctx: Any, **params: Any) -> None:
+        overrides = [Parameter(k, value=v) for k, v in params.items()]
+        self.node = ControllerNode(context=ctx, parameter_overrides=overrides)
+        self.peer = rclpy.create_node('test_peer', context=ctx)
+        self.exe = SingleThreadedExecutor(context=ctx)
+        self.exe.add_node(self.node)
+        self.exe.add_node(self.peer)
+        self.cmds: list[Any] = []
+        self.diags: list[Any] = []
+        self.peer.create_subscription(contract.ACCEL_CMD.python_type(), contract.ACCEL_CMD.name,
+                                      self.cmds.append, contract.ACCEL_CMD.qos.to_rclpy())
+        self.peer.create_subscription(contract.DIAGNOSTICS.python_type(),
+                                      contract.DIAGNOSTICS.name, self.diags.append,
+                                      contract.DIAGNOSTICS.qos.to_rclpy())
+        self.headway = self.peer.create_publisher(contract.HEADWAY.python_type(),
+                                                  contract.HEADWAY.name,
+                                                  contract.HEADWAY.qos.to_rclpy())
+        self.odom = self.peer.create_publisher(contract.EGO_ODOM.python_type(),
+                                               contract.EGO_ODOM.name,
+                                               contract.EGO_ODOM.qos.to_rclpy())
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.exe.spin_once(timeout_sec=0.02)
+
+    def close(self) -> None:
+        self.exe.shutdown()
+        self.node.destroy_node()
+        self.peer.destroy_node()
+
+
+def _status(diag: Any) -> str:
+    return {kv.key: kv.value for kv in diag.status[0].values}['status']
+
+
+def test_stale_and_missing_inputs_fall_back(rclpy_context: Any) -> None:
+    """With no inputs the node publishes fallback braking, flagged in diagnostics."""
+    h = _Harness(rclpy_context, control_period_s=0.1)
+    try:
+        h.spin(0.6)
+        assert h.cmds, 'no command published'
+        assert all(c.accel.linear.x <= 0 for c in h.cmds)
+        assert _status(h.diags[-1]) == 'no_estimate'
+    finally:
+        h.close()
+
+
+def test_solves_with_fresh_inputs_and_rejects_bad_ones(rclpy_context: Any) -> None:
+    """Fresh estimates and odometry give solved commands; NaNs are counted, not fatal."""
+    from acc_sim import messages
+    from acc_sim.plant import VehicleState
+
+    h = _Harness(rclpy_context, control_period_s=0.1)
+    try:
+        t0 = h.node.get_clock().now().nanoseconds
+        for k in range(15):
+            stamp = t0 + (k - 14) * 100_000_000
+            h.headway.publish(convert.headway_to_msg(convert.HeadwayEstimate(stamp, 40.0, 0.3)))
+            h.odom.publish(messages.odometry(VehicleState(0.0, 15.0, 0.0), stamp, 'base_link'))
+        bad = convert.headway_to_msg(convert.HeadwayEstimate(t0, 40.0, 0.3))
+        bad.pose.covariance[0] = -1.0
+        h.headway.publish(bad)
+
+        def keep_fresh() -> None:
+            now = h.node.get_clock().now().nanoseconds
+            h.headway.publish(convert.headway_to_msg(convert.HeadwayEstimate(now, 40.0, 0.3)))
+            h.odom.publish(messages.odometry(VehicleState(0.0, 15.0, 0.0), now, 'base_link'))
+        h.peer.create_timer(0.05, keep_fresh)
+        h.spin(1.0)
+        statuses = [_status(d) for d in h.diags]
+        assert 'solved' in statuses
+        assert h.node.rejections.counts.get('headway', 0) == 1
+        solved = [c for c, s in zip(h.cmds, statuses) if s == 'solved']
+        assert solved and all(c.accel.linear.x > 0 for c in solved)   # far lead, v < v_s
+    finally:
+        h.close()
+
+
+def test_invalid_parameter_refused(rclpy_context: Any) -> None:
+    """An invalid MPC parameter stops the node at start-up with a named error."""
+    from acc_controller.errors import ParameterError
+    with pytest.raises(ParameterError, match='r1'):
+        ControllerNode(context=rclpy_context, parameter_overrides=[Parameter('r1', value=-1.0)])

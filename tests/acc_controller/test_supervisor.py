@@ -1,0 +1,109 @@
+"""The supervisor: a_{k-1} against the kinematics, history selection and the watchdog."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from acc_controller.errors import InputError
+from acc_controller.supervisor import NS, Supervisor, SupervisorParams, TickStatus, effective_accel
+from acc_sim.plant import PlantParams, VehicleState, kinematic_step
+
+
+def test_effective_accel_makes_prop2_exact() -> None:
+    """With 0.5 s commands a1, a2 over Dt = 1 s, a_eff = (a1 + 3 a2)/4 recovers the true
+    relative speed from two exact headways (lead at constant speed)."""
+    a1, a2, v_lead = -2.0, 1.0, 15.0
+    assert effective_accel([(0, a1), (NS // 2, a2)], 0, NS) == pytest.approx((a1 + 3 * a2) / 4)
+    ego, dt = VehicleState(0.0, 18.0, 0.0), 0.001
+    lead_x = 20.0
+    for k in range(1000):
+        ego = kinematic_step(ego, a1 if k < 500 else a2, dt)
+    lead_x += v_lead * 1.0
+    d0, d1 = 20.0, lead_x - ego.position_m
+    a_eff = effective_accel([(0, a1), (NS // 2, a2)], 0, NS)
+    rel = (d1 - d0) / 1.0 - a_eff * 1.0 / 2
+    assert rel == pytest.approx(v_lead - ego.speed_mps, abs=1e-6)
+    # the naive choice (last command) is wrong by (a2 - a1)/8 * Dt... here 0.375 m/s
+    naive = (d1 - d0) / 1.0 - a2 / 2
+    assert abs(naive - (v_lead - ego.speed_mps)) > 0.3
+
+
+def test_effective_accel_edge_cases() -> None:
+    """No commands is zero; a single command is itself."""
+    assert effective_accel([], 0, NS) == 0.0
+    assert effective_accel([(0, 1.5)], 0, NS) == pytest.approx(1.5)
+    assert effective_accel([(-NS, 0.7)], 0, NS) == pytest.approx(0.7)
+
+
+def _feed(sup: Supervisor, t_end_s: float, *, headway: float = 30.0, speed: float = 15.0) -> None:
+    for k in range(int(t_end_s * 10) + 1):
+        s = k * NS // 10
+        sup.add_estimate(s, headway - 0.5 * k / 10, 0.2)
+        sup.set_speed(s, speed)
+
+
+def test_uses_estimate_dt_earlier() -> None:
+    """At t = 2 s the previous estimate is the one at 1 s (gap = Dt)."""
+    sup = Supervisor()
+    _feed(sup, 2.0)
+    r = sup.tick(2 * NS)
+    assert r.status is TickStatus.SOLVED and r.gap_s == pytest.approx(1.0)
+
+
+def test_startup_uses_shorter_gap_then_none() -> None:
+    """Before 1 s of history the oldest estimate >= min_gap is used; with none, brake."""
+    sup = Supervisor()
+    _feed(sup, 0.5)
+    r = sup.tick(NS // 2)
+    assert r.status is TickStatus.SOLVED and r.gap_s == pytest.approx(0.5)
+    sup2 = Supervisor()
+    sup2.add_estimate(0, 30.0, 0.2)
+    sup2.set_speed(0, 15.0)
+    r2 = sup2.tick(NS // 10)
+    assert r2.status is TickStatus.NO_HISTORY and r2.accel_mps2 < 0
+
+
+def test_watchdog_stale_estimate_and_missing_odometry() -> None:
+    """No estimate, a stale one, or no odometry -> fallback braking, flagged."""
+    sup = Supervisor()
+    assert sup.tick(0).status is TickStatus.NO_ESTIMATE
+    _feed(sup, 1.0)
+    r = sup.tick(int(2.5 * NS))
+    assert r.status is TickStatus.STALE_ESTIMATE and r.accel_mps2 == -2.0
+    sup2 = Supervisor()
+    for k in range(11):
+        sup2.add_estimate(k * NS // 10, 30.0, 0.2)
+    r2 = sup2.tick(NS)
+    assert r2.status is TickStatus.NO_ODOMETRY and r2.accel_mps2 < 0
+    sup3 = Supervisor()
+    _feed(sup3, 1.0, headway=8.0)
+    assert sup3.tick(int(2.5 * NS)).accel_mps2 == -6.0   # inside d_s: brake hard
+
+
+def test_bad_inputs_are_counted() -> None:
+    """NaN estimates and negative speeds raise InputError and are counted."""
+    sup = Supervisor()
+    with pytest.raises(InputError):
+        sup.add_estimate(0, math.nan, 1.0)
+    with pytest.raises(InputError):
+        sup.set_speed(0, -3.0)
+    with pytest.raises(InputError):
+        sup.set_set_speed(math.inf)
+    assert sup.rejected_inputs == 3
+
+
+def test_out_of_order_estimates_are_sorted() -> None:
+    """A late estimate is inserted in stamp order."""
+    sup = Supervisor(params=SupervisorParams())
+    for s in (0, 2, 1):
+        sup.add_estimate(s * NS // 10, 30.0, 0.1)
+    assert sup.newest_estimate_ns == 2 * NS // 10
+    assert np.all(np.diff([e[0] for e in sup._estimates]) > 0)
+
+
+def test_plant_step_unused_import_guard() -> None:
+    """PlantParams defaults match the controller's acceleration limits."""
+    assert PlantParams().accel_min_mps2 == Supervisor().mpc.params.accel_min_mps2

@@ -1,0 +1,63 @@
+"""Evaluation metrics on synthetic predictions with known coverage, and the CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acc_perception.evaluate import binned, gaussian_metrics
+
+
+def test_calibrated_predictions_have_gaussian_coverage() -> None:
+    """Truth drawn from the predicted Gaussians covers 68/95/99.7 %."""
+    rng = np.random.default_rng(0)
+    mean = rng.uniform(1, 25, 200_000)
+    var = rng.uniform(0.1, 2.0, mean.size)
+    truth = rng.normal(mean, np.sqrt(var))
+    m = gaussian_metrics(truth, mean, var)
+    assert m['coverage_1sigma'] == pytest.approx(0.6827, abs=0.005)
+    assert m['coverage_2sigma'] == pytest.approx(0.9545, abs=0.003)
+    assert m['coverage_3sigma'] == pytest.approx(0.9973, abs=0.002)
+    expected_nll = float(np.mean(0.5 * np.log(2 * math.pi * var))) + 0.5
+    assert m['nll'] == pytest.approx(expected_nll, abs=0.01)
+
+
+def test_overconfident_predictions_under_cover() -> None:
+    """Variances 4x too small halve sigma: 1-sigma coverage drops to ~38 %."""
+    rng = np.random.default_rng(1)
+    truth = rng.normal(10.0, 1.0, 100_000)
+    m = gaussian_metrics(truth, np.full(truth.size, 10.0), np.full(truth.size, 0.25))
+    assert m['coverage_1sigma'] == pytest.approx(0.383, abs=0.01)
+    assert m['rmse_m'] == pytest.approx(1.0, abs=0.01)
+
+
+def test_bins() -> None:
+    """Samples land in their distance bins."""
+    truth = np.array([2.0, 7.0, 12.0, 17.0, 22.0, 25.0])
+    out = binned(truth, truth + 0.5, np.ones(6))
+    assert out['1-5m']['count'] == 1 and out['20-25m']['count'] == 2
+    assert out['overall']['mae_m'] == pytest.approx(0.5)
+
+
+def test_evaluate_cli(tiny_checkpoint: Path, tiny_dataset: Path, tmp_path: Path) -> None:
+    """acc evaluate writes metrics, predictions and the plot."""
+    cmd = [sys.executable, '-m', 'acc_msgs_py.cli', 'evaluate', '--checkpoint',
+           str(tiny_checkpoint), '--data', str(tiny_dataset), '--json', str(tmp_path / 'm.json'),
+           '--predictions', str(tmp_path / 'p.csv'), '--plot', str(tmp_path / 'p.png'),
+           '--ood-data', str(tiny_dataset)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads((tmp_path / 'm.json').read_text())
+    assert set(metrics['members']) == {'resnet_compact', 'googlenet_compact', 'alexnet_compact',
+                                       'mobilenet_v2_compact', 'efficientnet_compact',
+                                       'vgg_compact'}
+    assert metrics['ood_sigma_ratio'] == pytest.approx(1.0)
+    rows = (tmp_path / 'p.csv').read_text().splitlines()
+    assert len(rows) == 49 and rows[0].startswith('d_true_m,mean_m,var_m2,resnet_compact_mean_m')
+    assert (tmp_path / 'p.png').stat().st_size > 10_000

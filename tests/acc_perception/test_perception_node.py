@@ -1,0 +1,85 @@
+"""perception_node in one executor with images published by the test."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.parameter import Parameter
+
+from acc_msgs_py import contract, convert
+from acc_perception.perception_node import PerceptionNode
+
+
+def test_pairs_skips_and_rejects(rclpy_context: Any, tiny_checkpoint: Path) -> None:
+    """Pairs by stamp, processes the newest pair, rejects malformed images, keeps running."""
+    node = PerceptionNode(context=rclpy_context, parameter_overrides=[
+        Parameter('checkpoint', value=str(tiny_checkpoint))])
+    peer = rclpy.create_node('test_cam', context=rclpy_context)
+    exe = MultiThreadedExecutor(context=rclpy_context)
+    exe.add_node(node)
+    exe.add_node(peer)
+    got: list[Any] = []
+    members: list[Any] = []
+    peer.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name, got.append,
+                             contract.HEADWAY.qos.to_rclpy())
+    peer.create_subscription(contract.HEADWAY_MEMBERS.python_type(),
+                             contract.HEADWAY_MEMBERS.name, members.append,
+                             contract.HEADWAY_MEMBERS.qos.to_rclpy())
+    left = peer.create_publisher(contract.LEFT_IMAGE.python_type(), contract.LEFT_IMAGE.name,
+                                 contract.LEFT_IMAGE.qos.to_rclpy())
+    right = peer.create_publisher(contract.RIGHT_IMAGE.python_type(), contract.RIGHT_IMAGE.name,
+                                  contract.RIGHT_IMAGE.qos.to_rclpy())
+
+    def spin(seconds: float, until: Any = None) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not (until and until()):
+            exe.spin_once(timeout_sec=0.02)
+
+    try:
+        spin(1.0, lambda: left.get_subscription_count() and right.get_subscription_count())
+        img = np.random.default_rng(0).integers(0, 255, (180, 240, 3), dtype=np.uint8)
+        # a complete pair in bgr8 with row padding, at another size than the model input
+        left.publish(convert.rgb_to_image(img, stamp_ns=1000, frame_id='l', encoding='bgr8',
+                                          row_padding=4))
+        right.publish(convert.rgb_to_image(img, stamp_ns=1000, frame_id='r'))
+        spin(20.0, lambda: len(got) >= 1)
+        assert [convert.headway_from_msg(m).stamp_ns for m in got] == [1000]
+        est, names = convert.members_from_msg(members[0])
+        assert len(est.means_m) == 6 and names[0] == 'resnet_compact'
+        # malformed image: rejected and counted, node keeps working
+        broken = convert.rgb_to_image(img, stamp_ns=2000, frame_id='l')
+        broken.data = bytes(10)
+        left.publish(broken)
+        unpaired = convert.rgb_to_image(img, stamp_ns=2500, frame_id='l')
+        left.publish(unpaired)
+        spin(2.0, lambda: node.rejections.total >= 1)
+        assert node.rejections.counts.get('left_image') == 1
+        # a burst of pairs while inference is slow: the newest is processed, older skipped
+        node.pairer.take(0.0)
+        fast = node.estimator.estimate
+
+        def slow(*args: Any) -> Any:
+            time.sleep(0.4)
+            return fast(*args)
+        node.estimator.estimate = slow  # type: ignore[method-assign]
+        skipped_before = node.pairer.skipped
+        for k in range(5):
+            stamp = 3000 + k
+            left.publish(convert.rgb_to_image(img, stamp_ns=stamp, frame_id='l'))
+            right.publish(convert.rgb_to_image(img, stamp_ns=stamp, frame_id='r'))
+        spin(20.0, lambda: any(convert.headway_from_msg(m).stamp_ns == 3004 for m in got))
+        burst = [convert.headway_from_msg(m).stamp_ns for m in got
+                 if convert.headway_from_msg(m).stamp_ns >= 3000]
+        assert burst[-1] == 3004 and len(burst) <= 2
+        assert node.pairer.skipped - skipped_before >= 3
+        assert node.pairer.unpaired >= 1
+    finally:
+        node.close()
+        exe.shutdown()
+        node.destroy_node()
+        peer.destroy_node()

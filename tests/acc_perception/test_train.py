@@ -1,0 +1,80 @@
+"""Training end to end: the paper preset runs, resume is exact, checkpoints are checked."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from acc_perception.checkpoint import load_checkpoint, read_manifest
+from acc_perception.errors import CheckpointError
+from acc_perception.train import config_for, member_split, train_ensemble
+
+
+def test_paper_preset_runs_one_step(tiny_dataset: Path, tmp_path: Path) -> None:
+    """The paper's six torchvision members train one step and give a loadable checkpoint."""
+    cfg = config_for('paper', epochs=1, max_steps_per_epoch=1,
+                     batch_sizes={a: 2 for a in ('resnet50', 'googlenet', 'alexnet',
+                                                 'mobilenet_v2', 'efficientnet_b0', 'vgg16')})
+    out = train_ensemble(tiny_dataset, tmp_path / 'paper', cfg)
+    ens, manifest = load_checkpoint(out)
+    assert manifest['archs'] == ['resnet50', 'googlenet', 'alexnet', 'mobilenet_v2',
+                                 'efficientnet_b0', 'vgg16']
+    assert manifest['image_size'] == 224 and manifest['preset'] == 'paper'
+    assert len(ens.members) == 6
+
+
+def test_resume_is_exact(tiny_dataset: Path, tmp_path: Path) -> None:
+    """Interrupting after epoch 1 and resuming gives the same weights as one run."""
+    cfg = config_for('compact', epochs=2, max_steps_per_epoch=2)
+    members = ('alexnet_compact',)
+    full = train_ensemble(tiny_dataset, tmp_path / 'full', cfg, members=members)
+    part = tmp_path / 'part'
+    train_ensemble(tiny_dataset, part, config_for('compact', epochs=1, max_steps_per_epoch=2),
+                   members=members)
+    state = json.loads((part / 'work' / 'member_0' / 'state.json').read_text())
+    state['done'] = False
+    (part / 'work' / 'member_0' / 'state.json').write_text(json.dumps(state))
+    train_ensemble(tiny_dataset, part, cfg, members=members)
+    a, b = load_file(str(full / 'weights.safetensors')), load_file(str(part / 'weights.safetensors'))
+    assert a.keys() == b.keys()
+    for k in a:
+        torch.testing.assert_close(a[k], b[k])
+
+
+def test_member_splits_are_independent() -> None:
+    """Each member has its own 80/20 split."""
+    tr0, va0 = member_split(1000, 0, 0, 0.2)
+    tr1, va1 = member_split(1000, 0, 1, 0.2)
+    assert len(va0) == 200 and len(tr0) == 800
+    assert set(va0) != set(va1) and not set(tr0) & set(va0)
+
+
+def test_checkpoint_round_trip_and_refusals(tiny_checkpoint: Path, tmp_path: Path) -> None:
+    """Loading checks the hash, the manifest and the architectures."""
+    ens, manifest = load_checkpoint(tiny_checkpoint)
+    assert manifest['dataset']['count'] == 48 and 'code_version' in manifest
+    bad = tmp_path / 'bad'
+    shutil.copytree(tiny_checkpoint, bad, ignore=shutil.ignore_patterns('work'))
+    with (bad / 'weights.safetensors').open('r+b') as f:
+        f.seek(-10, 2)
+        f.write(b'xxxxxxxxxx')
+    with pytest.raises(CheckpointError, match='SHA-256'):
+        load_checkpoint(bad)
+    swapped = tmp_path / 'swapped'
+    shutil.copytree(tiny_checkpoint, swapped, ignore=shutil.ignore_patterns('work'))
+    m = read_manifest(swapped)
+    m['archs'] = list(reversed(m['archs']))
+    (swapped / 'manifest.json').write_text(json.dumps(m))
+    with pytest.raises(CheckpointError, match='do not fit'):
+        load_checkpoint(swapped)
+    (swapped / 'manifest.json').write_text('[]')
+    with pytest.raises(CheckpointError):
+        load_checkpoint(swapped)
+    with pytest.raises(CheckpointError, match='not a checkpoint'):
+        load_checkpoint(tmp_path / 'nothing')
+    assert len(ens.members) == 6
