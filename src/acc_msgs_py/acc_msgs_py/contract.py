@@ -5,13 +5,16 @@ Nodes import these names and never spell a topic themselves, so one remapping ta
 
 QoS choice, per topic class:
 
-* Camera images and camera info use ``RELIABLE`` + ``KEEP_LAST(2)`` + ``VOLATILE``.
-  In lockstep simulation the simulator publishes one pair and waits for its estimate
-  before the next, so a reliable depth-2 queue never drops a frame. In real time a
-  depth of 2 means a slow subscriber's queue is overwritten by newer frames instead of
-  growing: perception sees the newest pair, never a backlog (it also keeps only the
-  newest complete pair itself). A reliable publisher also serves best-effort
-  subscribers, so RViz or a ``sensor_data`` consumer can listen in.
+* Camera images and camera info use ``RELIABLE`` + ``KEEP_LAST(10)`` + ``VOLATILE``.
+  A KEEP_LAST writer overwrites samples a slow reader has not acknowledged yet, so the
+  depth bounds how far a reader may lag before it loses frames: in lockstep simulation
+  the simulator publishes one frame and waits for its estimate, so a recorder would have
+  to fall a whole second behind to lose one (measured: depth 2 lost 2 of 40 frames in a
+  recorder starved by a CPU-bound training job; depth 10 lost none). In real time the
+  queue never becomes a backlog for perception: its callbacks only buffer images, and
+  the pairer keeps just the newest complete pair for inference, skipping (and counting)
+  older ones. A reliable publisher also serves best-effort subscribers, so RViz or a
+  ``sensor_data`` consumer can listen in.
 * State, estimates, commands and diagnostics use ``RELIABLE`` + ``KEEP_LAST(10)``:
   small messages whose loss would be a control fault.
 * ``/acc/set_speed`` is ``TRANSIENT_LOCAL`` depth 1 so a late-joining controller still
@@ -86,7 +89,7 @@ class QosSpec:
             liveliness_lease_duration=infinite, avoid_ros_namespace_conventions=False)
 
 
-SENSOR_QOS = QosSpec(depth=2)
+SENSOR_QOS = QosSpec(depth=10)
 STATE_QOS = QosSpec(depth=10)
 LATCHED_QOS = QosSpec(depth=1, durability=Durability.TRANSIENT_LOCAL)
 CLOCK_QOS = QosSpec(depth=1)

@@ -1,0 +1,208 @@
+"""The whole system over DDS: acc run, in-process equivalence, replay, failures, Ctrl-C.
+
+Every run uses its own ROS domain (ACC_RUN_DOMAIN_ID) and the tests check that no node
+process of that domain is left behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from acc_msgs_py import contract
+from acc_msgs_py.bag import BagReader, read_messages
+
+ACC = [sys.executable, '-m', 'acc_msgs_py.cli']
+NODE_NAMES = ('sim_node', 'perception_node', 'controller_node', 'recorder_node', 'replay_node')
+
+
+def _domain_procs(domain: int) -> list[int]:
+    pids = []
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd = (entry / 'cmdline').read_bytes().decode(errors='replace')
+            env = (entry / 'environ').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        if any(n in cmd for n in NODE_NAMES) and f'ROS_DOMAIN_ID={domain}'.encode() in env:
+            pids.append(int(entry.name))
+    return pids
+
+
+def _env(domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env['ACC_RUN_DOMAIN_ID'] = str(domain)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return env
+
+
+def _commands(bag: Path) -> list[tuple[int, float]]:
+    return [(s, float(m.accel.linear.x))
+            for _t, s, m in read_messages(bag, [contract.ACCEL_CMD.name])]
+
+
+@pytest.fixture(scope='module')
+def dds_run(tiny_checkpoint: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """One short lockstep run over DDS, shared by the tests below."""
+    out = tmp_path_factory.mktemp('run') / 'short'
+    domain = 211
+    proc = subprocess.run([*ACC, 'run', '--scenario', 'short', '--out', str(out),
+                           '--checkpoint', str(tiny_checkpoint)], env=_env(domain),
+                          capture_output=True, text=True, timeout=600, check=False)
+    return {'out': out, 'proc': proc, 'domain': domain, 'checkpoint': tiny_checkpoint}
+
+
+def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None:
+    """The bag holds every contract topic with the expected counts; the summary is sane."""
+    proc, out = dds_run['proc'], dds_run['out']
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert 'all nodes up' in proc.stdout and 'collision: no' in proc.stdout
+    reader = BagReader(out / 'bag')
+    assert not reader.truncated
+    counts = {t: s.count for t, s in reader.topics.items()}
+    frames = 40
+    for topic in (contract.LEFT_IMAGE, contract.RIGHT_IMAGE, contract.LEFT_INFO,
+                  contract.RIGHT_INFO, contract.EGO_ODOM, contract.GT_HEADWAY,
+                  contract.GT_LEAD_ODOM, contract.HEADWAY, contract.HEADWAY_MEMBERS,
+                  contract.CLOCK):
+        assert counts[topic.name] == frames, topic.name
+    assert counts[contract.ACCEL_CMD.name] == 7
+    assert counts[contract.SET_SPEED.name] == 1
+    assert counts[contract.DIAGNOSTICS.name] > frames
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['collision'] is False
+    assert summary['missed_deadlines'] == {'estimates': 0, 'commands': 0}
+    assert summary['min_headway_m'] > 0 and summary['solve_time_us']['count'] == 7
+    assert (out / 'run.png').stat().st_size > 20_000
+    assert not _domain_procs(dds_run['domain'])
+
+
+def test_in_process_gives_the_same_commands(dds_run: dict[str, Any], tmp_path: Path) -> None:
+    """acc run --in-process reproduces the DDS run's commands to 1e-6 m/s^2."""
+    out = tmp_path / 'ip'
+    proc = subprocess.run([*ACC, 'run', '--scenario', 'short', '--out', str(out), '--in-process',
+                           '--checkpoint', str(dds_run['checkpoint'])], capture_output=True,
+                          text=True, timeout=600, check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    dds, ip = _commands(dds_run['out'] / 'bag'), _commands(out / 'bag')
+    assert [s for s, _ in dds] == [s for s, _ in ip]
+    np.testing.assert_allclose([a for _, a in ip], [a for _, a in dds], atol=1e-6, rtol=0)
+    assert json.loads((out / 'summary.json').read_text())['collision'] is False
+
+
+def test_replay_reproduces_estimates(dds_run: dict[str, Any], tmp_path: Path) -> None:
+    """Replaying the run's bag through perception gives the recorded estimates to 1e-5 m."""
+    out = tmp_path / 'replay'
+    proc = subprocess.run([*ACC, 'replay', str(dds_run['out'] / 'bag'), '--out', str(out),
+                           '--checkpoint', str(dds_run['checkpoint'])], env=_env(212),
+                          capture_output=True, text=True, timeout=600, check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    def est(bag: Path) -> dict[int, float]:
+        return {s: float(m.pose.pose.position.x)
+                for _t, s, m in read_messages(bag, [contract.HEADWAY.name])}
+    a, b = est(dds_run['out'] / 'bag'), est(out / 'bag')
+    assert a.keys() == b.keys() and len(a) == 40
+    assert max(abs(a[k] - b[k]) for k in a) <= 1e-5
+    assert json.loads((out / 'summary.json').read_text())['estimation']['count'] == 40
+    assert not _domain_procs(212)
+
+
+def test_replay_of_a_foreign_bag(tiny_checkpoint: Path, tmp_path: Path) -> None:
+    """A bag written directly with rosbags (not our writer) replays as long as it carries
+    the contract topics."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    Image = ts.types['sensor_msgs/msg/Image']
+    Header = ts.types['std_msgs/msg/Header']
+    Time = ts.types['builtin_interfaces/msg/Time']
+    path = tmp_path / 'foreign'
+    rng = np.random.default_rng(0)
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {t: w.add_connection(t, 'sensor_msgs/msg/Image', typestore=ts)
+                 for t in (contract.LEFT_IMAGE.name, contract.RIGHT_IMAGE.name)}
+        for k in range(5):
+            stamp = 1_000_000_000 + k * 100_000_000
+            data = rng.integers(0, 255, 224 * 224 * 3, dtype=np.uint8)
+            for topic, conn in conns.items():
+                msg = Image(header=Header(stamp=Time(sec=stamp // 10 ** 9,
+                                                     nanosec=stamp % 10 ** 9), frame_id='cam'),
+                            height=224, width=224, encoding='rgb8', is_bigendian=0, step=672,
+                            data=data)
+                # log times are receive times here, not header stamps
+                w.write(conn, stamp + 3_000_000 + k, ts.serialize_cdr(msg, msg.__msgtype__))
+    out = tmp_path / 'out'
+    proc = subprocess.run([*ACC, 'replay', str(path), '--out', str(out), '--checkpoint',
+                           str(tiny_checkpoint)], env=_env(213), capture_output=True, text=True,
+                          timeout=600, check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    stamps = [s for _t, s, _m in read_messages(out / 'bag', [contract.HEADWAY.name])]
+    assert stamps == [1_000_000_000 + k * 100_000_000 for k in range(5)]
+
+
+def _wait_for(pred: Any, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.2)
+    return False
+
+
+def _start_run(tiny_checkpoint: Path, out: Path, domain: int) -> subprocess.Popen[str]:
+    return subprocess.Popen([*ACC, 'run', '--scenario', 'step', '--out', str(out),
+                             '--checkpoint', str(tiny_checkpoint)], env=_env(domain),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def test_node_death_stops_the_run(tiny_checkpoint: Path, tmp_path: Path) -> None:
+    """Killing perception mid-run stops every node and reports the dead node."""
+    domain, out = 214, tmp_path / 'death'
+    run = _start_run(tiny_checkpoint, out, domain)
+    try:
+        assert _wait_for(lambda: (out / 'logs' / 'sim_node.log').exists()
+                         and 'progress' in (out / 'logs' / 'sim_node.log').read_text(), 180)
+        victims = [p for p in _domain_procs(domain)
+                   if b'perception_node' in Path(f'/proc/{p}/cmdline').read_bytes()]
+        assert victims
+        os.kill(victims[0], signal.SIGKILL)
+        stdout, _ = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:
+            run.kill()
+    assert run.returncode == 1
+    assert 'perception_node died with exit status -9' in stdout
+    assert not _domain_procs(domain)
+
+
+def test_ctrl_c_leaves_a_complete_bag(tiny_checkpoint: Path, tmp_path: Path) -> None:
+    """SIGINT to acc run stops the graph and leaves a closed, readable bag."""
+    domain, out = 215, tmp_path / 'sigint'
+    run = _start_run(tiny_checkpoint, out, domain)
+    try:
+        assert _wait_for(lambda: (out / 'logs' / 'sim_node.log').exists()
+                         and 'progress' in (out / 'logs' / 'sim_node.log').read_text(), 180)
+        time.sleep(1.0)
+        run.send_signal(signal.SIGINT)
+        stdout, _ = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:
+            run.kill()
+    assert run.returncode == 130, stdout
+    reader = BagReader(out / 'bag')
+    assert not reader.truncated
+    counts = {t: s.count for t, s in reader.topics.items()}
+    assert counts[contract.LEFT_IMAGE.name] >= 1
+    assert not _domain_procs(domain)
