@@ -30,6 +30,7 @@ setup(
             'dataset = acc_sim.cli:register_dataset',
             'run = acc_sim.cli:register_run',
             'replay = acc_sim.cli:register_replay',
+            'cases = acc_sim.cli:register_cases',
         ],
     },
 )

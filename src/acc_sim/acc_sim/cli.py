@@ -138,6 +138,27 @@ def register_replay(sub: Any) -> None:
     p.set_defaults(func=replay_cli)
 
 
+def register_cases(sub: Any) -> None:
+    """Add ``acc cases``."""
+    from acc_sim.cases import cases_cli
+
+    p = sub.add_parser('cases', help="the paper's case studies with baselines",
+                       description='Run the step-change example, the batch of car-following '
+                                   'cases and the OOD example in process with the ensemble '
+                                   'MPC and two baselines (mean-only, oracle), and write '
+                                   'OUT/cases.json and OUT/RESULTS.md. Finished cases are '
+                                   'skipped on a rerun.')
+    p.add_argument('case', choices=['step', 'batch', 'ood', 'all'])
+    p.add_argument('--out', type=Path, default=Path('results'))
+    p.add_argument('--checkpoint', help='ensemble checkpoint (default: the shipped one)')
+    p.add_argument('--count', type=int, default=56, help='batch size')
+    p.add_argument('--duration', type=float, default=60.0, help='batch case length [s]')
+    p.add_argument('--seed', type=int, default=1)
+    p.add_argument('--highd', help='folder with highD recordings (NN_tracks.csv ...)')
+    p.add_argument('--controllers', default='ensemble,mean,oracle')
+    p.set_defaults(func=cases_cli)
+
+
 if __name__ == '__main__':
     from acc_msgs_py.cli import main
 

@@ -20,10 +20,10 @@ from acc_controller.supervisor import Supervisor, SupervisorParams, TickStatus
 from acc_msgs_py import contract, convert
 from acc_msgs_py.bag import BagWriter
 from acc_perception.diagnostics import epistemic_share, estimate_messages, pair_diagnostics
-from acc_perception.inference import HeadwayEstimator
+from acc_perception.inference import HeadwayEstimator, PairEstimate
 from acc_sim import messages
 from acc_sim.scenario import Scenario
-from acc_sim.simcore import SimCore, SimParams
+from acc_sim.simcore import Frame, SimCore, SimParams
 
 
 @dataclass
@@ -37,15 +37,56 @@ class EngineResult:
     sim_s: float
 
 
+class EnsemblePerception:
+    """The deep ensemble on the rendered pair (``variance_scale = 0`` gives the
+    certainty-equivalent baseline that trusts the mean and ignores the variance)."""
+
+    def __init__(self, estimator: HeadwayEstimator, variance_scale: float = 1.0) -> None:
+        """Wrap a loaded estimator."""
+        self.estimator = estimator
+        self.names = estimator.names
+        self.variance_scale = variance_scale
+        self.needs_images = True
+
+    def __call__(self, frame: Frame) -> PairEstimate:
+        """Estimate the headway of a frame."""
+        est = self.estimator.estimate(frame.left, frame.right)
+        if self.variance_scale == 1.0:
+            return est
+        k = self.variance_scale
+        return est._replace(var_m2=est.var_m2 * k, aleatoric_m2=est.aleatoric_m2 * k,
+                            epistemic_m2=est.epistemic_m2 * k,
+                            member_vars_m2=tuple(v * k for v in est.member_vars_m2))
+
+
+class OraclePerception:
+    """Perfect perception: the true headway with zero variance (an upper-bound baseline)."""
+
+    names = ('ground_truth',)
+    needs_images = False
+
+    def __call__(self, frame: Frame) -> PairEstimate:
+        """Return the truth."""
+        return PairEstimate(frame.headway_m, 0.0, 0.0, 0.0, (frame.headway_m,), (0.0,), 0.0)
+
+
+Perception = EnsemblePerception | OraclePerception
+
+
 def run_in_process(scenario: Scenario, bag_path: Path | str, *,
-                   estimator: HeadwayEstimator, mpc_params: MpcParams | None = None,
+                   estimator: HeadwayEstimator | None = None,
+                   perception: Perception | None = None, mpc_params: MpcParams | None = None,
                    sup_params: SupervisorParams | None = None,
                    sim_params: SimParams | None = None,
                    progress: Callable[[float, float], None] | None = None,
                    record_images: bool = True) -> EngineResult:
     """Run ``scenario`` closed loop in this process and record it to ``bag_path``."""
+    if perception is None:
+        if estimator is None:
+            raise ValueError('give an estimator or a perception')
+        perception = EnsemblePerception(estimator)
     sup_params = sup_params or SupervisorParams(set_speed_mps=scenario.set_speed_mps)
-    core = SimCore(scenario, sim_params)
+    core = SimCore(scenario, sim_params, render=perception.needs_images)
     supervisor = Supervisor(mpc_params, sup_params)
     supervisor.set_set_speed(scenario.set_speed_mps)
     rig = core.params.rig
@@ -57,13 +98,13 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
         while not core.done:
             frame = core.frame()
             s = frame.stamp_ns
-            for topic, msg in messages.frame_messages(frame, rig):
-                if record_images or topic not in (contract.LEFT_IMAGE, contract.RIGHT_IMAGE):
-                    bag.write_message(topic.name, s, msg)
-            est = estimator.estimate(frame.left, frame.right)
+            images = record_images and perception.needs_images
+            for topic, msg in messages.frame_messages(frame, rig, images=images):
+                bag.write_message(topic.name, s, msg)
+            est = perception(frame)
             processed += 1
             share_sum += epistemic_share(est)
-            headway, members = estimate_messages(s, est, estimator.names)
+            headway, members = estimate_messages(s, est, perception.names)
             bag.write_message(contract.HEADWAY.name, s, headway)
             bag.write_message(contract.HEADWAY_MEMBERS.name, s, members)
             bag.write_message(contract.DIAGNOSTICS.name, s, pair_diagnostics(

@@ -80,20 +80,23 @@ def set_speed(speed_mps: float) -> Any:
     return Float64(data=float(speed_mps))
 
 
-def frame_messages(frame: Frame, rig: StereoRig) -> list[tuple[contract.Topic, Any]]:
+def frame_messages(frame: Frame, rig: StereoRig, *, images: bool = True
+                   ) -> list[tuple[contract.Topic, Any]]:
     """Every message the simulator sends for a frame, in publishing order."""
     s = frame.stamp_ns
-    return [
+    out = [
         (contract.LEFT_INFO, camera_info(rig, Side.LEFT, s)),
         (contract.RIGHT_INFO, camera_info(rig, Side.RIGHT, s)),
         (contract.EGO_ODOM, odometry(frame.ego, s, contract.FRAME_EGO)),
         (contract.GT_LEAD_ODOM, odometry(frame.lead, s, contract.FRAME_LEAD)),
         (contract.GT_HEADWAY, headway_range(frame.headway_m, s)),
-        (contract.LEFT_IMAGE, convert.rgb_to_image(frame.left, stamp_ns=s,
-                                                   frame_id=contract.FRAME_LEFT_CAMERA)),
-        (contract.RIGHT_IMAGE, convert.rgb_to_image(frame.right, stamp_ns=s,
-                                                    frame_id=contract.FRAME_RIGHT_CAMERA)),
     ]
+    if images:
+        out += [(contract.LEFT_IMAGE, convert.rgb_to_image(
+                    frame.left, stamp_ns=s, frame_id=contract.FRAME_LEFT_CAMERA)),
+                (contract.RIGHT_IMAGE, convert.rgb_to_image(
+                    frame.right, stamp_ns=s, frame_id=contract.FRAME_RIGHT_CAMERA))]
+    return out
 
 
 def sim_diagnostics(core: SimCore, stamp_ns: int, message: str, *, missed_estimates: int,

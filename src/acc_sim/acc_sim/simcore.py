@@ -67,8 +67,10 @@ class Frame(NamedTuple):
 class SimCore:
     """Plant + renderer stepping frame by frame."""
 
-    def __init__(self, scenario: Scenario, params: SimParams | None = None) -> None:
-        """Place the vehicles as the scenario says and seed the frame noise."""
+    def __init__(self, scenario: Scenario, params: SimParams | None = None, *,
+                 render: bool = True) -> None:
+        """Place the vehicles as the scenario says and seed the frame noise
+        (``render=False`` skips the images, for baselines that do not look at them)."""
         self.scenario = scenario
         self.params = params or SimParams()
         self.plant = CarFollowingPlant(self.params.plant, headway_m=scenario.initial_headway_m,
@@ -78,6 +80,7 @@ class SimCore:
                                        weather=scenario.weather)
         self.rng = np.random.default_rng(scenario.seed)
         self.frame_index = 0
+        self.render = render
 
     @property
     def stamp_ns(self) -> int:
@@ -99,7 +102,10 @@ class SimCore:
         """Render the current state (consumes the frame-noise generator once)."""
         d = self.plant.headway_m
         state = SceneState(headway_m=d, ego_position_m=self.plant.ego.position_m)
-        left, right = self.renderer.render(state, self.rng)
+        if self.render:
+            left, right = self.renderer.render(state, self.rng)
+        else:
+            left = right = np.zeros((0, 0, 3), np.uint8)
         tick = self.frame_index > 0 and self.frame_index % self.params.frames_per_tick == 0
         return Frame(self.frame_index, self.stamp_ns, left, right, d, self.plant.ego,
                      self.plant.lead, tick)

@@ -1,0 +1,246 @@
+"""The paper's case studies with baselines: ``acc cases step|batch|ood|all``.
+
+Controllers compared on identical scenarios (same plant, renderer seed and MPC):
+
+* ``ensemble``: the paper's system, the deep ensemble's (p_k, sigma_k^2) into the
+  chance-constrained MPC;
+* ``mean``: the same ensemble but the variance set to 0, i.e. a certainty-equivalent MPC
+  trusting the mean (what ignoring perception uncertainty buys);
+* ``oracle``: the true headway with zero variance (perfect perception, an upper bound).
+
+The batch follows the paper's Section IV-C: lead-speed traces with a standard deviation
+above 4 m/s (real highD traces when ``--highd DIR`` is given, otherwise the SYNTHETIC
+generator, labelled as such), the ego starting 5 m behind the lead and 5 m/s faster,
+and v_s set to the trace's mean speed. Metrics are pooled over all 10 Hz frames.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from acc_msgs_py.report import RunSeries, plot_run, read_series, summarize
+from acc_sim.engine import EnsemblePerception, OraclePerception, Perception, run_in_process
+from acc_sim.profiles import Trace, load_highd, synthetic_batch
+from acc_sim.scenario import Scenario, load_scenario, scenario_from_dict
+
+CONTROLLERS = ('ensemble', 'mean', 'oracle')
+
+
+def _perception(name: str, estimator: Any) -> Perception:
+    if name == 'oracle':
+        return OraclePerception()
+    return EnsemblePerception(estimator, variance_scale=1.0 if name == 'ensemble' else 0.0)
+
+
+def batch_scenarios(count: int, *, seed: int, duration_s: float,
+                    highd: Path | None = None) -> tuple[list[Scenario], str]:
+    """The batch's scenarios and the source of their lead traces."""
+    if highd is not None:
+        traces: list[Trace] = load_highd(highd)[:count]
+        source = f'highD ({highd})'
+    else:
+        traces = synthetic_batch(count, seed, duration_s=duration_s)
+        source = 'SYNTHETIC traces (no highD data given)'
+    scenarios = []
+    for k, trace in enumerate(traces):
+        n = int(np.searchsorted(trace.times_s - trace.times_s[0], duration_s, side='right'))
+        cut = Trace(trace.times_s[:n], trace.speeds_mps[:n], trace.label)
+        dur = min(duration_s, cut.duration_s)
+        scenarios.append(scenario_from_dict({
+            'name': f'batch_{k:02d}', 'duration_s': dur,
+            'set_speed_mps': float(np.clip(cut.mean_mps, 0.0, 34.0)),
+            'initial_headway_m': 5.0, 'initial_relative_speed_mps': -5.0,
+            'lead': {'profile': 'synthetic' if highd is None else 'highd',
+                     'trace': cut.label}, 'seed': seed * 1000 + k}, profile=cut))
+    return scenarios, source
+
+
+def _pooled(series: list[RunSeries], d_s: float = 15.0) -> dict[str, Any]:
+    ttc, tts, acc, jerk, unsafe, rmse, collisions, min_d = [], [], [], [], [], [], 0, []
+    for s in series:
+        n = min(len(s.gt_d), len(s.ego_v), len(s.lead_v))
+        d, v, vl, t = (np.array(x[:n]) for x in (s.gt_d, s.ego_v, s.lead_v, s.gt_t))
+        closing = v - vl
+        ttc.append(np.where(closing > 1e-6, d / np.maximum(closing, 1e-9), np.inf))
+        safe = d >= d_s
+        tts.append(float(t[np.argmax(safe)] - t[0]) if safe.any() else math.inf)
+        a = np.diff(v) / np.diff(t)
+        acc.append(np.abs(a))
+        jerk.append(np.abs(np.diff(a) / np.diff(t)[1:]))
+        unsafe.append(float(np.mean(~safe)))
+        collisions += int(d.min() <= 0)
+        min_d.append(float(d.min()))
+        faster = vl > s.set_speed
+        if faster.any():
+            rmse.append(float(np.sqrt(np.mean((v[faster] - s.set_speed) ** 2))))
+    all_ttc, all_acc, all_jerk = np.concatenate(ttc), np.concatenate(acc), np.concatenate(jerk)
+    finite_tts = [x for x in tts if math.isfinite(x)]
+    return {
+        'cases': len(series), 'collisions': collisions, 'min_headway_m': float(min(min_d)),
+        'frames': int(all_ttc.size),
+        'ttc_below_2s_share': float(np.mean(all_ttc < 2)),
+        'ttc_below_4s_share': float(np.mean(all_ttc < 4)),
+        'min_ttc_s': float(all_ttc.min()),
+        'time_to_safety_median_s': float(np.median(finite_tts)) if finite_tts else None,
+        'time_to_safety_max_s': float(max(finite_tts)) if finite_tts else None,
+        'never_safe_cases': int(sum(not math.isfinite(x) for x in tts)),
+        'unsafe_share_mean': float(np.mean(unsafe)),
+        'accel_p95_abs_mps2': float(np.percentile(all_acc, 95)),
+        'jerk_p95_abs_mps3': float(np.percentile(all_jerk, 95)),
+        'jerk_below_2_share': float(np.mean(all_jerk < 2.0)),
+        'speed_rmse_mean_mps': float(np.mean(rmse)) if rmse else None,
+        '_hist': {'ttc': all_ttc[np.isfinite(all_ttc)].tolist(), 'tts': finite_tts,
+                  'acc': all_acc.tolist(), 'jerk': all_jerk.tolist()},
+    }
+
+
+def _plot_batch(pooled: dict[str, dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 2, figsize=(9, 6.5))
+    keys = (('ttc', 'time to collision [s]', (0, 20)), ('tts', 'time to safety [s]', None),
+            ('acc', '|acceleration| [m/s$^2$]', None), ('jerk', '|jerk| [m/s$^3$]', (0, 6)))
+    for a, (key, label, rng) in zip(ax.ravel(), keys):
+        for name, p in pooled.items():
+            data = np.array(p['_hist'][key])
+            if data.size:
+                a.hist(data, bins=40, range=rng, histtype='step', lw=1.3, label=name,
+                       density=key != 'tts')
+        a.set_xlabel(label)
+        a.legend(fontsize=8)
+    ax[0, 0].set_yscale('log')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_case(scenario: Scenario, out: Path, controllers: tuple[str, ...], estimator: Any,
+             *, plot: bool) -> dict[str, Any]:
+    """Run one scenario with each controller; return per-controller summaries."""
+    result = {}
+    for name in controllers:
+        case_dir = out / name
+        if (case_dir / 'summary.json').exists():
+            result[name] = json.loads((case_dir / 'summary.json').read_text())
+            continue
+        case_dir.mkdir(parents=True, exist_ok=True)
+        bag = case_dir / 'bag'
+        if bag.exists():
+            import shutil
+            shutil.rmtree(bag)
+        t0 = time.perf_counter()
+        run_in_process(scenario, bag, perception=_perception(name, estimator),
+                       record_images=False)
+        series = read_series(bag)
+        summary = summarize(series)
+        summary['wall_s'] = time.perf_counter() - t0
+        if plot:
+            plot_run(series, case_dir / 'run.png', title=f'{scenario.name}: {name}')
+        (case_dir / 'summary.json').write_text(json.dumps(summary, indent=2, sort_keys=True))
+        result[name] = summary
+    return result
+
+
+def cases_cli(args: Any) -> int:
+    """Entry of ``acc cases``."""
+    from tqdm import tqdm
+
+    from acc_perception.inference import HeadwayEstimator
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    controllers = tuple(args.controllers.split(','))
+    estimator = HeadwayEstimator(args.checkpoint)
+    report: dict[str, Any] = {'checkpoint': str(args.checkpoint or 'shipped default'),
+                              'controllers': list(controllers)}
+    which = ('step', 'ood', 'batch') if args.case == 'all' else (args.case,)
+    for case in which:
+        if case in ('step', 'ood'):
+            scenario = load_scenario('step' if case == 'step' else 'ood_step')
+            report[case] = run_case(scenario, out / case, controllers, estimator, plot=True)
+            print(f'[acc cases] {case}: ' + ', '.join(
+                f'{c}: min d {report[case][c]["min_headway_m"]:.1f} m, collision '
+                f'{report[case][c]["collision"]}' for c in controllers))
+        else:
+            scenarios, source = batch_scenarios(args.count, seed=args.seed,
+                                                duration_s=args.duration,
+                                                highd=Path(args.highd) if args.highd else None)
+            series: dict[str, list[RunSeries]] = {c: [] for c in controllers}
+            for sc in tqdm(scenarios, desc='batch', unit='case'):
+                run_case(sc, out / 'batch' / sc.name, controllers, estimator, plot=False)
+                for c in controllers:
+                    series[c].append(read_series(out / 'batch' / sc.name / c / 'bag'))
+            pooled = {c: _pooled(series[c]) for c in controllers}
+            _plot_batch(pooled, out / 'batch' / 'batch.png')
+            report['batch'] = {'source': source, 'count': len(scenarios),
+                               'duration_s': args.duration,
+                               **{c: {k: v for k, v in p.items() if k != '_hist'}
+                                  for c, p in pooled.items()}}
+    prior = json.loads((out / 'cases.json').read_text()) if (out / 'cases.json').exists() else {}
+    prior.update(report)
+    (out / 'cases.json').write_text(json.dumps(prior, indent=2, sort_keys=True))
+    (out / 'RESULTS.md').write_text(results_markdown(prior))
+    print((out / 'RESULTS.md').read_text())
+    return 0
+
+
+def _fmt(v: Any, spec: str = '{:.2f}') -> str:
+    if v is None:
+        return 'n/a'
+    if isinstance(v, bool):
+        return 'yes' if v else 'no'
+    return spec.format(v)
+
+
+def results_markdown(r: dict[str, Any]) -> str:
+    """Markdown tables of the case studies."""
+    lines: list[str] = []
+    controllers = r.get('controllers', list(CONTROLLERS))
+    for case, title in (('step', 'Step-change example (Fig. 5)'),
+                        ('ood', 'OOD example: firetruck in HardRainSunset (Fig. 9)')):
+        if case not in r:
+            continue
+        lines += [f'**{title}**', '',
+                  '| controller | collision | min headway [m] | min TTC [s] | time to safety [s] '
+                  '| unsafe share | max \\|jerk\\| [m/s^3] | speed RMSE, lead > v_s [m/s] '
+                  '| estimate RMSE [m] | mean sigma [m] |',
+                  '|---|---|---|---|---|---|---|---|---|---|']
+        for c in controllers:
+            s = r[case][c]
+            est = s.get('estimation', {})
+            lines.append(
+                f'| {c} | {_fmt(s["collision"])} | {_fmt(s["min_headway_m"])} | '
+                f'{_fmt(s.get("min_ttc_s"))} | {_fmt(s.get("time_to_safety_s"))} | '
+                f'{_fmt(s.get("unsafe_share"), "{:.1%}")} | {_fmt(s.get("jerk_max_abs_mps3"))} | '
+                f'{_fmt(s.get("speed_tracking_rmse_mps"))} | {_fmt(est.get("rmse_m"))} | '
+                f'{_fmt(est.get("mean_sigma_m"))} |')
+        lines.append('')
+    if 'batch' in r:
+        b = r['batch']
+        lines += [f'**Batch of {b["count"]} car-following cases** ({b["source"]}, '
+                  f'{b["duration_s"]:.0f} s each, start 5 m behind and 5 m/s faster)', '',
+                  '| controller | collisions | min headway [m] | frames TTC < 2 s | frames TTC < 4 s '
+                  '| time to safety median / max [s] | unsafe share | p95 \\|accel\\| [m/s^2] '
+                  '| p95 \\|jerk\\| [m/s^3] | frames \\|jerk\\| < 2 | speed RMSE [m/s] |',
+                  '|---|---|---|---|---|---|---|---|---|---|---|']
+        for c in controllers:
+            s = b[c]
+            lines.append(
+                f'| {c} | {s["collisions"]} / {s["cases"]} | {_fmt(s["min_headway_m"])} | '
+                f'{_fmt(s["ttc_below_2s_share"], "{:.1%}")} | '
+                f'{_fmt(s["ttc_below_4s_share"], "{:.1%}")} | '
+                f'{_fmt(s["time_to_safety_median_s"])} / {_fmt(s["time_to_safety_max_s"])} | '
+                f'{_fmt(s["unsafe_share_mean"], "{:.1%}")} | {_fmt(s["accel_p95_abs_mps2"])} | '
+                f'{_fmt(s["jerk_p95_abs_mps3"])} | {_fmt(s["jerk_below_2_share"], "{:.1%}")} | '
+                f'{_fmt(s["speed_rmse_mean_mps"])} |')
+        lines.append('')
+    return '\n'.join(lines)
