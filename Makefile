@@ -24,6 +24,7 @@ test: setup
 	$(PY) -m pytest -q tests
 
 bench: setup
+	$(PY) -m pip install --quiet -r requirements-bench.txt
 	$(PY) bench/bench_mpc.py
 	$(PY) bench/bench_render.py
 	$(PY) bench/bench_inference.py

@@ -193,3 +193,31 @@ def test_paper_defaults() -> None:
     assert (p.r1, p.r2, p.q1, p.q2, p.rho) == (1.0, 5.0, 5.0, 1.0, 50.0)
     assert p.epsilon == (0.2, 0.4, 0.6)
     assert (p.speed_min_mps, p.speed_max_mps, p.accel_min_mps2, p.accel_max_mps2) == (0, 34, -6, 6)
+
+
+def test_fast_build_equals_prop2_reference() -> None:
+    """The precomputed QP data equal those assembled from the verbatim Prop. 2 recursion."""
+    from acc_controller.mpc import safety_margins
+    from acc_controller.prediction import predict
+
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        params, inp = random_instance(rng)
+        mpc = StochasticMpc(params)
+        q, lower, upper, pred = mpc.build(inp)
+        ref = predict(inp.prev, inp.cur, accel_prev_mps2=inp.accel_prev_mps2,
+                      speed_mps=inp.speed_mps, horizon_steps=params.horizon_steps,
+                      step_s=params.step_s, gap_s=inp.gap_s)
+        for a, b in zip(pred[:8], ref[:8]):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+        n = params.horizon_steps
+        need = params.stop_distance_m + safety_margins(params, ref.var_p) - ref.p0 \
+            + params.time_headway_s * ref.v0
+        np.testing.assert_allclose(lower[:n], need, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(upper[n:2 * n], params.speed_max_mps - ref.v0)
+        e0 = np.zeros(n)
+        e0[0] = 1
+        qa = 2 * (-params.r2 * inp.accel_prev_mps2 * e0
+                  + params.q1 * ref.Fv.T @ (ref.v0 - inp.set_speed_mps)
+                  + params.q2 * ref.Fr.T @ ref.r0)
+        np.testing.assert_allclose(q[:n], qa, rtol=1e-10, atol=1e-9)

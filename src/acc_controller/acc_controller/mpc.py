@@ -30,7 +30,7 @@ from scipy.special import erfinv
 
 from acc_controller.errors import InputError
 from acc_controller.params import MpcParams
-from acc_controller.prediction import Estimate, FloatArray, predict
+from acc_controller.prediction import Estimate, FloatArray, Prediction, predict
 
 INF = np.inf
 
@@ -117,38 +117,74 @@ class StochasticMpc:
                            warm_starting=True)
         self._last_x: FloatArray | None = None
         self._last_y: FloatArray | None = None
+        # constant pieces of q, l, u (the state enters only through a few scalars)
+        self._steps = np.arange(1, n + 1, dtype=float)
+        self._qv = 2.0 * p.q1 * self._Fv.T @ np.ones(n)       # times (v_k - v_s)
+        self._qr = 2.0 * p.q2 * self._Fr.T @ np.ones(n)       # times p'_k
+        self._qa = np.concatenate([np.zeros(n), p.rho * np.ones(n)])
+        self._erfinv = np.array([-INF if e >= 1.0 else float(erfinv(1.0 - 2.0 * e))
+                                 for e in p.epsilon])
+        self._lower = np.concatenate([np.zeros(n), np.zeros(n), p.accel_min_mps2 * np.ones(n),
+                                      np.zeros(n)])
+        self._upper = np.concatenate([INF * np.ones(n), np.zeros(n),
+                                      p.accel_max_mps2 * np.ones(n), INF * np.ones(n)])
 
     def reset(self) -> None:
         """Forget the warm start (e.g. after a fallback or a scenario restart)."""
         self._last_x = self._last_y = None
 
+    def _check(self, inp: MpcInput) -> float:
+        """Validate the inputs; return a_{k-1} for Prop. 2."""
+        for name, est in (('previous estimate', inp.prev), ('current estimate', inp.cur)):
+            if not (math.isfinite(est.mean_m) and math.isfinite(est.var_m2)):
+                raise InputError(f'{name}: non-finite estimate {tuple(est)}')
+            if est.var_m2 < 0:
+                raise InputError(f'{name}: negative variance {est.var_m2}')
+        a_kin = inp.accel_prev_mps2 if inp.accel_prev_kinematic_mps2 is None \
+            else inp.accel_prev_kinematic_mps2
+        for name, val in (('set_speed_mps', inp.set_speed_mps), ('speed_mps', inp.speed_mps),
+                          ('accel_prev_mps2', inp.accel_prev_mps2), ('a_{k-1}', a_kin)):
+            if not math.isfinite(val):
+                raise InputError(f'{name} is not finite: {val}')
+        if inp.speed_mps < 0:
+            raise InputError(f'speed_mps must be >= 0, got {inp.speed_mps}')
+        gap = inp.gap_s if inp.gap_s is not None else self.params.step_s
+        if not gap > 0:
+            raise InputError(f'estimate gap must be > 0, got {gap}')
+        return a_kin
+
     def build(self, inp: MpcInput) -> tuple[FloatArray, FloatArray, FloatArray, object]:
-        """Return (q, l, u, prediction) of the QP for ``inp``.
+        """Return (q, l, u, prediction) of the QP for ``inp`` (the fast path of Prop. 2:
+        the constant maps were built once; only the offsets and variances are new).
 
         Raises:
             InputError: on NaN/inf inputs or negative variances.
         """
         p, n = self.params, self._n
-        if not math.isfinite(inp.set_speed_mps):
-            raise InputError(f'set_speed_mps is not finite: {inp.set_speed_mps}')
-        if not math.isfinite(inp.accel_prev_mps2):
-            raise InputError(f'accel_prev_mps2 is not finite: {inp.accel_prev_mps2}')
-        a_kin = inp.accel_prev_mps2 if inp.accel_prev_kinematic_mps2 is None \
-            else inp.accel_prev_kinematic_mps2
-        pred = predict(inp.prev, inp.cur, accel_prev_mps2=a_kin, speed_mps=inp.speed_mps,
-                       horizon_steps=n, step_s=p.step_s, gap_s=inp.gap_s)
-        e0 = np.zeros(n)
-        e0[0] = 1.0
-        qa = 2.0 * (-p.r2 * inp.accel_prev_mps2 * e0
-                    + p.q1 * self._Fv.T @ (pred.v0 - inp.set_speed_mps)
-                    + p.q2 * self._Fr.T @ pred.r0)
-        q = np.concatenate([qa, p.rho * np.ones(n)])
-        margin = safety_margins(p, pred.var_p)
-        lower = np.concatenate([
-            p.stop_distance_m + margin - pred.p0 + p.time_headway_s * pred.v0,
-            p.speed_min_mps - pred.v0, p.accel_min_mps2 * np.ones(n), np.zeros(n)])
-        upper = np.concatenate([INF * np.ones(n), p.speed_max_mps - pred.v0,
-                                p.accel_max_mps2 * np.ones(n), INF * np.ones(n)])
+        a_kin = self._check(inp)
+        dt = p.step_s
+        gap = inp.gap_s if inp.gap_s is not None else dt
+        rel_k = (inp.cur.mean_m - inp.prev.mean_m) / gap - a_kin * gap / 2.0
+        s2, sr2 = inp.cur.var_m2, (inp.cur.var_m2 + inp.prev.var_m2) / (gap * gap)
+        var_p = np.empty(n)
+        var_rel = np.empty(n)
+        for i in range(n):
+            s2, sr2 = s2 + dt * dt * sr2, 2.0 / (dt * dt) * s2 + sr2
+            var_p[i], var_rel[i] = s2, sr2
+        v0 = np.full(n, inp.speed_mps)
+        p0 = inp.cur.mean_m + rel_k * dt * self._steps
+        r0 = np.full(n, rel_k)
+        pred = Prediction(v0, self._Fv, p0, self._Fp, r0, self._Fr, var_p, var_rel, rel_k,
+                          (inp.cur.var_m2 + inp.prev.var_m2) / (gap * gap))
+        q = self._qa.copy()
+        q[:n] = self._qv * (inp.speed_mps - inp.set_speed_mps) + self._qr * rel_k
+        q[0] -= 2.0 * p.r2 * inp.accel_prev_mps2
+        with np.errstate(invalid='ignore'):
+            margin = np.where(np.isinf(self._erfinv), -INF, np.sqrt(2.0 * var_p) * self._erfinv)
+        lower, upper = self._lower.copy(), self._upper.copy()
+        lower[:n] = p.stop_distance_m + margin - p0 + p.time_headway_s * v0
+        lower[n:2 * n] = p.speed_min_mps - inp.speed_mps
+        upper[n:2 * n] = p.speed_max_mps - inp.speed_mps
         return q, lower, upper, pred
 
     def solve(self, inp: MpcInput) -> MpcResult:
@@ -158,8 +194,10 @@ class StochasticMpc:
             InputError: on NaN/inf inputs or negative variances.
         """
         p, n = self.params, self._n
+        t_build = time.perf_counter()
         q, lower, upper, pred = self.build(inp)
         t0 = time.perf_counter()
+        self.last_build_us = (t0 - t_build) * 1e6
         self._solver.update(q=q, l=lower, u=upper)
         if self._last_x is not None:
             x0 = np.concatenate([self._last_x[1:n], self._last_x[n - 1:n],

@@ -1,0 +1,81 @@
+"""Ensemble inference throughput: stereo pairs per second, all members, both presets.
+
+    .venv/bin/python bench/bench_inference.py [--seconds 10] [--json out.json]
+
+For each preset, in the same run: a plain fp32 eager loop (each member called on the
+left and on the right image separately, under ``torch.no_grad``, default memory format)
+against the optimised path the nodes use (both images in one batch per member,
+``torch.inference_mode``, channels_last; bf16 autocast only where the CPU has native
+bf16). The paper preset is randomly initialised: speed does not depend on the weights.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from acc_perception.backbones import Preset, architectures
+from acc_perception.checkpoint import DEFAULT_CHECKPOINT, save_checkpoint
+from acc_perception.inference import HeadwayEstimator, InferenceOptions, cpu_has_bf16
+from acc_perception.model import Ensemble
+
+
+def _rate(fn, seconds: float) -> float:
+    fn()
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        fn()
+        n += 1
+    return n / (time.perf_counter() - t0)
+
+
+def main() -> int:
+    """Benchmark both presets."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--seconds', type=float, default=10.0)
+    ap.add_argument('--json')
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    left = rng.integers(0, 255, (224, 224, 3), dtype=np.uint8)
+    right = rng.integers(0, 255, (224, 224, 3), dtype=np.uint8)
+    out: dict[str, object] = {'threads': torch.get_num_threads(), 'cpu_bf16': cpu_has_bf16()}
+    with tempfile.TemporaryDirectory() as tmp:
+        for preset in Preset:
+            if preset is Preset.COMPACT and (DEFAULT_CHECKPOINT / 'manifest.json').exists():
+                ckpt = DEFAULT_CHECKPOINT
+            else:
+                size = 224 if preset is Preset.PAPER else 128
+                ckpt = save_checkpoint(Ensemble(architectures(preset), size).eval(),
+                                       Path(tmp) / preset.value, info={'preset': preset.value})
+            est = HeadwayEstimator(ckpt, InferenceOptions())
+            ens = est.ensemble
+
+            def eager() -> None:
+                with torch.no_grad():
+                    for img in (left, right):
+                        x = ens.preprocess(torch.from_numpy(img[None].copy())).contiguous()
+                        for m in ens.members:
+                            m.encoder(x)
+                    # the heads run on both embeddings; negligible next to the encoders
+            rates = {'fp32_eager_pairs_per_s': _rate(eager, args.seconds),
+                     'optimised_pairs_per_s': _rate(lambda: est.estimate(left, right),
+                                                    args.seconds)}
+            rates['speedup'] = rates['optimised_pairs_per_s'] / rates['fp32_eager_pairs_per_s']
+            out[preset.value] = rates
+            print(f'{preset.value:8s} eager {rates["fp32_eager_pairs_per_s"]:7.2f} pairs/s  '
+                  f'optimised {rates["optimised_pairs_per_s"]:7.2f} pairs/s  '
+                  f'({rates["speedup"]:.2f}x)')
+    if args.json:
+        with open(args.json, 'w') as f:
+            json.dump(out, f, indent=2)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,177 @@
+"""MPC benchmark: update + solve time of the OSQP controller against other formulations.
+
+    .venv/bin/python bench/bench_mpc.py [--states 10000] [--json out.json]
+
+Baselines in the same run, on the same random states: rebuilding the QP with cvxpy every
+step (Clarabel), a parametrized (DPP) cvxpy problem (Clarabel), and pydrake's
+MathematicalProgram (the paper's tool) when the ``drake`` package is installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+import numpy as np
+
+from acc_controller.mpc import MpcInput, StochasticMpc
+from acc_controller.params import MpcParams
+from acc_controller.prediction import Estimate
+
+
+def random_states(n: int, seed: int = 0) -> list[MpcInput]:
+    """Plausible car-following states."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        d = float(rng.uniform(3, 40))
+        dv = float(rng.uniform(-6, 6))
+        out.append(MpcInput(Estimate(d - dv, float(rng.uniform(0.01, 3))),
+                            Estimate(d, float(rng.uniform(0.01, 3))), float(rng.uniform(-3, 3)),
+                            float(rng.uniform(0, 34)), float(rng.uniform(10, 30))))
+    return out
+
+
+def stats(us: list[float]) -> dict[str, float]:
+    """Median and p99 in microseconds."""
+    arr = np.array(us)
+    return {'median_us': float(np.median(arr)), 'p99_us': float(np.percentile(arr, 99)),
+            'mean_us': float(arr.mean()), 'n': int(arr.size)}
+
+
+def bench_osqp(states: list[MpcInput]) -> tuple[dict[str, float], dict[str, float], list[float]]:
+    """Our controller: one setup, then per state build q/l/u + update + warm-started solve.
+
+    Returns stats of update + solve (the OSQP part) and of the whole step."""
+    mpc = StochasticMpc()
+    solve, total, firsts = [], [], []
+    for s in states:
+        t0 = time.perf_counter()
+        res = mpc.solve(s)
+        total.append((time.perf_counter() - t0) * 1e6)
+        solve.append(res.solve_time_us)
+        firsts.append(res.command_mps2)
+    return stats(solve), stats(total), firsts
+
+
+def _cvxpy_problem(params: MpcParams, mpc: StochasticMpc, inp: MpcInput | None):
+    import cvxpy as cp
+
+    n = params.horizon_steps
+    x = cp.Variable(2 * n)
+    if inp is None:
+        q, lo, up = cp.Parameter(2 * n), cp.Parameter(4 * n), cp.Parameter(4 * n)
+    else:
+        qv, lv, uv, _ = mpc.build(inp)
+        q, lo, up = qv, lv, uv
+    P = mpc._P.toarray()
+    P = P + np.triu(P, 1).T
+    A = mpc._A.toarray()
+    finite = np.isfinite(lv) if inp is not None else None
+    cons = []
+    if inp is None:
+        # DPP: infinite bounds are replaced by large finite ones
+        cons = [A @ x >= lo, A @ x <= up]
+    else:
+        cons = [A[finite] @ x >= lv[finite], A[np.isfinite(uv)] @ x <= uv[np.isfinite(uv)]]
+    prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(x, cp.psd_wrap(P)) + q @ x), cons)
+    return prob, x, (q, lo, up)
+
+
+def bench_cvxpy_rebuild(states: list[MpcInput], mpc: StochasticMpc) -> tuple[dict[str, float], list[float]]:
+    """Build and solve a new cvxpy problem every step."""
+    import cvxpy as cp
+
+    times, firsts = [], []
+    for s in states:
+        t0 = time.perf_counter()
+        prob, x, _ = _cvxpy_problem(mpc.params, mpc, s)
+        prob.solve(solver=cp.CLARABEL)
+        times.append((time.perf_counter() - t0) * 1e6)
+        firsts.append(float(x.value[0]))
+    return stats(times), firsts
+
+
+def bench_cvxpy_dpp(states: list[MpcInput], mpc: StochasticMpc) -> tuple[dict[str, float], list[float]]:
+    """One parametrized cvxpy problem; per step set parameters and solve."""
+    import cvxpy as cp
+
+    prob, x, (q, lo, up) = _cvxpy_problem(mpc.params, mpc, None)
+    times, firsts = [], []
+    for s in states:
+        qv, lv, uv, _ = mpc.build(s)
+        t0 = time.perf_counter()
+        q.value, lo.value, up.value = qv, np.maximum(lv, -1e6), np.minimum(uv, 1e6)
+        prob.solve(solver=cp.CLARABEL)
+        times.append((time.perf_counter() - t0) * 1e6)
+        firsts.append(float(x.value[0]))
+    return stats(times), firsts
+
+
+def bench_drake(states: list[MpcInput], mpc: StochasticMpc) -> tuple[dict[str, float], list[float]] | None:
+    """pydrake MathematicalProgram built per step (as the paper's setup would)."""
+    try:
+        from pydrake.solvers import MathematicalProgram, Solve
+    except ImportError:
+        return None
+    n = mpc.params.horizon_steps
+    P = mpc._P.toarray()
+    P = P + np.triu(P, 1).T
+    A = mpc._A.toarray()
+    times, firsts = [], []
+    for s in states:
+        qv, lv, uv, _ = mpc.build(s)
+        t0 = time.perf_counter()
+        prog = MathematicalProgram()
+        x = prog.NewContinuousVariables(2 * n, 'x')
+        prog.AddQuadraticCost(P, qv, x, is_convex=True)
+        prog.AddLinearConstraint(A, np.where(np.isfinite(lv), lv, -np.inf),
+                                 np.where(np.isfinite(uv), uv, np.inf), x)
+        result = Solve(prog)
+        times.append((time.perf_counter() - t0) * 1e6)
+        firsts.append(float(result.GetSolution(x)[0]))
+    return stats(times), firsts
+
+
+def main() -> int:
+    """Run the benchmark and print a table (and JSON)."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--states', type=int, default=10_000)
+    ap.add_argument('--baseline-states', type=int, default=1000,
+                    help='states for the slow baselines (same first states)')
+    ap.add_argument('--json')
+    args = ap.parse_args()
+    states = random_states(args.states)
+    ours, ours_total, ours_first = bench_osqp(states)
+    mpc = StochasticMpc()
+    base = states[:args.baseline_states]
+    results: dict[str, object] = {'osqp_update_solve': ours, 'osqp_full_step': ours_total}
+    agree: dict[str, float] = {}
+    for name, fn in (('cvxpy_rebuild', bench_cvxpy_rebuild), ('cvxpy_dpp', bench_cvxpy_dpp),
+                     ('pydrake', bench_drake)):
+        out = fn(base, mpc)
+        if out is None:
+            results[name] = 'not installed'
+            continue
+        results[name], firsts = out
+        agree[name] = float(np.max(np.abs(np.array(firsts) - np.array(ours_first[:len(base)]))))
+    results['max_first_action_difference_mps2'] = agree
+    print(f'{"method":22s} {"median [us]":>12s} {"p99 [us]":>10s} {"vs OSQP (median)":>18s}')
+    for name, r in results.items():
+        if isinstance(r, dict) and 'median_us' in r:
+            ratio = r['median_us'] / ours['median_us']
+            print(f'{name:22s} {r["median_us"]:12.1f} {r["p99_us"]:10.1f} {ratio:17.1f}x')
+        elif isinstance(r, str):
+            print(f'{name:22s} {r}')
+    print('max |first action - OSQP| [m/s^2]:',
+          {k: f'{v:.2e}' for k, v in agree.items() if math.isfinite(v)})
+    if args.json:
+        with open(args.json, 'w') as f:
+            json.dump(results, f, indent=2)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
