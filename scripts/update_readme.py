@@ -1,0 +1,89 @@
+"""Rewrite the measured blocks of README.md from the result files (never by hand).
+
+    .venv/bin/python scripts/update_readme.py
+
+Blocks: <!-- perception:start/end --> from results/perception/metrics.json,
+<!-- cases:start/end --> from results/RESULTS.md, <!-- bench:start/end --> from
+results/bench/*.json.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def perception_block() -> str:
+    m = json.loads((ROOT / 'results/perception/metrics.json').read_text())
+    e = m['ensemble']
+    rows = ['| distance | samples | RMSE [m] | RMSE / distance | mean sigma [m] | NLL '
+            '| inside 1 sigma | inside 2 sigma | inside 3 sigma |',
+            '|---|---|---|---|---|---|---|---|---|']
+    for key in ('1-5m', '5-10m', '10-15m', '15-20m', '20-25m', 'overall'):
+        b = e[key]
+        rows.append(f'| {key} | {b["count"]} | {b["rmse_m"]:.3f} | {b["rel_rmse"]:.1%} | '
+                    f'{b["mean_sigma_m"]:.3f} | {b["nll"]:.3f} | {b["coverage_1sigma"]:.3f} | '
+                    f'{b["coverage_2sigma"]:.3f} | {b["coverage_3sigma"]:.3f} |')
+    rows += ['', '| member | RMSE [m] | mean sigma [m] | NLL | inside 1 sigma | inside 2 sigma |',
+             '|---|---|---|---|---|---|']
+    for name, mm in m['members'].items():
+        b = mm['overall']
+        rows.append(f'| {name} | {b["rmse_m"]:.3f} | {b["mean_sigma_m"]:.3f} | {b["nll"]:.3f} | '
+                    f'{b["coverage_1sigma"]:.3f} | {b["coverage_2sigma"]:.3f} |')
+    if 'ood' in m:
+        o = m['ood']['ensemble']['overall']
+        rows += ['', f'Out of distribution (firetruck, HardRainSunset, same distances): RMSE '
+                 f'{o["rmse_m"]:.2f} m, mean sigma {o["mean_sigma_m"]:.2f} m = '
+                 f'**{m["ood_sigma_ratio"]:.1f}x** the in-distribution value, inside 1/2 sigma '
+                 f'{o["coverage_1sigma"]:.2f}/{o["coverage_2sigma"]:.2f}.']
+    return '\n'.join(rows)
+
+
+def bench_block() -> str:
+    out = []
+    d = ROOT / 'results/bench'
+    if (d / 'mpc.json').exists():
+        r = json.loads((d / 'mpc.json').read_text())
+        base = r['osqp_update_solve']['median_us']
+        out += ['| MPC step | median [us] | p99 [us] | median vs OSQP update+solve |',
+                '|---|---|---|---|']
+        for k, v in r.items():
+            if isinstance(v, dict) and 'median_us' in v:
+                out.append(f'| {k} | {v["median_us"]:.1f} | {v["p99_us"]:.1f} | '
+                           f'{v["median_us"] / base:.1f}x |')
+        out.append('')
+    if (d / 'render.json').exists():
+        r = json.loads((d / 'render.json').read_text())
+        out += ['| renderer (one core, 224x224, noise and weather on) | stereo pairs/s |',
+                '|---|---|'] + [f'| {k} | {v:.0f} |' for k, v in r.items()] + ['']
+    if (d / 'inference.json').exists():
+        r = json.loads((d / 'inference.json').read_text())
+        out += [f'| ensemble inference ({r["threads"]} threads, CPU bf16: {r["cpu_bf16"]}) '
+                '| fp32 eager [pairs/s] | optimised [pairs/s] | speed-up |', '|---|---|---|---|']
+        for k in ('compact', 'paper'):
+            v = r[k]
+            out.append(f'| {k} | {v["fp32_eager_pairs_per_s"]:.2f} | '
+                       f'{v["optimised_pairs_per_s"]:.2f} | {v["speedup"]:.2f}x |')
+    return '\n'.join(out)
+
+
+def main() -> int:
+    text = (ROOT / 'README.md').read_text()
+    blocks = {'perception': perception_block, 'bench': bench_block,
+              'cases': lambda: (ROOT / 'results/RESULTS.md').read_text().strip()}
+    for name, fn in blocks.items():
+        try:
+            body = fn()
+        except FileNotFoundError:
+            continue
+        text = re.sub(rf'(<!-- {name}:start -->\n).*?(\n<!-- {name}:end -->)',
+                      lambda mt: mt.group(1) + body + mt.group(2), text, flags=re.S)
+    (ROOT / 'README.md').write_text(text)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
