@@ -24,7 +24,7 @@ from acc_msgs_py.errors import BagError, ContractError
 from acc_msgs_py.node_util import Counter, declare_dataclass, diagnostic_status, run_node
 from acc_sim import messages
 from acc_sim.errors import SimError
-from acc_sim.sim_node import _Waiter
+from acc_sim.peers import StampWaiter, wait_for_nodes
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ class ReplayNode(Node):
         self.reader = BagReader(self.params.bag)
         self.pubs = {t.name: self.create_publisher(t.python_type(), t.name, t.qos.to_rclpy())
                      for t in (*contract.REPLAY_TOPICS, contract.CLOCK, contract.DIAGNOSTICS)}
-        self._estimates = _Waiter()
+        self._estimates = StampWaiter()
         self.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name,
                                  self.on_headway, contract.HEADWAY.qos.to_rclpy())
         self.rejections = Counter(self.get_logger())
@@ -84,15 +84,8 @@ class ReplayNode(Node):
 
     def _run(self) -> None:
         try:
-            wanted = set(self.params.wait_for_nodes)
-            deadline = time.monotonic() + self.params.startup_timeout_s
-            while wanted - set(self.get_node_names()):
-                if time.monotonic() > deadline or self._stop.is_set():
-                    raise SimError('nodes never appeared: '
-                                   f'{sorted(wanted - set(self.get_node_names()))}')
-                time.sleep(0.05)
-            if wanted:
-                time.sleep(self.params.settle_s)
+            wait_for_nodes(self, self.params.wait_for_nodes, self.params.startup_timeout_s,
+                           self.params.settle_s, self._stop)
             self._play()
         except (SimError, BagError) as exc:
             self.get_logger().error(str(exc))

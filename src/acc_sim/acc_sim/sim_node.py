@@ -29,6 +29,7 @@ from acc_msgs_py.errors import ContractError
 from acc_msgs_py.node_util import Counter, declare_dataclass, run_node
 from acc_sim import messages
 from acc_sim.errors import SimError
+from acc_sim.peers import StampWaiter, wait_for_nodes
 from acc_sim.scenario import load_scenario
 from acc_sim.simcore import SimCore
 
@@ -65,32 +66,6 @@ DOCS = {'scenario': 'shipped scenario name or path to a scenario YAML',
         'exit_on_finish': 'shut down when the scenario ends'}
 
 
-class _Waiter:
-    """A stamp-keyed event: callbacks post stamps, the sim loop waits for one."""
-
-    def __init__(self) -> None:
-        self._cond = threading.Condition()
-        self._seen: dict[int, float] = {}
-
-    def post(self, stamp_ns: int, value: float) -> None:
-        with self._cond:
-            self._seen[stamp_ns] = value
-            self._cond.notify_all()
-
-    def wait(self, stamp_ns: int, timeout_s: float, stop: threading.Event) -> float | None:
-        deadline = time.monotonic() + timeout_s
-        with self._cond:
-            while stamp_ns not in self._seen and not stop.is_set():
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    return None
-                self._cond.wait(min(left, 0.1))
-            value = self._seen.pop(stamp_ns, None)
-            for old in [s for s in self._seen if s < stamp_ns]:
-                del self._seen[old]
-            return value
-
-
 class SimNode(Node):
     """Run a scenario and talk the contract."""
 
@@ -106,8 +81,8 @@ class SimNode(Node):
                                contract.LEFT_INFO, contract.RIGHT_INFO, contract.EGO_ODOM,
                                contract.GT_LEAD_ODOM, contract.GT_HEADWAY, contract.SET_SPEED,
                                contract.DIAGNOSTICS)}
-        self._estimates = _Waiter()
-        self._commands = _Waiter()
+        self._estimates = StampWaiter()
+        self._commands = StampWaiter()
         self._latest_cmd: float | None = None
         self.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name,
                                  self.on_headway, contract.HEADWAY.qos.to_rclpy())
@@ -142,22 +117,10 @@ class SimNode(Node):
     def _publish(self, topic: contract.Topic, msg: Any) -> None:
         self.pubs[topic.name].publish(msg)
 
-    def _wait_for_peers(self) -> None:
-        wanted = set(self.params.wait_for_nodes)
-        deadline = time.monotonic() + self.params.startup_timeout_s
-        while wanted and not self._stop.is_set():
-            missing = wanted - set(self.get_node_names())
-            if not missing:
-                break
-            if time.monotonic() > deadline:
-                raise SimError(f'nodes never appeared: {", ".join(sorted(missing))}')
-            time.sleep(0.05)
-        if wanted:
-            time.sleep(self.params.settle_s)
-
     def _run(self) -> None:
         try:
-            self._wait_for_peers()
+            wait_for_nodes(self, self.params.wait_for_nodes, self.params.startup_timeout_s,
+                           self.params.settle_s, self._stop)
             self._simulate()
         except SimError as exc:
             self.get_logger().error(str(exc))
