@@ -22,7 +22,7 @@ def _train(args: argparse.Namespace) -> int:
 
     _threads(args.threads)
     cfg = config_for(args.preset, epochs=args.epochs, lr=args.lr, seed=args.seed,
-                     max_steps_per_epoch=args.max_steps)
+                     max_steps_per_epoch=args.max_steps, device=args.device)
     members = tuple(args.members.split(',')) if args.members else None
     bar = tqdm(bar_format='{desc}', disable=args.quiet)
 
@@ -52,6 +52,7 @@ def register_train(sub: Any) -> None:
     p.add_argument('--members', help='comma-separated subset of architectures')
     p.add_argument('--max-steps', type=int, help='cap optimizer steps per epoch (smoke tests)')
     p.add_argument('--threads', type=int, help='torch CPU threads')
+    p.add_argument('--device', help='torch device (default: cuda when present, else cpu)')
     p.add_argument('--quiet', action='store_true')
     p.set_defaults(func=_train)
 

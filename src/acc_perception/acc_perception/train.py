@@ -50,6 +50,7 @@ class TrainConfig:
     weight_storage: str = 'float32'
     max_steps_per_epoch: int = 0         # 0 = full epochs (tests use a few steps)
     seed: int = 0
+    device: str = ''                     # '' = CUDA when present, else the CPU
 
     def __post_init__(self) -> None:
         """Validate the recipe."""
@@ -109,8 +110,9 @@ def _evaluate(member: Member, pre: Preprocess, left: torch.Tensor, right: torch.
     with torch.inference_mode():
         for s in range(0, len(idx), batch * 4):
             b = torch.from_numpy(idx[s:s + batch * 4])
-            mean, var = member(pre(left[b]), pre(right[b]))
-            total += float(gaussian_nll(mean, var, target[b])) * len(b)
+            dev = target.device
+            mean, var = member(pre(left[b].to(dev)), pre(right[b].to(dev)))
+            total += float(gaussian_nll(mean, var, target[b.to(dev)])) * len(b)
             count += len(b)
     return total / max(count, 1)
 
@@ -122,11 +124,14 @@ def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
     work.mkdir(parents=True, exist_ok=True)
     state_path = work / 'state.json'
     torch.manual_seed(cfg.seed * 1000 + index)
+    device = torch.device(cfg.device or ('cuda' if torch.cuda.is_available() else 'cpu'))
     member = Member(arch).to(memory_format=torch.channels_last)
     train_idx, val_idx = member_split(len(target), cfg.seed, index, cfg.val_fraction)
     tr = target[torch.from_numpy(train_idx)]
     member.set_target_scale(float(tr.mean()), float(tr.std()))
-    pre = Preprocess(cfg.image_size)
+    member.to(device)
+    pre = Preprocess(cfg.image_size).to(device)
+    target = target.to(device)
     batch = cfg.batch_sizes.get(arch, 64)
     opt = torch.optim.SGD(member.parameters(), lr=cfg.lr, momentum=cfg.momentum)
     log = MemberLog(arch)
@@ -138,13 +143,13 @@ def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
                         saved['done'])
         if log.done:
             member.load_state_dict(load_file(str(work / 'best.safetensors')))
-            return member
+            return member.cpu()
         last = load_file(str(work / 'last.safetensors'))
         member.load_state_dict({k[6:]: v for k, v in last.items() if k.startswith('model.')})
         for i, p in enumerate(member.parameters()):
             key = f'momentum.{i}'
             if key in last:
-                opt.state[p]['momentum_buffer'] = last[key].clone()
+                opt.state[p]['momentum_buffer'] = last[key].clone().to(device)
     steps_per_epoch = math.ceil(len(train_idx) / batch)
     if cfg.max_steps_per_epoch:
         steps_per_epoch = min(steps_per_epoch, cfg.max_steps_per_epoch)
@@ -159,8 +164,8 @@ def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
                 for g in opt.param_groups:
                     g['lr'] = 0.5 * cfg.lr * (1 + math.cos(math.pi * k / total_steps))
             b = torch.from_numpy(order[step * batch:(step + 1) * batch])
-            mean, var = member(pre(left[b]), pre(right[b]))
-            loss = gaussian_nll(mean, var, target[b])
+            mean, var = member(pre(left[b].to(device)), pre(right[b].to(device)))
+            loss = gaussian_nll(mean, var, target[b.to(device)])
             if not torch.isfinite(loss):
                 raise TrainingError(f'member {index} ({arch}): loss became {float(loss)} '
                                     f'at epoch {epoch} step {step}')
@@ -177,13 +182,14 @@ def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
                            'val_nll': val_nll, 'seconds': time.perf_counter() - t0})
         if val_nll < log.best_val_nll:
             log.best_val_nll, log.best_epoch = val_nll, epoch + 1
-            save_file({k: v.contiguous() for k, v in member.state_dict().items()},
+            save_file({k: v.detach().cpu().contiguous() for k, v in member.state_dict().items()},
                       str(work / 'best.safetensors'))
-        last = {f'model.{k}': v.contiguous() for k, v in member.state_dict().items()}
+        last = {f'model.{k}': v.detach().cpu().contiguous()
+                for k, v in member.state_dict().items()}
         for i, p in enumerate(member.parameters()):
             buf = opt.state.get(p, {}).get('momentum_buffer')
             if buf is not None:
-                last[f'momentum.{i}'] = buf.contiguous()
+                last[f'momentum.{i}'] = buf.detach().cpu().contiguous()
         save_file(last, str(work / 'last.safetensors'))
         log.done = epoch + 1 == cfg.epochs
         state_path.write_text(json.dumps({**asdict(log)}, indent=2))
@@ -192,7 +198,7 @@ def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
                      f'{log.epochs[-1]["train_nll"]:.3f} val NLL {val_nll:.3f} '
                      f'({log.epochs[-1]["seconds"]:.0f}s)')
     member.load_state_dict(load_file(str(work / 'best.safetensors')))
-    return member
+    return member.cpu()
 
 
 def train_ensemble(data_dir: Path | str, out: Path | str, cfg: TrainConfig, *,
