@@ -104,15 +104,17 @@ WEATHERS: dict[WeatherName, Weather] = {
 # a 10 px wide rectangle covers 11.4 px, a 25 px tall one 26.1 px); polygons are inset
 # by it so that coverage matches the true projected area.
 _AA_SPREAD_X, _AA_SPREAD_Y = 0.70, 0.55
+_NEXT = np.array([1, 2, 3, 0])
+_PREV = np.array([3, 0, 1, 2])
 
 
 def _inset(quads: np.ndarray) -> np.ndarray:
     """Move every edge of each convex quad (P, 4, 2) inward by the AA spread."""
     p = quads
-    area = 0.5 * np.sum(p[:, :, 0] * np.roll(p[:, :, 1], -1, 1)
-                        - np.roll(p[:, :, 0], -1, 1) * p[:, :, 1], axis=1)
+    nxt = p[:, _NEXT]
+    area = 0.5 * np.sum(p[:, :, 0] * nxt[:, :, 1] - nxt[:, :, 0] * p[:, :, 1], axis=1)
     sign = np.where(area >= 0, 1.0, -1.0)[:, None]
-    e = np.roll(p, -1, 1) - p                          # edge i: p_i -> p_{i+1}
+    e = nxt - p                                        # edge i: p_i -> p_{i+1}
     length = np.maximum(np.hypot(e[..., 0], e[..., 1]), 1e-9)
     # inward normal (for counter-clockwise order in a y-down image: (e_y, -e_x) * sign)
     n = np.stack([-e[..., 1], e[..., 0]], -1) / length[..., None] * sign[..., None]
@@ -121,7 +123,7 @@ def _inset(quads: np.ndarray) -> np.ndarray:
     d = (np.minimum(_AA_SPREAD_X, 0.3 * w) * np.abs(n[..., 0])
          + np.minimum(_AA_SPREAD_Y, 0.3 * h) * np.abs(n[..., 1]))
     c = np.sum(n * p, -1) + d                         # offset lines n_i . x = c_i
-    n_prev, c_prev = np.roll(n, 1, 1), np.roll(c, 1, 1)
+    n_prev, c_prev = n[:, _PREV], c[:, _PREV]
     det = n_prev[..., 0] * n[..., 1] - n_prev[..., 1] * n[..., 0]
     ok = np.abs(det) > 1e-6
     safe = np.where(ok, det, 1.0)
@@ -374,14 +376,22 @@ class StereoRenderer:
             cv2.line(layer, p0, p1, int(rng.uniform(40, 110)), 1, cv2.LINE_AA, _SHIFT)
         return layer
 
-    def _drop_layer(self, rng: np.random.Generator) -> npt.NDArray[np.float32]:
-        """Blend weights of raindrops on the lens (1 inside a drop, anti-aliased rim)."""
+    def _drop_layer(self, rng: np.random.Generator
+                    ) -> list[tuple[int, int, int, int, npt.NDArray[np.float32]]]:
+        """Raindrops on the lens: per drop its box and blend weights (1 inside, AA rim)."""
         h, w = self.rig.height_px, self.rig.width_px
-        mask = np.zeros((h, w), np.uint8)
+        drops = []
         for _ in range(self.weather.lens_drops):
-            c = (int(rng.uniform(0, w) * _SCALE), int(rng.uniform(0, h) * _SCALE))
-            cv2.circle(mask, c, int(rng.uniform(4, 11) * _SCALE), 255, -1, cv2.LINE_AA, _SHIFT)
-        return mask.astype(np.float32) / 255.0
+            cx, cy, r = rng.uniform(0, w), rng.uniform(0, h), rng.uniform(4, 11)
+            x0, y0 = max(int(cx - r) - 1, 0), max(int(cy - r) - 1, 0)
+            x1, y1 = min(int(cx + r) + 2, w), min(int(cy + r) + 2, h)
+            if x1 - x0 < 3 or y1 - y0 < 3:
+                continue
+            mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+            cv2.circle(mask, (int((cx - x0) * _SCALE), int((cy - y0) * _SCALE)),
+                       int(r * _SCALE), 255, -1, cv2.LINE_AA, _SHIFT)
+            drops.append((y0, y1, x0, x1, (mask.astype(np.float32) / 255.0)[..., None]))
+        return drops
 
     # ----------------------------------------------------------------- the lead
     def _visible_parts(self, side: Side, state: SceneState) -> list[Part]:
@@ -514,10 +524,11 @@ class StereoRenderer:
             streak = layer[off:off + self.rig.height_px]
             img = cv2.add(img, cv2.merge([streak, streak, streak]))
         if self._drops:
-            weight = self._drops[int(rng.integers(len(self._drops)))]
-            blurred = cv2.blur(cv2.flip(img, 0), (7, 7))
-            blurred = cv2.convertScaleAbs(blurred, alpha=0.85, beta=30.0)
-            img = cv2.blendLinear(img, blurred, 1.0 - weight, weight)
+            # a drop shows a blurred, inverted and brightened view of what lies behind it
+            for y0, y1, x0, x1, weight in self._drops[int(rng.integers(len(self._drops)))]:
+                patch = img[y0:y1, x0:x1]
+                seen = cv2.blur(cv2.flip(patch, 0), (5, 5)).astype(np.float32) * 0.85 + 30.0
+                img[y0:y1, x0:x1] = (patch * (1.0 - weight) + seen * weight).astype(np.uint8)
         k = int(rng.integers(len(self._noise_pos)))
         off = int(rng.integers(self.rig.height_px))
         rows = slice(off, off + self.rig.height_px)
