@@ -65,8 +65,8 @@ PRESETS: dict[str, TrainConfig] = {
     # The paper: 100 epochs, lr 1e-3, its batch sizes, full 224 x 224 input.
     'paper': TrainConfig(preset='paper', image_size=224, epochs=100, lr=1e-3,
                          batch_sizes=dict(PAPER_BATCH_SIZES)),
-    # CPU-sized: 128 x 128 input, 8 epochs, the paper's rate decayed to zero (cosine).
-    'compact': TrainConfig(preset='compact', image_size=128, epochs=8, lr=1e-3,
+    # CPU-sized: 128 x 128 input, 6 epochs, the paper's rate decayed to zero (cosine).
+    'compact': TrainConfig(preset='compact', image_size=128, epochs=6, lr=1e-3,
                            batch_sizes={a: 64 for a in architectures(Preset.COMPACT)},
                            lr_schedule='cosine', weight_storage='float16'),
 }
