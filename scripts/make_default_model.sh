@@ -15,6 +15,9 @@ echo "default model produced in $(( $(date +%s) - start )) s"
 $ACC dataset --out data/test_id --count 4000 --seed 2
 $ACC dataset --out data/test_ood --count 4000 --seed 3 --vehicle firetruck --weather HardRainSunset
 $ACC dataset --out data/test_traj --count 200 --seed 4 --trajectory
+# post-hoc variance calibration on its own set (neither training nor test data)
+$ACC dataset --out data/calib --count 2000 --seed 5
+$ACC calibrate --data data/calib
 mkdir -p results/perception
 $ACC evaluate --data data/test_id --ood-data data/test_ood --trajectory-data data/test_traj \
   --json results/perception/metrics.json --predictions results/perception/predictions.csv \

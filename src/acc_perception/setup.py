@@ -27,6 +27,7 @@ setup(
         'acc.commands': [
             'train = acc_perception.cli:register_train',
             'evaluate = acc_perception.cli:register_evaluate',
+            'calibrate = acc_perception.cli:register_calibrate',
         ],
     },
 )

@@ -61,3 +61,16 @@ def test_evaluate_cli(tiny_checkpoint: Path, tiny_dataset: Path, tmp_path: Path)
     rows = (tmp_path / 'p.csv').read_text().splitlines()
     assert len(rows) == 49 and rows[0].startswith('d_true_m,mean_m,var_m2,resnet_compact_mean_m')
     assert (tmp_path / 'p.png').stat().st_size > 10_000
+
+
+def test_variance_scale_fit_recovers_a_known_factor() -> None:
+    """Members whose variances are 4x too large get s = 1/4 back."""
+    from acc_perception.calibrate import fit_variance_scale
+
+    rng = np.random.default_rng(3)
+    n = 50_000
+    centre = rng.uniform(1, 25, n)
+    means = np.stack([centre, centre])          # no disagreement: all aleatoric
+    truth = rng.normal(centre, 0.5)
+    variances = np.full((2, n), 4 * 0.25)
+    assert fit_variance_scale(truth, means, variances) == pytest.approx(0.25, rel=0.03)

@@ -79,3 +79,22 @@ def register_evaluate(sub: Any) -> None:
                    help='dataset holding a 20 s test trajectory for the plot')
     p.add_argument('--threads', type=int)
     p.set_defaults(func=_evaluate)
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from acc_perception.calibrate import calibrate_cli
+
+    _threads(args.threads)
+    return calibrate_cli(args)
+
+
+def register_calibrate(sub: Any) -> None:
+    """Add ``acc calibrate``."""
+    p = sub.add_parser('calibrate', help='fit the variance scale on a calibration set',
+                       description='Fit one scale of the members\' variances by maximum '
+                                   'likelihood on a calibration dataset (not the test set) and '
+                                   'store it in the checkpoint manifest.')
+    p.add_argument('--checkpoint', type=Path, help='checkpoint (default: the shipped one)')
+    p.add_argument('--data', type=Path, required=True, help='calibration dataset')
+    p.add_argument('--threads', type=int)
+    p.set_defaults(func=_calibrate)

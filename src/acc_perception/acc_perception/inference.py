@@ -66,6 +66,9 @@ class HeadwayEstimator:
         self.device = torch.device(opts.device)
         self.ensemble = ensemble.to(self.device).to(memory_format=torch.channels_last).eval()
         self.names: tuple[str, ...] = tuple(self.manifest['archs'])
+        # post-hoc calibration of the members' variances (see acc_perception.calibrate)
+        self.variance_scale = float(self.manifest.get('calibration', {}).get('variance_scale',
+                                                                             1.0))
         self.use_bf16 = opts.bf16 and (self.device.type == 'cuda' or cpu_has_bf16())
         self._forward: Any = torch.compile(self.ensemble) if opts.compile else self.ensemble
 
@@ -77,7 +80,7 @@ class HeadwayEstimator:
         with torch.inference_mode(), torch.autocast(self.device.type, dtype=torch.bfloat16,
                                                     enabled=self.use_bf16):
             means, variances = self._forward(lt, rt)
-        return means.float().cpu(), variances.float().cpu()
+        return means.float().cpu(), variances.float().cpu() * self.variance_scale
 
     def estimate(self, left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8]) -> PairEstimate:
         """Estimate the headway from one (H, W, 3) uint8 RGB pair."""
