@@ -77,13 +77,15 @@ def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None
                   contract.GT_LEAD_ODOM, contract.HEADWAY, contract.HEADWAY_MEMBERS,
                   contract.CLOCK):
         assert counts[topic.name] == frames, topic.name
-    assert counts[contract.ACCEL_CMD.name] == 7
+    assert counts[contract.ACCEL_CMD.name] == 8   # ticks at scenario t = 0, 0.5, ... 3.5 s
     assert counts[contract.SET_SPEED.name] == 1
     assert counts[contract.DIAGNOSTICS.name] > frames
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['collision'] is False
     assert summary['missed_deadlines'] == {'estimates': 0, 'commands': 0}
+    # the first tick has a single estimate: documented no-history fallback, then 7 solves
     assert summary['min_headway_m'] > 0 and summary['solve_time_us']['count'] == 7
+    assert summary['controller_fallback_ticks'] == 1
     assert (out / 'run.png').stat().st_size > 20_000
     assert not _domain_procs(dds_run['domain'])
 

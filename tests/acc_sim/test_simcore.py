@@ -10,7 +10,7 @@ SCEN = {'name': 't', 'duration_s': 2.0, 'set_speed_mps': 20.0, 'initial_headway_
 
 
 def test_frames_at_10hz_ticks_every_half_second() -> None:
-    """Frames every 100 ms; ticks at 0.5, 1.0, 1.5 s (not at 0)."""
+    """Frames every 100 ms from the 0.5 s offset; ticks from the first frame on."""
     core = SimCore(scenario_from_dict(SCEN))
     stamps, ticks = [], []
     while not core.done:
@@ -19,8 +19,8 @@ def test_frames_at_10hz_ticks_every_half_second() -> None:
         if frame.is_control_tick:
             ticks.append(frame.stamp_ns)
         core.advance()
-    assert stamps == [k * 100_000_000 for k in range(20)]
-    assert ticks == [500_000_000, 1_000_000_000, 1_500_000_000]
+    assert stamps == [500_000_000 + k * 100_000_000 for k in range(20)]
+    assert ticks == [500_000_000, 1_000_000_000, 1_500_000_000, 2_000_000_000]
 
 
 def test_collision_ends_the_episode() -> None:

@@ -82,6 +82,11 @@ def read_series(bag: Path | str) -> RunSeries:
                     {'t': f'{t}', 'message': st.message,
                      **{kv.key: kv.value for kv in st.values}})
     s.truncated = reader.truncated
+    # times relative to the first ground-truth sample (scenario time; the simulator's
+    # stamps start one control period after 0)
+    t0 = s.gt_t[0] if s.gt_t else (s.est_t[0] if s.est_t else 0.0)
+    for name in ('gt_t', 'ego_t', 'lead_t', 'est_t', 'cmd_t'):
+        setattr(s, name, [x - t0 for x in getattr(s, name)])
     return s
 
 
@@ -157,6 +162,15 @@ def summarize(series: RunSeries, *, stop_distance_m: float = 15.0,
                              'mean_sigma_m': float(np.mean(sd)),
                              'coverage_1sigma': float(np.mean(np.abs(err) <= sd)),
                              'coverage_2sigma': float(np.mean(np.abs(err) <= 2 * sd))}
+        # the ensemble is trained on 1-25 m; report that range on its own as well
+        inside = (truth >= 1.0) & (truth <= 25.0)
+        if inside.any():
+            out['estimation'].update({
+                'in_range_count': int(inside.sum()),
+                'in_range_rmse_m': float(np.sqrt(np.mean(err[inside] ** 2))),
+                'in_range_mean_sigma_m': float(np.mean(sd[inside])),
+                'in_range_coverage_1sigma': float(np.mean(np.abs(err[inside]) <= sd[inside])),
+                'in_range_coverage_2sigma': float(np.mean(np.abs(err[inside]) <= 2 * sd[inside]))})
     out['missed_deadlines'] = {
         'estimates': int(float(sim_final.get('missed_estimate_deadlines', 0) or 0)),
         'commands': int(float(sim_final.get('missed_command_deadlines', 0) or 0))}
@@ -257,6 +271,11 @@ def human_summary(summary: dict[str, Any]) -> str:
     if est:
         lines.append(f"estimate RMSE {est['rmse_m']:.2f} m, mean sigma {est['mean_sigma_m']:.2f} m, "
                      f"1/2-sigma coverage {est['coverage_1sigma']:.0%}/{est['coverage_2sigma']:.0%}")
+        if 'in_range_rmse_m' in est:
+            lines.append(f"  within the trained 1-25 m: RMSE {est['in_range_rmse_m']:.2f} m, mean "
+                         f"sigma {est['in_range_mean_sigma_m']:.2f} m, 1/2-sigma coverage "
+                         f"{est['in_range_coverage_1sigma']:.0%}/"
+                         f"{est['in_range_coverage_2sigma']:.0%}")
     md = summary.get('missed_deadlines', {})
     lines.append(f"missed deadlines: {md.get('estimates', 0)} estimates, "
                  f"{md.get('commands', 0)} commands; fallback ticks "

@@ -129,8 +129,13 @@ def run_case(scenario: Scenario, out: Path, controllers: tuple[str, ...], estima
     result = {}
     for name in controllers:
         case_dir = out / name
-        if (case_dir / 'summary.json').exists():
-            result[name] = json.loads((case_dir / 'summary.json').read_text())
+        if (case_dir / 'summary.json').exists() and (case_dir / 'bag' / 'metadata.yaml').exists():
+            # finished earlier: recompute the metrics from its bag, do not simulate again
+            old = json.loads((case_dir / 'summary.json').read_text())
+            summary = summarize(read_series(case_dir / 'bag'))
+            summary['wall_s'] = old.get('wall_s')
+            (case_dir / 'summary.json').write_text(json.dumps(summary, indent=2, sort_keys=True))
+            result[name] = summary
             continue
         case_dir.mkdir(parents=True, exist_ok=True)
         bag = case_dir / 'bag'
@@ -212,7 +217,7 @@ def results_markdown(r: dict[str, Any]) -> str:
         lines += [f'**{title}**', '',
                   '| controller | collision | min headway [m] | min TTC [s] | time to safety [s] '
                   '| unsafe share | max \\|jerk\\| [m/s^3] | speed RMSE, lead > v_s [m/s] '
-                  '| estimate RMSE [m] | mean sigma [m] |',
+                  '| estimate RMSE, 1-25 m [m] | mean sigma, 1-25 m [m] |',
                   '|---|---|---|---|---|---|---|---|---|---|']
         for c in controllers:
             s = r[case][c]
@@ -221,8 +226,8 @@ def results_markdown(r: dict[str, Any]) -> str:
                 f'| {c} | {_fmt(s["collision"])} | {_fmt(s["min_headway_m"])} | '
                 f'{_fmt(s.get("min_ttc_s"))} | {_fmt(s.get("time_to_safety_s"))} | '
                 f'{_fmt(s.get("unsafe_share"), "{:.1%}")} | {_fmt(s.get("jerk_max_abs_mps3"))} | '
-                f'{_fmt(s.get("speed_tracking_rmse_mps"))} | {_fmt(est.get("rmse_m"))} | '
-                f'{_fmt(est.get("mean_sigma_m"))} |')
+                f'{_fmt(s.get("speed_tracking_rmse_mps"))} | {_fmt(est.get("in_range_rmse_m"))} | '
+                f'{_fmt(est.get("in_range_mean_sigma_m"))} |')
         lines.append('')
     if 'batch' in r:
         b = r['batch']

@@ -2,8 +2,10 @@
 
 The plant steps at 100 Hz; a camera frame is rendered every ``1 / camera_rate_hz`` s
 (10 Hz by default) from a seeded generator, so the same scenario gives the same frames
-in every mode. Controllers tick every 0.5 s starting at t = 0.5 s (a ROS timer created
-at t = 0 first fires one period later); before the first command the ego holds 0 m/s^2.
+in every mode. The controller ticks every 0.5 s from the scenario's first frame on: the
+ACC is already running when a scenario starts. A ROS timer created at time 0 first fires
+one period later, so simulated time (``/clock`` and every stamp) starts at
+``time_offset_s`` = one control period; scenario time t maps to stamp t + offset.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ class SimParams:
 
     camera_rate_hz: float = 10.0
     control_period_s: float = 0.5
+    time_offset_s: float = 0.5        # stamp of scenario time 0 (= one control period)
     plant: PlantParams = PlantParams()
     rig: StereoRig = StereoRig()
 
@@ -85,7 +88,8 @@ class SimCore:
     @property
     def stamp_ns(self) -> int:
         """Simulated time of the current frame [ns] (exact, integer)."""
-        return self.plant.steps * int(round(self.params.plant.step_s * NS))
+        return (self.plant.steps * int(round(self.params.plant.step_s * NS))
+                + int(round(self.params.time_offset_s * NS)))
 
     @property
     def collision(self) -> Collision | None:
@@ -96,7 +100,7 @@ class SimCore:
     def done(self) -> bool:
         """True once the scenario's duration has passed or the vehicles collided."""
         return (self.plant.collision is not None
-                or self.stamp_ns >= int(round(self.scenario.duration_s * NS)))
+                or self.plant.time_s >= self.scenario.duration_s - 1e-9)
 
     def frame(self) -> Frame:
         """Render the current state (consumes the frame-noise generator once)."""
@@ -106,7 +110,7 @@ class SimCore:
             left, right = self.renderer.render(state, self.rng)
         else:
             left = right = np.zeros((0, 0, 3), np.uint8)
-        tick = self.frame_index > 0 and self.frame_index % self.params.frames_per_tick == 0
+        tick = self.frame_index % self.params.frames_per_tick == 0
         return Frame(self.frame_index, self.stamp_ns, left, right, d, self.plant.ego,
                      self.plant.lead, tick)
 
