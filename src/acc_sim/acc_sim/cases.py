@@ -26,6 +26,8 @@ import numpy as np
 
 from acc_msgs_py.report import RunSeries, plot_run, read_series, summarize
 from acc_sim.engine import EnsemblePerception, OraclePerception, Perception, run_in_process
+from acc_sim.plant import PlantParams
+from acc_sim.simcore import SimParams
 from acc_sim.profiles import Trace, load_highd, synthetic_batch
 from acc_sim.scenario import Scenario, load_scenario, scenario_from_dict
 
@@ -124,7 +126,7 @@ def _plot_batch(pooled: dict[str, dict[str, Any]], path: Path) -> None:
 
 
 def run_case(scenario: Scenario, out: Path, controllers: tuple[str, ...], estimator: Any,
-             *, plot: bool) -> dict[str, Any]:
+             *, plot: bool, sim_params: SimParams | None = None) -> dict[str, Any]:
     """Run one scenario with each controller; return per-controller summaries."""
     result = {}
     for name in controllers:
@@ -144,7 +146,7 @@ def run_case(scenario: Scenario, out: Path, controllers: tuple[str, ...], estima
             shutil.rmtree(bag)
         t0 = time.perf_counter()
         run_in_process(scenario, bag, perception=_perception(name, estimator),
-                       record_images=False)
+                       record_images=False, sim_params=sim_params)
         series = read_series(bag)
         summary = summarize(series)
         summary['wall_s'] = time.perf_counter() - t0
@@ -165,13 +167,16 @@ def cases_cli(args: Any) -> int:
     out.mkdir(parents=True, exist_ok=True)
     controllers = tuple(args.controllers.split(','))
     estimator = HeadwayEstimator(args.checkpoint)
+    sim_params = SimParams(plant=PlantParams(actuator_tau_s=args.actuator_tau))
     report: dict[str, Any] = {'checkpoint': str(args.checkpoint or 'shipped default'),
-                              'controllers': list(controllers)}
+                              'controllers': list(controllers),
+                              'actuator_tau_s': args.actuator_tau}
     which = ('step', 'ood', 'batch') if args.case == 'all' else (args.case,)
     for case in which:
         if case in ('step', 'ood'):
             scenario = load_scenario('step' if case == 'step' else 'ood_step')
-            report[case] = run_case(scenario, out / case, controllers, estimator, plot=True)
+            report[case] = run_case(scenario, out / case, controllers, estimator, plot=True,
+                                    sim_params=sim_params)
             print(f'[acc cases] {case}: ' + ', '.join(
                 f'{c}: min d {report[case][c]["min_headway_m"]:.1f} m, collision '
                 f'{report[case][c]["collision"]}' for c in controllers))
@@ -181,13 +186,14 @@ def cases_cli(args: Any) -> int:
                                                 highd=Path(args.highd) if args.highd else None)
             series: dict[str, list[RunSeries]] = {c: [] for c in controllers}
             for sc in tqdm(scenarios, desc='batch', unit='case'):
-                run_case(sc, out / 'batch' / sc.name, controllers, estimator, plot=False)
+                run_case(sc, out / 'batch' / sc.name, controllers, estimator, plot=False,
+                         sim_params=sim_params)
                 for c in controllers:
                     series[c].append(read_series(out / 'batch' / sc.name / c / 'bag'))
             pooled = {c: _pooled(series[c]) for c in controllers}
             _plot_batch(pooled, out / 'batch' / 'batch.png')
             report['batch'] = {'source': source, 'count': len(scenarios),
-                               'duration_s': args.duration,
+                               'duration_s': args.duration, 'actuator_tau_s': args.actuator_tau,
                                **{c: {k: v for k, v in p.items() if k != '_hist'}
                                   for c, p in pooled.items()}}
     prior = json.loads((out / 'cases.json').read_text()) if (out / 'cases.json').exists() else {}
@@ -232,7 +238,8 @@ def results_markdown(r: dict[str, Any]) -> str:
     if 'batch' in r:
         b = r['batch']
         lines += [f'**Batch of {b["count"]} car-following cases** ({b["source"]}, '
-                  f'{b["duration_s"]:.0f} s each, start 5 m behind and 5 m/s faster)', '',
+                  f'{b["duration_s"]:.0f} s each, start 5 m behind and 5 m/s faster, actuator '
+                  f'lag {b.get("actuator_tau_s", 0.5):g} s)', '',
                   '| controller | collisions | min headway [m] | frames TTC < 2 s | frames TTC < 4 s '
                   '| time to safety median / max [s] | unsafe share | p95 \\|accel\\| [m/s^2] '
                   '| p95 \\|jerk\\| [m/s^3] | frames \\|jerk\\| < 2 | speed RMSE [m/s] |',

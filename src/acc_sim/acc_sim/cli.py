@@ -156,6 +156,8 @@ def register_cases(sub: Any) -> None:
     p.add_argument('--seed', type=int, default=1)
     p.add_argument('--highd', help='folder with highD recordings (NN_tracks.csv ...)')
     p.add_argument('--controllers', default='ensemble,mean,oracle')
+    p.add_argument('--actuator-tau', type=float, default=0.5,
+                   help='plant actuator lag [s]; 0 = the paper\'s ideal kinematics (Eq. 1)')
     p.set_defaults(func=cases_cli)
 
 

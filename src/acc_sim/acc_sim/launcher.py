@@ -104,6 +104,7 @@ class Graph:
         env['ROS_DOMAIN_ID'] = str(self.domain_id)
         env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         env['PYTHONUNBUFFERED'] = '1'
+        env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'   # node logs reach the files at once
         env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
         return env
 
