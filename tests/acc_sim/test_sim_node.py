@@ -37,9 +37,12 @@ def test_short_realtime_run_publishes_the_contract(rclpy_context: Any) -> None:
         for _ in range(40):
             exe.spin_once(timeout_sec=0.05)
         assert node.finished.is_set()
+        # real time has no gate: a frame sent before discovery settles on a loaded
+        # machine may be missed by this listener (lockstep runs are checked exactly in
+        # tests/test_system.py)
         for t in (contract.LEFT_IMAGE, contract.RIGHT_IMAGE, contract.GT_HEADWAY,
                   contract.EGO_ODOM, contract.GT_LEAD_ODOM, contract.LEFT_INFO):
-            assert counts.get(t.name) == 40, t.name
+            assert 38 <= counts.get(t.name, 0) <= 40, t.name
         # /clock is keep-last 1: at 20x a slow listener may see only the newest ticks
         assert 20 <= counts[contract.CLOCK.name] <= 40 and counts[contract.SET_SPEED.name] == 1
         assert counts[contract.DIAGNOSTICS.name] >= 5
