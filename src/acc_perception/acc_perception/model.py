@@ -89,7 +89,10 @@ class Member(nn.Module):
         """Return (p_i, sigma_i^2) in (m, m^2) for normalised image batches (B, 3, S, S)."""
         b = left.shape[0]
         z = self.encoder(torch.cat([left, right], 0))       # one pass for both images
-        out = self.head(torch.cat([z[:b], z[b:]], 1)).float()
+        # the small head runs in fp32 even under bf16 autocast: the variance comes out of
+        # a softplus of its output, which bf16's 8-bit mantissa would visibly coarsen
+        with torch.autocast(z.device.type, enabled=False):
+            out = self.head(torch.cat([z[:b], z[b:]], 1).float()).float()
         mean = self.target_mean_m + self.target_std_m * out[:, 0]
         var = VAR_FLOOR_M2 + self.target_std_m ** 2 * F.softplus(out[:, 1])
         return mean, var

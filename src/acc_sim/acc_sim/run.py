@@ -12,6 +12,7 @@ It writes ``DIR/bag`` (rosbag2, MCAP), ``DIR/summary.json``, ``DIR/run.png`` and
 from __future__ import annotations
 
 import json
+import signal
 import time
 from datetime import datetime
 from pathlib import Path
@@ -122,8 +123,21 @@ def run_in_process_cli(scenario_arg: str, out: Path, *, checkpoint: str | None,
     return _finish(out, scenario, say)
 
 
+def _interrupt(_signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def catch_stop_signals() -> None:
+    """Turn SIGINT and SIGTERM into KeyboardInterrupt, even where the parent left SIGINT
+    ignored (a background job of a non-interactive shell), so the graph is always
+    stopped and the bag closed."""
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
+
+
 def run_cli(args: Any) -> int:
     """Entry of ``acc run``."""
+    catch_stop_signals()
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else default_out(scenario)
     if (out / 'bag').exists():
@@ -150,6 +164,7 @@ def run_cli(args: Any) -> int:
 
 def replay_cli(args: Any) -> int:
     """Entry of ``acc replay``: replay a bag through perception and record the result."""
+    catch_stop_signals()
     out = Path(args.out)
     if (out / 'bag').exists():
         print(f'[acc replay] FAILED: {out}/bag exists')
