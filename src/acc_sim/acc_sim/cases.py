@@ -76,7 +76,9 @@ def _pooled(series: list[RunSeries], d_s: float = 15.0) -> dict[str, Any]:
         acc.append(np.abs(a))
         jerk.append(np.abs(np.diff(a) / np.diff(t)[1:]))
         unsafe.append(float(np.mean(~safe)))
-        collisions += int(d.min() <= 0)
+        # the episode ends at the contact, before a frame with d <= 0 is recorded: the
+        # simulator's final diagnostics say whether it ended in a collision
+        collisions += int(bool(summarize(s)['collision']))
         min_d.append(float(d.min()))
         faster = vl > s.set_speed
         if faster.any():
