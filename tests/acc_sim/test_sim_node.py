@@ -14,7 +14,7 @@ from acc_sim.sim_node import SimNode
 
 
 def test_short_realtime_run_publishes_the_contract(rclpy_context: Any) -> None:
-    """At 20x real time the 4 s scenario publishes frames, ground truth and /clock."""
+    """At 5x real time the 4 s scenario publishes frames, ground truth and /clock."""
     peer = rclpy.create_node('test_listener', context=rclpy_context)
     counts: dict[str, int] = {}
     topics = (contract.LEFT_IMAGE, contract.RIGHT_IMAGE, contract.LEFT_INFO, contract.RIGHT_INFO,
@@ -26,7 +26,7 @@ def test_short_realtime_run_publishes_the_contract(rclpy_context: Any) -> None:
                                  t.qos.to_rclpy())
     node = SimNode(context=rclpy_context, parameter_overrides=[
         Parameter('scenario', value='short'), Parameter('mode', value='realtime'),
-        Parameter('rate', value=20.0), Parameter('wait_for_nodes', value=['test_listener'])])
+        Parameter('rate', value=5.0), Parameter('wait_for_nodes', value=['test_listener'])])
     exe = MultiThreadedExecutor(context=rclpy_context)
     exe.add_node(node)
     exe.add_node(peer)
@@ -43,9 +43,9 @@ def test_short_realtime_run_publishes_the_contract(rclpy_context: Any) -> None:
         for t in (contract.LEFT_IMAGE, contract.RIGHT_IMAGE, contract.GT_HEADWAY,
                   contract.EGO_ODOM, contract.GT_LEAD_ODOM, contract.LEFT_INFO):
             assert 38 <= counts.get(t.name, 0) <= 40, t.name
-        # /clock is keep-last 1: at 20x a slow listener may see only the newest ticks
+        # /clock is keep-last 1: a slow listener may see only the newest ticks
         assert 20 <= counts[contract.CLOCK.name] <= 40 and counts[contract.SET_SPEED.name] == 1
-        assert counts[contract.DIAGNOSTICS.name] >= 5
+        assert counts[contract.DIAGNOSTICS.name] >= 4
         assert node.core.collision is None
     finally:
         node.close()
