@@ -70,10 +70,20 @@ def bench_block() -> str:
     return '\n'.join(out)
 
 
+def cases_block() -> str:
+    text = (ROOT / 'results/RESULTS.md').read_text().strip()
+    extra = ROOT / 'results/ideal_actuator/RESULTS.md'
+    if extra.exists():
+        text += '\n\nThe same protocol with the paper\'s ideal kinematics (no actuator lag, ' \
+                '`acc cases batch --actuator-tau 0 --count 28 --controllers ensemble,oracle ' \
+                '--out results/ideal_actuator`):\n\n' + extra.read_text().strip()
+    return text
+
+
 def main() -> int:
     text = (ROOT / 'README.md').read_text()
     blocks = {'perception': perception_block, 'bench': bench_block,
-              'cases': lambda: (ROOT / 'results/RESULTS.md').read_text().strip()}
+              'cases': cases_block}
     for name, fn in blocks.items():
         try:
             body = fn()
