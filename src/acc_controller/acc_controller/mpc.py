@@ -30,7 +30,9 @@ from scipy.special import erfinv
 
 from acc_controller.errors import InputError
 from acc_controller.params import MpcParams
-from acc_controller.prediction import Estimate, FloatArray, Prediction, predict
+from acc_controller.prediction import (
+    Estimate, FloatArray, Prediction, check_estimate, predict,
+)
 
 INF = np.inf
 
@@ -79,6 +81,14 @@ class MpcResult:
                 'headway_var_m2': list(self.headway_var_m2),
                 'rel_speed_mean_mps': list(self.rel_speed_mean_mps), 'cost': self.cost,
                 'solve_time_us': self.solve_time_us}
+
+
+def fallback_accel(params: MpcParams, headway_m: float, speed_mps: float) -> float:
+    """The documented fallback command: a_min when the mean headway is already inside
+    d_s + T_s v, else ``fallback_accel_mps2``."""
+    if headway_m < params.stop_distance_m + params.time_headway_s * speed_mps:
+        return params.accel_min_mps2
+    return params.fallback_accel_mps2
 
 
 def safety_margins(params: MpcParams, var_p: FloatArray) -> FloatArray:
@@ -135,11 +145,8 @@ class StochasticMpc:
 
     def _check(self, inp: MpcInput) -> float:
         """Validate the inputs; return a_{k-1} for Prop. 2."""
-        for name, est in (('previous estimate', inp.prev), ('current estimate', inp.cur)):
-            if not (math.isfinite(est.mean_m) and math.isfinite(est.var_m2)):
-                raise InputError(f'{name}: non-finite estimate {tuple(est)}')
-            if est.var_m2 < 0:
-                raise InputError(f'{name}: negative variance {est.var_m2}')
+        check_estimate(inp.prev, 'previous estimate')
+        check_estimate(inp.cur, 'current estimate')
         a_kin = inp.accel_prev_mps2 if inp.accel_prev_kinematic_mps2 is None \
             else inp.accel_prev_kinematic_mps2
         for name, val in (('set_speed_mps', inp.set_speed_mps), ('speed_mps', inp.speed_mps),
@@ -228,9 +235,7 @@ class StochasticMpc:
 
     def _fallback(self, inp: MpcInput, pred: object, status: str, elapsed_us: float) -> MpcResult:
         p, n = self.params, self._n
-        unsafe = inp.cur.mean_m < p.stop_distance_m + p.time_headway_s * inp.speed_mps
-        a_cmd = p.accel_min_mps2 if unsafe else p.fallback_accel_mps2
-        a = np.full(n, a_cmd)
+        a = np.full(n, fallback_accel(p, inp.cur.mean_m, inp.speed_mps))
         v = pred.v0 + pred.Fv @ a  # type: ignore[attr-defined]
         return MpcResult(f'fallback:{status}', tuple(a.tolist()), tuple([0.0] * n),
                          tuple(v.tolist()),

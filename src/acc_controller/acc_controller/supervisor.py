@@ -31,7 +31,7 @@ from enum import Enum
 from typing import NamedTuple
 
 from acc_controller.errors import InputError, ParameterError
-from acc_controller.mpc import MpcInput, MpcResult, StochasticMpc
+from acc_controller.mpc import MpcInput, MpcResult, StochasticMpc, fallback_accel
 from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
 
@@ -202,8 +202,7 @@ class Supervisor:
         accel = p.fallback_accel_mps2
         if self._estimates:
             speed = self._speed[1] if self._speed else 0.0
-            if self._estimates[-1][1].mean_m < p.stop_distance_m + p.time_headway_s * speed:
-                accel = p.accel_min_mps2
+            accel = fallback_accel(p, self._estimates[-1][1].mean_m, speed)
         self.mpc.reset()
         return TickResult(now_ns, accel, status, None, est_age, odom_age, math.nan, math.nan,
                           detail)
