@@ -47,7 +47,8 @@ def test_pairs_skips_and_rejects(rclpy_context: Any, tiny_checkpoint: Path) -> N
         left.publish(convert.rgb_to_image(img, stamp_ns=1000, frame_id='l', encoding='bgr8',
                                           row_padding=4))
         right.publish(convert.rgb_to_image(img, stamp_ns=1000, frame_id='r'))
-        spin(20.0, lambda: len(got) >= 1)
+        # the estimate and the members array travel on two topics: wait for both
+        spin(20.0, lambda: len(got) >= 1 and len(members) >= 1)
         assert [convert.headway_from_msg(m).stamp_ns for m in got] == [1000]
         est, names = convert.members_from_msg(members[0])
         assert len(est.means_m) == 6 and names[0] == 'resnet_compact'
