@@ -221,3 +221,35 @@ def test_fast_build_equals_prop2_reference() -> None:
                   + params.q1 * ref.Fv.T @ (ref.v0 - inp.set_speed_mps)
                   + params.q2 * ref.Fr.T @ ref.r0)
         np.testing.assert_allclose(q[:n], qa, rtol=1e-10, atol=1e-9)
+
+
+def test_compiled_solver_path_matches_public_osqp_api() -> None:
+    """The direct call into OSQP's compiled solver (the fast path) gives the same plans
+    as osqp's public wrapper, warm starts included; the pinned osqp offers the fast path."""
+    fast, public = StochasticMpc(), StochasticMpc(use_compiled=False)
+    assert fast._solver.ext is not None
+    assert public._solver.ext is None
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        _params, inp = random_instance(rng)
+        if _params != fast.params:
+            continue
+        a, b = fast.solve(inp), public.solve(inp)
+        assert a.status == b.status == 'solved'
+        np.testing.assert_allclose(a.accel_mps2, b.accel_mps2, atol=1e-9)
+        np.testing.assert_allclose(a.slack_m, b.slack_m, atol=1e-9)
+        assert a.cost == pytest.approx(b.cost, rel=1e-9)
+
+
+def test_next_warm_start_is_the_plan_shifted_one_step() -> None:
+    """After a solve, the next warm start holds a_1..a_{N-1}, a_{N-1} (and the slacks
+    shifted the same way)."""
+    mpc = StochasticMpc()
+    res = mpc.solve(MpcInput(Estimate(22.0, 0.5), Estimate(20.0, 0.5), 0.5, 18.0, 25.0))
+    assert mpc._warm is not None
+    x0 = mpc._warm[0]
+    np.testing.assert_allclose(x0[:3], [*res.accel_mps2[1:], res.accel_mps2[-1]], atol=1e-9)
+    np.testing.assert_allclose(np.maximum(x0[3:], 0), [*res.slack_m[1:], res.slack_m[-1]],
+                               atol=1e-9)
+    mpc.reset()
+    assert mpc._warm is None

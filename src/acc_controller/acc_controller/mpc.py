@@ -21,9 +21,10 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 import osqp
 import scipy.sparse as sp
 from scipy.special import erfinv
@@ -99,16 +100,82 @@ def safety_margins(params: MpcParams, var_p: FloatArray) -> FloatArray:
     return out
 
 
-class StochasticMpc:
-    """Prop. 3's QP with a persistent OSQP workspace."""
+OSQP_INFTY = 1e30
+"""OSQP's infinity: a bound at or beyond it is treated as absent."""
+_OSQP_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 
-    def __init__(self, params: MpcParams | None = None) -> None:
+
+class _Osqp:
+    """One OSQP workspace, called through its compiled solver object when possible.
+
+    ``osqp.OSQP.update`` and ``osqp.OSQP.solve`` wrap the pybind11 solver with per-call
+    bookkeeping (a derivative cache, a namespace holding every info field) that cost
+    more than the solve itself for this 6-variable QP (about 60 us against 30 us,
+    ``bench/bench_mpc.py``). osqp 1.x keeps the compiled object as ``OSQP._solver``
+    with the same update / warm start / solve calls; it is used when it has them, and
+    the public wrapper otherwise (``tests/acc_controller/test_mpc.py`` runs both).
+    """
+
+    _EXT_CALLS = ('update_data_vec', 'warm_start', 'solve', 'info', 'solution')
+
+    def __init__(self, P: sp.csc_matrix, A: sp.csc_matrix, settings: dict[str, object],
+                 *, use_compiled: bool = True) -> None:
+        n, m = P.shape[0], A.shape[0]
+        self.api = osqp.OSQP()
+        self.api.setup(P, np.zeros(n), A, np.full(m, -OSQP_INFTY), np.full(m, OSQP_INFTY),
+                       **settings)
+        ext = getattr(self.api, '_solver', None)
+        self.ext = ext if use_compiled and all(hasattr(ext, k) for k in self._EXT_CALLS) \
+            else None
+        self.update: Callable[[FloatArray, FloatArray, FloatArray], object]
+        """update(q, l, u): replace the vectors (bounds already clipped to +-OSQP_INFTY)."""
+        self.warm_start: Callable[[FloatArray, FloatArray], object]
+        """warm_start(x, y): start the next solve from (x, y)."""
+        if self.ext is not None:     # bound methods: no Python frame of ours per call
+            self.update, self.warm_start = self.ext.update_data_vec, self.ext.warm_start
+        else:
+            self.update = lambda q, lower, upper: self.api.update(q=q, l=lower, u=upper)
+            self.warm_start = self.api.warm_start
+
+    def solve(self) -> tuple[str, FloatArray, FloatArray, float, bool]:
+        """Solve; return (status, x, y, objective, polished)."""
+        if self.ext is not None:
+            self.ext.solve()
+            info, sol = self.ext.info, self.ext.solution
+            status = 'solved' if info.status_val == _OSQP_SOLVED else str(info.status)
+            return status, sol.x, sol.y, info.obj_val, info.status_polish == 1
+        res = self.api.solve(raise_error=False)
+        return (str(res.info.status), res.x, res.y, res.info.obj_val,
+                res.info.status_polish == 1)
+
+
+def _block_shift(blocks: int, n: int) -> npt.NDArray[np.intp]:
+    """Indices that shift each of ``blocks`` consecutive length-n blocks one step
+    earlier, repeating its last entry."""
+    one = np.minimum(np.arange(1, n + 1), n - 1)
+    return np.concatenate([b * n + one for b in range(blocks)])
+
+
+class StochasticMpc:
+    """Prop. 3's QP with a persistent OSQP workspace.
+
+    Solver settings (chosen on random states with ``bench/bench_mpc.py`` and a grid over
+    OSQP's settings): no Ruiz scaling (P and A are small and already well scaled;
+    scaling doubled the iteration count and its tail), initial rho 10 (still adapted),
+    no over-relaxation (alpha 1), termination checked every 10 iterations, tolerance
+    ``solver_eps`` (1e-6), then solution polishing, which recovers the exact active-set
+    solution (first action within 1e-7 of Clarabel); without polishing the first action
+    would still be within about 6e-5.
+    """
+
+    def __init__(self, params: MpcParams | None = None, *, use_compiled: bool = True) -> None:
         """Assemble P and A once (fixed sparsity) and set OSQP up."""
         self.params = p = params or MpcParams()
         n = p.horizon_steps
         dummy = predict(Estimate(0.0, 0.0), Estimate(0.0, 0.0), accel_prev_mps2=0.0,
                         speed_mps=0.0, horizon_steps=n, step_s=p.step_s)
         self._Fv, self._Fp, self._Fr = dummy.Fv, dummy.Fp, dummy.Fr
+        self._F_all = np.vstack([self._Fv, self._Fp, self._Fr])
         diff = np.eye(n) - np.eye(n, k=-1)           # rows: a_i - a_{i-1} (a_{-1} in q)
         haa = 2.0 * (p.r1 * np.eye(n) + p.r2 * diff.T @ diff + p.q1 * self._Fv.T @ self._Fv
                      + p.q2 * self._Fr.T @ self._Fr)
@@ -120,28 +187,32 @@ class StochasticMpc:
         self._A = sp.csc_matrix(np.vstack([safety, np.hstack([self._Fv, zeros]),
                                            np.hstack([eye, zeros]), np.hstack([zeros, eye])]))
         self._n = n
-        self._solver = osqp.OSQP()
-        self._solver.setup(self._P, np.zeros(2 * n), self._A, -INF * np.ones(4 * n),
-                           INF * np.ones(4 * n), verbose=False, eps_abs=p.solver_eps,
-                           eps_rel=p.solver_eps, max_iter=p.solver_max_iter, polishing=True,
-                           warm_starting=True)
-        self._last_x: FloatArray | None = None
-        self._last_y: FloatArray | None = None
+        self._solver = _Osqp(self._P, self._A, dict(
+            verbose=False, eps_abs=p.solver_eps, eps_rel=p.solver_eps,
+            max_iter=p.solver_max_iter, polishing=True, warm_starting=True, scaling=0,
+            check_termination=10, rho=10.0, alpha=1.0, adaptive_rho=False),
+            use_compiled=use_compiled)
+        self._warm: tuple[FloatArray, FloatArray] | None = None
+        self.last_build_us = math.nan
+        self.last_polished = False
         # constant pieces of q, l, u (the state enters only through a few scalars)
         self._steps = np.arange(1, n + 1, dtype=float)
+        self._shift = _block_shift(2, n)
+        self._shift_y = _block_shift(4, n)
         self._qv = 2.0 * p.q1 * self._Fv.T @ np.ones(n)       # times (v_k - v_s)
         self._qr = 2.0 * p.q2 * self._Fr.T @ np.ones(n)       # times p'_k
         self._qa = np.concatenate([np.zeros(n), p.rho * np.ones(n)])
-        self._erfinv = np.array([-INF if e >= 1.0 else float(erfinv(1.0 - 2.0 * e))
+        self._erfinv = np.array([0.0 if e >= 1.0 else float(erfinv(1.0 - 2.0 * e))
                                  for e in p.epsilon])
+        self._unconstrained = np.flatnonzero(np.array(p.epsilon) >= 1.0)   # eps_i = 1
         self._lower = np.concatenate([np.zeros(n), np.zeros(n), p.accel_min_mps2 * np.ones(n),
                                       np.zeros(n)])
-        self._upper = np.concatenate([INF * np.ones(n), np.zeros(n),
-                                      p.accel_max_mps2 * np.ones(n), INF * np.ones(n)])
+        self._upper = np.concatenate([OSQP_INFTY * np.ones(n), np.zeros(n),
+                                      p.accel_max_mps2 * np.ones(n), OSQP_INFTY * np.ones(n)])
 
     def reset(self) -> None:
         """Forget the warm start (e.g. after a fallback or a scenario restart)."""
-        self._last_x = self._last_y = None
+        self._warm = None
 
     def _check(self, inp: MpcInput) -> float:
         """Validate the inputs; return a_{k-1} for Prop. 2."""
@@ -160,9 +231,10 @@ class StochasticMpc:
             raise InputError(f'estimate gap must be > 0, got {gap}')
         return a_kin
 
-    def build(self, inp: MpcInput) -> tuple[FloatArray, FloatArray, FloatArray, object]:
+    def build(self, inp: MpcInput) -> tuple[FloatArray, FloatArray, FloatArray, Prediction]:
         """Return (q, l, u, prediction) of the QP for ``inp`` (the fast path of Prop. 2:
         the constant maps were built once; only the offsets and variances are new).
+        Absent bounds are +-:data:`OSQP_INFTY`.
 
         Raises:
             InputError: on NaN/inf inputs or negative variances.
@@ -172,30 +244,35 @@ class StochasticMpc:
         dt = p.step_s
         gap = inp.gap_s if inp.gap_s is not None else dt
         rel_k = (inp.cur.mean_m - inp.prev.mean_m) / gap - a_kin * gap / 2.0
-        s2, sr2 = inp.cur.var_m2, (inp.cur.var_m2 + inp.prev.var_m2) / (gap * gap)
-        var_p = np.empty(n)
-        var_rel = np.empty(n)
+        var_rel_k = (inp.cur.var_m2 + inp.prev.var_m2) / (gap * gap)
+        s2, sr2 = inp.cur.var_m2, var_rel_k
+        var_p = [0.0] * n
+        var_rel = [0.0] * n
         for i in range(n):
             s2, sr2 = s2 + dt * dt * sr2, 2.0 / (dt * dt) * s2 + sr2
             var_p[i], var_rel[i] = s2, sr2
+        var_arr = np.array(var_p)
         v0 = np.full(n, inp.speed_mps)
-        p0 = inp.cur.mean_m + rel_k * dt * self._steps
-        r0 = np.full(n, rel_k)
-        pred = Prediction(v0, self._Fv, p0, self._Fp, r0, self._Fr, var_p, var_rel, rel_k,
-                          (inp.cur.var_m2 + inp.prev.var_m2) / (gap * gap))
+        p0 = inp.cur.mean_m + (rel_k * dt) * self._steps
+        pred = Prediction(v0, self._Fv, p0, self._Fp, np.full(n, rel_k), self._Fr, var_arr,
+                          np.array(var_rel), rel_k, var_rel_k)
         q = self._qa.copy()
         q[:n] = self._qv * (inp.speed_mps - inp.set_speed_mps) + self._qr * rel_k
         q[0] -= 2.0 * p.r2 * inp.accel_prev_mps2
-        with np.errstate(invalid='ignore'):
-            margin = np.where(np.isinf(self._erfinv), -INF, np.sqrt(2.0 * var_p) * self._erfinv)
         lower, upper = self._lower.copy(), self._upper.copy()
-        lower[:n] = p.stop_distance_m + margin - p0 + p.time_headway_s * v0
+        lower[:n] = np.sqrt(2.0 * var_arr) * self._erfinv + (
+            p.stop_distance_m + p.time_headway_s * inp.speed_mps) - p0
+        if self._unconstrained.size:
+            lower[self._unconstrained] = -OSQP_INFTY
         lower[n:2 * n] = p.speed_min_mps - inp.speed_mps
         upper[n:2 * n] = p.speed_max_mps - inp.speed_mps
         return q, lower, upper, pred
 
     def solve(self, inp: MpcInput) -> MpcResult:
         """Solve one step; never raises for solver trouble (see the fallback above).
+
+        ``solve_time_us`` is the solver part: update of q/l/u, warm start, solve and
+        reading the solution; ``last_build_us`` the Prop. 2 condensation before it.
 
         Raises:
             InputError: on NaN/inf inputs or negative variances.
@@ -205,41 +282,39 @@ class StochasticMpc:
         q, lower, upper, pred = self.build(inp)
         t0 = time.perf_counter()
         self.last_build_us = (t0 - t_build) * 1e6
-        self._solver.update(q=q, l=lower, u=upper)
-        if self._last_x is not None:
-            x0 = np.concatenate([self._last_x[1:n], self._last_x[n - 1:n],
-                                 self._last_x[n + 1:], self._last_x[-1:]])
-            self._solver.warm_start(x=x0, y=self._last_y)
-        res = self._solver.solve(raise_error=False)
+        solver = self._solver
+        solver.update(q, lower, upper)
+        if self._warm is not None:
+            solver.warm_start(*self._warm)
+        status, x, y, obj, self.last_polished = solver.solve()
         elapsed_us = (time.perf_counter() - t0) * 1e6
-        status = str(res.info.status)
-        x = res.x
-        if status != 'solved' or x is None or not np.all(np.isfinite(x)):
+        if status != 'solved' or x is None or not np.isfinite(x).all():
             self.reset()
             return self._fallback(inp, pred, status, elapsed_us)
-        self._last_x, self._last_y = np.array(x), np.array(res.y)
-        a = np.clip(x[:n], p.accel_min_mps2, p.accel_max_mps2)
-        slack = np.maximum(x[n:], 0.0)
-        cost = float(res.info.obj_val) + self._constant_cost(inp, pred)
-        return MpcResult('solved', tuple(a.tolist()), tuple(slack.tolist()),
-                         tuple((pred.v0 + pred.Fv @ a).tolist()),
-                         tuple((pred.p0 + pred.Fp @ a).tolist()), tuple(pred.var_p.tolist()),
-                         tuple((pred.r0 + pred.Fr @ a).tolist()), cost, elapsed_us)
+        # next step's warm start: this plan and its multipliers shifted one step (the
+        # last entry of each block repeated), prepared now, off the next solve's path
+        self._warm = (x[self._shift], y[self._shift_y])
+        a = np.minimum(np.maximum(x[:n], p.accel_min_mps2), p.accel_max_mps2)
+        means = (np.concatenate([pred.v0, pred.p0, pred.r0]) + self._F_all @ a).tolist()
+        cost = float(obj) + self._constant_cost(inp, pred)
+        return MpcResult('solved', tuple(a.tolist()), tuple(max(d, 0.0) for d in x[n:].tolist()),
+                         tuple(means[:n]), tuple(means[n:2 * n]), tuple(pred.var_p.tolist()),
+                         tuple(means[2 * n:]), cost, elapsed_us)
 
-    def _constant_cost(self, inp: MpcInput, pred: object) -> float:
+    def _constant_cost(self, inp: MpcInput, pred: Prediction) -> float:
         """Cost terms that do not depend on x, so ``cost`` is the full objective value."""
         p = self.params
-        return float(p.r2 * inp.accel_prev_mps2 ** 2
-                     + p.q1 * np.sum((pred.v0 - inp.set_speed_mps) ** 2)  # type: ignore[attr-defined]
-                     + p.q2 * np.sum(pred.r0 ** 2))  # type: ignore[attr-defined]
+        n = self._n    # v0 and r0 are constant vectors (v_k and p'_k)
+        return (p.r2 * inp.accel_prev_mps2 ** 2 + n * p.q1 * (inp.speed_mps - inp.set_speed_mps) ** 2
+                + n * p.q2 * pred.rel_k ** 2)
 
-    def _fallback(self, inp: MpcInput, pred: object, status: str, elapsed_us: float) -> MpcResult:
+    def _fallback(self, inp: MpcInput, pred: Prediction, status: str, elapsed_us: float) -> MpcResult:
         p, n = self.params, self._n
         a = np.full(n, fallback_accel(p, inp.cur.mean_m, inp.speed_mps))
-        v = pred.v0 + pred.Fv @ a  # type: ignore[attr-defined]
+        v = pred.v0 + pred.Fv @ a
         return MpcResult(f'fallback:{status}', tuple(a.tolist()), tuple([0.0] * n),
                          tuple(v.tolist()),
-                         tuple((pred.p0 + pred.Fp @ a).tolist()),  # type: ignore[attr-defined]
-                         tuple(pred.var_p.tolist()),  # type: ignore[attr-defined]
-                         tuple((pred.r0 + pred.Fr @ a).tolist()),  # type: ignore[attr-defined]
+                         tuple((pred.p0 + pred.Fp @ a).tolist()),
+                         tuple(pred.var_p.tolist()),
+                         tuple((pred.r0 + pred.Fr @ a).tolist()),
                          math.nan, elapsed_us)

@@ -28,7 +28,7 @@ class MpcParams:
     accel_min_mps2: float = -6.0
     accel_max_mps2: float = 6.0
     fallback_accel_mps2: float = -2.0
-    solver_eps: float = 1e-7
+    solver_eps: float = 1e-6
     solver_max_iter: int = 20000
 
     def __post_init__(self) -> None:
@@ -112,6 +112,6 @@ PARAM_DOCS: dict[str, str] = {
     'accel_min_mps2': 'a_min [m/s^2]',
     'accel_max_mps2': 'a_max [m/s^2]',
     'fallback_accel_mps2': 'command used when the QP cannot be solved [m/s^2]',
-    'solver_eps': 'OSQP absolute and relative tolerance',
+    'solver_eps': 'OSQP absolute and relative tolerance (the solution is then polished)',
     'solver_max_iter': 'OSQP iteration limit',
 }
