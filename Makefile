@@ -6,7 +6,7 @@ PKGS := src/acc_msgs_py src/acc_controller src/acc_perception src/acc_sim
 STAMP := $(VENV)/.setup-stamp
 SETUP_INPUTS := requirements.txt $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
 
-.PHONY: setup demo test bench lint clean-venv
+.PHONY: setup demo test bench clean-venv
 
 setup: $(STAMP)
 
@@ -25,9 +25,11 @@ test: setup
 
 bench: setup
 	$(PY) -m pip install --quiet -r requirements-bench.txt
-	$(PY) bench/bench_mpc.py
-	$(PY) bench/bench_render.py
-	$(PY) bench/bench_inference.py
+	@mkdir -p results/bench
+	$(PY) bench/bench_mpc.py --json results/bench/mpc.json
+	$(PY) bench/bench_render.py --json results/bench/render.json
+	$(PY) bench/bench_inference.py --json results/bench/inference.json
+	$(PY) scripts/update_readme.py
 
 clean-venv:
 	rm -rf $(VENV)

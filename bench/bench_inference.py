@@ -3,10 +3,12 @@
     .venv/bin/python bench/bench_inference.py [--seconds 10] [--json out.json]
 
 For each preset, in the same run: a plain fp32 eager loop (each member called on the
-left and on the right image separately, under ``torch.no_grad``, default memory format)
-against the optimised path the nodes use (both images in one batch per member,
-``torch.inference_mode``, channels_last; bf16 autocast only where the CPU has native
-bf16). The paper preset is randomly initialised: speed does not depend on the weights.
+left and on the right image separately, under ``torch.no_grad``, default memory format);
+the batched eager path (both images in one batch per member, ``torch.inference_mode``,
+channels_last; ``InferenceOptions(jit=False)``); and the default path the nodes use (the
+same, traced and frozen with the members forked in parallel; bf16 autocast only where the
+CPU has native bf16). The paper preset is randomly initialised: speed does not depend on
+the weights.
 """
 
 from __future__ import annotations
@@ -54,6 +56,8 @@ def main() -> int:
                 ckpt = save_checkpoint(Ensemble(architectures(preset), size).eval(),
                                        Path(tmp) / preset.value, info={'preset': preset.value})
             est = HeadwayEstimator(ckpt, InferenceOptions())
+            est.warm_up(224, 224)
+            batched = HeadwayEstimator(ckpt, InferenceOptions(jit=False))
             ens = est.ensemble
 
             def eager() -> None:
@@ -64,11 +68,14 @@ def main() -> int:
                             m.encoder(x)
                     # the heads run on both embeddings; negligible next to the encoders
             rates = {'fp32_eager_pairs_per_s': _rate(eager, args.seconds),
+                     'batched_eager_pairs_per_s': _rate(
+                         lambda: batched.estimate(left, right), args.seconds),
                      'optimised_pairs_per_s': _rate(lambda: est.estimate(left, right),
                                                     args.seconds)}
             rates['speedup'] = rates['optimised_pairs_per_s'] / rates['fp32_eager_pairs_per_s']
             out[preset.value] = rates
             print(f'{preset.value:8s} eager {rates["fp32_eager_pairs_per_s"]:7.2f} pairs/s  '
+                  f'batched {rates["batched_eager_pairs_per_s"]:7.2f} pairs/s  '
                   f'optimised {rates["optimised_pairs_per_s"]:7.2f} pairs/s  '
                   f'({rates["speedup"]:.2f}x)')
     if args.json:

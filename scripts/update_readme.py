@@ -62,10 +62,12 @@ def bench_block() -> str:
     if (d / 'inference.json').exists():
         r = json.loads((d / 'inference.json').read_text())
         out += [f'| ensemble inference ({r["threads"]} threads, CPU bf16: {r["cpu_bf16"]}) '
-                '| fp32 eager [pairs/s] | optimised [pairs/s] | speed-up |', '|---|---|---|---|']
+                '| fp32 eager [pairs/s] | batched eager [pairs/s] | optimised (frozen, members '
+                'in parallel) [pairs/s] | speed-up |', '|---|---|---|---|---|']
         for k in ('compact', 'paper'):
             v = r[k]
             out.append(f'| {k} | {v["fp32_eager_pairs_per_s"]:.2f} | '
+                       f'{v.get("batched_eager_pairs_per_s", float("nan")):.2f} | '
                        f'{v["optimised_pairs_per_s"]:.2f} | {v["speedup"]:.2f}x |')
     return '\n'.join(out)
 

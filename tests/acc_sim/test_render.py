@@ -94,3 +94,29 @@ def test_bad_geometry_raises() -> None:
         StereoRig(hfov_deg=200.0)
     with pytest.raises(RenderError):
         StereoRenderer(RIG, noise=False).render(SceneState(0.0))
+
+
+# SHA-256 of the images below, rendered by the renderer the shipped model was trained on
+# (ClearNoon sedan) and its OOD evaluation used (HardRainSunset firetruck). Speed work on
+# the renderer must leave them unchanged; a deliberate change of the pictures means
+# regenerating the data and retraining (scripts/make_default_model.sh) and new values.
+PINNED = {
+    (VehicleModel.SEDAN, WeatherName.CLEAR_NOON):
+        'ea4159688e621cc8fee7d922a952e6764af0a6711b81a5159be71ce8beeda5c9',
+    (VehicleModel.FIRETRUCK, WeatherName.HARD_RAIN_SUNSET):
+        'c89ca9d8fdfbd7d3a5495e642f0c047ccbaad0528a51c8dfb25ed7248e468607',
+}
+
+
+@pytest.mark.parametrize(('vehicle', 'weather'), list(PINNED))
+def test_rendered_pixels_are_pinned(vehicle: VehicleModel, weather: WeatherName) -> None:
+    """The exact pixels (noise, rain and lens drops included) for a fixed seed."""
+    import hashlib
+
+    renderer = StereoRenderer(vehicle=vehicle, weather=weather)
+    rng = np.random.default_rng(42)
+    digest = hashlib.sha256()
+    for d in (1.5, 7.0, 19.0):
+        for img in renderer.render(SceneState(d, 0.4, 3.0 * d, 0.1), rng):
+            digest.update(img.tobytes())
+    assert digest.hexdigest() == PINNED[(vehicle, weather)]

@@ -5,11 +5,22 @@ Both images of a pair (or of a batch of pairs) go through each member in one bat
 evaluation runs under ``torch.inference_mode`` with channels_last tensors. bf16 autocast
 is used only where the CPU has native bf16 (AVX512-BF16/AMX) and when asked for;
 ``torch.compile`` is optional.
+
+On the CPU the default path (``InferenceOptions.jit``) traces the ensemble once per input
+shape into a frozen TorchScript graph (batch norms folded into the convolutions, oneDNN
+kernels via ``torch.jit.optimize_for_inference``) in which every member is a forked task:
+the members, each too small to keep two cores busy, then run side by side on torch's
+inter-op threads instead of one after another. Measured on this 2-core CPU
+(``bench/bench_inference.py``): 37 pairs/s eager, 47 frozen, 68 frozen and forked;
+outputs equal the eager ones to about 1e-5 m. ``torch.compile`` was slower here (44
+pairs/s after a 73 s compile). TorchScript is deprecated upstream but still shipped by
+the pinned torch; ``jit=False`` gives the eager path.
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -19,7 +30,7 @@ import numpy.typing as npt
 import torch
 
 from acc_perception.checkpoint import load_checkpoint
-from acc_perception.model import mixture
+from acc_perception.model import Ensemble, mixture
 
 
 class PairEstimate(NamedTuple):
@@ -50,7 +61,43 @@ class InferenceOptions:
     device: str = 'cpu'
     threads: int = 0             # 0 = leave torch's default
     bf16: bool = False           # autocast to bf16 (ignored on CPUs without native bf16)
-    compile: bool = False
+    compile: bool = False        # torch.compile the eager ensemble
+    jit: bool = True             # frozen TorchScript with forked members (CPU, fp32 only)
+
+
+class ForkedEnsemble(torch.nn.Module):
+    """The ensemble's forward with each member in its own ``torch.jit.fork`` task (only
+    parallel once traced; eager fork runs the tasks one after another)."""
+
+    def __init__(self, ensemble: Ensemble) -> None:
+        """Wrap ``ensemble`` (shares its modules)."""
+        super().__init__()
+        self.ensemble = ensemble
+
+    def forward(self, left_u8: torch.Tensor, right_u8: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Member means and variances (n, B), as :meth:`Ensemble.forward`."""
+        b = left_u8.shape[0]
+        x = self.ensemble.preprocess(torch.cat([left_u8, right_u8], 0))
+        left, right = x[:b], x[b:]
+        futures = [torch.jit.fork(m, left, right) for m in self.ensemble.members]
+        outs = [torch.jit.wait(f) for f in futures]
+        return torch.stack([o[0] for o in outs]), torch.stack([o[1] for o in outs])
+
+
+def freeze_for_shape(ensemble: Ensemble, left_u8: torch.Tensor, right_u8: torch.Tensor
+                     ) -> torch.jit.ScriptModule:
+    """Trace :class:`ForkedEnsemble` on example uint8 batches and freeze it.
+
+    The graph is specialised to the example's shape (the resize branch and the batch
+    split are recorded as constants), so callers keep one per input shape."""
+    with torch.inference_mode(), warnings.catch_warnings():
+        # torch warns that TorchScript is deprecated, and that the size comparison in
+        # the resize is traced as a constant: both are intended here (see module doc)
+        warnings.simplefilter('ignore')
+        traced = torch.jit.trace(ForkedEnsemble(ensemble).eval(), (left_u8, right_u8),
+                                 check_trace=False)
+        return torch.jit.optimize_for_inference(torch.jit.freeze(traced))
 
 
 class HeadwayEstimator:
@@ -71,6 +118,31 @@ class HeadwayEstimator:
                                                                              1.0))
         self.use_bf16 = opts.bf16 and (self.device.type == 'cuda' or cpu_has_bf16())
         self._forward: Any = torch.compile(self.ensemble) if opts.compile else self.ensemble
+        self._frozen: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
+
+    _MAX_FROZEN = 4   # input shapes kept traced (a node sees one; evaluation two)
+
+    def _run(self, lt: torch.Tensor, rt: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The ensemble on uint8 batches, through the frozen graph for this shape when
+        the JIT path applies (CPU, fp32, no torch.compile)."""
+        if (not self.options.jit or self.options.compile or self.use_bf16
+                or self.device.type != 'cpu' or lt.shape != rt.shape):
+            return self._forward(lt, rt)
+        key = tuple(lt.shape)
+        frozen = self._frozen.get(key)
+        if frozen is None:
+            if len(self._frozen) >= self._MAX_FROZEN:
+                self._frozen.pop(next(iter(self._frozen)))
+            frozen = self._frozen[key] = freeze_for_shape(self.ensemble, lt, rt)
+        return frozen(lt, rt)
+
+    def warm_up(self, height: int, width: int, batch: int = 1) -> float:
+        """Prepare the path for (batch, height, width, 3) inputs now (tracing takes about
+        a second); return the seconds it took."""
+        t0 = time.perf_counter()
+        blank = np.zeros((batch, height, width, 3), np.uint8)
+        self.predict_batch(blank, blank)
+        return time.perf_counter() - t0
 
     def predict_batch(self, left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8]
                       ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -79,7 +151,7 @@ class HeadwayEstimator:
         rt = torch.from_numpy(np.array(right, dtype=np.uint8, order='C')).to(self.device)
         with torch.inference_mode(), torch.autocast(self.device.type, dtype=torch.bfloat16,
                                                     enabled=self.use_bf16):
-            means, variances = self._forward(lt, rt)
+            means, variances = self._run(lt, rt)
         return means.float().cpu(), variances.float().cpu() * self.variance_scale
 
     def estimate(self, left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8]) -> PairEstimate:

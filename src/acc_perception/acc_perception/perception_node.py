@@ -32,17 +32,23 @@ class PerceptionParams:
     threads: int = 0
     bf16: bool = False
     pair_buffer: int = 8
+    jit: bool = True
+    warmup_image_size: int = 224
 
     def __post_init__(self) -> None:
         """Validate."""
-        if self.threads < 0 or self.pair_buffer < 1:
-            raise PerceptionError('threads must be >= 0 and pair_buffer >= 1')
+        if self.threads < 0 or self.pair_buffer < 1 or self.warmup_image_size < 0:
+            raise PerceptionError('threads and warmup_image_size must be >= 0 and '
+                                  'pair_buffer >= 1')
 
 
 DOCS = {'checkpoint': 'checkpoint directory ("" = the shipped compact ensemble)',
         'device': 'torch device (cpu or cuda)', 'threads': 'torch CPU threads (0 = default)',
         'bf16': 'bf16 autocast where the CPU supports it natively',
-        'pair_buffer': 'half pairs kept while waiting for the other image'}
+        'pair_buffer': 'half pairs kept while waiting for the other image',
+        'jit': 'frozen TorchScript graph with the members run in parallel (CPU, fp32)',
+        'warmup_image_size': 'prepare the model for square camera images of this size at '
+                             'start (0 = on the first frame)'}
 
 
 class PerceptionNode(Node):
@@ -55,7 +61,12 @@ class PerceptionNode(Node):
         self.estimator = HeadwayEstimator(self.params.checkpoint or None,
                                           InferenceOptions(self.params.device,
                                                            self.params.threads,
-                                                           self.params.bf16))
+                                                           self.params.bf16,
+                                                           jit=self.params.jit))
+        if self.params.warmup_image_size:
+            size = self.params.warmup_image_size
+            took = self.estimator.warm_up(size, size)
+            self.get_logger().info(f'model prepared for {size}x{size} images in {took:.1f} s')
         self.pairer: StereoPairer[Any] = StereoPairer(self.params.pair_buffer)
         self.rejections = Counter(self.get_logger())
         self.processed = 0

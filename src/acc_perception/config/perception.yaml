@@ -5,3 +5,5 @@ perception_node:
     threads: 0          # 0 = torch default
     bf16: false         # only takes effect on CPUs with native bf16
     pair_buffer: 8
+    jit: true           # frozen TorchScript, members in parallel (CPU, fp32)
+    warmup_image_size: 224   # prepare for 224x224 cameras at start (0 = first frame)

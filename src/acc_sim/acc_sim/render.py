@@ -108,29 +108,30 @@ _NEXT = np.array([1, 2, 3, 0])
 _PREV = np.array([3, 0, 1, 2])
 
 
-def _inset(quads: np.ndarray) -> np.ndarray:
-    """Move every edge of each convex quad (P, 4, 2) inward by the AA spread."""
-    p = quads
-    nxt = p[:, _NEXT]
-    area = 0.5 * np.sum(p[:, :, 0] * nxt[:, :, 1] - nxt[:, :, 0] * p[:, :, 1], axis=1)
+def _inset(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Move every edge of each convex quad inward by the AA spread.
+
+    ``u``, ``v``: corner coordinates (P, 4) [px], corners in order. Written on separate
+    contiguous coordinate arrays with few numpy calls: it runs every frame on a few dozen
+    quads, where numpy's per-call cost is the whole cost."""
+    nu, nv = u[:, _NEXT], v[:, _NEXT]
+    area = 0.5 * (u * nv - nu * v).sum(axis=1)
     sign = np.where(area >= 0, 1.0, -1.0)[:, None]
-    e = nxt - p                                        # edge i: p_i -> p_{i+1}
-    length = np.maximum(np.hypot(e[..., 0], e[..., 1]), 1e-9)
+    eu, ev = nu - u, nv - v                            # edge i: p_i -> p_{i+1}
+    length = np.maximum(np.hypot(eu, ev), 1e-9)
     # inward normal (for counter-clockwise order in a y-down image: (e_y, -e_x) * sign)
-    n = np.stack([-e[..., 1], e[..., 0]], -1) / length[..., None] * sign[..., None]
-    w = np.ptp(p[..., 0], axis=1)[:, None]
-    h = np.ptp(p[..., 1], axis=1)[:, None]
-    d = (np.minimum(_AA_SPREAD_X, 0.3 * w) * np.abs(n[..., 0])
-         + np.minimum(_AA_SPREAD_Y, 0.3 * h) * np.abs(n[..., 1]))
-    c = np.sum(n * p, -1) + d                         # offset lines n_i . x = c_i
-    n_prev, c_prev = n[:, _PREV], c[:, _PREV]
-    det = n_prev[..., 0] * n[..., 1] - n_prev[..., 1] * n[..., 0]
+    n0, n1 = -ev / length * sign, eu / length * sign
+    w = u.max(axis=1)[:, None] - u.min(axis=1)[:, None]
+    h = v.max(axis=1)[:, None] - v.min(axis=1)[:, None]
+    d = (np.minimum(_AA_SPREAD_X, 0.3 * w) * np.abs(n0)
+         + np.minimum(_AA_SPREAD_Y, 0.3 * h) * np.abs(n1))
+    c = (n0 * u + n1 * v) + d                          # offset lines n_i . x = c_i
+    m0, m1, c_prev = n0[:, _PREV], n1[:, _PREV], c[:, _PREV]
+    det = m0 * n1 - m1 * n0
     ok = np.abs(det) > 1e-6
     safe = np.where(ok, det, 1.0)
-    x = (c_prev * n[..., 1] - c * n_prev[..., 1]) / safe
-    y = (n_prev[..., 0] * c - n[..., 0] * c_prev) / safe
-    out = np.where(ok[..., None], np.stack([x, y], -1), p)
-    return out
+    return (np.where(ok, (c_prev * n1 - c * m1) / safe, u),
+            np.where(ok, (m0 * c - n0 * c_prev) / safe, v))
 
 
 class Part(NamedTuple):
@@ -267,6 +268,10 @@ class StereoRenderer:
         self.weather = WEATHERS[weather]
         self.noise = noise
         self._bg = {side: self._background(side) for side in Side}
+        parts = self.shape.parts
+        self._part_corners = np.array([p.corners for p in parts], float).reshape(-1, 3)
+        self._part_colours = np.array([p.colour for p in parts], float)
+        self._part_emissive = np.array([p.emissive for p in parts], bool)
         self._dashes = {side: self._dash_pixels(side) for side in Side}
         bank_rng = np.random.default_rng(12345)
         h, w = self.rig.height_px, self.rig.width_px
@@ -347,8 +352,10 @@ class StereoRenderer:
         t = np.exp(-np.asarray(forward) / vis)
         return colour * t + np.array(self.weather.fog_colour) * (1 - t)
 
-    def _dash_pixels(self, side: Side) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Pixels that may show a dashed lane line: flat index, forward, coverage, footprint."""
+    def _dash_pixels(self, side: Side
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Pixels that may show a dashed lane line: flat index, forward, coverage,
+        footprint, and the lit (and fogged) paint colour there."""
         rig = self.rig
         h, w = rig.height_px + 2 * _MARGIN, rig.width_px
         rows = np.arange(h, dtype=float)[:, None] - _MARGIN + np.zeros((1, w))
@@ -363,7 +370,10 @@ class StereoRenderer:
         cov = np.where(road, cov, 0.0)
         idx = np.flatnonzero(cov > 0.02)
         depth_fp = np.where(road, forward ** 2 / (rig.fy * rig.height_m), 1.0)
-        return idx, forward.ravel()[idx], cov.ravel()[idx], depth_fp.ravel()[idx]
+        fwd = forward.ravel()[idx]
+        paint = np.array((225, 225, 220)) * np.array(self.weather.light)
+        paint = self._fog(paint * self._distance_light(fwd)[:, None], fwd[:, None])
+        return idx, fwd, cov.ravel()[idx], depth_fp.ravel()[idx], paint
 
     def _streak_layer(self, rng: np.random.Generator) -> Image:
         h, w = self.rig.height_px, self.rig.width_px
@@ -374,11 +384,13 @@ class StereoRenderer:
             p0 = (int(x * _SCALE), int(y * _SCALE))
             p1 = (int((x - 0.25 * length) * _SCALE), int((y + length) * _SCALE))
             cv2.line(layer, p0, p1, int(rng.uniform(40, 110)), 1, cv2.LINE_AA, _SHIFT)
-        return layer
+        return cv2.merge([layer, layer, layer])
 
     def _drop_layer(self, rng: np.random.Generator
-                    ) -> list[tuple[int, int, int, int, npt.NDArray[np.float32]]]:
-        """Raindrops on the lens: per drop its box and blend weights (1 inside, AA rim)."""
+                    ) -> list[tuple[int, int, int, int, npt.NDArray[np.float32],
+                                    npt.NDArray[np.float32]]]:
+        """Raindrops on the lens: per drop its box, blend weight w (1 inside, AA rim) and
+        1 - w."""
         h, w = self.rig.height_px, self.rig.width_px
         drops = []
         for _ in range(self.weather.lens_drops):
@@ -390,34 +402,38 @@ class StereoRenderer:
             mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
             cv2.circle(mask, (int((cx - x0) * _SCALE), int((cy - y0) * _SCALE)),
                        int(r * _SCALE), 255, -1, cv2.LINE_AA, _SHIFT)
-            drops.append((y0, y1, x0, x1, (mask.astype(np.float32) / 255.0)[..., None]))
+            weight = (mask.astype(np.float32) / 255.0)[..., None]
+            drops.append((y0, y1, x0, x1, weight, 1.0 - weight))
         return drops
 
     # ----------------------------------------------------------------- the lead
-    def _visible_parts(self, side: Side, state: SceneState) -> list[Part]:
+    def _visible_parts(self, side: Side, state: SceneState) -> list[int]:
+        """Indices (drawing order) of the parts this camera can see."""
         cam_x = self.rig.camera_x_m(side)
         w = self.shape.width_m / 2
-        parts = []
-        for part in self.shape.parts:
+        visible = []
+        for i, part in enumerate(self.shape.parts):
             if part.face == 'left' and not cam_x < state.lateral_offset_m - w * 0.74:
                 continue
             if part.face == 'right' and not cam_x > state.lateral_offset_m + w * 0.74:
                 continue
             if part.face == 'top' and part.corners[0][1] >= self.rig.height_m:
                 continue
-            parts.append(part)
-        return parts
+            visible.append(i)
+        return visible
 
-    def _project_part(self, side: Side, part: Part, state: SceneState) -> np.ndarray:
-        z0 = state.headway_m + self.rig.camera_to_front_bumper_m
-        c = np.array(part.corners)
-        u, v = self.rig.project(side, c[:, 0] + state.lateral_offset_m, c[:, 1], c[:, 2] + z0,
-                                self.rig.pitch_deg + state.pitch_jitter_deg)
-        # cv2 puts integer coordinates at pixel centres: shift by half a pixel
-        pts = np.stack([(u - 0.5) * _SCALE, (v - 0.5 + _MARGIN) * _SCALE], axis=1)
-        return np.round(pts).astype(np.int32)
+    def _to_fixed(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Continuous pixel coordinates -> cv2 fixed-point polygon vertices (int32).
 
-    def _shadow_polygon(self, side: Side, state: SceneState) -> np.ndarray:
+        cv2 puts integer coordinates at pixel centres: shift by half a pixel."""
+        pts = np.empty(u.shape + (2,), np.int32)
+        pts[..., 0] = np.round((u - 0.5) * _SCALE)
+        pts[..., 1] = np.round((v - 0.5 + _MARGIN) * _SCALE)
+        return pts
+
+    def _shadow_corners(self, state: SceneState) -> np.ndarray:
+        """The lead's shadow on the road (4, 3) in the vehicle frame, kept in front of
+        the cameras."""
         wx, shape = self.weather, self.shape
         w = shape.width_m / 2 + 0.08
         near = -wx.shadow_length_m
@@ -429,7 +445,7 @@ class StereoRenderer:
             corners = tuple((lx, 0.0, max(f, 0.3 - state.headway_m
                                          - self.rig.camera_to_front_bumper_m))
                             for lx, _u, f in corners)
-        return self._project_part(side, Part('shadow', corners, (0, 0, 0)), state)
+        return np.array(corners, float)
 
     def _lighting(self, z: float) -> tuple[float, float]:
         """Headlight gain and fog transmission at forward distance z [m] (scalars)."""
@@ -437,41 +453,61 @@ class StereoRenderer:
         vis = self.weather.fog_visibility_m
         return gain, (math.exp(-z / vis) if math.isfinite(vis) else 1.0)
 
-    def _shade(self, colour: Colour, emissive: bool, gain: float, fog_t: float
-               ) -> tuple[float, float, float]:
+    def _shades(self, gain: float, fog_t: float) -> list[tuple[float, float, float]]:
+        """Colour of every part (in ``shape.parts`` order) and, last, of the shadow."""
         wx = self.weather
-        out = []
-        for k in range(3):
-            lit = colour[k] * (1.15 if wx.headlights else 1.0) if emissive \
-                else colour[k] * wx.light[k] * gain
-            out.append(min(255.0, max(0.0, lit * fog_t + wx.fog_colour[k] * (1 - fog_t))))
-        return out[0], out[1], out[2]
+        # the same operations, in the same order, as the scalar formula: bit-identical
+        lit = np.where(self._part_emissive[:, None],
+                       self._part_colours * (1.15 if wx.headlights else 1.0),
+                       self._part_colours * np.array(wx.light) * gain)
+        dark = 1 - wx.shadow_darkness
+        shadow = np.array([c * dark for c in wx.road]) * np.array(wx.light) * gain
+        lit = np.vstack([lit, shadow])
+        fog = np.array(wx.fog_colour, float)
+        out = np.minimum(255.0, np.maximum(0.0, lit * fog_t + fog * (1 - fog_t)))
+        return [tuple(row) for row in out.tolist()]
+
+    def _geometry(self, state: SceneState) -> dict[Side, tuple[list[int], np.ndarray]]:
+        """For both cameras at once: indices of the visible parts (drawing order) and the
+        fixed-point polygons (P + 1, 4, 2) of every part, inset for anti-aliasing, with
+        the shadow (not inset) last."""
+        rig = self.rig
+        z0 = state.headway_m + rig.camera_to_front_bumper_m
+        n_parts = len(self.shape.parts)
+        pts = np.vstack([self._part_corners, self._shadow_corners(state)])
+        lateral = pts[:, 0] + state.lateral_offset_m
+        # the cameras differ only in their lateral position: rows and depths are shared
+        # (the same arithmetic as StereoRig.project, done once for both)
+        _x, y, z = rig.world_to_camera(Side.LEFT, lateral, pts[:, 1], pts[:, 2] + z0,
+                                       rig.pitch_deg + state.pitch_jitter_deg)
+        if np.any(z <= 1e-3):
+            raise RenderError('a point lies behind the camera')
+        v = rig.fy * y / z + rig.cy
+        us = {side: rig.fx * (lateral - rig.camera_x_m(side)) / z + rig.cx for side in Side}
+        u_all = np.concatenate([us[Side.LEFT][:4 * n_parts], us[Side.RIGHT][:4 * n_parts]])
+        v_parts = v[:4 * n_parts]
+        iu, iv = _inset(u_all.reshape(2 * n_parts, 4), np.concatenate([v_parts, v_parts])
+                        .reshape(2 * n_parts, 4))
+        out = {}
+        for k, side in enumerate(Side):
+            pu = np.concatenate([iu[k * n_parts:(k + 1) * n_parts],
+                                 us[side][4 * n_parts:][None]])
+            pv = np.concatenate([iv[k * n_parts:(k + 1) * n_parts], v[4 * n_parts:][None]])
+            out[side] = (self._visible_parts(side, state), self._to_fixed(pu, pv))
+        return out
 
     def _polygons(self, side: Side, state: SceneState) -> tuple[list[Part], np.ndarray]:
-        """Visible parts in drawing order and their projected corners (P, 4, 2) in cv2
-        fixed-point coordinates."""
-        parts = self._visible_parts(side, state)
-        corners = np.array([p.corners for p in parts], float).reshape(-1, 3)
-        z0 = state.headway_m + self.rig.camera_to_front_bumper_m
-        u, v = self.rig.project(side, corners[:, 0] + state.lateral_offset_m, corners[:, 1],
-                                corners[:, 2] + z0, self.rig.pitch_deg + state.pitch_jitter_deg)
-        quads = _inset(np.stack([u, v], axis=1).reshape(len(parts), 4, 2))
-        # cv2 puts integer coordinates at pixel centres: shift by half a pixel
-        pts = np.empty(quads.shape, np.int32)
-        pts[..., 0] = np.round((quads[..., 0] - 0.5) * _SCALE)
-        pts[..., 1] = np.round((quads[..., 1] - 0.5 + _MARGIN) * _SCALE)
-        return parts, pts
+        """Visible parts of one camera in drawing order and their projected corners
+        (P, 4, 2) in cv2 fixed-point coordinates."""
+        visible, polys = self._geometry(state)[side]
+        return [self.shape.parts[i] for i in visible], polys[visible]
 
-    def _draw_lead(self, img: Image, side: Side, state: SceneState) -> None:
-        z = state.headway_m + self.rig.camera_to_front_bumper_m
-        gain, fog_t = self._lighting(z)
-        dark = 1 - self.weather.shadow_darkness
-        shadow_col = self._shade(tuple(c * dark for c in self.weather.road), False, gain, fog_t)
-        cv2.fillPoly(img, [self._shadow_polygon(side, state)], shadow_col, cv2.LINE_AA, _SHIFT)
-        parts, polys = self._polygons(side, state)
-        for part, poly in zip(parts, polys):
-            cv2.fillPoly(img, [poly], self._shade(part.colour, part.emissive, gain, fog_t),
-                         cv2.LINE_AA, _SHIFT)
+    def _draw_lead(self, img: Image, polys: np.ndarray, visible: list[int],
+                   shades: list[tuple[float, float, float]]) -> None:
+        """Fill the shadow, then the visible parts in order."""
+        cv2.fillPoly(img, [polys[-1]], shades[-1], cv2.LINE_AA, _SHIFT)
+        for i in visible:
+            cv2.fillPoly(img, [polys[i]], shades[i], cv2.LINE_AA, _SHIFT)
 
     def lead_mask(self, side: Side, state: SceneState, part_names: tuple[str, ...] = ()) -> np.ndarray:
         """Anti-aliased coverage in [0, 1] of the lead (or of the named parts), float32 H x W."""
@@ -486,30 +522,29 @@ class StereoRenderer:
     def lead_bbox(self, side: Side, state: SceneState) -> tuple[float, float, float, float]:
         """Projected bounding box (u_min, v_min, u_max, v_max) of the whole lead [px]."""
         z0 = state.headway_m + self.rig.camera_to_front_bumper_m
-        pts = np.array([c for p in self._visible_parts(side, state) for c in p.corners])
+        pts = np.array([c for i in self._visible_parts(side, state)
+                        for c in self.shape.parts[i].corners])
         u, v = self.rig.project(side, pts[:, 0] + state.lateral_offset_m, pts[:, 1],
                                 pts[:, 2] + z0, self.rig.pitch_deg + state.pitch_jitter_deg)
         return float(u.min()), float(v.min()), float(u.max()), float(v.max())
 
     # ----------------------------------------------------------------- frames
-    def _frame(self, side: Side, state: SceneState, rng: np.random.Generator | None) -> Image:
+    def _frame(self, side: Side, state: SceneState, rng: np.random.Generator | None,
+               lead: tuple[list[int], np.ndarray, list[tuple[float, float, float]]] | None
+               ) -> Image:
+        """One camera's image; ``lead`` = (visible parts, polygons, colours) or None."""
         rig = self.rig
         shift = int(round(rig.fy * math.tan(math.radians(state.pitch_jitter_deg))))
         shift = max(-_MARGIN, min(_MARGIN, shift))
         canvas = self._bg[side].copy()
-        idx, forward, cov, fp = self._dashes[side]
+        idx, forward, cov, fp, paint = self._dashes[side]
         phase = np.mod(forward + state.ego_position_m, DASH_M + GAP_M)
         cz = np.clip(0.5 + np.minimum(phase, DASH_M - phase) / fp, 0, 1)
         alpha = (cov * cz)[:, None]
         flat = canvas.reshape(-1, 3)
-        paint = np.array((225, 225, 220)) * np.array(self.weather.light)
-        paint = paint * self._distance_light(forward)[:, None]
-        paint = self._fog(paint, forward[:, None])
         flat[idx] = np.clip(flat[idx] * (1 - alpha) + paint * alpha, 0, 255).astype(np.uint8)
-        if state.lead_present:
-            if state.headway_m <= 0:
-                raise RenderError(f'headway {state.headway_m} m: the vehicles overlap')
-            self._draw_lead(canvas, side, state)
+        if lead is not None:
+            self._draw_lead(canvas, lead[1], lead[0], lead[2])
         top = _MARGIN + shift
         img = canvas[top:top + rig.height_px]
         if rng is None or not self.noise:
@@ -521,14 +556,19 @@ class StereoRenderer:
         if self._streaks:
             layer = self._streaks[int(rng.integers(len(self._streaks)))]
             off = int(rng.integers(self.rig.height_px))
-            streak = layer[off:off + self.rig.height_px]
-            img = cv2.add(img, cv2.merge([streak, streak, streak]))
+            img = cv2.add(img, layer[off:off + self.rig.height_px])
         if self._drops:
-            # a drop shows a blurred, inverted and brightened view of what lies behind it
-            for y0, y1, x0, x1, weight in self._drops[int(rng.integers(len(self._drops)))]:
+            # a drop shows a blurred, inverted and brightened view of what lies behind it:
+            # patch (1 - w) + (0.85 blur(flip(patch)) + 30) w in float32, truncated
+            for y0, y1, x0, x1, weight, keep in self._drops[int(rng.integers(len(self._drops)))]:
                 patch = img[y0:y1, x0:x1]
-                seen = cv2.blur(cv2.flip(patch, 0), (5, 5)).astype(np.float32) * 0.85 + 30.0
-                img[y0:y1, x0:x1] = (patch * (1.0 - weight) + seen * weight).astype(np.uint8)
+                seen = cv2.blur(cv2.flip(patch, 0), (5, 5)).astype(np.float32)
+                seen *= 0.85
+                seen += 30.0
+                seen *= weight
+                blend = patch * keep
+                blend += seen
+                patch[...] = blend
         k = int(rng.integers(len(self._noise_pos)))
         off = int(rng.integers(self.rig.height_px))
         rows = slice(off, off + self.rig.height_px)
@@ -538,5 +578,19 @@ class StereoRenderer:
 
     def render(self, state: SceneState, rng: np.random.Generator | None = None
                ) -> tuple[Image, Image]:
-        """Render the (left, right) pair; ``rng=None`` gives noise-free images."""
-        return self._frame(Side.LEFT, state, rng), self._frame(Side.RIGHT, state, rng)
+        """Render the (left, right) pair; ``rng=None`` gives noise-free images.
+
+        Raises:
+            RenderError: for a lead at headway <= 0 (the vehicles overlap).
+        """
+        leads: dict[Side, tuple[list[int], np.ndarray, list[tuple[float, float, float]]]] = {}
+        if state.lead_present:
+            if state.headway_m <= 0:
+                raise RenderError(f'headway {state.headway_m} m: the vehicles overlap')
+            # geometry and colours of both cameras in one pass (same distance, same light)
+            shades = self._shades(*self._lighting(state.headway_m
+                                                  + self.rig.camera_to_front_bumper_m))
+            leads = {side: (visible, polys, shades)
+                     for side, (visible, polys) in self._geometry(state).items()}
+        return (self._frame(Side.LEFT, state, rng, leads.get(Side.LEFT)),
+                self._frame(Side.RIGHT, state, rng, leads.get(Side.RIGHT)))
