@@ -4,7 +4,9 @@
 
 Baselines in the same run, on the same random states: rebuilding the QP with cvxpy every
 step (Clarabel), a parametrized (DPP) cvxpy problem (Clarabel), and pydrake's
-MathematicalProgram (the paper's tool) when the ``drake`` package is installed.
+MathematicalProgram (the paper's tool) when the ``drake`` package is installed, each at
+its default tolerances. Accuracy: every method's first action against Clarabel run at
+tight tolerances (1e-10) on the baseline states.
 """
 
 from __future__ import annotations
@@ -75,9 +77,23 @@ def _cvxpy_problem(params: MpcParams, mpc: StochasticMpc, inp: MpcInput | None):
         # DPP: infinite bounds are replaced by large finite ones
         cons = [A @ x >= lo, A @ x <= up]
     else:
-        cons = [A[finite] @ x >= lv[finite], A[np.isfinite(uv)] @ x <= uv[np.isfinite(uv)]]
+        lower_ok, upper_ok = finite & (lv > -1e29), np.isfinite(uv) & (uv < 1e29)
+        cons = [A[lower_ok] @ x >= lv[lower_ok], A[upper_ok] @ x <= uv[upper_ok]]
     prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(x, cp.psd_wrap(P)) + q @ x), cons)
     return prob, x, (q, lo, up)
+
+
+def tight_reference(states: list[MpcInput], mpc: StochasticMpc) -> list[float]:
+    """First actions from Clarabel at tight tolerances (not timed): the yardstick for
+    every method's accuracy, since the baselines run at their default tolerances."""
+    import cvxpy as cp
+
+    out = []
+    for s in states:
+        prob, x, _ = _cvxpy_problem(mpc.params, mpc, s)
+        prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10)
+        out.append(float(x.value[0]))
+    return out
 
 
 def bench_cvxpy_rebuild(states: list[MpcInput], mpc: StochasticMpc) -> tuple[dict[str, float], list[float]]:
@@ -127,8 +143,8 @@ def bench_drake(states: list[MpcInput], mpc: StochasticMpc) -> tuple[dict[str, f
         prog = MathematicalProgram()
         x = prog.NewContinuousVariables(2 * n, 'x')
         prog.AddQuadraticCost(P, qv, x, is_convex=True)
-        prog.AddLinearConstraint(A, np.where(np.isfinite(lv), lv, -np.inf),
-                                 np.where(np.isfinite(uv), uv, np.inf), x)
+        prog.AddLinearConstraint(A, np.where(lv > -1e29, lv, -np.inf),
+                                 np.where(uv < 1e29, uv, np.inf), x)
         result = Solve(prog)
         times.append((time.perf_counter() - t0) * 1e6)
         firsts.append(float(result.GetSolution(x)[0]))
@@ -148,7 +164,9 @@ def main() -> int:
     mpc = StochasticMpc()
     base = states[:args.baseline_states]
     results: dict[str, object] = {'osqp_update_solve': ours, 'osqp_full_step': ours_total}
-    agree: dict[str, float] = {}
+    reference = np.array(tight_reference(base, mpc))
+    agree: dict[str, float] = {
+        'osqp': float(np.max(np.abs(np.array(ours_first[:len(base)]) - reference)))}
     for name, fn in (('cvxpy_rebuild', bench_cvxpy_rebuild), ('cvxpy_dpp', bench_cvxpy_dpp),
                      ('pydrake', bench_drake)):
         out = fn(base, mpc)
@@ -156,8 +174,8 @@ def main() -> int:
             results[name] = 'not installed'
             continue
         results[name], firsts = out
-        agree[name] = float(np.max(np.abs(np.array(firsts) - np.array(ours_first[:len(base)]))))
-    results['max_first_action_difference_mps2'] = agree
+        agree[name] = float(np.max(np.abs(np.array(firsts) - reference)))
+    results['max_first_action_error_vs_tight_clarabel_mps2'] = agree
     print(f'{"method":22s} {"median [us]":>12s} {"p99 [us]":>10s} {"vs OSQP (median)":>18s}')
     for name, r in results.items():
         if isinstance(r, dict) and 'median_us' in r:
@@ -165,7 +183,7 @@ def main() -> int:
             print(f'{name:22s} {r["median_us"]:12.1f} {r["p99_us"]:10.1f} {ratio:17.1f}x')
         elif isinstance(r, str):
             print(f'{name:22s} {r}')
-    print('max |first action - OSQP| [m/s^2]:',
+    print('max |first action - tight Clarabel| [m/s^2]:',
           {k: f'{v:.2e}' for k, v in agree.items() if math.isfinite(v)})
     if args.json:
         with open(args.json, 'w') as f:

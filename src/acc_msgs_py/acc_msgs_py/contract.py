@@ -19,8 +19,10 @@ QoS choice, per topic class:
   small messages whose loss would be a control fault.
 * ``/acc/set_speed`` is ``TRANSIENT_LOCAL`` depth 1 so a late-joining controller still
   receives the driver's last setting (a latched topic).
-* ``/clock`` is ``RELIABLE`` + ``KEEP_LAST(1)``: it matches rclpy's best-effort
-  time-source subscription and the reliable ones of recorders.
+* ``/clock`` is ``RELIABLE`` + ``KEEP_LAST(10)``: it serves rclpy's best-effort
+  time-source subscription and the reliable ones of recorders; depth 1 lost one tick
+  of 40 in a recording made while the CPU was busy elsewhere (the writer overwrote a
+  sample the recorder had not acknowledged yet).
 """
 
 from __future__ import annotations
@@ -92,7 +94,7 @@ class QosSpec:
 SENSOR_QOS = QosSpec(depth=10)
 STATE_QOS = QosSpec(depth=10)
 LATCHED_QOS = QosSpec(depth=1, durability=Durability.TRANSIENT_LOCAL)
-CLOCK_QOS = QosSpec(depth=1)
+CLOCK_QOS = QosSpec(depth=10)
 
 
 @dataclass(frozen=True)

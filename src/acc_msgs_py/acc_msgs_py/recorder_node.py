@@ -26,6 +26,10 @@ from acc_msgs_py.errors import BagError
 from acc_msgs_py.node_util import Counter, run_node
 
 
+RECORDER_DEPTH = 100
+"""Reader queue depth of every recorder subscription."""
+
+
 def qos_from_endpoint(profile: Any, fallback: contract.QosSpec) -> contract.QosSpec:
     """Translate an rclpy QoSProfile into the contract's ROS-free QosSpec."""
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
@@ -61,9 +65,13 @@ class RecorderNode(Node):
         self.received = 0
         self._closed = False
         for topic in contract.ALL_TOPICS:
+            # the contract's reliability and durability, with a deeper reader queue: a
+            # recorder busy writing must not drop what has already arrived
+            qos = contract.QosSpec(max(topic.qos.depth, RECORDER_DEPTH), topic.qos.reliability,
+                                   topic.qos.durability)
             self.create_subscription(topic.python_type(), topic.name,
                                      lambda data, t=topic: self.on_message(t, data),
-                                     topic.qos.to_rclpy(), raw=True)
+                                     qos.to_rclpy(), raw=True)
         self._flush_timer = self.create_timer(flush, self.writer.flush,
                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'recording to {self.path}')
