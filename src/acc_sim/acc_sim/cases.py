@@ -12,6 +12,12 @@ The batch follows the paper's Section IV-C: lead-speed traces with a standard de
 above 4 m/s (real highD traces when ``--highd DIR`` is given, otherwise the SYNTHETIC
 generator, labelled as such), the ego starting 5 m behind the lead and 5 m/s faster,
 and v_s set to the trace's mean speed. Metrics are pooled over all 10 Hz frames.
+
+Every batch case is also run open loop with the strongest braking the plant allows (the
+command a_min from t = 0 on, :func:`full_braking_collision`). No controller can keep its
+ego behind that one (the actuator lag is a positive filter, speeds stop at 0), so a case
+in which it collides is physically unavoidable for this plant and start; the tables
+count collisions in the avoidable cases separately.
 """
 
 from __future__ import annotations
@@ -27,7 +33,8 @@ import numpy as np
 from acc_msgs_py.report import RunSeries, plot_run, read_series, summarize
 from acc_sim.engine import EnsemblePerception, OraclePerception, Perception, run_in_process
 from acc_sim.plant import PlantParams
-from acc_sim.simcore import SimParams
+from acc_sim.plant import Collision
+from acc_sim.simcore import SimCore, SimParams
 from acc_sim.profiles import Trace, load_highd, synthetic_batch
 from acc_sim.scenario import Scenario, load_scenario, scenario_from_dict
 
@@ -63,9 +70,27 @@ def batch_scenarios(count: int, *, seed: int, duration_s: float,
     return scenarios, source
 
 
-def _pooled(series: list[RunSeries], d_s: float = 15.0) -> dict[str, Any]:
+def full_braking_collision(scenario: Scenario, sim_params: SimParams | None = None
+                           ) -> Collision | None:
+    """Run ``scenario`` with the command held at the plant's a_min from t = 0 (no
+    perception, no controller); return its collision, if any.
+
+    With a first-order actuator lag the ego's acceleration is a monotone function of the
+    command history and its speed stops at 0, so this ego is at every instant at or
+    behind the ego of any admissible command sequence: if it collides, so does every
+    controller."""
+    core = SimCore(scenario, sim_params, render=False)
+    core.set_command(core.params.plant.accel_min_mps2)
+    while not core.done:
+        core.advance()
+    return core.collision
+
+
+def _pooled(series: list[RunSeries], d_s: float = 15.0,
+            unavoidable: list[bool] | None = None) -> dict[str, Any]:
     ttc, tts, acc, jerk, unsafe, rmse, collisions, min_d = [], [], [], [], [], [], 0, []
-    for s in series:
+    avoidable_collisions: list[int] = []
+    for k, s in enumerate(series):
         n = min(len(s.gt_d), len(s.ego_v), len(s.lead_v))
         d, v, vl, t = (np.array(x[:n]) for x in (s.gt_d, s.ego_v, s.lead_v, s.gt_t))
         closing = v - vl
@@ -78,7 +103,10 @@ def _pooled(series: list[RunSeries], d_s: float = 15.0) -> dict[str, Any]:
         unsafe.append(float(np.mean(~safe)))
         # the episode ends at the contact, before a frame with d <= 0 is recorded: the
         # simulator's final diagnostics say whether it ended in a collision
-        collisions += int(bool(summarize(s)['collision']))
+        collided = bool(summarize(s)['collision'])
+        collisions += int(collided)
+        if collided and not (unavoidable and unavoidable[k]):
+            avoidable_collisions.append(k)
         min_d.append(float(d.min()))
         faster = vl > s.set_speed
         if faster.any():
@@ -87,6 +115,8 @@ def _pooled(series: list[RunSeries], d_s: float = 15.0) -> dict[str, Any]:
     finite_tts = [x for x in tts if math.isfinite(x)]
     return {
         'cases': len(series), 'collisions': collisions, 'min_headway_m': float(min(min_d)),
+        'avoidable_collisions': len(avoidable_collisions),
+        'avoidable_collision_cases': avoidable_collisions,
         'frames': int(all_ttc.size),
         'ttc_below_2s_share': float(np.mean(all_ttc < 2)),
         'ttc_below_4s_share': float(np.mean(all_ttc < 4)),
@@ -187,15 +217,19 @@ def cases_cli(args: Any) -> int:
                                                 duration_s=args.duration,
                                                 highd=Path(args.highd) if args.highd else None)
             series: dict[str, list[RunSeries]] = {c: [] for c in controllers}
+            unavoidable = [full_braking_collision(sc, sim_params) is not None
+                           for sc in scenarios]
             for sc in tqdm(scenarios, desc='batch', unit='case'):
                 run_case(sc, out / 'batch' / sc.name, controllers, estimator, plot=False,
                          sim_params=sim_params)
                 for c in controllers:
                     series[c].append(read_series(out / 'batch' / sc.name / c / 'bag'))
-            pooled = {c: _pooled(series[c]) for c in controllers}
+            pooled = {c: _pooled(series[c], unavoidable=unavoidable) for c in controllers}
             _plot_batch(pooled, out / 'batch' / 'batch.png')
             report['batch'] = {'source': source, 'count': len(scenarios),
                                'duration_s': args.duration, 'actuator_tau_s': args.actuator_tau,
+                               'seed': args.seed,
+                               'unavoidable_cases': [k for k, u in enumerate(unavoidable) if u],
                                **{c: {k: v for k, v in p.items() if k != '_hist'}
                                   for c, p in pooled.items()}}
     prior = json.loads((out / 'cases.json').read_text()) if (out / 'cases.json').exists() else {}
@@ -212,6 +246,14 @@ def _fmt(v: Any, spec: str = '{:.2f}') -> str:
     if isinstance(v, bool):
         return 'yes' if v else 'no'
     return spec.format(v)
+
+
+def _avoidable(s: dict[str, Any], batch: dict[str, Any]) -> str:
+    if 'avoidable_collisions' not in s or 'unavoidable_cases' not in batch:
+        return 'n/a'
+    cases = ', '.join(f'{k:02d}' for k in s['avoidable_collision_cases'])
+    total = batch['count'] - len(batch['unavoidable_cases'])
+    return f'{s["avoidable_collisions"]} / {total}' + (f' (cases {cases})' if cases else '')
 
 
 def results_markdown(r: dict[str, Any]) -> str:
@@ -241,15 +283,22 @@ def results_markdown(r: dict[str, Any]) -> str:
         b = r['batch']
         lines += [f'**Batch of {b["count"]} car-following cases** ({b["source"]}, '
                   f'{b["duration_s"]:.0f} s each, start 5 m behind and 5 m/s faster, actuator '
-                  f'lag {b.get("actuator_tau_s", 0.5):g} s)', '',
-                  '| controller | collisions | min headway [m] | frames TTC < 2 s | frames TTC < 4 s '
+                  f'lag {b.get("actuator_tau_s", 0.5):g} s)', '']
+        if 'unavoidable_cases' in b:
+            n_un = len(b['unavoidable_cases'])
+            lines += [f'{n_un} of the {b["count"]} cases collide even when braking at a_min '
+                      'from t = 0 (physically unavoidable with this plant and start); '
+                      f'"avoidable" counts collisions in the other {b["count"] - n_un}.', '']
+        lines += ['| controller | collisions | in avoidable cases | min headway [m] '
+                  '| frames TTC < 2 s | frames TTC < 4 s '
                   '| time to safety median / max [s] | unsafe share | p95 \\|accel\\| [m/s^2] '
                   '| p95 \\|jerk\\| [m/s^3] | frames \\|jerk\\| < 2 | speed RMSE [m/s] |',
-                  '|---|---|---|---|---|---|---|---|---|---|---|']
+                  '|---|---|---|---|---|---|---|---|---|---|---|---|']
         for c in controllers:
             s = b[c]
             lines.append(
-                f'| {c} | {s["collisions"]} / {s["cases"]} | {_fmt(s["min_headway_m"])} | '
+                f'| {c} | {s["collisions"]} / {s["cases"]} | '
+                f'{_avoidable(s, b)} | {_fmt(s["min_headway_m"])} | '
                 f'{_fmt(s["ttc_below_2s_share"], "{:.1%}")} | '
                 f'{_fmt(s["ttc_below_4s_share"], "{:.1%}")} | '
                 f'{_fmt(s["time_to_safety_median_s"])} / {_fmt(s["time_to_safety_max_s"])} | '
