@@ -8,7 +8,11 @@ import numpy as np
 import pytest
 
 from acc_controller.errors import InputError
-from acc_controller.supervisor import NS, Supervisor, SupervisorParams, TickStatus, effective_accel
+from acc_controller.errors import ParameterError
+from acc_controller.prediction import Estimate
+from acc_controller.supervisor import (
+    NS, Supervisor, SupervisorParams, TickStatus, effective_accel, emergency_brake_needed,
+)
 from acc_sim.plant import PlantParams, VehicleState, kinematic_step
 
 
@@ -107,3 +111,46 @@ def test_out_of_order_estimates_are_sorted() -> None:
 def test_plant_step_unused_import_guard() -> None:
     """PlantParams defaults match the controller's acceleration limits."""
     assert PlantParams().accel_min_mps2 == Supervisor().mpc.params.accel_min_mps2
+
+
+def test_emergency_rule_by_hand() -> None:
+    """Closing at 6 m/s with a 1 s dead time and a_min = -6 needs 6 + 3 = 9 m."""
+    assert emergency_brake_needed(Estimate(8.9, 0.0), -6.0, -6.0, 2.0, 1.0)
+    assert not emergency_brake_needed(Estimate(9.1, 0.0), -6.0, -6.0, 2.0, 1.0)
+    # the pessimistic headway uses z sigma: 10 m with sigma 0.5 m and z = 2 is 9 m
+    assert emergency_brake_needed(Estimate(10.0, 0.25), -6.0, -6.0, 2.5, 1.0)
+    assert not emergency_brake_needed(Estimate(10.0, 0.25), -6.0, -6.0, 1.5, 1.0)
+    # an opening gap never needs it, however close
+    assert not emergency_brake_needed(Estimate(0.5, 0.0), 1.0, -6.0, 2.0, 1.0)
+
+
+def _closing(sup: Supervisor) -> None:
+    """A lead 12 m ahead closing at 8 m/s, ego at 20 m/s, set speed 20 m/s."""
+    for k in range(11):
+        s = k * NS // 10
+        sup.add_estimate(s, 20.0 - 8.0 * k / 10, 0.04)
+        sup.set_speed(s, 20.0)
+
+
+def test_emergency_layer_overrides_a_weak_mpc_action() -> None:
+    """Off (the paper): the MPC's own command. On: a_min, flagged, with the reason."""
+    paper = Supervisor()
+    _closing(paper)
+    r = paper.tick(NS)
+    assert r.status is TickStatus.SOLVED and r.accel_mps2 > -6.0 + 1e-3
+    guarded = Supervisor(params=SupervisorParams(emergency_brake=True))
+    _closing(guarded)
+    g = guarded.tick(NS)
+    assert g.status is TickStatus.EMERGENCY_BRAKE and g.accel_mps2 == -6.0
+    assert 'closing at 8.0 m/s' in g.detail and g.mpc is not None
+    # with a far lead the layer stays out of the way
+    calm = Supervisor(params=SupervisorParams(emergency_brake=True))
+    _feed(calm, 2.0)
+    assert calm.tick(2 * NS).status is TickStatus.SOLVED
+
+
+@pytest.mark.parametrize('field', ['emergency_sigma', 'emergency_reaction_s'])
+def test_emergency_parameters_validated(field: str) -> None:
+    """Negative z or dead time is refused, naming the parameter."""
+    with pytest.raises(ParameterError, match=field):
+        SupervisorParams(**{field: -1.0})

@@ -31,6 +31,11 @@ SUPERVISOR_DOCS = {
     'gap_tolerance_s': 'how far from Dt the previous estimate may be [s]',
     'history_s': 'how much estimate and command history to keep [s]',
     'set_speed_mps': 'driver-set speed v_s until /acc/set_speed says otherwise [m/s]',
+    'emergency_brake': 'command a_min when the pessimistic headway cannot absorb the '
+                       'closing speed (not in the paper; off = the paper\'s controller)',
+    'emergency_sigma': 'z of the pessimistic headway p - z sigma used by emergency_brake',
+    'emergency_reaction_s': 'dead time before full braking acts, for emergency_brake [s] '
+                            '(control period + actuator lag)',
 }
 
 

@@ -19,6 +19,15 @@ Watchdog: no estimate, the newest estimate older than ``estimate_timeout_s``, or
 ego speed newer than ``odom_timeout_s`` -> fallback braking (``fallback_accel_mps2``,
 or a_min when the last known mean headway is inside d_s + T_s v), flagged in the status.
 It never acts on stale data silently.
+
+Emergency braking (not in the paper; off by default, ``emergency_brake``): the paper's
+MPC treats the safety constraint as soft with a linear penalty rho delta. Once the
+constraint cannot be met, braking harder only buys rho per metre of slack, which the
+speed-tracking and comfort terms can outweigh, so the MPC may brake less while a
+collision approaches. With the layer on, a tick commands a_min instead of the MPC's
+action whenever the pessimistic headway p_k - z sigma_k cannot absorb the mean closing
+speed c = max(0, -p'_k) under full braking after a dead time T_r:
+c T_r + c^2 / (2 |a_min|) > p_k - z sigma_k (:func:`emergency_brake_needed`).
 """
 
 from __future__ import annotations
@@ -33,7 +42,7 @@ from typing import NamedTuple
 from acc_controller.errors import InputError, ParameterError
 from acc_controller.mpc import MpcInput, MpcResult, StochasticMpc, fallback_accel
 from acc_controller.params import MpcParams
-from acc_controller.prediction import Estimate
+from acc_controller.prediction import Estimate, relative_speed
 
 NS = 1_000_000_000
 
@@ -48,6 +57,7 @@ class TickStatus(Enum):
     NO_HISTORY = 'no_history'
     NO_ODOMETRY = 'no_odometry'
     BAD_INPUT = 'bad_input'
+    EMERGENCY_BRAKE = 'emergency_brake'
 
 
 @dataclass(frozen=True)
@@ -61,6 +71,9 @@ class SupervisorParams:
     gap_tolerance_s: float = 0.06
     history_s: float = 5.0
     set_speed_mps: float = 20.0
+    emergency_brake: bool = False
+    emergency_sigma: float = 2.0
+    emergency_reaction_s: float = 1.0
 
     def __post_init__(self) -> None:
         """Validate the settings."""
@@ -73,6 +86,10 @@ class SupervisorParams:
             raise ParameterError('need 0 <= gap_tolerance_s < min_gap_s')
         if not math.isfinite(self.set_speed_mps) or self.set_speed_mps < 0:
             raise ParameterError(f'set_speed_mps must be >= 0, got {self.set_speed_mps}')
+        for name in ('emergency_sigma', 'emergency_reaction_s'):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val >= 0):
+                raise ParameterError(f'{name} must be >= 0, got {val}')
 
 
 class TickResult(NamedTuple):
@@ -87,6 +104,17 @@ class TickResult(NamedTuple):
     gap_s: float
     accel_prev_kinematic_mps2: float
     detail: str = ''
+
+
+def emergency_brake_needed(est: Estimate, rel_speed_mps: float, accel_min_mps2: float,
+                           sigma_factor: float, reaction_s: float) -> bool:
+    """True when full braking after ``reaction_s`` could not absorb the mean closing
+    speed within the pessimistic headway ``est.mean_m - sigma_factor * sigma``.
+
+    ``rel_speed_mps`` is p'_k (lead minus ego; negative when closing)."""
+    closing = max(0.0, -rel_speed_mps)
+    needed = closing * reaction_s + closing * closing / (2.0 * abs(accel_min_mps2))
+    return est.mean_m - sigma_factor * math.sqrt(est.var_m2) < needed
 
 
 def effective_accel(commands: list[tuple[int, float]], t0_ns: int, t1_ns: int) -> float:
@@ -244,5 +272,14 @@ class Supervisor:
             self.rejected_inputs += 1
             return self._fallback(now_ns, TickStatus.BAD_INPUT, est_age, odom_age, str(exc))
         status = TickStatus.SOLVED if res.ok else TickStatus.SOLVER_FALLBACK
-        return TickResult(now_ns, res.command_mps2, status, res, est_age, odom_age, gap, a_kin,
-                          res.status)
+        accel, detail = res.command_mps2, res.status
+        if sp.emergency_brake:
+            p = self.mpc.params
+            rel, _var = relative_speed(prev[1], cur[1], a_kin, gap)
+            if emergency_brake_needed(cur[1], rel, p.accel_min_mps2, sp.emergency_sigma,
+                                      sp.emergency_reaction_s):
+                accel, status = p.accel_min_mps2, TickStatus.EMERGENCY_BRAKE
+                detail = (f'closing at {-rel:.1f} m/s with {cur[1].mean_m:.1f} m '
+                          f'(sigma {math.sqrt(cur[1].var_m2):.2f} m): full braking; '
+                          f'MPC wanted {res.command_mps2:.2f} m/s^2')
+        return TickResult(now_ns, accel, status, res, est_age, odom_age, gap, a_kin, detail)

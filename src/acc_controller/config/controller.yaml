@@ -20,3 +20,6 @@ controller_node:
     estimate_timeout_s: 1.0
     odom_timeout_s: 1.0
     set_speed_mps: 20.0
+    emergency_brake: false      # not in the paper: a_min when p - z sigma cannot absorb the closing speed
+    emergency_sigma: 2.0
+    emergency_reaction_s: 1.0   # control period + actuator lag [s]

@@ -6,7 +6,9 @@ Controllers compared on identical scenarios (same plant, renderer seed and MPC):
   chance-constrained MPC;
 * ``mean``: the same ensemble but the variance set to 0, i.e. a certainty-equivalent MPC
   trusting the mean (what ignoring perception uncertainty buys);
-* ``oracle``: the true headway with zero variance (perfect perception, an upper bound).
+* ``oracle``: the true headway with zero variance (perfect perception, an upper bound);
+* ``ensemble_aeb`` (not in the paper, opt-in): ``ensemble`` with the supervisor's
+  emergency-braking layer on (``SupervisorParams.emergency_brake``).
 
 The batch follows the paper's Section IV-C: lead-speed traces with a standard deviation
 above 4 m/s (real highD traces when ``--highd DIR`` is given, otherwise the SYNTHETIC
@@ -30,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from acc_controller.supervisor import SupervisorParams
 from acc_msgs_py.report import RunSeries, plot_run, read_series, summarize
 from acc_sim.engine import EnsemblePerception, OraclePerception, Perception, run_in_process
 from acc_sim.plant import PlantParams
@@ -39,12 +42,13 @@ from acc_sim.profiles import Trace, load_highd, synthetic_batch
 from acc_sim.scenario import Scenario, load_scenario, scenario_from_dict
 
 CONTROLLERS = ('ensemble', 'mean', 'oracle')
+KNOWN_CONTROLLERS = CONTROLLERS + ('ensemble_aeb',)
 
 
 def _perception(name: str, estimator: Any) -> Perception:
     if name == 'oracle':
         return OraclePerception()
-    return EnsemblePerception(estimator, variance_scale=1.0 if name == 'ensemble' else 0.0)
+    return EnsemblePerception(estimator, variance_scale=0.0 if name == 'mean' else 1.0)
 
 
 def batch_scenarios(count: int, *, seed: int, duration_s: float,
@@ -177,8 +181,10 @@ def run_case(scenario: Scenario, out: Path, controllers: tuple[str, ...], estima
             import shutil
             shutil.rmtree(bag)
         t0 = time.perf_counter()
+        sup = SupervisorParams(set_speed_mps=scenario.set_speed_mps,
+                               emergency_brake=name.endswith('_aeb'))
         run_in_process(scenario, bag, perception=_perception(name, estimator),
-                       record_images=False, sim_params=sim_params)
+                       record_images=False, sim_params=sim_params, sup_params=sup)
         series = read_series(bag)
         summary = summarize(series)
         summary['wall_s'] = time.perf_counter() - t0
@@ -198,6 +204,10 @@ def cases_cli(args: Any) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     controllers = tuple(args.controllers.split(','))
+    unknown = sorted(set(controllers) - set(KNOWN_CONTROLLERS))
+    if unknown:
+        raise SystemExit(f'acc cases: unknown controller(s) {", ".join(unknown)}; known: '
+                         f'{", ".join(KNOWN_CONTROLLERS)}')
     estimator = HeadwayEstimator(args.checkpoint)
     sim_params = SimParams(plant=PlantParams(actuator_tau_s=args.actuator_tau))
     report: dict[str, Any] = {'checkpoint': str(args.checkpoint or 'shipped default'),

@@ -152,10 +152,13 @@ def register_cases(sub: Any) -> None:
     p.add_argument('--out', type=Path, default=Path('results'))
     p.add_argument('--checkpoint', help='ensemble checkpoint (default: the shipped one)')
     p.add_argument('--count', type=int, default=56, help='batch size')
-    p.add_argument('--duration', type=float, default=60.0, help='batch case length [s]')
+    p.add_argument('--duration', type=float, default=30.0, help='batch case length [s]')
     p.add_argument('--seed', type=int, default=1)
     p.add_argument('--highd', help='folder with highD recordings (NN_tracks.csv ...)')
-    p.add_argument('--controllers', default='ensemble,mean,oracle')
+    p.add_argument('--controllers', default='ensemble,mean,oracle,ensemble_aeb',
+                   help='comma-separated: ensemble (the paper), mean (variance ignored), '
+                        'oracle (true headway), ensemble_aeb (ensemble + the emergency-'
+                        'braking layer, not in the paper)')
     p.add_argument('--actuator-tau', type=float, default=0.5,
                    help='plant actuator lag [s]; 0 = the paper\'s ideal kinematics (Eq. 1)')
     p.set_defaults(func=cases_cli)
