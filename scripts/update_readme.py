@@ -54,6 +54,11 @@ def bench_block() -> str:
             if isinstance(v, dict) and 'median_us' in v:
                 out.append(f'| {k} | {v["median_us"]:.1f} | {v["p99_us"]:.1f} | '
                            f'{v["median_us"] / base:.1f}x |')
+        err = r.get('max_first_action_error_vs_tight_clarabel_mps2')
+        if err:
+            out += ['', 'Largest first-action error against Clarabel at tight tolerances, '
+                    'on the baseline states [m/s^2]: '
+                    + ', '.join(f'{k} {v:.1e}' for k, v in err.items()) + '.']
         out.append('')
     if (d / 'render.json').exists():
         r = json.loads((d / 'render.json').read_text())
