@@ -109,16 +109,42 @@ def _diag_values(s: RunSeries, name: str, key: str) -> list[float]:
     return out
 
 
+@dataclass(frozen=True)
+class FrameMetrics:
+    """Per-frame safety and comfort quantities of a run (ground truth, 10 Hz frames)."""
+
+    t: np.ndarray            # frame times [s]
+    d: np.ndarray            # true headway [m]
+    v: np.ndarray            # ego speed [m/s]
+    v_lead: np.ndarray       # lead speed [m/s]
+    ttc: np.ndarray          # time to collision [s] (inf while not closing)
+    safe: np.ndarray         # d >= d_s + T_s v
+    accel: np.ndarray        # ego acceleration between frames [m/s^2] (n - 1)
+    jerk: np.ndarray         # its rate [m/s^3] (n - 2)
+
+
+def frame_metrics(series: RunSeries, *, stop_distance_m: float = 15.0,
+                  time_headway_s: float = 0.0) -> FrameMetrics:
+    """The per-frame arrays :func:`summarize` and the batch pooling are computed from."""
+    s = series
+    n = min(len(s.gt_t), len(s.gt_d), len(s.ego_v), len(s.lead_v))
+    t, d = np.array(s.gt_t[:n], float), np.array(s.gt_d[:n], float)
+    v, vl = np.array(s.ego_v[:n], float), np.array(s.lead_v[:n], float)
+    closing = v - vl
+    ttc = np.where(closing > 1e-6, d / np.maximum(closing, 1e-9), np.inf)
+    safe = d >= stop_distance_m + time_headway_s * v
+    dt = np.diff(t)
+    accel = np.diff(v) / dt if n >= 2 else np.zeros(0)
+    jerk = np.diff(accel) / dt[1:] if n >= 3 else np.zeros(0)
+    return FrameMetrics(t, d, v, vl, ttc, safe, accel, jerk)
+
+
 def summarize(series: RunSeries, *, stop_distance_m: float = 15.0,
               time_headway_s: float = 0.0) -> dict[str, Any]:
     """Compute the run metrics (see the module docstring)."""
     s = series
-    t = np.array(s.gt_t)
-    d = np.array(s.gt_d)
-    n = min(len(t), len(s.ego_v), len(s.lead_v))
-    t, d = t[:n], d[:n]
-    v = np.array(s.ego_v[:n])
-    vl = np.array(s.lead_v[:n])
+    fm = frame_metrics(s, stop_distance_m=stop_distance_m, time_headway_s=time_headway_s)
+    t, d, v, vl, n = fm.t, fm.d, fm.v, fm.v_lead, fm.t.size
     out: dict[str, Any] = {'duration_s': float(t[-1] - t[0]) if n else 0.0, 'samples': n,
                            'bag_truncated': s.truncated}
     sim_final = (s.diagnostics.get('acc/sim') or [{}])[-1]
@@ -128,10 +154,7 @@ def summarize(series: RunSeries, *, stop_distance_m: float = 15.0,
         float(sim_final['collision_time_s']) if collided and 'collision_time_s' in sim_final
         else None)
     if n:
-        closing = v - vl
-        ttc = np.where(closing > 1e-6, d / np.maximum(closing, 1e-9), np.inf)
-        safe_line = stop_distance_m + time_headway_s * v
-        safe = d >= safe_line
+        ttc, safe = fm.ttc, fm.safe
         out['min_headway_m'] = float(d.min())
         out['min_ttc_s'] = float(ttc.min()) if np.isfinite(ttc).any() else None
         out['ttc_below_2s_share'] = float(np.mean(ttc < 2.0))
@@ -139,9 +162,7 @@ def summarize(series: RunSeries, *, stop_distance_m: float = 15.0,
         out['time_to_safety_s'] = float(t[np.argmax(safe)] - t[0]) if safe.any() else None
         out['unsafe_share'] = float(np.mean(~safe))
         if n >= 3:
-            dt = np.diff(t)
-            acc = np.diff(v) / dt
-            jerk = np.diff(acc) / dt[1:]
+            acc, jerk = fm.accel, fm.jerk
             out['jerk_max_abs_mps3'] = float(np.max(np.abs(jerk)))
             out['jerk_p95_abs_mps3'] = float(np.percentile(np.abs(jerk), 95))
             out['accel_max_abs_mps2'] = float(np.max(np.abs(acc)))

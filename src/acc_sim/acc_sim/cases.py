@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from acc_controller.supervisor import SupervisorParams
-from acc_msgs_py.report import RunSeries, plot_run, read_series, summarize
+from acc_msgs_py.report import RunSeries, frame_metrics, plot_run, read_series, summarize
 from acc_sim.engine import EnsemblePerception, OraclePerception, Perception, run_in_process
 from acc_sim.plant import PlantParams
 from acc_sim.plant import Collision
@@ -95,15 +95,12 @@ def _pooled(series: list[RunSeries], d_s: float = 15.0,
     ttc, tts, acc, jerk, unsafe, rmse, collisions, min_d = [], [], [], [], [], [], 0, []
     avoidable_collisions: list[int] = []
     for k, s in enumerate(series):
-        n = min(len(s.gt_d), len(s.ego_v), len(s.lead_v))
-        d, v, vl, t = (np.array(x[:n]) for x in (s.gt_d, s.ego_v, s.lead_v, s.gt_t))
-        closing = v - vl
-        ttc.append(np.where(closing > 1e-6, d / np.maximum(closing, 1e-9), np.inf))
-        safe = d >= d_s
+        fm = frame_metrics(s, stop_distance_m=d_s)
+        t, d, v, vl, safe = fm.t, fm.d, fm.v, fm.v_lead, fm.safe
+        ttc.append(fm.ttc)
         tts.append(float(t[np.argmax(safe)] - t[0]) if safe.any() else math.inf)
-        a = np.diff(v) / np.diff(t)
-        acc.append(np.abs(a))
-        jerk.append(np.abs(np.diff(a) / np.diff(t)[1:]))
+        acc.append(np.abs(fm.accel))
+        jerk.append(np.abs(fm.jerk))
         unsafe.append(float(np.mean(~safe)))
         # the episode ends at the contact, before a frame with d <= 0 is recorded: the
         # simulator's final diagnostics say whether it ended in a collision
