@@ -9,24 +9,16 @@ from pathlib import Path
 
 import pytest
 
-from acc_sim.cases import batch_scenarios, full_braking_collision
+from acc_sim.cases import batch_scenarios, full_braking_collision, open_loop_collision
 from acc_sim.plant import PlantParams
 from acc_sim.scenario import Scenario, scenario_from_dict
-from acc_sim.simcore import SimCore, SimParams
+from acc_sim.simcore import SimParams
 
 
 def _scenario(headway: float, rel_speed: float, lead: dict[str, object]) -> Scenario:
     return scenario_from_dict({'name': 't', 'duration_s': 8.0, 'set_speed_mps': 20.0,
                                'initial_headway_m': headway,
                                'initial_relative_speed_mps': rel_speed, 'lead': lead})
-
-
-def _constant_command(scenario: Scenario, accel: float, params: SimParams) -> bool:
-    core = SimCore(scenario, params, render=False)
-    core.set_command(accel)
-    while not core.done:
-        core.advance()
-    return core.collision is not None
 
 
 @pytest.mark.parametrize('tau', [0.0, 0.5])
@@ -42,9 +34,9 @@ def test_full_braking_bound(tau: float) -> None:
     assert (hit is not None) == (tau > 0)
     if hit is not None:
         assert 0 < hit.time_s < 2.0
-        assert all(_constant_command(tight, a, params) for a in (-5.0, -3.0, 0.0))
+        assert all(open_loop_collision(tight, a, params) is not None for a in (-5.0, -3.0, 0.0))
     else:
-        assert _constant_command(tight, -3.0, params)
+        assert open_loop_collision(tight, -3.0, params) is not None
 
 
 def test_batch_reports_avoidable_collisions(tmp_path: Path) -> None:

@@ -32,7 +32,8 @@ from scipy.special import erfinv
 from acc_controller.errors import InputError
 from acc_controller.params import MpcParams
 from acc_controller.prediction import (
-    Estimate, FloatArray, Prediction, check_estimate, predict,
+    Estimate, FloatArray, Prediction, check_estimate, predict, relative_speed,
+    variance_recursion,
 )
 
 INF = np.inf
@@ -137,16 +138,15 @@ class _Osqp:
             self.update = lambda q, lower, upper: self.api.update(q=q, l=lower, u=upper)
             self.warm_start = self.api.warm_start
 
-    def solve(self) -> tuple[str, FloatArray, FloatArray, float, bool]:
-        """Solve; return (status, x, y, objective, polished)."""
+    def solve(self) -> tuple[str, FloatArray, FloatArray, float]:
+        """Solve; return (status, x, y, objective)."""
         if self.ext is not None:
             self.ext.solve()
             info, sol = self.ext.info, self.ext.solution
             status = 'solved' if info.status_val == _OSQP_SOLVED else str(info.status)
-            return status, sol.x, sol.y, info.obj_val, info.status_polish == 1
+            return status, sol.x, sol.y, info.obj_val
         res = self.api.solve(raise_error=False)
-        return (str(res.info.status), res.x, res.y, res.info.obj_val,
-                res.info.status_polish == 1)
+        return str(res.info.status), res.x, res.y, res.info.obj_val
 
 
 def _block_shift(blocks: int, n: int) -> npt.NDArray[np.intp]:
@@ -161,11 +161,11 @@ class StochasticMpc:
 
     Solver settings (chosen on random states with ``bench/bench_mpc.py`` and a grid over
     OSQP's settings): no Ruiz scaling (P and A are small and already well scaled;
-    scaling doubled the iteration count and its tail), initial rho 10 (still adapted),
-    no over-relaxation (alpha 1), termination checked every 10 iterations, tolerance
-    ``solver_eps`` (1e-6), then solution polishing, which recovers the exact active-set
-    solution (first action within 1e-7 of Clarabel); without polishing the first action
-    would still be within about 6e-5.
+    scaling doubled the iteration count and its tail), rho fixed at 10 (adaptive rho
+    off), no over-relaxation (alpha 1), termination checked every 10 iterations,
+    tolerance ``solver_eps`` (1e-6), then solution polishing, which recovers the
+    active-set solution (first action within about 3e-6 of Clarabel at tight
+    tolerances); without polishing it would still be within about 6e-5.
     """
 
     def __init__(self, params: MpcParams | None = None, *, use_compiled: bool = True) -> None:
@@ -194,7 +194,6 @@ class StochasticMpc:
             use_compiled=use_compiled)
         self._warm: tuple[FloatArray, FloatArray] | None = None
         self.last_build_us = math.nan
-        self.last_polished = False
         # constant pieces of q, l, u (the state enters only through a few scalars)
         self._steps = np.arange(1, n + 1, dtype=float)
         self._shift = _block_shift(2, n)
@@ -226,10 +225,7 @@ class StochasticMpc:
                 raise InputError(f'{name} is not finite: {val}')
         if inp.speed_mps < 0:
             raise InputError(f'speed_mps must be >= 0, got {inp.speed_mps}')
-        gap = inp.gap_s if inp.gap_s is not None else self.params.step_s
-        if not gap > 0:
-            raise InputError(f'estimate gap must be > 0, got {gap}')
-        return a_kin
+        return a_kin     # the estimate gap is checked by prediction.relative_speed
 
     def build(self, inp: MpcInput) -> tuple[FloatArray, FloatArray, FloatArray, Prediction]:
         """Return (q, l, u, prediction) of the QP for ``inp`` (the fast path of Prop. 2:
@@ -243,14 +239,8 @@ class StochasticMpc:
         a_kin = self._check(inp)
         dt = p.step_s
         gap = inp.gap_s if inp.gap_s is not None else dt
-        rel_k = (inp.cur.mean_m - inp.prev.mean_m) / gap - a_kin * gap / 2.0
-        var_rel_k = (inp.cur.var_m2 + inp.prev.var_m2) / (gap * gap)
-        s2, sr2 = inp.cur.var_m2, var_rel_k
-        var_p = [0.0] * n
-        var_rel = [0.0] * n
-        for i in range(n):
-            s2, sr2 = s2 + dt * dt * sr2, 2.0 / (dt * dt) * s2 + sr2
-            var_p[i], var_rel[i] = s2, sr2
+        rel_k, var_rel_k = relative_speed(inp.prev, inp.cur, a_kin, gap)
+        var_p, var_rel = variance_recursion(inp.cur.var_m2, var_rel_k, n, dt)
         var_arr = np.array(var_p)
         v0 = np.full(n, inp.speed_mps)
         p0 = inp.cur.mean_m + (rel_k * dt) * self._steps
@@ -286,7 +276,7 @@ class StochasticMpc:
         solver.update(q, lower, upper)
         if self._warm is not None:
             solver.warm_start(*self._warm)
-        status, x, y, obj, self.last_polished = solver.solve()
+        status, x, y, obj = solver.solve()
         elapsed_us = (time.perf_counter() - t0) * 1e6
         if status != 'solved' or x is None or not np.isfinite(x).all():
             self.reset()
@@ -295,10 +285,16 @@ class StochasticMpc:
         # last entry of each block repeated), prepared now, off the next solve's path
         self._warm = (x[self._shift], y[self._shift_y])
         a = np.minimum(np.maximum(x[:n], p.accel_min_mps2), p.accel_max_mps2)
+        return self._result('solved', a, tuple(max(d, 0.0) for d in x[n:].tolist()), pred,
+                            float(obj) + self._constant_cost(inp, pred), elapsed_us)
+
+    def _result(self, status: str, a: FloatArray, slack: tuple[float, ...], pred: Prediction,
+                cost: float, elapsed_us: float) -> MpcResult:
+        """The result for plan ``a``, with the predicted means it leads to."""
+        n = self._n
         means = (np.concatenate([pred.v0, pred.p0, pred.r0]) + self._F_all @ a).tolist()
-        cost = float(obj) + self._constant_cost(inp, pred)
-        return MpcResult('solved', tuple(a.tolist()), tuple(max(d, 0.0) for d in x[n:].tolist()),
-                         tuple(means[:n]), tuple(means[n:2 * n]), tuple(pred.var_p.tolist()),
+        return MpcResult(status, tuple(a.tolist()), slack, tuple(means[:n]),
+                         tuple(means[n:2 * n]), tuple(pred.var_p.tolist()),
                          tuple(means[2 * n:]), cost, elapsed_us)
 
     def _constant_cost(self, inp: MpcInput, pred: Prediction) -> float:
@@ -311,10 +307,4 @@ class StochasticMpc:
     def _fallback(self, inp: MpcInput, pred: Prediction, status: str, elapsed_us: float) -> MpcResult:
         p, n = self.params, self._n
         a = np.full(n, fallback_accel(p, inp.cur.mean_m, inp.speed_mps))
-        v = pred.v0 + pred.Fv @ a
-        return MpcResult(f'fallback:{status}', tuple(a.tolist()), tuple([0.0] * n),
-                         tuple(v.tolist()),
-                         tuple((pred.p0 + pred.Fp @ a).tolist()),
-                         tuple(pred.var_p.tolist()),
-                         tuple((pred.r0 + pred.Fr @ a).tolist()),
-                         math.nan, elapsed_us)
+        return self._result(f'fallback:{status}', a, (0.0,) * n, pred, math.nan, elapsed_us)

@@ -67,6 +67,21 @@ def relative_speed(prev: Estimate, cur: Estimate, accel_prev_mps2: float, gap_s:
     return rel, var
 
 
+def variance_recursion(var_m2: float, var_rel_m2: float, horizon_steps: int, step_s: float
+                       ) -> tuple[list[float], list[float]]:
+    """Prop. 2's variances over the horizon from s^2_k and s'^2_k: for i = 0..N-1,
+    s^2_{k+i+1} = s^2_{k+i} + Dt^2 s'^2_{k+i}, s'^2_{k+i+1} = (2/Dt^2) s^2_{k+i} + s'^2_{k+i}.
+    Returns (s^2_{k+1..k+N}, s'^2_{k+1..k+N})."""
+    dt = step_s
+    s2, sr2 = var_m2, var_rel_m2
+    var_p, var_rel = [], []
+    for _ in range(horizon_steps):
+        s2, sr2 = s2 + dt * dt * sr2, 2.0 / (dt * dt) * s2 + sr2
+        var_p.append(s2)
+        var_rel.append(sr2)
+    return var_p, var_rel
+
+
 def predict(prev: Estimate, cur: Estimate, *, accel_prev_mps2: float, speed_mps: float,
             horizon_steps: int, step_s: float, gap_s: float | None = None) -> Prediction:
     """Propagate Prop. 2's recursion over the horizon as affine maps of a.
@@ -87,19 +102,17 @@ def predict(prev: Estimate, cur: Estimate, *, accel_prev_mps2: float, speed_mps:
     p_off, p_row = cur.mean_m, np.zeros(n)
     r_off, r_row = rel_k, np.zeros(n)
     v_off, v_row = speed_mps, np.zeros(n)
-    s2, sr2 = cur.var_m2, var_rel_k
-    out = {k: [] for k in ('p0', 'Fp', 'r0', 'Fr', 'v0', 'Fv', 'vp', 'vr')}
+    var_p, var_rel = variance_recursion(cur.var_m2, var_rel_k, n, dt)
+    out = {k: [] for k in ('p0', 'Fp', 'r0', 'Fr', 'v0', 'Fv')}
     for i in range(n):
         e = np.zeros(n)
         e[i] = 1.0
         p_off, p_row = p_off + r_off * dt, p_row + r_row * dt - e * dt * dt / 2.0
-        s2, sr2 = s2 + dt * dt * sr2, 2.0 / (dt * dt) * s2 + sr2
         r_off, r_row = r_off, r_row - e * dt
         v_off, v_row = v_off, v_row + e * dt
         for key, val in (('p0', p_off), ('Fp', p_row.copy()), ('r0', r_off),
-                         ('Fr', r_row.copy()), ('v0', v_off), ('Fv', v_row.copy()),
-                         ('vp', s2), ('vr', sr2)):
+                         ('Fr', r_row.copy()), ('v0', v_off), ('Fv', v_row.copy())):
             out[key].append(val)
     return Prediction(np.array(out['v0']), np.array(out['Fv']), np.array(out['p0']),
                       np.array(out['Fp']), np.array(out['r0']), np.array(out['Fr']),
-                      np.array(out['vp']), np.array(out['vr']), rel_k, var_rel_k)
+                      np.array(var_p), np.array(var_rel), rel_k, var_rel_k)

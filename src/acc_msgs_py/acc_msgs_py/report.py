@@ -139,6 +139,23 @@ def frame_metrics(series: RunSeries, *, stop_distance_m: float = 15.0,
     return FrameMetrics(t, d, v, vl, ttc, safe, accel, jerk)
 
 
+def collision(series: RunSeries, fm: FrameMetrics | None = None) -> tuple[bool, float | None]:
+    """Whether the run ended in a collision, and when [s].
+
+    The episode ends at the contact, usually before a frame with d <= 0 is recorded, so
+    the simulator's final diagnostics decide as well."""
+    fm = fm or frame_metrics(series)
+    t, d = fm.t, fm.d
+    sim_final = (series.diagnostics.get('acc/sim') or [{}])[-1]
+    touched = bool(d.size and d.min() <= 0)
+    collided = touched or sim_final.get('message') == 'collision'
+    if touched:
+        return True, float(t[np.argmax(d <= 0)])
+    if collided and 'collision_time_s' in sim_final:
+        return True, float(sim_final['collision_time_s'])
+    return collided, None
+
+
 def summarize(series: RunSeries, *, stop_distance_m: float = 15.0,
               time_headway_s: float = 0.0) -> dict[str, Any]:
     """Compute the run metrics (see the module docstring)."""
@@ -148,11 +165,7 @@ def summarize(series: RunSeries, *, stop_distance_m: float = 15.0,
     out: dict[str, Any] = {'duration_s': float(t[-1] - t[0]) if n else 0.0, 'samples': n,
                            'bag_truncated': s.truncated}
     sim_final = (s.diagnostics.get('acc/sim') or [{}])[-1]
-    collided = bool(n and d.min() <= 0) or sim_final.get('message') == 'collision'
-    out['collision'] = collided
-    out['collision_time_s'] = float(t[np.argmax(d <= 0)]) if n and d.min() <= 0 else (
-        float(sim_final['collision_time_s']) if collided and 'collision_time_s' in sim_final
-        else None)
+    out['collision'], out['collision_time_s'] = collision(s, fm)
     if n:
         ttc, safe = fm.ttc, fm.safe
         out['min_headway_m'] = float(d.min())

@@ -101,11 +101,28 @@ class StereoRig:
                 pitch_deg: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Project road-frame points to continuous pixel coordinates (u, v)."""
         x, y, z = self.world_to_camera(side, lateral_m, up_m, forward_m, pitch_deg)
-        if np.any(z <= 1e-3):
-            raise RenderError('a point lies behind the camera')
+        _check_in_front(z)
         return self.fx * x / z + self.cx, self.fy * y / z + self.cy
+
+    def project_both(self, lateral_m: npt.ArrayLike, up_m: npt.ArrayLike,
+                     forward_m: npt.ArrayLike, pitch_deg: float | None = None
+                     ) -> tuple[dict[Side, np.ndarray], np.ndarray]:
+        """:meth:`project` into both cameras at once: ({side: u}, v). The cameras differ
+        only in their lateral position, so rows and depths are computed once (the same
+        arithmetic, the same values)."""
+        _x, y, z = self.world_to_camera(Side.LEFT, lateral_m, up_m, forward_m, pitch_deg)
+        _check_in_front(z)
+        lateral = np.asarray(lateral_m, float)
+        us = {side: self.fx * (lateral - self.camera_x_m(side)) / z + self.cx for side in Side}
+        return us, self.fy * y / z + self.cy
 
     def projection_matrix(self, side: Side) -> list[float]:
         """3x4 row-major P as in sensor_msgs/CameraInfo (right: P[3] = -fx * B)."""
         tx = 0.0 if side is Side.LEFT else -self.fx * self.baseline_m
         return [self.fx, 0.0, self.cx, tx, 0.0, self.fy, self.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+
+
+def _check_in_front(z: np.ndarray) -> None:
+    """Raise :class:`RenderError` unless every depth is in front of the camera."""
+    if np.any(z <= 1e-3):
+        raise RenderError('a point lies behind the camera')

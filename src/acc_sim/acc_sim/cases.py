@@ -33,7 +33,9 @@ from typing import Any
 import numpy as np
 
 from acc_controller.supervisor import SupervisorParams
-from acc_msgs_py.report import RunSeries, frame_metrics, plot_run, read_series, summarize
+from acc_msgs_py.report import (
+    RunSeries, collision, frame_metrics, plot_run, read_series, summarize,
+)
 from acc_sim.engine import EnsemblePerception, OraclePerception, Perception, run_in_process
 from acc_sim.plant import PlantParams
 from acc_sim.plant import Collision
@@ -74,20 +76,27 @@ def batch_scenarios(count: int, *, seed: int, duration_s: float,
     return scenarios, source
 
 
+def open_loop_collision(scenario: Scenario, accel_mps2: float,
+                        sim_params: SimParams | None = None) -> Collision | None:
+    """Run ``scenario`` with the command held at ``accel_mps2`` from t = 0 (no
+    perception, no controller); return its collision, if any."""
+    core = SimCore(scenario, sim_params, render=False)
+    core.set_command(accel_mps2)
+    while not core.done:
+        core.advance()
+    return core.collision
+
+
 def full_braking_collision(scenario: Scenario, sim_params: SimParams | None = None
                            ) -> Collision | None:
-    """Run ``scenario`` with the command held at the plant's a_min from t = 0 (no
-    perception, no controller); return its collision, if any.
+    """:func:`open_loop_collision` at the plant's a_min.
 
     With a first-order actuator lag the ego's acceleration is a monotone function of the
     command history and its speed stops at 0, so this ego is at every instant at or
     behind the ego of any admissible command sequence: if it collides, so does every
     controller."""
-    core = SimCore(scenario, sim_params, render=False)
-    core.set_command(core.params.plant.accel_min_mps2)
-    while not core.done:
-        core.advance()
-    return core.collision
+    params = sim_params or SimParams()
+    return open_loop_collision(scenario, params.plant.accel_min_mps2, params)
 
 
 def _pooled(series: list[RunSeries], d_s: float = 15.0,
@@ -102,9 +111,7 @@ def _pooled(series: list[RunSeries], d_s: float = 15.0,
         acc.append(np.abs(fm.accel))
         jerk.append(np.abs(fm.jerk))
         unsafe.append(float(np.mean(~safe)))
-        # the episode ends at the contact, before a frame with d <= 0 is recorded: the
-        # simulator's final diagnostics say whether it ended in a collision
-        collided = bool(summarize(s)['collision'])
+        collided = collision(s, fm)[0]
         collisions += int(collided)
         if collided and not (unavoidable and unavoidable[k]):
             avoidable_collisions.append(k)

@@ -475,24 +475,16 @@ class StereoRenderer:
         z0 = state.headway_m + rig.camera_to_front_bumper_m
         n_parts = len(self.shape.parts)
         pts = np.vstack([self._part_corners, self._shadow_corners(state)])
-        lateral = pts[:, 0] + state.lateral_offset_m
-        # the cameras differ only in their lateral position: rows and depths are shared
-        # (the same arithmetic as StereoRig.project, done once for both)
-        _x, y, z = rig.world_to_camera(Side.LEFT, lateral, pts[:, 1], pts[:, 2] + z0,
-                                       rig.pitch_deg + state.pitch_jitter_deg)
-        if np.any(z <= 1e-3):
-            raise RenderError('a point lies behind the camera')
-        v = rig.fy * y / z + rig.cy
-        us = {side: rig.fx * (lateral - rig.camera_x_m(side)) / z + rig.cx for side in Side}
-        u_all = np.concatenate([us[Side.LEFT][:4 * n_parts], us[Side.RIGHT][:4 * n_parts]])
-        v_parts = v[:4 * n_parts]
-        iu, iv = _inset(u_all.reshape(2 * n_parts, 4), np.concatenate([v_parts, v_parts])
-                        .reshape(2 * n_parts, 4))
+        us, v = rig.project_both(pts[:, 0] + state.lateral_offset_m, pts[:, 1],
+                                 pts[:, 2] + z0, rig.pitch_deg + state.pitch_jitter_deg)
+        quads = 4 * n_parts          # corners of the parts; the shadow's 4 follow
+        # one inset call for the parts of both cameras (rows are the same in both)
+        iu, iv = _inset(np.concatenate([us[side][:quads] for side in Side]).reshape(-1, 4),
+                        np.tile(v[:quads], len(Side)).reshape(-1, 4))
         out = {}
         for k, side in enumerate(Side):
-            pu = np.concatenate([iu[k * n_parts:(k + 1) * n_parts],
-                                 us[side][4 * n_parts:][None]])
-            pv = np.concatenate([iv[k * n_parts:(k + 1) * n_parts], v[4 * n_parts:][None]])
+            pu = np.concatenate([iu[k * n_parts:(k + 1) * n_parts], us[side][quads:][None]])
+            pv = np.concatenate([iv[k * n_parts:(k + 1) * n_parts], v[quads:][None]])
             out[side] = (self._visible_parts(side, state), self._to_fixed(pu, pv))
         return out
 
@@ -502,7 +494,7 @@ class StereoRenderer:
         visible, polys = self._geometry(state)[side]
         return [self.shape.parts[i] for i in visible], polys[visible]
 
-    def _draw_lead(self, img: Image, polys: np.ndarray, visible: list[int],
+    def _draw_lead(self, img: Image, visible: list[int], polys: np.ndarray,
                    shades: list[tuple[float, float, float]]) -> None:
         """Fill the shadow, then the visible parts in order."""
         cv2.fillPoly(img, [polys[-1]], shades[-1], cv2.LINE_AA, _SHIFT)
@@ -544,7 +536,7 @@ class StereoRenderer:
         flat = canvas.reshape(-1, 3)
         flat[idx] = np.clip(flat[idx] * (1 - alpha) + paint * alpha, 0, 255).astype(np.uint8)
         if lead is not None:
-            self._draw_lead(canvas, lead[1], lead[0], lead[2])
+            self._draw_lead(canvas, *lead)
         top = _MARGIN + shift
         img = canvas[top:top + rig.height_px]
         if rng is None or not self.noise:
