@@ -162,6 +162,35 @@ REPLAY_TOPICS: tuple[Topic, ...] = (
     GT_LEAD_ODOM,
 )
 
+
+@dataclass(frozen=True)
+class NodeEndpoints:
+    """The contract topics one of the stack's nodes publishes and subscribes to."""
+
+    publishes: tuple[Topic, ...]
+    subscribes: tuple[Topic, ...]
+
+
+# Who talks on what, by node name. The nodes create exactly these endpoints (checked by
+# tests/acc_msgs_py/test_node_endpoints.py), and a node that must not start before its
+# peers are wired (the simulator, the replayer) waits until the graph shows every
+# endpoint of each peer it names, not just the peer's name: a node is in the graph from
+# its first line, while perception creates its topics only after loading and preparing
+# its model.
+NODE_ENDPOINTS: dict[str, NodeEndpoints] = {
+    'sim_node': NodeEndpoints(
+        publishes=(CLOCK, LEFT_IMAGE, RIGHT_IMAGE, LEFT_INFO, RIGHT_INFO, EGO_ODOM,
+                   GT_LEAD_ODOM, GT_HEADWAY, SET_SPEED, DIAGNOSTICS),
+        subscribes=(HEADWAY, ACCEL_CMD)),
+    'replay_node': NodeEndpoints(publishes=(*REPLAY_TOPICS, CLOCK, DIAGNOSTICS),
+                                 subscribes=(HEADWAY,)),
+    'perception_node': NodeEndpoints(publishes=(HEADWAY, HEADWAY_MEMBERS, DIAGNOSTICS),
+                                     subscribes=(LEFT_IMAGE, RIGHT_IMAGE)),
+    'controller_node': NodeEndpoints(publishes=(ACCEL_CMD, DIAGNOSTICS),
+                                     subscribes=(HEADWAY, EGO_ODOM, SET_SPEED)),
+    'recorder_node': NodeEndpoints(publishes=(), subscribes=ALL_TOPICS),
+}
+
 # Frames.
 FRAME_MAP = 'map'
 FRAME_EGO = 'base_link'

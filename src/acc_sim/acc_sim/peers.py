@@ -6,26 +6,66 @@ import threading
 import time
 from typing import Any, Iterable
 
+from acc_msgs_py import contract
 from acc_sim.errors import SimError
 
 
-def wait_for_nodes(node: Any, names: Iterable[str], timeout_s: float, settle_s: float,
+def not_ready(node: Any, names: Iterable[str]) -> list[str]:
+    """What still keeps ``node`` from talking to the peers ``names``, as sentences.
+
+    A peer is ready when it is in the graph and, if the contract lists its endpoints
+    (:data:`acc_msgs_py.contract.NODE_ENDPOINTS`), the graph shows every one of them;
+    ``node``'s own contract publishers and subscriptions must also have matched (same
+    topic, compatible QoS) at least as many endpoints as the ready peers offer. An empty
+    list means ready. Peers without a contract entry are checked by name only.
+    """
+    wanted = tuple(dict.fromkeys(names))
+    present = set(node.get_node_names())
+    problems = [f'{n} is not in the graph' for n in wanted if n not in present]
+    need_subs: dict[str, int] = {}
+    need_pubs: dict[str, int] = {}
+    for name in wanted:
+        ends = contract.NODE_ENDPOINTS.get(name)
+        if name not in present or ends is None:
+            continue
+        for kind, topics, lookup, need in (
+                ('publish', ends.publishes, node.get_publishers_info_by_topic, need_pubs),
+                ('subscribe to', ends.subscribes, node.get_subscriptions_info_by_topic,
+                 need_subs)):
+            for topic in topics:
+                need[topic.name] = need.get(topic.name, 0) + 1
+                if name not in {info.node_name for info in lookup(topic.name)}:
+                    problems.append(f'{name} does not {kind} {topic.name} yet')
+    for pub in node.publishers:
+        got, want = pub.get_subscription_count(), need_subs.get(pub.topic_name, 0)
+        if pub.topic_name in contract.TOPICS_BY_NAME and got < want:
+            problems.append(f'our {pub.topic_name} publisher matched {got} of {want} readers')
+    for sub in node.subscriptions:
+        got, want = sub.get_publisher_count(), need_pubs.get(sub.topic_name, 0)
+        if sub.topic_name in contract.TOPICS_BY_NAME and got < want:
+            problems.append(f'our {sub.topic_name} subscription matched {got} of {want} writers')
+    return problems
+
+
+def wait_for_peers(node: Any, names: Iterable[str], timeout_s: float, settle_s: float,
                    stop: threading.Event) -> None:
-    """Block until every node in ``names`` is in the graph, then ``settle_s`` more.
+    """Block until :func:`not_ready` is empty for ``names``, then ``settle_s`` more (for
+    the peers to match each other's endpoints, which this node cannot see).
 
     Raises:
-        SimError: if they do not all appear within ``timeout_s``.
+        SimError: if they are not ready within ``timeout_s``; the message lists what is
+            missing.
     """
-    wanted = set(names)
+    wanted = tuple(names)
     if not wanted:
         return
     deadline = time.monotonic() + timeout_s
     while not stop.is_set():
-        missing = wanted - set(node.get_node_names())
-        if not missing:
+        problems = not_ready(node, wanted)
+        if not problems:
             break
         if time.monotonic() > deadline:
-            raise SimError(f'nodes never appeared: {", ".join(sorted(missing))}')
+            raise SimError(f'peers not ready after {timeout_s:g} s: {"; ".join(problems)}')
         time.sleep(0.05)
     time.sleep(settle_s)
 

@@ -24,7 +24,7 @@ from acc_msgs_py.errors import BagError, ContractError
 from acc_msgs_py.node_util import Counter, declare_dataclass, diagnostic_status, run_node
 from acc_sim import messages
 from acc_sim.errors import SimError
-from acc_sim.peers import StampWaiter, wait_for_nodes
+from acc_sim.peers import StampWaiter, wait_for_peers
 
 
 @dataclass(frozen=True)
@@ -49,8 +49,9 @@ class ReplayParams:
 
 DOCS = {'bag': 'bag directory to replay', 'mode': 'lockstep or realtime',
         'rate': 'realtime playback factor', 'deadline_s': 'lockstep wait per estimate [s]',
-        'wait_for_nodes': 'nodes that must be up before playback',
-        'settle_s': 'extra wall time for discovery [s]',
+        'wait_for_nodes': 'nodes that must be up, with all their contract topics in the '
+                          'graph, before playback',
+        'settle_s': 'extra wall time after they are ready, for them to match each other [s]',
         'startup_timeout_s': 'how long to wait for those nodes [s]'}
 
 
@@ -63,7 +64,7 @@ class ReplayNode(Node):
         self.params = declare_dataclass(self, ReplayParams, DOCS)
         self.reader = BagReader(self.params.bag)
         self.pubs = {t.name: self.create_publisher(t.python_type(), t.name, t.qos.to_rclpy())
-                     for t in (*contract.REPLAY_TOPICS, contract.CLOCK, contract.DIAGNOSTICS)}
+                     for t in contract.NODE_ENDPOINTS['replay_node'].publishes}
         self._estimates = StampWaiter()
         self.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name,
                                  self.on_headway, contract.HEADWAY.qos.to_rclpy())
@@ -84,7 +85,7 @@ class ReplayNode(Node):
 
     def _run(self) -> None:
         try:
-            wait_for_nodes(self, self.params.wait_for_nodes, self.params.startup_timeout_s,
+            wait_for_peers(self, self.params.wait_for_nodes, self.params.startup_timeout_s,
                            self.params.settle_s, self._stop)
             self._play()
         except (SimError, BagError) as exc:

@@ -29,7 +29,7 @@ from acc_msgs_py.errors import ContractError
 from acc_msgs_py.node_util import Counter, declare_dataclass, run_node
 from acc_sim import messages
 from acc_sim.errors import SimError
-from acc_sim.peers import StampWaiter, wait_for_nodes
+from acc_sim.peers import StampWaiter, wait_for_peers
 from acc_sim.scenario import load_scenario
 from acc_sim.simcore import SimCore
 
@@ -60,9 +60,10 @@ DOCS = {'scenario': 'shipped scenario name or path to a scenario YAML',
         'rate': 'real-time factor in realtime mode',
         'deadline_s': 'lockstep: wall-clock wait for an estimate or command before it counts '
                       'as a missed deadline [s]',
-        'wait_for_nodes': 'node names that must be up before the simulation starts',
+        'wait_for_nodes': 'nodes that must be up, with every contract topic they publish or '
+                          'subscribe to in the graph, before the simulation starts',
         'startup_timeout_s': 'how long to wait for those nodes [s]',
-        'settle_s': 'extra wall time after they appear, for discovery to finish [s]',
+        'settle_s': 'extra wall time after they are ready, for them to match each other [s]',
         'exit_on_finish': 'shut down when the scenario ends'}
 
 
@@ -77,10 +78,7 @@ class SimNode(Node):
         self.core = SimCore(self.scenario)
         self.rejections = Counter(self.get_logger())
         self.pubs = {t.name: self.create_publisher(t.python_type(), t.name, t.qos.to_rclpy())
-                     for t in (contract.CLOCK, contract.LEFT_IMAGE, contract.RIGHT_IMAGE,
-                               contract.LEFT_INFO, contract.RIGHT_INFO, contract.EGO_ODOM,
-                               contract.GT_LEAD_ODOM, contract.GT_HEADWAY, contract.SET_SPEED,
-                               contract.DIAGNOSTICS)}
+                     for t in contract.NODE_ENDPOINTS['sim_node'].publishes}
         self._estimates = StampWaiter()
         self._commands = StampWaiter()
         self._latest_cmd: float | None = None
@@ -119,7 +117,7 @@ class SimNode(Node):
 
     def _run(self) -> None:
         try:
-            wait_for_nodes(self, self.params.wait_for_nodes, self.params.startup_timeout_s,
+            wait_for_peers(self, self.params.wait_for_nodes, self.params.startup_timeout_s,
                            self.params.settle_s, self._stop)
             self._simulate()
         except SimError as exc:

@@ -4,7 +4,7 @@ sim_node:
     mode: lockstep          # lockstep | realtime
     rate: 1.0               # real-time factor (realtime mode)
     deadline_s: 30.0        # lockstep wait before a missed deadline [s, wall]
-    wait_for_nodes: [perception_node, controller_node]
+    wait_for_nodes: [perception_node, controller_node]   # ready = all contract topics up
     startup_timeout_s: 60.0
     settle_s: 1.0
     exit_on_finish: true
