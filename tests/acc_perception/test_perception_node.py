@@ -76,8 +76,8 @@ def test_pairs_skips_and_rejects(rclpy_context: Any, tiny_checkpoint: Path) -> N
         spin(20.0, lambda: any(convert.headway_from_msg(m).stamp_ns == 3004 for m in got))
         burst = [convert.headway_from_msg(m).stamp_ns for m in got
                  if convert.headway_from_msg(m).stamp_ns >= 3000]
-        # older pairs are skipped: by the depth-2 image QoS (overwritten in the reader's
-        # queue) and by the pairer's single slot; never worked through as a backlog
+        # older pairs are skipped by the pairer's single slot (the callbacks only buffer,
+        # so all five arrive while the first is being inferred): never a backlog
         assert burst[-1] == 3004 and len(burst) <= 2
         assert node.pairer.skipped >= skipped_before
         assert node.pairer.unpaired >= 1
