@@ -52,6 +52,12 @@ def _commands(bag: Path) -> list[tuple[int, float]]:
             for _t, s, m in read_messages(bag, [contract.ACCEL_CMD.name])]
 
 
+def _outside_trained_range(bag: Path) -> int:
+    """Estimates in the bag whose mean lies outside the tiny model's 1-25 m training range."""
+    return sum(not 1.0 <= float(m.pose.pose.position.x) <= 25.0
+               for _t, _s, m in read_messages(bag, [contract.HEADWAY.name]))
+
+
 @pytest.fixture(scope='module')
 def dds_run(tiny_checkpoint: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """One short lockstep run over DDS, shared by the tests below."""
@@ -86,6 +92,8 @@ def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None
     # the first tick has a single estimate: documented no-history fallback, then 7 solves
     assert summary['min_headway_m'] > 0 and summary['solve_time_us']['count'] == 7
     assert summary['controller_fallback_ticks'] == 1
+    # perception's WARN count of out-of-range estimates agrees with the estimates recorded
+    assert summary['estimates_outside_trained_range'] == _outside_trained_range(out / 'bag')
     assert (out / 'run.png').stat().st_size > 20_000
     assert not _domain_procs(dds_run['domain'])
 
@@ -100,7 +108,9 @@ def test_in_process_gives_the_same_commands(dds_run: dict[str, Any], tmp_path: P
     dds, ip = _commands(dds_run['out'] / 'bag'), _commands(out / 'bag')
     assert [s for s, _ in dds] == [s for s, _ in ip]
     np.testing.assert_allclose([a for _, a in ip], [a for _, a in dds], atol=1e-6, rtol=0)
-    assert json.loads((out / 'summary.json').read_text())['collision'] is False
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['collision'] is False
+    assert summary['estimates_outside_trained_range'] == _outside_trained_range(out / 'bag')
 
 
 def test_replay_reproduces_estimates(dds_run: dict[str, Any], tmp_path: Path) -> None:

@@ -209,6 +209,9 @@ def summarize(series: RunSeries, *, stop_distance_m: float = 15.0,
         'estimates': int(float(sim_final.get('missed_estimate_deadlines', 0) or 0)),
         'commands': int(float(sim_final.get('missed_command_deadlines', 0) or 0))}
     out['inference_latency_s'] = _stats(_diag_values(s, 'acc/perception', 'inference_latency_s'))
+    # perception's count of estimates outside its model's training range (WARN status)
+    outside = _diag_values(s, 'acc/perception', 'outside_trained_range_pairs')
+    out['estimates_outside_trained_range'] = int(max(outside)) if outside else None
     out['solve_time_us'] = _stats(_diag_values(s, 'acc/controller', 'solve_time_us'))
     statuses = [r.get('status', '') for r in s.diagnostics.get('acc/controller', [])]
     out['controller_fallback_ticks'] = int(sum(1 for x in statuses if x and x != 'solved'))
@@ -310,6 +313,9 @@ def human_summary(summary: dict[str, Any]) -> str:
                          f"sigma {est['in_range_mean_sigma_m']:.2f} m, 1/2-sigma coverage "
                          f"{est['in_range_coverage_1sigma']:.0%}/"
                          f"{est['in_range_coverage_2sigma']:.0%}")
+    if summary.get('estimates_outside_trained_range'):
+        lines.append(f"  estimates outside the model's trained range: "
+                     f"{summary['estimates_outside_trained_range']} (perception WARN)")
     md = summary.get('missed_deadlines', {})
     lines.append(f"missed deadlines: {md.get('estimates', 0)} estimates, "
                  f"{md.get('commands', 0)} commands; fallback ticks "

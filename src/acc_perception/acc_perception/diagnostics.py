@@ -21,14 +21,39 @@ def estimate_messages(stamp_ns: int, est: PairEstimate, names: Sequence[str]) ->
                                                            est.member_vars_m2), names=names))
 
 
+def outside_trained_range(mean_m: float, trained_range_m: tuple[float, float] | None) -> bool:
+    """True when an estimate's mean lies outside the range the model was trained on."""
+    if trained_range_m is None:
+        return False
+    lo, hi = trained_range_m
+    return not lo <= mean_m <= hi
+
+
 def pair_diagnostics(stamp_ns: int, est: PairEstimate, *, processed: int, skipped: int,
-                     unpaired: int, rejected: int, mean_epistemic_share: float) -> Any:
-    """The DiagnosticArray reporting one processed pair."""
+                     unpaired: int, rejected: int, mean_epistemic_share: float,
+                     trained_range_m: tuple[float, float] | None = None,
+                     outside_range: int = 0) -> Any:
+    """The DiagnosticArray reporting one processed pair.
+
+    The status is WARN when the estimate's mean lies outside ``trained_range_m``: there
+    the ensemble's variance is not evidence of anything (it stays small while the mean
+    saturates near the range's end), so a consumer should not read a small sigma as
+    confidence. ``outside_range`` counts such pairs so far.
+    """
     msg = contract.DIAGNOSTICS.python_type()()
     convert.set_stamp(msg.header, stamp_ns)
-    msg.status = [diagnostic_status('acc/perception', 0, 'ok', {
+    values: dict[str, Any] = {
         'inference_latency_s': est.latency_s, 'processed_pairs': processed,
         'skipped_pairs': skipped, 'unpaired_frames': unpaired, 'rejected_inputs': rejected,
         'epistemic_share': epistemic_share(est), 'mean_epistemic_share': mean_epistemic_share,
-        'mean_m': est.mean_m, 'var_m2': est.var_m2})]
+        'mean_m': est.mean_m, 'var_m2': est.var_m2, 'outside_trained_range_pairs': outside_range}
+    level, message = 0, 'ok'
+    if trained_range_m is not None:
+        lo, hi = trained_range_m
+        values.update(trained_min_m=lo, trained_max_m=hi)
+        if outside_trained_range(est.mean_m, trained_range_m):
+            level = 1
+            message = (f'estimate {est.mean_m:.1f} m outside the trained {lo:g}-{hi:g} m '
+                       'range: its variance is not calibrated there')
+    msg.status = [diagnostic_status('acc/perception', level, message, values)]
     return msg

@@ -100,6 +100,18 @@ def freeze_for_shape(ensemble: Ensemble, left_u8: torch.Tensor, right_u8: torch.
         return torch.jit.optimize_for_inference(torch.jit.freeze(traced))
 
 
+def trained_range(manifest: dict[str, Any]) -> tuple[float, float] | None:
+    """The headway range [m] the checkpoint's training set covered, from its manifest
+    (None when the manifest does not say). Outside it the members' variances are not
+    calibrated: on the shipped model a lead 40-50 m ahead reads about 27 m with a sigma
+    below 1 m."""
+    settings = manifest.get('dataset', {}).get('settings', {})
+    lo, hi = settings.get('min_distance_m'), settings.get('max_distance_m')
+    if lo is None or hi is None:
+        return None
+    return float(lo), float(hi)
+
+
 class HeadwayEstimator:
     """Load a checkpoint once and estimate headways from uint8 RGB pairs of any size."""
 
@@ -113,6 +125,7 @@ class HeadwayEstimator:
         self.device = torch.device(opts.device)
         self.ensemble = ensemble.to(self.device).to(memory_format=torch.channels_last).eval()
         self.names: tuple[str, ...] = tuple(self.manifest['archs'])
+        self.trained_range_m = trained_range(self.manifest)
         # post-hoc calibration of the members' variances (see acc_perception.calibrate)
         self.variance_scale = float(self.manifest.get('calibration', {}).get('variance_scale',
                                                                              1.0))

@@ -17,7 +17,8 @@ from rclpy.node import Node
 from acc_msgs_py import contract, convert
 from acc_msgs_py.errors import ContractError
 from acc_msgs_py.node_util import Counter, declare_dataclass, run_node
-from acc_perception.diagnostics import epistemic_share, estimate_messages, pair_diagnostics
+from acc_perception.diagnostics import (epistemic_share, estimate_messages,
+                                        outside_trained_range, pair_diagnostics)
 from acc_perception.errors import PerceptionError
 from acc_perception.inference import HeadwayEstimator, InferenceOptions, PairEstimate
 from acc_perception.pairing import StereoPairer
@@ -72,6 +73,7 @@ class PerceptionNode(Node):
         self.processed = 0
         self.last_latency_s = float('nan')
         self.epistemic_share_sum = 0.0
+        self.outside_range = 0
         for topic, side in ((contract.LEFT_IMAGE, 'left'), (contract.RIGHT_IMAGE, 'right')):
             self.create_subscription(topic.python_type(), topic.name,
                                      lambda msg, s=side: self.on_image(s, msg),
@@ -125,10 +127,13 @@ class PerceptionNode(Node):
         self.processed += 1
         self.last_latency_s = est.latency_s
         self.epistemic_share_sum += epistemic_share(est)
+        trained = self.estimator.trained_range_m
+        self.outside_range += outside_trained_range(est.mean_m, trained)
         self.diag_pub.publish(pair_diagnostics(
             stamp_ns, est, processed=self.processed, skipped=self.pairer.skipped,
             unpaired=self.pairer.unpaired, rejected=self.rejections.total,
-            mean_epistemic_share=self.epistemic_share_sum / self.processed))
+            mean_epistemic_share=self.epistemic_share_sum / self.processed,
+            trained_range_m=trained, outside_range=self.outside_range))
 
     def close(self) -> None:
         """Stop the worker thread."""
