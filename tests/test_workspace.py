@@ -86,6 +86,16 @@ def test_packages_are_ament_python() -> None:
         assert list((ROOT / 'src' / pkg / 'config').glob('*.yaml')) or pkg == 'acc_msgs_py'
 
 
+def test_packages_type_check(tmp_path: Path) -> None:
+    """mypy finds no type error in the four packages (their own code; third-party
+    libraries without type information are taken as they are)."""
+    paths = [str(ROOT / 'src' / p / p) for p in PACKAGES]
+    proc = subprocess.run([sys.executable, '-m', 'mypy', '--ignore-missing-imports',
+                           '--cache-dir', str(tmp_path / 'cache'), *paths],
+                          capture_output=True, text=True, timeout=600, check=False)
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+
+
 def test_launch_file_parses_and_names_existing_executables() -> None:
     """ros2 launch is not on PyPI: check the file parses and names real executables."""
     tree = ast.parse((ROOT / 'src' / 'acc_sim' / 'launch' / 'acc.launch.py').read_text())

@@ -7,7 +7,7 @@ so the QP can be assembled once; variances do not depend on the accelerations.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -103,15 +103,17 @@ def predict(prev: Estimate, cur: Estimate, *, accel_prev_mps2: float, speed_mps:
     r_off, r_row = rel_k, np.zeros(n)
     v_off, v_row = speed_mps, np.zeros(n)
     var_p, var_rel = variance_recursion(cur.var_m2, var_rel_k, n, dt)
-    out = {k: [] for k in ('p0', 'Fp', 'r0', 'Fr', 'v0', 'Fv')}
+    out: dict[str, list[Any]] = {k: [] for k in ('p0', 'Fp', 'r0', 'Fr', 'v0', 'Fv')}
     for i in range(n):
         e = np.zeros(n)
         e[i] = 1.0
         p_off, p_row = p_off + r_off * dt, p_row + r_row * dt - e * dt * dt / 2.0
         r_off, r_row = r_off, r_row - e * dt
         v_off, v_row = v_off, v_row + e * dt
-        for key, val in (('p0', p_off), ('Fp', p_row.copy()), ('r0', r_off),
-                         ('Fr', r_row.copy()), ('v0', v_off), ('Fv', v_row.copy())):
+        step: tuple[tuple[str, Any], ...] = (
+            ('p0', p_off), ('Fp', p_row.copy()), ('r0', r_off), ('Fr', r_row.copy()),
+            ('v0', v_off), ('Fv', v_row.copy()))
+        for key, val in step:
             out[key].append(val)
     return Prediction(np.array(out['v0']), np.array(out['Fv']), np.array(out['p0']),
                       np.array(out['Fp']), np.array(out['r0']), np.array(out['Fr']),

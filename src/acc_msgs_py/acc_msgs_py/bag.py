@@ -118,7 +118,7 @@ class BagWriter:
         if self._closed:
             raise BagError('bag is closed')
         conn = self._connection(topic)
-        storage = self._writer.storage
+        storage: Any = self._writer.storage   # rosbags' MCAP writer (its chunk state)
         chunks_before = len(getattr(storage, 'chunks', ()))
         self._writer.write(conn, int(stamp_ns), data)
         self.counts[topic] += 1
@@ -140,7 +140,7 @@ class BagWriter:
 
     def flush(self) -> None:
         """Close the chunk being filled and push everything to disk."""
-        storage = self._writer.storage
+        storage: Any = self._writer.storage
         if storage is None or self._closed:
             return
         chunk = getattr(storage, 'chunk', None)

@@ -126,9 +126,10 @@ def rgb_to_image(rgb: RgbImage, *, stamp_ns: int, frame_id: str, encoding: str =
         raise ImageConversionError(f'unknown encoding {encoding!r}')
     channels, order = _ENCODINGS[encoding]
     height, width = rgb.shape[:2]
+    pix: npt.NDArray[np.uint8]
     if channels == 1:
-        pix = np.round(rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32))
-        pix = pix.astype(np.uint8)[:, :, None]
+        gray = np.round(rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32))
+        pix = gray.astype(np.uint8)[:, :, None]
     else:
         pix = rgb[:, :, list(order)]
         if channels == 4:
@@ -137,7 +138,8 @@ def rgb_to_image(rgb: RgbImage, *, stamp_ns: int, frame_id: str, encoding: str =
     if row_padding:
         rows = np.concatenate([rows, np.zeros((height, row_padding), np.uint8)], axis=1)
     if msg_type is None:
-        from sensor_msgs.msg import Image as msg_type  # noqa: N813
+        from sensor_msgs.msg import Image
+        msg_type = Image
     msg = msg_type()
     set_stamp(msg.header, stamp_ns)
     msg.header.frame_id = frame_id
@@ -166,7 +168,8 @@ def headway_to_msg(est: HeadwayEstimate, *, msg_type: Any = None) -> Any:
     """
     _check_gaussian(est.mean_m, est.var_m2, 'headway estimate')
     if msg_type is None:
-        from geometry_msgs.msg import PoseWithCovarianceStamped as msg_type  # noqa: N813
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+        msg_type = PoseWithCovarianceStamped
     msg = msg_type()
     set_stamp(msg.header, est.stamp_ns)
     msg.header.frame_id = contract.FRAME_EGO_FRONT_BUMPER
@@ -209,9 +212,11 @@ def members_to_msg(members: MemberEstimates, *, names: Sequence[str] = (),
     for i, (m, v) in enumerate(zip(members.means_m, members.vars_m2)):
         _check_gaussian(m, v, f'member {i}')
     if msg_type is None:
-        from std_msgs.msg import Float64MultiArray as msg_type  # noqa: N813
+        from std_msgs.msg import Float64MultiArray
+        msg_type = Float64MultiArray
     if dim_type is None:
-        from std_msgs.msg import MultiArrayDimension as dim_type  # noqa: N813
+        from std_msgs.msg import MultiArrayDimension
+        dim_type = MultiArrayDimension
     n = len(members.means_m)
     msg = msg_type()
     label0 = contract.MEMBERS_DIM_LABELS[0] + (':' + ','.join(names) if names else '')
@@ -257,7 +262,8 @@ def accel_to_msg(cmd: AccelCommand, *, msg_type: Any = None) -> Any:
     if not math.isfinite(cmd.accel_mps2):
         raise EstimateError(f'acceleration {cmd.accel_mps2} is not finite')
     if msg_type is None:
-        from geometry_msgs.msg import AccelStamped as msg_type  # noqa: N813
+        from geometry_msgs.msg import AccelStamped
+        msg_type = AccelStamped
     msg = msg_type()
     set_stamp(msg.header, cmd.stamp_ns)
     msg.header.frame_id = contract.FRAME_EGO

@@ -22,7 +22,7 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -84,7 +84,7 @@ class DatasetWriter:
                     f'{self.path} holds a dataset generated with other settings; '
                     'choose another directory or delete it')
             self.done = int(json.loads((self.path / 'progress.json').read_text())['done'])
-            mode = 'r+'
+            mode: Literal['r+', 'w+'] = 'r+'
         else:
             _write_json(mpath, manifest)
             self.done = 0

@@ -28,7 +28,7 @@ def declare_dataclass(node: Any, cls: type[T], docs: dict[str, str], *, prefix: 
         elif f.default is not dataclasses.MISSING:
             default = f.default
         else:
-            default = f.default_factory()  # type: ignore[misc]
+            default = f.default_factory()  # type: ignore[misc,operator]
         original = default
         desc = ParameterDescriptor(description=docs.get(f.name, f.name))
         is_str_list = isinstance(default, tuple) and 'str' in str(f.type)

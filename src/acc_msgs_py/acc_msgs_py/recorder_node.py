@@ -12,6 +12,7 @@ nothing already received is lost.
 
 from __future__ import annotations
 
+import functools
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -70,7 +71,7 @@ class RecorderNode(Node):
             qos = contract.QosSpec(max(topic.qos.depth, RECORDER_DEPTH), topic.qos.reliability,
                                    topic.qos.durability)
             self.create_subscription(topic.python_type(), topic.name,
-                                     lambda data, t=topic: self.on_message(t, data),
+                                     functools.partial(self.on_message, topic),
                                      qos.to_rclpy(), raw=True)
         self._flush_timer = self.create_timer(flush, self.writer.flush,
                                               clock=Clock(clock_type=ClockType.STEADY_TIME))

@@ -45,6 +45,9 @@ class Preprocess(nn.Module):
     and inference see identical pixels.
     """
 
+    mean: torch.Tensor   # buffers, registered in __init__
+    std: torch.Tensor
+
     def __init__(self, image_size: int) -> None:
         """Set the model's input size S."""
         super().__init__()
@@ -69,6 +72,9 @@ class Preprocess(nn.Module):
 
 class Member(nn.Module):
     """One ensemble member: siamese encoder + the paper's 2560-512-2 MLP head."""
+
+    target_mean_m: torch.Tensor   # buffers, registered in __init__
+    target_std_m: torch.Tensor
 
     def __init__(self, arch: str) -> None:
         """Build a randomly initialised member with encoder ``arch``."""

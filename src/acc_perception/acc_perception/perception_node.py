@@ -8,6 +8,7 @@ and publishes ``/perception/headway`` (stamped with the pair's stamp),
 
 from __future__ import annotations
 
+import functools
 import threading
 from dataclasses import dataclass
 from typing import Any
@@ -76,7 +77,7 @@ class PerceptionNode(Node):
         self.outside_range = 0
         for topic, side in ((contract.LEFT_IMAGE, 'left'), (contract.RIGHT_IMAGE, 'right')):
             self.create_subscription(topic.python_type(), topic.name,
-                                     lambda msg, s=side: self.on_image(s, msg),
+                                     functools.partial(self.on_image, side),
                                      topic.qos.to_rclpy())
         self.headway_pub = self.create_publisher(contract.HEADWAY.python_type(),
                                                  contract.HEADWAY.name,

@@ -225,7 +225,7 @@ def synthetic_trace(seed: int, *, duration_s: float = 120.0, rate_hz: float = 25
                 speeds[i] = v
                 i += 1
     speeds = np.clip(speeds, SPEED_MIN_MPS, SPEED_MAX_MPS)
-    return Trace(np.arange(n) * dt, speeds, label=f'synthetic:{seed}')
+    return Trace(np.arange(n, dtype=np.float64) * np.float64(dt), speeds, label=f'synthetic:{seed}')
 
 
 def synthetic_batch(count: int, seed: int, *, duration_s: float = 120.0,

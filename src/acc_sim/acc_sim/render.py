@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import Enum
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import cv2
 import numpy as np
@@ -384,7 +384,7 @@ class StereoRenderer:
             p0 = (int(x * _SCALE), int(y * _SCALE))
             p1 = (int((x - 0.25 * length) * _SCALE), int((y + length) * _SCALE))
             cv2.line(layer, p0, p1, int(rng.uniform(40, 110)), 1, cv2.LINE_AA, _SHIFT)
-        return cv2.merge([layer, layer, layer])
+        return cast(Image, cv2.merge([layer, layer, layer]))
 
     def _drop_layer(self, rng: np.random.Generator
                     ) -> list[tuple[int, int, int, int, npt.NDArray[np.float32],
@@ -438,7 +438,7 @@ class StereoRenderer:
         w = shape.width_m / 2 + 0.08
         near = -wx.shadow_length_m
         lat = wx.shadow_lateral_m
-        corners = ((-w + lat, 0.0, near), (w + lat, 0.0, near), (w, 0.0, shape.length_m * 0.8),
+        corners: tuple[tuple[float, float, float], ...] = ((-w + lat, 0.0, near), (w + lat, 0.0, near), (w, 0.0, shape.length_m * 0.8),
                    (-w, 0.0, shape.length_m * 0.8))
         z_near = state.headway_m + self.rig.camera_to_front_bumper_m + near
         if z_near < 0.3:
@@ -548,7 +548,7 @@ class StereoRenderer:
         if self._streaks:
             layer = self._streaks[int(rng.integers(len(self._streaks)))]
             off = int(rng.integers(self.rig.height_px))
-            img = cv2.add(img, layer[off:off + self.rig.height_px])
+            img = cast(Image, cv2.add(img, layer[off:off + self.rig.height_px]))
         if self._drops:
             # a drop shows a blurred, inverted and brightened view of what lies behind it:
             # patch (1 - w) + (0.85 blur(flip(patch)) + 30) w in float32, truncated
@@ -564,9 +564,10 @@ class StereoRenderer:
         k = int(rng.integers(len(self._noise_pos)))
         off = int(rng.integers(self.rig.height_px))
         rows = slice(off, off + self.rig.height_px)
-        img = cv2.subtract(cv2.add(img, self._noise_pos[k][rows]), self._noise_neg[k][rows])
+        img = cast(Image, cv2.subtract(cv2.add(img, self._noise_pos[k][rows]),
+                                       self._noise_neg[k][rows]))
         gain = float(rng.normal(1.0, 0.03))
-        return cv2.convertScaleAbs(img, alpha=gain, beta=0.0)
+        return cast(Image, cv2.convertScaleAbs(img, alpha=gain, beta=0.0))
 
     def render(self, state: SceneState, rng: np.random.Generator | None = None
                ) -> tuple[Image, Image]:

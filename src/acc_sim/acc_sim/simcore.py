@@ -57,7 +57,7 @@ class SimParams:
 class Frame(NamedTuple):
     """One camera frame and the ground truth at its stamp."""
 
-    index: int
+    index: int   # type: ignore[assignment]  # the frame number; shadows tuple.index
     stamp_ns: int
     left: np.ndarray
     right: np.ndarray
