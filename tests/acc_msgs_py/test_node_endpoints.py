@@ -114,3 +114,28 @@ def test_gate_waits_for_every_endpoint_of_a_peer(rclpy_context: Any) -> None:
     finally:
         peer.destroy_node()
         me.destroy_node()
+
+
+def test_gate_follows_a_consistent_remapping(rclpy_context: Any) -> None:
+    """With the same -r rule on both sides, the gate checks the remapped name."""
+    remap = ['--ros-args', '-r', f'{contract.ACCEL_CMD.name}:=/vehicle/accel_request']
+    me = rclpy.create_node('gate', context=rclpy_context, cli_args=remap)
+    peer = rclpy.create_node('controller_node', context=rclpy_context, cli_args=remap)
+    try:
+        me.create_subscription(contract.ACCEL_CMD.python_type(), contract.ACCEL_CMD.name,
+                               lambda _m: None, contract.ACCEL_CMD.qos.to_rclpy())
+        assert _until(lambda: 'controller_node' in me.get_node_names())
+        assert ('controller_node does not publish /vehicle/accel_request yet'
+                in not_ready(me, ['controller_node']))
+        ends = contract.NODE_ENDPOINTS['controller_node']
+        for t in ends.publishes:
+            peer.create_publisher(t.python_type(), t.name, t.qos.to_rclpy())
+        for t in ends.subscribes:
+            peer.create_subscription(t.python_type(), t.name, lambda _m: None,
+                                     t.qos.to_rclpy())
+        assert _until(lambda: not_ready(me, ['controller_node']) == [])
+        pubs = {t for t, _ in me.get_publisher_names_and_types_by_node('controller_node', '/')}
+        assert '/vehicle/accel_request' in pubs and contract.ACCEL_CMD.name not in pubs
+    finally:
+        peer.destroy_node()
+        me.destroy_node()

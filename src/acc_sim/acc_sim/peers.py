@@ -17,13 +17,17 @@ def not_ready(node: Any, names: Iterable[str]) -> list[str]:
     (:data:`acc_msgs_py.contract.NODE_ENDPOINTS`), the graph shows every one of them;
     ``node``'s own contract publishers and subscriptions must also have matched (same
     topic, compatible QoS) at least as many endpoints as the ready peers offer. An empty
-    list means ready. Peers without a contract entry are checked by name only.
+    list means ready. Peers without a contract entry are checked by name only. Topic
+    names go through ``node``'s own remapping rules, so a stack remapped consistently
+    (the same ``-r`` rules for every node) is checked on its real names.
     """
     wanted = tuple(dict.fromkeys(names))
     present = set(node.get_node_names())
     problems = [f'{n} is not in the graph' for n in wanted if n not in present]
     need_subs: dict[str, int] = {}
     need_pubs: dict[str, int] = {}
+    resolved = {t.name: node.resolve_topic_name(t.name) for t in contract.ALL_TOPICS}
+    ours = set(resolved.values())
     for name in wanted:
         ends = contract.NODE_ENDPOINTS.get(name)
         if name not in present or ends is None:
@@ -33,16 +37,17 @@ def not_ready(node: Any, names: Iterable[str]) -> list[str]:
                 ('subscribe to', ends.subscribes, node.get_subscriptions_info_by_topic,
                  need_subs)):
             for topic in topics:
-                need[topic.name] = need.get(topic.name, 0) + 1
-                if name not in {info.node_name for info in lookup(topic.name)}:
-                    problems.append(f'{name} does not {kind} {topic.name} yet')
+                real = resolved[topic.name]
+                need[real] = need.get(real, 0) + 1
+                if name not in {info.node_name for info in lookup(real)}:
+                    problems.append(f'{name} does not {kind} {real} yet')
     for pub in node.publishers:
         got, want = pub.get_subscription_count(), need_subs.get(pub.topic_name, 0)
-        if pub.topic_name in contract.TOPICS_BY_NAME and got < want:
+        if pub.topic_name in ours and got < want:
             problems.append(f'our {pub.topic_name} publisher matched {got} of {want} readers')
     for sub in node.subscriptions:
         got, want = sub.get_publisher_count(), need_pubs.get(sub.topic_name, 0)
-        if sub.topic_name in contract.TOPICS_BY_NAME and got < want:
+        if sub.topic_name in ours and got < want:
             problems.append(f'our {sub.topic_name} subscription matched {got} of {want} writers')
     return problems
 
