@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from acc_perception.checkpoint import load_checkpoint
-from acc_perception.diagnostics import outside_trained_range, pair_diagnostics
+from acc_perception.diagnostics import PairStats, outside_trained_range, pair_diagnostics
 from acc_perception.inference import PairEstimate, trained_range
 
 
@@ -46,3 +46,16 @@ def test_outside_the_trained_range_is_a_warning() -> None:
     unknown = pair_diagnostics(5, _est(80.0), processed=1, skipped=0, unpaired=0, rejected=0,
                                mean_epistemic_share=0.4)
     assert unknown.status[0].level == bytes([0]) and 'trained_max_m' not in _values(unknown)
+
+
+def test_pair_stats_count_pairs_share_and_out_of_range() -> None:
+    """The running counts the node and the engine report: processed pairs, the mean
+    epistemic share (0.2 / 0.5 for every pair here) and the out-of-range count."""
+    stats = PairStats((1.0, 25.0))
+    for mean in (10.0, 27.3, 0.5, 24.0):
+        stats.add(_est(mean))
+    assert stats.processed == 4 and stats.outside_range == 2
+    values = _values(stats.diagnostics(7, _est(24.0), skipped=1, unpaired=2, rejected=3))
+    assert values['processed_pairs'] == '4' and values['outside_trained_range_pairs'] == '2'
+    assert values['mean_epistemic_share'] == '0.4' and values['skipped_pairs'] == '1'
+    assert PairStats(None).outside_range == 0

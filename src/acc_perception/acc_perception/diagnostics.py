@@ -57,3 +57,30 @@ def pair_diagnostics(stamp_ns: int, est: PairEstimate, *, processed: int, skippe
                        'range: its variance is not calibrated there')
     msg.status = [diagnostic_status('acc/perception', level, message, values)]
     return msg
+
+
+class PairStats:
+    """The running counts behind perception's diagnostics, shared by the node and the
+    in-process engine: pairs processed, their mean epistemic share, and how many
+    estimates fell outside ``trained_range_m``."""
+
+    def __init__(self, trained_range_m: tuple[float, float] | None) -> None:
+        """Start counting for a model trained on ``trained_range_m`` (None: unknown)."""
+        self.trained_range_m = trained_range_m
+        self.processed = 0
+        self.outside_range = 0
+        self._share_sum = 0.0
+
+    def add(self, est: PairEstimate) -> None:
+        """Count one processed pair."""
+        self.processed += 1
+        self._share_sum += epistemic_share(est)
+        self.outside_range += outside_trained_range(est.mean_m, self.trained_range_m)
+
+    def diagnostics(self, stamp_ns: int, est: PairEstimate, *, skipped: int, unpaired: int,
+                    rejected: int) -> Any:
+        """:func:`pair_diagnostics` for the pair counted last."""
+        return pair_diagnostics(
+            stamp_ns, est, processed=self.processed, skipped=skipped, unpaired=unpaired,
+            rejected=rejected, mean_epistemic_share=self._share_sum / max(self.processed, 1),
+            trained_range_m=self.trained_range_m, outside_range=self.outside_range)

@@ -18,8 +18,7 @@ from rclpy.node import Node
 from acc_msgs_py import contract, convert
 from acc_msgs_py.errors import ContractError
 from acc_msgs_py.node_util import Counter, declare_dataclass, run_node
-from acc_perception.diagnostics import (epistemic_share, estimate_messages,
-                                        outside_trained_range, pair_diagnostics)
+from acc_perception.diagnostics import PairStats, estimate_messages
 from acc_perception.errors import PerceptionError
 from acc_perception.inference import HeadwayEstimator, InferenceOptions, PairEstimate
 from acc_perception.pairing import StereoPairer
@@ -71,10 +70,8 @@ class PerceptionNode(Node):
             self.get_logger().info(f'model prepared for {size}x{size} images in {took:.1f} s')
         self.pairer: StereoPairer[Any] = StereoPairer(self.params.pair_buffer)
         self.rejections = Counter(self.get_logger())
-        self.processed = 0
+        self.stats = PairStats(self.estimator.trained_range_m)
         self.last_latency_s = float('nan')
-        self.epistemic_share_sum = 0.0
-        self.outside_range = 0
         for topic, side in ((contract.LEFT_IMAGE, 'left'), (contract.RIGHT_IMAGE, 'right')):
             self.create_subscription(topic.python_type(), topic.name,
                                      functools.partial(self.on_image, side),
@@ -125,16 +122,11 @@ class PerceptionNode(Node):
         headway, members = estimate_messages(stamp_ns, est, self.estimator.names)
         self.headway_pub.publish(headway)
         self.members_pub.publish(members)
-        self.processed += 1
         self.last_latency_s = est.latency_s
-        self.epistemic_share_sum += epistemic_share(est)
-        trained = self.estimator.trained_range_m
-        self.outside_range += outside_trained_range(est.mean_m, trained)
-        self.diag_pub.publish(pair_diagnostics(
-            stamp_ns, est, processed=self.processed, skipped=self.pairer.skipped,
-            unpaired=self.pairer.unpaired, rejected=self.rejections.total,
-            mean_epistemic_share=self.epistemic_share_sum / self.processed,
-            trained_range_m=trained, outside_range=self.outside_range))
+        self.stats.add(est)
+        self.diag_pub.publish(self.stats.diagnostics(
+            stamp_ns, est, skipped=self.pairer.skipped, unpaired=self.pairer.unpaired,
+            rejected=self.rejections.total))
 
     def close(self) -> None:
         """Stop the worker thread."""

@@ -19,8 +19,7 @@ from acc_controller.params import MpcParams
 from acc_controller.supervisor import Supervisor, SupervisorParams, TickStatus
 from acc_msgs_py import contract, convert
 from acc_msgs_py.bag import BagWriter
-from acc_perception.diagnostics import (epistemic_share, estimate_messages,
-                                        outside_trained_range, pair_diagnostics)
+from acc_perception.diagnostics import PairStats, estimate_messages
 from acc_perception.inference import HeadwayEstimator, PairEstimate
 from acc_sim import messages
 from acc_sim.scenario import Scenario
@@ -94,7 +93,8 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
     supervisor.set_set_speed(scenario.set_speed_mps)
     rig = core.params.rig
     commands: list[tuple[int, float]] = []
-    processed, share_sum, fallbacks, ticks, outside = 0, 0.0, 0, 0, 0
+    stats = PairStats(perception.trained_range_m)
+    fallbacks, ticks = 0, 0
     wall0 = time.perf_counter()
     with BagWriter(bag_path) as bag:
         bag.write_message(contract.SET_SPEED.name, 0, messages.set_speed(scenario.set_speed_mps))
@@ -105,16 +105,12 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
             for topic, msg in messages.frame_messages(frame, rig, images=images):
                 bag.write_message(topic.name, s, msg)
             est = perception(frame)
-            processed += 1
-            share_sum += epistemic_share(est)
-            outside += outside_trained_range(est.mean_m, perception.trained_range_m)
+            stats.add(est)
             headway, members = estimate_messages(s, est, perception.names)
             bag.write_message(contract.HEADWAY.name, s, headway)
             bag.write_message(contract.HEADWAY_MEMBERS.name, s, members)
-            bag.write_message(contract.DIAGNOSTICS.name, s, pair_diagnostics(
-                s, est, processed=processed, skipped=0, unpaired=0, rejected=0,
-                mean_epistemic_share=share_sum / processed,
-                trained_range_m=perception.trained_range_m, outside_range=outside))
+            bag.write_message(contract.DIAGNOSTICS.name, s, stats.diagnostics(
+                s, est, skipped=0, unpaired=0, rejected=0))
             supervisor.add_estimate(s, est.mean_m, est.var_m2)
             supervisor.set_speed(s, frame.ego.speed_mps)
             bag.write_message(contract.CLOCK.name, s, messages.clock(s))
