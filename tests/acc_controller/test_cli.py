@@ -30,7 +30,10 @@ def test_stream_goes_on_after_errors() -> None:
     assert 'r1' in rows[5]['error']
     assert rows[6]['status'] == 'solved' and len(rows[6]['slack_m']) == 2
     assert set(rows[0]) == {'status', 'accel_mps2', 'slack_m', 'speed_mps', 'headway_mean_m',
-                            'headway_var_m2', 'rel_speed_mean_mps', 'cost', 'solve_time_us'}
+                            'headway_var_m2', 'rel_speed_mean_mps', 'cost', 'solve_time_us',
+                            'rel_speed_now_mps'}
+    # p'_k = (p_k - p_{k-1}) / Dt - a_{k-1} Dt / 2 = (30 - 31) / 1 - 0
+    assert abs(rows[0]['rel_speed_now_mps'] - (-1.0)) < 1e-12
 
 
 def test_acc_command_end_to_end() -> None:

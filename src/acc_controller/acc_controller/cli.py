@@ -89,7 +89,8 @@ def register(sub: Any) -> None:
                     'time_headway_s,\nr1, r2, q1, q2, rho, epsilon, speed_min_mps, '
                     'speed_max_mps, accel_min_mps2,\naccel_max_mps2). Output keys: status, '
                     'accel_mps2, slack_m, speed_mps,\nheadway_mean_m, headway_var_m2, '
-                    'rel_speed_mean_mps, cost, solve_time_us.\nA malformed line gets '
+                    'rel_speed_mean_mps, cost, solve_time_us,\nrel_speed_now_mps (p\'_k). '
+                    'A malformed line gets '
                     '{"error": ...} and the stream goes on (exit code 1).')
     s.set_defaults(func=_solve)
     p.set_defaults(func=lambda _a: (p.print_help(), 2)[1])

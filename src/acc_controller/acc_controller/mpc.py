@@ -64,6 +64,7 @@ class MpcResult:
     rel_speed_mean_mps: tuple[float, ...]
     cost: float
     solve_time_us: float
+    rel_speed_now_mps: float   # p'_k, the Prop. 2 relative speed the plan starts from
 
     @property
     def ok(self) -> bool:
@@ -82,7 +83,7 @@ class MpcResult:
                 'headway_mean_m': list(self.headway_mean_m),
                 'headway_var_m2': list(self.headway_var_m2),
                 'rel_speed_mean_mps': list(self.rel_speed_mean_mps), 'cost': self.cost,
-                'solve_time_us': self.solve_time_us}
+                'solve_time_us': self.solve_time_us, 'rel_speed_now_mps': self.rel_speed_now_mps}
 
 
 def fallback_accel(params: MpcParams, headway_m: float, speed_mps: float) -> float:
@@ -295,7 +296,7 @@ class StochasticMpc:
         means = (np.concatenate([pred.v0, pred.p0, pred.r0]) + self._F_all @ a).tolist()
         return MpcResult(status, tuple(a.tolist()), slack, tuple(means[:n]),
                          tuple(means[n:2 * n]), tuple(pred.var_p.tolist()),
-                         tuple(means[2 * n:]), cost, elapsed_us)
+                         tuple(means[2 * n:]), cost, elapsed_us, pred.rel_k)
 
     def _constant_cost(self, inp: MpcInput, pred: Prediction) -> float:
         """Cost terms that do not depend on x, so ``cost`` is the full objective value."""

@@ -42,7 +42,7 @@ from typing import NamedTuple
 from acc_controller.errors import InputError, ParameterError
 from acc_controller.mpc import MpcInput, MpcResult, StochasticMpc, fallback_accel
 from acc_controller.params import MpcParams
-from acc_controller.prediction import Estimate, relative_speed
+from acc_controller.prediction import Estimate
 
 NS = 1_000_000_000
 
@@ -275,7 +275,7 @@ class Supervisor:
         accel, detail = res.command_mps2, res.status
         if sp.emergency_brake:
             p = self.mpc.params
-            rel, _var = relative_speed(prev[1], cur[1], a_kin, gap)
+            rel = res.rel_speed_now_mps     # p'_k as the MPC computed it
             if emergency_brake_needed(cur[1], rel, p.accel_min_mps2, sp.emergency_sigma,
                                       sp.emergency_reaction_s):
                 accel, status = p.accel_min_mps2, TickStatus.EMERGENCY_BRAKE
