@@ -6,7 +6,7 @@ import time
 from typing import Any
 
 import rclpy
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
 from acc_msgs_py import contract
@@ -27,19 +27,25 @@ def test_short_realtime_run_publishes_the_contract(rclpy_context: Any) -> None:
     node = SimNode(context=rclpy_context, parameter_overrides=[
         Parameter('scenario', value='short'), Parameter('mode', value='realtime'),
         Parameter('rate', value=5.0), Parameter('wait_for_nodes', value=['test_listener'])])
-    exe = MultiThreadedExecutor(context=rclpy_context)
+    # single-threaded: spin_once runs the callback before it returns, so the counts are
+    # final when the loop below ends (the simulation has its own thread)
+    exe = SingleThreadedExecutor(context=rclpy_context)
     exe.add_node(node)
     exe.add_node(peer)
     try:
         end = time.monotonic() + 60
         while time.monotonic() < end and not node.finished.is_set():
             exe.spin_once(timeout_sec=0.05)
-        for _ in range(40):
-            exe.spin_once(timeout_sec=0.05)
         assert node.finished.is_set()
-        # real time has no gate: a frame sent before discovery settles on a loaded
-        # machine may be missed by this listener (lockstep runs are checked exactly in
-        # tests/test_system.py)
+        # drain what is still in flight: until every frame is in, or 2 s pass
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end and counts.get(contract.LEFT_INFO.name, 0) < 40:
+            exe.spin_once(timeout_sec=0.05)
+        for _ in range(20):
+            exe.spin_once(timeout_sec=0.01)
+        # real time does not wait for the listener: its keep-last-10 queues may drop a
+        # frame while this process is descheduled on a loaded machine (lockstep runs are
+        # checked exactly in tests/test_system.py)
         for t in (contract.LEFT_IMAGE, contract.RIGHT_IMAGE, contract.GT_HEADWAY,
                   contract.EGO_ODOM, contract.GT_LEAD_ODOM, contract.LEFT_INFO):
             assert 38 <= counts.get(t.name, 0) <= 40, t.name
