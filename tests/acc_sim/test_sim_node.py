@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -9,12 +10,13 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
-from acc_msgs_py import contract
+from acc_msgs_py import contract, convert
 from acc_sim.sim_node import SimNode
 
 
 def test_short_realtime_run_publishes_the_contract(rclpy_context: Any) -> None:
-    """At 5x real time the 4 s scenario publishes frames, ground truth and /clock."""
+    """At 5x real time the 4 s scenario publishes frames, ground truth and /clock; a
+    non-finite command is counted and rejected, an out-of-range one is limited."""
     peer = rclpy.create_node('test_listener', context=rclpy_context)
     counts: dict[str, int] = {}
     topics = (contract.LEFT_IMAGE, contract.RIGHT_IMAGE, contract.LEFT_INFO, contract.RIGHT_INFO,
@@ -24,6 +26,8 @@ def test_short_realtime_run_publishes_the_contract(rclpy_context: Any) -> None:
         peer.create_subscription(t.python_type(), t.name,
                                  lambda _m, n=t.name: counts.__setitem__(n, counts.get(n, 0) + 1),
                                  t.qos.to_rclpy())
+    cmd_pub = peer.create_publisher(contract.ACCEL_CMD.python_type(), contract.ACCEL_CMD.name,
+                                    contract.ACCEL_CMD.qos.to_rclpy())
     node = SimNode(context=rclpy_context, parameter_overrides=[
         Parameter('scenario', value='short'), Parameter('mode', value='realtime'),
         Parameter('rate', value=5.0), Parameter('wait_for_nodes', value=['test_listener'])])
@@ -34,8 +38,15 @@ def test_short_realtime_run_publishes_the_contract(rclpy_context: Any) -> None:
     exe.add_node(peer)
     try:
         end = time.monotonic() + 60
+        sent = False
         while time.monotonic() < end and not node.finished.is_set():
             exe.spin_once(timeout_sec=0.05)
+            if not sent and counts.get(contract.CLOCK.name, 0) >= 5:
+                bad = convert.accel_to_msg(convert.AccelCommand(1, 0.0))
+                bad.accel.linear.x = math.nan    # accel_to_msg itself refuses NaN
+                cmd_pub.publish(bad)
+                cmd_pub.publish(convert.accel_to_msg(convert.AccelCommand(2, -1e6)))
+                sent = True
         assert node.finished.is_set()
         # drain what is still in flight: until every frame is in, or 2 s pass
         end = time.monotonic() + 2.0
@@ -53,6 +64,10 @@ def test_short_realtime_run_publishes_the_contract(rclpy_context: Any) -> None:
         assert 20 <= counts[contract.CLOCK.name] <= 40 and counts[contract.SET_SPEED.name] == 1
         assert counts[contract.DIAGNOSTICS.name] >= 4
         assert node.core.collision is None
+        assert sent and node.rejections.counts == {'accel_cmd': 1}
+        ego = node.core.plant.ego
+        # the huge command is held, and limited by the plant: full braking to a stop
+        assert node._latest_cmd == -1e6 and ego.accel_mps2 == -6.0 and ego.speed_mps == 0.0
     finally:
         node.close()
         exe.shutdown()
