@@ -79,7 +79,8 @@ def test_pairs_skips_and_rejects(rclpy_context: Any, tiny_checkpoint: Path) -> N
         # older pairs are skipped by the pairer's single slot (the callbacks only buffer,
         # so all five arrive while the first is being inferred): never a backlog
         assert burst[-1] == 3004 and len(burst) <= 2
-        assert node.pairer.skipped >= skipped_before
+        # every pair of the burst was either inferred or skipped, and counted as such
+        assert node.pairer.skipped - skipped_before == 5 - len(burst)
         assert node.pairer.unpaired >= 1
     finally:
         node.close()
