@@ -63,10 +63,20 @@ def dds_run(tiny_checkpoint: Path, tmp_path_factory: pytest.TempPathFactory) -> 
     """One short lockstep run over DDS, shared by the tests below."""
     out = tmp_path_factory.mktemp('run') / 'short'
     domain = 211
-    proc = subprocess.run([*ACC, 'run', '--scenario', 'short', '--out', str(out),
-                           '--checkpoint', str(tiny_checkpoint)], env=_env(domain),
-                          capture_output=True, text=True, timeout=600, check=False)
+    # the renamed scenario reaches sim_node through its scenario_set parameter (nothing
+    # else changes: the in-process run below uses the plain file)
+    proc = subprocess.run([*ACC, 'run', '--scenario', 'short', '--set', 'name=short_dds',
+                           '--out', str(out), '--checkpoint', str(tiny_checkpoint)],
+                          env=_env(domain), capture_output=True, text=True, timeout=600,
+                          check=False)
     return {'out': out, 'proc': proc, 'domain': domain, 'checkpoint': tiny_checkpoint}
+
+
+def _sim_scenario_names(bag: Path) -> set[str]:
+    """The scenario names sim_node reported in its /diagnostics."""
+    return {kv.value for _t, _s, m in read_messages(bag, [contract.DIAGNOSTICS.name])
+            for st in m.status if st.name == 'acc/sim' for kv in st.values
+            if kv.key == 'scenario'}
 
 
 def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None:
@@ -86,6 +96,7 @@ def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None
     assert counts[contract.ACCEL_CMD.name] == 8   # ticks at scenario t = 0, 0.5, ... 3.5 s
     assert counts[contract.SET_SPEED.name] == 1
     assert counts[contract.DIAGNOSTICS.name] > frames
+    assert _sim_scenario_names(out / 'bag') == {'short_dds'}
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['collision'] is False
     assert summary['missed_deadlines'] == {'estimates': 0, 'commands': 0}

@@ -57,3 +57,51 @@ def test_csv_path_relative_to_file(tmp_path: Path) -> None:
     (tmp_path / 's.yaml').write_text(yaml.safe_dump({**BASE, 'lead': {'profile': 'csv',
                                                                        'csv': 'lead.csv'}}))
     assert load_scenario(tmp_path / 's.yaml').profile.speed_at(5.0) == pytest.approx(14.0)
+
+
+def test_overrides_change_a_loaded_scenario() -> None:
+    """KEY=VALUE overrides: values read as YAML, camera and lead merged key by key,
+    everything else as in the file."""
+    base = load_scenario('step')
+    s = load_scenario('step', ['seed=3', 'camera.weather=Fog', 'lead.speed_after_mps=28',
+                               'duration_s=40'])
+    assert (s.seed, s.weather.value, s.vehicle.value, s.duration_s) == (3, 'Fog', 'sedan', 40.0)
+    assert s.lead == {**base.lead, 'speed_after_mps': 28}
+    assert s.profile.speed_at(39.0) == pytest.approx(28.0)
+    assert (s.set_speed_mps, s.initial_headway_m) == (base.set_speed_mps, base.initial_headway_m)
+    assert load_scenario('step', []) == base
+
+
+def test_override_of_the_lead_profile_starts_a_new_lead() -> None:
+    """lead.profile=... drops the old profile's keys, whatever the order of the rest;
+    a whole mapping works too."""
+    sine = ['lead.mean_mps=20', 'lead.amplitude_mps=4', 'lead.period_s=20', 'lead.profile=sine']
+    s = load_scenario('step', sine)
+    assert s.lead == {'profile': 'sine', 'mean_mps': 20, 'amplitude_mps': 4, 'period_s': 20}
+    assert s.profile.speed_at(5.0) == pytest.approx(24.0)
+    whole = load_scenario('step', ['lead={profile: constant, speed_mps: 12}'])
+    assert whole.lead == {'profile': 'constant', 'speed_mps': 12}
+
+
+@pytest.mark.parametrize(('items', 'match'), [
+    (['seed'], 'not KEY=VALUE'), (['=3'], 'not KEY=VALUE'), (['bogus=1'], 'bogus'),
+    (['seed=1.5'], 'seed'), (['camera.colour=red'], 'camera'),
+    (['camera.weather=Snow'], 'weather'), (['lead.speed_mps=abc'], 'lead.speed_mps'),
+    (['lead.profile=sine'], 'lead.mean_mps is required'), (['lead.extra=1'], 'lead.extra'),
+    (['seed=[1'], 'not YAML'), (['a.b.c=1'], 'dotted'), (['name.x=1'], 'dotted'),
+    (['set_speed_mps=99'], 'set_speed_mps'), (['lead=3'], 'lead must be a mapping'),
+])
+def test_bad_overrides_are_named(items: list[str], match: str) -> None:
+    """A malformed override, an unknown key or a bad value is a ScenarioError naming it."""
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario('step', items)
+
+
+def test_override_paths_resolve_against_the_current_folder(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A relative lead.csv given as an override is read from where the command runs."""
+    (tmp_path / 'mine.csv').write_text('time_s,speed_mps\n0,11\n5,13\n')
+    monkeypatch.chdir(tmp_path)
+    s = load_scenario('step', ['lead.profile=csv', 'lead.csv=mine.csv'])
+    assert s.lead['csv'] == str(tmp_path / 'mine.csv')
+    assert s.profile.speed_at(5.0) == pytest.approx(13.0)

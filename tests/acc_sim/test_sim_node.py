@@ -73,3 +73,17 @@ def test_short_realtime_run_publishes_the_contract(rclpy_context: Any) -> None:
         exe.shutdown()
         node.destroy_node()
         peer.destroy_node()
+
+
+def test_scenario_set_parameter_overrides_the_file(rclpy_context: Any) -> None:
+    """``scenario_set`` changes the loaded scenario (validated like a file)."""
+    node = SimNode(context=rclpy_context, parameter_overrides=[
+        Parameter('scenario', value='short'),
+        Parameter('scenario_set', value=['seed=5', 'camera.weather=Fog']),
+        Parameter('wait_for_nodes', value=['nobody']), Parameter('startup_timeout_s', value=30.0)])
+    try:
+        assert (node.scenario.seed, node.scenario.weather.value) == (5, 'Fog')
+        assert node.core.scenario is node.scenario
+    finally:
+        node.close()
+        node.destroy_node()

@@ -8,9 +8,28 @@ entry point is a function ``register(subparsers)`` that adds one parser and sets
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from importlib.metadata import entry_points
 from typing import Sequence
+
+from acc_msgs_py.errors import ContractError
+
+# the named base error of every package: a command that raises one prints its message on
+# one line and exits with status 2, instead of a traceback
+_ERROR_BASES = (('acc_sim.errors', 'SimError'), ('acc_perception.errors', 'PerceptionError'),
+                ('acc_controller.errors', 'ControllerError'))
+
+
+def named_errors() -> tuple[type[Exception], ...]:
+    """ContractError and the other installed packages' base errors."""
+    found: list[type[Exception]] = [ContractError]
+    for module, name in _ERROR_BASES:
+        try:
+            found.append(getattr(importlib.import_module(module), name))
+        except ImportError:
+            continue
+    return tuple(found)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,6 +56,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr)
         return 130
+    except Exception as exc:
+        if not isinstance(exc, named_errors()):
+            raise
+        print(f'acc {args.command}: error: {exc} ({type(exc).__name__})', file=sys.stderr)
+        return 2
 
 
 if __name__ == '__main__':

@@ -111,6 +111,9 @@ def register_run(sub: Any) -> None:
                                    'DIR/run.png. --in-process runs the same loop without DDS.')
     p.add_argument('--scenario', default='step',
                    help='shipped scenario (step, ood_step, short) or a scenario YAML')
+    p.add_argument('--set', action='append', metavar='KEY=VALUE',
+                   help='override a scenario key (repeatable): seed=3, camera.weather=Fog, '
+                        'lead.speed_after_mps=25, ... (VALUE is YAML)')
     p.add_argument('--out', type=Path, help='output folder (default bags/<scenario>-<time>)')
     p.add_argument('--checkpoint', help='ensemble checkpoint (default: the shipped one)')
     p.add_argument('--mode', choices=['lockstep', 'realtime'], default='lockstep')

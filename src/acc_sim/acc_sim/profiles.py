@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import math
+import numbers
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -263,30 +264,40 @@ def build_profile(spec: dict[str, Any], *, base_dir: Path | None = None) -> Spee
             return default
         return spec.pop(key)
 
+    def num(key: str, default: Any = ...) -> float:
+        val = take(key, default)
+        if isinstance(val, bool) or not isinstance(val, numbers.Real):
+            raise ProfileError(f'lead.{key} must be a number, got {val!r}')
+        return float(val)
+
+    def integer(key: str, default: int) -> int:
+        val = take(key, default)
+        if isinstance(val, bool) or not isinstance(val, numbers.Integral):
+            raise ProfileError(f'lead.{key} must be an integer, got {val!r}')
+        return int(val)
+
     def path(key: str) -> Path:
         p = Path(str(take(key)))
         return p if p.is_absolute() or base_dir is None else base_dir / p
 
     profile: SpeedProfile
     if kind == 'constant':
-        profile = Constant(float(take('speed_mps')))
+        profile = Constant(num('speed_mps'))
     elif kind == 'step':
-        profile = Step(float(take('speed_mps')), float(take('speed_after_mps')),
-                       float(take('step_time_s')), float(take('accel_mps2', 2.0)))
+        profile = Step(num('speed_mps'), num('speed_after_mps'), num('step_time_s'),
+                       num('accel_mps2', 2.0))
     elif kind == 'sine':
-        profile = Sine(float(take('mean_mps')), float(take('amplitude_mps')),
-                       float(take('period_s')))
+        profile = Sine(num('mean_mps'), num('amplitude_mps'), num('period_s'))
     elif kind == 'csv':
         profile = load_csv(path('csv'))
     elif kind == 'highd':
         traces = load_highd(path('directory'), take('recording', None))
-        index = int(take('index', 0))
+        index = integer('index', 0)
         if not 0 <= index < len(traces):
             raise ProfileError(f'lead.index {index} outside the {len(traces)} selected traces')
         profile = traces[index]
     else:
-        profile = synthetic_trace(int(take('seed', 0)),
-                                  duration_s=float(take('duration_s', 120.0)))
+        profile = synthetic_trace(integer('seed', 0), duration_s=num('duration_s', 120.0))
     if spec:
         raise ProfileError(f'unknown key(s) lead.{", lead.".join(sorted(spec))} '
                            f'for profile {kind!r}')

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import signal
 import time
+from collections.abc import Sequence
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -38,13 +39,13 @@ def _params(package: str, name: str) -> list[str]:
 
 def run_dds(scenario_arg: str, out: Path, *, checkpoint: str | None, mode: str,
             startup_timeout_s: float = 120.0, deadline_s: float = 30.0,
-            echo: bool = True) -> dict[str, Any]:
+            echo: bool = True, overrides: Sequence[str] = ()) -> dict[str, Any]:
     """Run the graph over DDS; return the summary.
 
     Raises:
         RunError: if a node dies or does not come up (everything is stopped first).
     """
-    scenario = load_scenario(scenario_arg)
+    scenario = load_scenario(scenario_arg, overrides)
     scenario_path = Path(scenario_arg)
     scenario_param = str(scenario_path.resolve()) if scenario_path.exists() else scenario_arg
     out.mkdir(parents=True, exist_ok=True)
@@ -67,6 +68,8 @@ def run_dds(scenario_arg: str, out: Path, *, checkpoint: str | None, mode: str,
         say('[acc run] all nodes up; starting sim_node')
         graph.start('sim_node', 'acc_sim', 'sim_node',
                     [*_params('acc_sim', 'sim.yaml'), '-p', f'scenario:={scenario_param}',
+                     *(['-p', f'scenario_set:={json.dumps(list(overrides))}']
+                       if overrides else []),
                      '-p', f'mode:={mode}', '-p', f'deadline_s:={deadline_s}',
                      '-p', 'wait_for_nodes:=[perception_node, controller_node, recorder_node]'])
         _watch(graph, scenario, say)
@@ -104,12 +107,12 @@ def _finish(out: Path, scenario: Scenario, say: Any) -> dict[str, Any]:
 
 
 def run_in_process_cli(scenario_arg: str, out: Path, *, checkpoint: str | None,
-                       echo: bool = True) -> dict[str, Any]:
+                       echo: bool = True, overrides: Sequence[str] = ()) -> dict[str, Any]:
     """``acc run --in-process``: the same loop without DDS, the same outputs."""
     from acc_perception.inference import HeadwayEstimator
     from acc_sim.engine import run_in_process
 
-    scenario = load_scenario(scenario_arg)
+    scenario = load_scenario(scenario_arg, overrides)
     out.mkdir(parents=True, exist_ok=True)
     say = print if echo else (lambda *_a, **_k: None)
     estimator = HeadwayEstimator(checkpoint)
@@ -138,16 +141,18 @@ def catch_stop_signals() -> None:
 def run_cli(args: Any) -> int:
     """Entry of ``acc run``."""
     catch_stop_signals()
-    scenario = load_scenario(args.scenario)
+    overrides = tuple(args.set or ())
+    scenario = load_scenario(args.scenario, overrides)
     out = Path(args.out) if args.out else default_out(scenario)
     if (out / 'bag').exists():
         raise RunError(f'{out}/bag exists; choose another --out')
     try:
         if args.in_process:
-            summary = run_in_process_cli(args.scenario, out, checkpoint=args.checkpoint)
+            summary = run_in_process_cli(args.scenario, out, checkpoint=args.checkpoint,
+                                         overrides=overrides)
         else:
             summary = run_dds(args.scenario, out, checkpoint=args.checkpoint, mode=args.mode,
-                              deadline_s=args.deadline)
+                              deadline_s=args.deadline, overrides=overrides)
     except RunError as exc:
         print(f'[acc run] FAILED: {exc}')
         (out / 'error.txt').write_text(str(exc))

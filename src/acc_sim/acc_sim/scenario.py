@@ -9,6 +9,15 @@ A scenario is a YAML mapping with these keys (all SI units):
 ClearNight) and ``seed`` (int). Unknown keys and out-of-range values are rejected with
 :class:`~acc_sim.errors.ScenarioError` naming the key. Relative paths (``lead.csv``,
 ``lead.directory``) are resolved against the scenario file's folder.
+
+Overrides change a loaded scenario without writing a new file: ``KEY=VALUE`` strings
+(the sim node's ``scenario_set`` parameter, ``acc run --set``), where KEY is a top-level
+key or ``camera.vehicle``, ``camera.weather`` or ``lead.<key>``, and VALUE is read as
+YAML (``seed=3`` is an integer, ``camera.weather=Fog`` a string, ``lead={profile:
+constant, speed_mps: 20}`` a mapping). ``lead.profile=...`` starts a new lead mapping
+(the old profile's keys do not carry over) before the other ``lead.*`` overrides apply;
+relative paths given in overrides are resolved against the current folder. The result
+is validated like a file, so an unknown key or a bad value is a ScenarioError naming it.
 """
 
 from __future__ import annotations
@@ -16,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Sequence
 from typing import Any
 
 import yaml
@@ -27,6 +37,7 @@ from acc_sim.render import VehicleModel, WeatherName
 SCENARIO_DIR = Path(__file__).resolve().parent / 'scenarios'
 _KEYS = {'name', 'duration_s', 'set_speed_mps', 'initial_headway_m',
          'initial_relative_speed_mps', 'lead', 'camera', 'seed'}
+_PATH_KEYS = ('csv', 'directory')    # lead keys that name files
 
 
 @dataclass(frozen=True)
@@ -135,11 +146,76 @@ def scenario_from_dict(data: Any, *, base_dir: Path | None = None,
                     profile)  # type: ignore[arg-type]
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a shipped scenario by name (``step``) or any scenario file by path.
+def parse_overrides(items: Sequence[str]) -> list[tuple[tuple[str, ...], Any]]:
+    """Read ``KEY=VALUE`` override strings into (key path, value) pairs.
 
     Raises:
-        ScenarioError: if the file is missing, unreadable or invalid.
+        ScenarioError: naming an item that is not KEY=VALUE, has a bad key or a value
+            that is not YAML.
+    """
+    out: list[tuple[tuple[str, ...], Any]] = []
+    for item in items:
+        key, sep, text = str(item).partition('=')
+        parts = tuple(k.strip() for k in key.split('.'))
+        if not sep or not all(parts):
+            raise ScenarioError(f'scenario override {item!r} is not KEY=VALUE')
+        if len(parts) > 2 or (len(parts) == 2 and parts[0] not in ('camera', 'lead')):
+            raise ScenarioError(f'scenario override {item!r}: only camera.<key> and '
+                                f'lead.<key> may be dotted')
+        try:
+            value = yaml.safe_load(text) if text.strip() else ''
+        except yaml.YAMLError as exc:
+            why = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
+            raise ScenarioError(f'scenario override {item!r}: the value is not YAML '
+                                f'({why})') from exc
+        out.append((parts, value))
+    return out
+
+
+def _absolute(value: Any) -> Any:
+    p = Path(str(value))
+    return str(p if p.is_absolute() else Path.cwd() / p)
+
+
+def apply_overrides(data: Any, items: Sequence[str]) -> Any:
+    """``data`` (a scenario mapping) with the overrides applied; not yet validated.
+
+    Raises:
+        ScenarioError: on a malformed override, or a dotted override of a key that is
+            not a mapping in ``data``.
+    """
+    pairs = parse_overrides(items)
+    if not pairs:
+        return data
+    if not isinstance(data, dict):
+        raise ScenarioError('a scenario must be a YAML mapping')
+    merged = dict(data)
+    # a new lead profile first, so that its lead.* keys can follow in any order
+    pairs.sort(key=lambda kv: 0 if kv[0] in (('lead',), ('lead', 'profile')) else 1)
+    for parts, value in pairs:
+        if parts == ('lead',) and isinstance(value, dict):
+            value = {k: _absolute(v) if k in _PATH_KEYS else v for k, v in value.items()}
+        if len(parts) == 1:
+            merged[parts[0]] = value
+            continue
+        section, key = parts
+        if parts == ('lead', 'profile'):
+            merged['lead'] = {}
+        current = merged.get(section) or {}
+        if not isinstance(current, dict):
+            raise ScenarioError(f'{section} must be a mapping to override {section}.{key}')
+        merged[section] = {**current,
+                           key: _absolute(value) if section == 'lead' and key in _PATH_KEYS
+                           else value}
+    return merged
+
+
+def load_scenario(name_or_path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+    """Load a shipped scenario by name (``step``) or any scenario file by path, with
+    optional ``KEY=VALUE`` overrides (see the module docstring).
+
+    Raises:
+        ScenarioError: if the file is missing, unreadable or invalid, or an override is.
     """
     path = Path(name_or_path)
     if not path.exists():
@@ -152,4 +228,4 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         data = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as exc:
         raise ScenarioError(f'cannot read scenario {path}: {exc}') from exc
-    return scenario_from_dict(data, base_dir=path.parent)
+    return scenario_from_dict(apply_overrides(data, overrides), base_dir=path.parent)

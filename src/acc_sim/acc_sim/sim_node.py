@@ -39,6 +39,7 @@ class SimNodeParams:
     """Node parameters."""
 
     scenario: str = 'step'
+    scenario_set: tuple[str, ...] = field(default=())
     mode: str = 'lockstep'
     rate: float = 1.0
     deadline_s: float = 30.0
@@ -56,6 +57,8 @@ class SimNodeParams:
 
 
 DOCS = {'scenario': 'shipped scenario name or path to a scenario YAML',
+        'scenario_set': 'KEY=VALUE overrides of the scenario (e.g. seed=3, '
+                        'camera.weather=Fog, lead.speed_after_mps=25)',
         'mode': 'lockstep (deterministic, waits for estimates and commands) or realtime',
         'rate': 'real-time factor in realtime mode',
         'deadline_s': 'lockstep: wall-clock wait for an estimate or command before it counts '
@@ -74,7 +77,7 @@ class SimNode(Node):
         """Load the scenario, create publishers and start the simulation thread."""
         super().__init__('sim_node', **kwargs)
         self.params = declare_dataclass(self, SimNodeParams, DOCS)
-        self.scenario = load_scenario(self.params.scenario)
+        self.scenario = load_scenario(self.params.scenario, self.params.scenario_set)
         self.core = SimCore(self.scenario)
         self.rejections = Counter(self.get_logger())
         self.pubs = {t.name: self.create_publisher(t.python_type(), t.name, t.qos.to_rclpy())

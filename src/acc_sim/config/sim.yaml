@@ -1,6 +1,7 @@
 sim_node:
   ros__parameters:
     scenario: step          # shipped name or path to a scenario YAML
+    # scenario_set: ['seed=3', 'camera.weather=Fog']   # KEY=VALUE overrides (default none)
     mode: lockstep          # lockstep | realtime
     rate: 1.0               # real-time factor (realtime mode)
     deadline_s: 30.0        # lockstep wait before a missed deadline [s, wall]

@@ -1,0 +1,44 @@
+"""The ``acc`` entry point: named errors end a command with one line and status 2."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from acc_msgs_py.cli import main, named_errors
+from acc_msgs_py.errors import ContractError
+
+
+def test_named_errors_cover_every_package() -> None:
+    """The base error of each of the four packages is recognised."""
+    from acc_controller.errors import ControllerError
+    from acc_perception.errors import PerceptionError
+    from acc_sim.errors import SimError
+    assert set(named_errors()) == {ContractError, SimError, PerceptionError, ControllerError}
+
+
+@pytest.mark.parametrize(('argv', 'message'), [
+    (['run', '--scenario', 'nope'], "no scenario file 'nope'"),
+    (['run', '--set', 'bogus=1'], 'unknown scenario key(s): bogus (ScenarioError)'),
+    (['run', '--set', 'lead.speed_mps=fast'], 'lead.speed_mps must be a number'),
+])
+def test_bad_input_is_one_line_and_status_2(argv: list[str], message: str, tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """A ScenarioError from ``acc run`` is printed on one line, nothing starts, nothing
+    is written."""
+    assert main([*argv, '--out', str(tmp_path / 'run')]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('acc run: error: ') and message in err and len(err.splitlines()) == 1
+    assert not (tmp_path / 'run').exists()
+
+
+def test_other_exceptions_still_raise(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Only the named errors are turned into a message; a bug keeps its traceback."""
+    import acc_sim.run
+
+    def boom(_args: object) -> int:
+        raise ZeroDivisionError('a bug')
+    monkeypatch.setattr(acc_sim.run, 'run_cli', boom)
+    with pytest.raises(ZeroDivisionError):
+        main(['run'])
