@@ -1,4 +1,5 @@
-"""The ``acc`` entry point: named errors end a command with one line and status 2."""
+"""The ``acc`` entry point (acc_msgs_py.cli): named errors end a command with one line
+and status 2."""
 
 from __future__ import annotations
 
