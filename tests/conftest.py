@@ -9,6 +9,13 @@ from collections.abc import Iterator
 import pytest
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Silence one known third-party warning: lark (a ROS 2 message-parsing dependency)
+    imports sre_parse/sre_constants, deprecated since Python 3.11."""
+    config.addinivalue_line('filterwarnings',
+                            r'ignore:module .sre_(parse|constants). is deprecated:DeprecationWarning')
+
+
 @pytest.fixture()
 def ros_domain(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
     """Give the test its own ROS_DOMAIN_ID (and localhost-only discovery)."""
