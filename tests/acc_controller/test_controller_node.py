@@ -90,6 +90,13 @@ def test_solves_with_fresh_inputs_and_rejects_bad_ones(rclpy_context: Any) -> No
         assert h.node.rejections.counts.get('headway', 0) == 1
         solved = [c for c, s in zip(h.cmds, statuses) if s == 'solved']
         assert solved and all(c.accel.linear.x > 0 for c in solved)   # far lead, v < v_s
+        # the relative speed the MPC started from: constant headway, so Prop. 2 gives
+        # p'_k = -a_{k-1} gap / 2 with the kinematic a_{k-1} and the gap it reports
+        for d in h.diags:
+            v = {kv.key: kv.value for kv in d.status[0].values}
+            if v['status'] == 'solved':
+                expected = -float(v['accel_prev_kinematic_mps2']) * float(v['estimate_gap_s']) / 2
+                assert abs(float(v['rel_speed_mps']) - expected) < 1e-4
     finally:
         h.close()
 

@@ -19,6 +19,7 @@ def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rej
         'status': r.status.value, 'accel_mps2': r.accel_mps2,
         'solve_time_us': r.mpc.solve_time_us if r.mpc else float('nan'),
         'slack_m': r.mpc.slack_m[0] if r.mpc else float('nan'),
+        'rel_speed_mps': r.mpc.rel_speed_now_mps if r.mpc else float('nan'),
         'fallback': r.status is not TickStatus.SOLVED, 'fallbacks': fallbacks,
         'estimate_age_s': r.estimate_age_s, 'odom_age_s': r.odom_age_s,
         'estimate_gap_s': r.gap_s, 'accel_prev_kinematic_mps2': r.accel_prev_kinematic_mps2,
