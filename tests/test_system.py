@@ -20,6 +20,7 @@ import pytest
 
 from acc_msgs_py import contract
 from acc_msgs_py.bag import BagReader, read_messages
+from acc_sim.scenario import load_scenario
 
 ACC = [sys.executable, '-m', 'acc_msgs_py.cli']
 NODE_NAMES = ('sim_node', 'perception_node', 'controller_node', 'recorder_node', 'replay_node')
@@ -97,6 +98,9 @@ def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None
     assert counts[contract.SET_SPEED.name] == 1
     assert counts[contract.DIAGNOSTICS.name] > frames
     assert _sim_scenario_names(out / 'bag') == {'short_dds'}
+    # the folder records the scenario as run, overrides included
+    assert (load_scenario(out / 'scenario.yaml').to_dict()
+            == load_scenario('short', ['name=short_dds']).to_dict())
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['collision'] is False
     assert summary['missed_deadlines'] == {'estimates': 0, 'commands': 0}

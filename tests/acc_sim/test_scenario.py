@@ -105,3 +105,22 @@ def test_override_paths_resolve_against_the_current_folder(
     s = load_scenario('step', ['lead.profile=csv', 'lead.csv=mine.csv'])
     assert s.lead['csv'] == str(tmp_path / 'mine.csv')
     assert s.profile.speed_at(5.0) == pytest.approx(13.0)
+
+
+def test_to_dict_round_trips_from_any_folder(tmp_path: Path,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    """to_dict (what ``acc run`` writes as scenario.yaml) loads back to the same scenario,
+    with the file's relative lead.csv made absolute."""
+    (tmp_path / 'lead.csv').write_text('time_s,speed_mps\n0,12\n5,14\n')
+    (tmp_path / 's.yaml').write_text(yaml.safe_dump({**BASE, 'lead': {'profile': 'csv',
+                                                                       'csv': 'lead.csv'}}))
+    s = load_scenario(tmp_path / 's.yaml', ['seed=4'])
+    data = s.to_dict()
+    assert data['lead']['csv'] == str(tmp_path / 'lead.csv') and data['seed'] == 4
+    elsewhere = tmp_path / 'elsewhere'
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    (elsewhere / 'copy.yaml').write_text(yaml.safe_dump(data))
+    again = load_scenario(elsewhere / 'copy.yaml')
+    assert again.to_dict() == data
+    assert again.profile.speed_at(5.0) == pytest.approx(14.0)

@@ -19,6 +19,8 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from acc_msgs_py.report import human_summary, report
 from acc_sim.errors import RunError
 from acc_sim.launcher import Graph, config_file
@@ -146,6 +148,9 @@ def run_cli(args: Any) -> int:
     out = Path(args.out) if args.out else default_out(scenario)
     if (out / 'bag').exists():
         raise RunError(f'{out}/bag exists; choose another --out')
+    # the scenario as run (file plus --set overrides), so the folder says how to rerun it
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'scenario.yaml').write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
     try:
         if args.in_process:
             summary = run_in_process_cli(args.scenario, out, checkpoint=args.checkpoint,

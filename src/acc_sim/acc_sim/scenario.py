@@ -90,12 +90,15 @@ class Scenario:
         return self.initial_lead_speed_mps - self.initial_relative_speed_mps
 
     def to_dict(self) -> dict[str, Any]:
-        """The scenario as a YAML-ready mapping."""
+        """The scenario as a YAML-ready mapping; file paths in ``lead`` are made absolute,
+        so the mapping loads the same from any folder."""
+        lead = {k: str(self.base_dir / v) if k in _PATH_KEYS and self.base_dir is not None
+                and not Path(str(v)).is_absolute() else v for k, v in self.lead.items()}
         return {'name': self.name, 'duration_s': self.duration_s,
                 'set_speed_mps': self.set_speed_mps,
                 'initial_headway_m': self.initial_headway_m,
                 'initial_relative_speed_mps': self.initial_relative_speed_mps,
-                'lead': dict(self.lead),
+                'lead': lead,
                 'camera': {'vehicle': self.vehicle.value, 'weather': self.weather.value},
                 'seed': self.seed}
 
