@@ -107,8 +107,9 @@ def register_run(sub: Any) -> None:
     p = sub.add_parser('run', help='run the closed loop (sim, perception, controller) and record it',
                        description='Start sim_node, perception_node, controller_node and a '
                                    'recorder as separate processes on an isolated ROS domain, '
-                                   'run a scenario, and write DIR/bag, DIR/summary.json and '
-                                   'DIR/run.png. --in-process runs the same loop without DDS.')
+                                   'run a scenario, and write DIR/bag, DIR/summary.json, '
+                                   'DIR/run.png and DIR/scenario.yaml (the scenario as run). '
+                                   '--in-process runs the same loop without DDS.')
     p.add_argument('--scenario', default='step',
                    help='shipped scenario (step, ood_step, short) or a scenario YAML')
     p.add_argument('--set', action='append', metavar='KEY=VALUE',
