@@ -104,7 +104,7 @@ def _watch(graph: Graph, scenario: Scenario, say: Any) -> None:
 def _finish(out: Path, scenario: Scenario, say: Any) -> dict[str, Any]:
     summary = report(out / 'bag', out_dir=out, title=f'{scenario.name}')
     say(human_summary(summary))
-    say(f'[acc run] wrote {out}/bag, {out}/summary.json, {out}/run.png')
+    say(f'[acc run] wrote {out}/bag, {out}/summary.json, {out}/run.png, {out}/scenario.yaml')
     return summary
 
 
