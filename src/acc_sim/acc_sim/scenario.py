@@ -23,9 +23,9 @@ is validated like a file, so an unknown key or a bad value is a ScenarioError na
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from collections.abc import Sequence
 from typing import Any
 
 import yaml
@@ -175,7 +175,8 @@ def parse_overrides(items: Sequence[str]) -> list[tuple[tuple[str, ...], Any]]:
     return out
 
 
-def _absolute(value: Any) -> Any:
+def _absolute(value: Any) -> str:
+    """A path value made absolute against the current folder (as a string)."""
     p = Path(str(value))
     return str(p if p.is_absolute() else Path.cwd() / p)
 
