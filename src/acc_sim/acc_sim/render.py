@@ -438,8 +438,9 @@ class StereoRenderer:
         w = shape.width_m / 2 + 0.08
         near = -wx.shadow_length_m
         lat = wx.shadow_lateral_m
-        corners: tuple[tuple[float, float, float], ...] = ((-w + lat, 0.0, near), (w + lat, 0.0, near), (w, 0.0, shape.length_m * 0.8),
-                   (-w, 0.0, shape.length_m * 0.8))
+        far = shape.length_m * 0.8
+        corners: tuple[tuple[float, float, float], ...] = (
+            (-w + lat, 0.0, near), (w + lat, 0.0, near), (w, 0.0, far), (-w, 0.0, far))
         z_near = state.headway_m + self.rig.camera_to_front_bumper_m + near
         if z_near < 0.3:
             corners = tuple((lx, 0.0, max(f, 0.3 - state.headway_m
