@@ -64,8 +64,9 @@ def dds_run(tiny_checkpoint: Path, tmp_path_factory: pytest.TempPathFactory) -> 
     """One short lockstep run over DDS, shared by the tests below."""
     out = tmp_path_factory.mktemp('run') / 'short'
     domain = 211
-    # the renamed scenario reaches sim_node through its scenario_set parameter (nothing
-    # else changes: the in-process run below uses the plain file)
+    # the renamed scenario reaches sim_node through DIR/scenario.yaml, which acc run
+    # writes and the node loads (nothing else changes: the in-process run below uses the
+    # plain file)
     proc = subprocess.run([*ACC, 'run', '--scenario', 'short', '--set', 'name=short_dds',
                            '--out', str(out), '--checkpoint', str(tiny_checkpoint)],
                           env=_env(domain), capture_output=True, text=True, timeout=600,

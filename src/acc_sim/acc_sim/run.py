@@ -5,8 +5,8 @@ Over DDS it starts ``recorder_node``, ``perception_node``, ``controller_node`` a
 packages' ``config/*.yaml``, waits until every node is in the graph, runs the scenario,
 and stops everything when the simulator finishes, on a collision (the simulator ends the
 episode), on Ctrl-C, or when any node dies (reported with its exit status and log tail).
-It writes ``DIR/bag`` (rosbag2, MCAP), ``DIR/summary.json``, ``DIR/run.png`` and
-``DIR/logs/``.
+It writes ``DIR/scenario.yaml`` (the scenario as run, which the simulator node loads),
+``DIR/bag`` (rosbag2, MCAP), ``DIR/summary.json``, ``DIR/run.png`` and ``DIR/logs/``.
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import signal
 import time
-from collections.abc import Sequence
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -39,17 +38,15 @@ def _params(package: str, name: str) -> list[str]:
     return ['--params-file', str(path)] if path else []
 
 
-def run_dds(scenario_arg: str, out: Path, *, checkpoint: str | None, mode: str,
-            startup_timeout_s: float = 120.0, deadline_s: float = 30.0,
-            echo: bool = True, overrides: Sequence[str] = ()) -> dict[str, Any]:
-    """Run the graph over DDS; return the summary.
+def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: str | None,
+            mode: str, startup_timeout_s: float = 120.0, deadline_s: float = 30.0,
+            echo: bool = True) -> dict[str, Any]:
+    """Run the graph over DDS; return the summary. ``scenario_file`` is ``scenario``
+    written as YAML (:meth:`Scenario.to_dict`): the simulator node loads it.
 
     Raises:
         RunError: if a node dies or does not come up (everything is stopped first).
     """
-    scenario = load_scenario(scenario_arg, overrides)
-    scenario_path = Path(scenario_arg)
-    scenario_param = str(scenario_path.resolve()) if scenario_path.exists() else scenario_arg
     out.mkdir(parents=True, exist_ok=True)
     graph = Graph(out / 'logs')
     lockstep = mode == 'lockstep'
@@ -69,9 +66,8 @@ def run_dds(scenario_arg: str, out: Path, *, checkpoint: str | None, mode: str,
         graph.wait_for_nodes(list(NODES), startup_timeout_s)
         say('[acc run] all nodes up; starting sim_node')
         graph.start('sim_node', 'acc_sim', 'sim_node',
-                    [*_params('acc_sim', 'sim.yaml'), '-p', f'scenario:={scenario_param}',
-                     *(['-p', f'scenario_set:={json.dumps(list(overrides))}']
-                       if overrides else []),
+                    [*_params('acc_sim', 'sim.yaml'),
+                     '-p', f'scenario:={scenario_file.resolve()}',
                      '-p', f'mode:={mode}', '-p', f'deadline_s:={deadline_s}',
                      '-p', 'wait_for_nodes:=[perception_node, controller_node, recorder_node]'])
         _watch(graph, scenario, say)
@@ -108,13 +104,12 @@ def _finish(out: Path, scenario: Scenario, say: Any) -> dict[str, Any]:
     return summary
 
 
-def run_in_process_cli(scenario_arg: str, out: Path, *, checkpoint: str | None,
-                       echo: bool = True, overrides: Sequence[str] = ()) -> dict[str, Any]:
+def run_in_process_cli(scenario: Scenario, out: Path, *, checkpoint: str | None,
+                       echo: bool = True) -> dict[str, Any]:
     """``acc run --in-process``: the same loop without DDS, the same outputs."""
     from acc_perception.inference import HeadwayEstimator
     from acc_sim.engine import run_in_process
 
-    scenario = load_scenario(scenario_arg, overrides)
     out.mkdir(parents=True, exist_ok=True)
     say = print if echo else (lambda *_a, **_k: None)
     estimator = HeadwayEstimator(checkpoint)
@@ -143,21 +138,21 @@ def catch_stop_signals() -> None:
 def run_cli(args: Any) -> int:
     """Entry of ``acc run``."""
     catch_stop_signals()
-    overrides = tuple(args.set or ())
-    scenario = load_scenario(args.scenario, overrides)
+    scenario = load_scenario(args.scenario, tuple(args.set or ()))
     out = Path(args.out) if args.out else default_out(scenario)
     if (out / 'bag').exists():
         raise RunError(f'{out}/bag exists; choose another --out')
-    # the scenario as run (file plus --set overrides), so the folder says how to rerun it
+    # the scenario as run (file plus --set overrides), loaded once: the folder says how
+    # to rerun it, and it is what the simulator node reads
     out.mkdir(parents=True, exist_ok=True)
-    (out / 'scenario.yaml').write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
+    scenario_file = out / 'scenario.yaml'
+    scenario_file.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
     try:
         if args.in_process:
-            summary = run_in_process_cli(args.scenario, out, checkpoint=args.checkpoint,
-                                         overrides=overrides)
+            summary = run_in_process_cli(scenario, out, checkpoint=args.checkpoint)
         else:
-            summary = run_dds(args.scenario, out, checkpoint=args.checkpoint, mode=args.mode,
-                              deadline_s=args.deadline, overrides=overrides)
+            summary = run_dds(scenario, scenario_file, out, checkpoint=args.checkpoint,
+                              mode=args.mode, deadline_s=args.deadline)
     except RunError as exc:
         print(f'[acc run] FAILED: {exc}')
         (out / 'error.txt').write_text(str(exc))
