@@ -63,12 +63,13 @@ def test_stale_and_missing_inputs_fall_back(rclpy_context: Any) -> None:
         h.close()
 
 
-def test_solves_with_fresh_inputs_and_rejects_bad_ones(rclpy_context: Any) -> None:
+@pytest.mark.parametrize('profile', ['paper', 'safe'])
+def test_solves_with_fresh_inputs_and_rejects_bad_ones(rclpy_context: Any, profile: str) -> None:
     """Fresh estimates and odometry give solved commands; NaNs are counted, not fatal."""
     from acc_sim import messages
     from acc_sim.plant import VehicleState
 
-    h = _Harness(rclpy_context, control_period_s=0.1)
+    h = _Harness(rclpy_context, control_period_s=0.1, profile=profile)
     try:
         t0 = h.node.get_clock().now().nanoseconds
         for k in range(15):
@@ -90,19 +91,47 @@ def test_solves_with_fresh_inputs_and_rejects_bad_ones(rclpy_context: Any) -> No
         assert h.node.rejections.counts.get('headway', 0) == 1
         solved = [c for c, s in zip(h.cmds, statuses) if s == 'solved']
         assert solved and all(c.accel.linear.x > 0 for c in solved)   # far lead, v < v_s
-        # the relative speed the MPC started from: constant headway, so Prop. 2 gives
-        # p'_k = -a_{k-1} gap / 2 with the kinematic a_{k-1} and the gap it reports
-        for d in h.diags:
-            v = {kv.key: kv.value for kv in d.status[0].values}
-            if v['status'] == 'solved':
+        values = [{kv.key: kv.value for kv in d.status[0].values} for d in h.diags]
+        assert {v['prediction'] for v in values} == {'paper' if profile == 'paper' else 'filter'}
+        for v in values:
+            if v['status'] != 'solved':
+                continue
+            if profile == 'paper':
+                # the relative speed the MPC started from: constant headway, so Prop. 2
+                # gives p'_k = -a_{k-1} gap / 2 with the kinematic a_{k-1} and its gap
                 expected = -float(v['accel_prev_kinematic_mps2']) * float(v['estimate_gap_s']) / 2
                 assert abs(float(v['rel_speed_mps']) - expected) < 1e-4
+            else:
+                # the filter sees a constant gap at constant ego speed: relative speed
+                # near 0, reported with its uncertainty, and the MPC starts from it
+                assert abs(float(v['lead_rel_speed_mps'])) < 0.5
+                assert float(v['rel_speed_mps']) == float(v['lead_rel_speed_mps'])
+                assert 0 < float(v['lead_gap_std_m']) and float(v['lead_rel_speed_std_mps']) > 0
     finally:
         h.close()
 
 
-def test_invalid_parameter_refused(rclpy_context: Any) -> None:
-    """An invalid MPC parameter stops the node at start-up with a named error."""
+@pytest.mark.parametrize('name, value', [('r1', -1.0), ('profile', 'fast'),
+                                         ('slack', 'none'), ('gate_nis', 0.0)])
+def test_invalid_parameter_refused(rclpy_context: Any, name: str, value: Any) -> None:
+    """An invalid parameter stops the node at start-up with a named error."""
     from acc_controller.errors import ParameterError
-    with pytest.raises(ParameterError, match='r1'):
-        ControllerNode(context=rclpy_context, parameter_overrides=[Parameter('r1', value=-1.0)])
+    with pytest.raises(ParameterError, match=name):
+        ControllerNode(context=rclpy_context, parameter_overrides=[Parameter(name, value=value)])
+
+
+def test_profile_sets_defaults_and_explicit_parameters_win(rclpy_context: Any) -> None:
+    """profile chooses slack and prediction; one set explicitly overrides the profile."""
+    node = ControllerNode(context=rclpy_context)
+    try:
+        assert (node.profile, node.supervisor.mpc.params.slack,
+                node.supervisor.mpc.params.prediction) == ('safe', 'priority', 'filter')
+    finally:
+        node.destroy_node()
+    node = ControllerNode(context=rclpy_context, parameter_overrides=[
+        Parameter('profile', value='paper'), Parameter('slack', value='priority')])
+    try:
+        p = node.supervisor.mpc.params
+        assert (p.slack, p.prediction, node.supervisor.filter) == ('priority', 'paper', None)
+    finally:
+        node.destroy_node()

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import math
+from dataclasses import replace
+from pathlib import Path
 
 import cvxpy as cp
 import numpy as np
@@ -13,6 +16,9 @@ from acc_controller.errors import InputError, ParameterError
 from acc_controller.mpc import MpcInput, StochasticMpc
 from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
+from acc_controller.profiles import profile_params
+
+DATA = Path(__file__).resolve().parent / 'data'
 
 
 def reference_first_action(params: MpcParams, inp: MpcInput) -> tuple[float, np.ndarray, np.ndarray]:
@@ -223,22 +229,125 @@ def test_fast_build_equals_prop2_reference() -> None:
         np.testing.assert_allclose(q[:n], qa, rtol=1e-10, atol=1e-9)
 
 
-def test_compiled_solver_path_matches_public_osqp_api() -> None:
-    """The direct call into OSQP's compiled solver (the fast path) gives the same plans
-    as osqp's public wrapper, warm starts included; the pinned osqp offers the fast path."""
-    fast, public = StochasticMpc(), StochasticMpc(use_compiled=False)
-    assert fast._solver.ext is not None
-    assert public._solver.ext is None
-    rng = np.random.default_rng(7)
-    for _ in range(50):
-        _params, inp = random_instance(rng)
-        if _params != fast.params:
+def test_paper_formulation_is_bit_for_bit_the_published_one() -> None:
+    """``slack: paper, prediction: paper`` (the paper profile) gives exactly the plans the
+    implementation gave before the profiles existed (recorded from commit 0bc80b6, in
+    the same order, so the warm starts are the same too)."""
+    golden = json.loads((DATA / 'paper_golden.json').read_text())['cases']
+    assert len(golden) == 300
+    mpc = StochasticMpc(profile_params('paper'))
+    for case in golden:
+        s = case['input']
+        res = mpc.solve(MpcInput(Estimate(s['headway_prev_mean_m'], s['headway_prev_var_m2']),
+                                 Estimate(s['headway_mean_m'], s['headway_var_m2']),
+                                 s['accel_prev_mps2'], s['speed_mps'], s['set_speed_mps']))
+        assert res.status == case['status']
+        assert list(res.accel_mps2) == case['accel_mps2']
+        assert list(res.slack_m) == case['slack_m']
+        assert list(res.headway_var_m2) == case['headway_var_m2']
+
+
+def _hard_reference(params: MpcParams, mpc: StochasticMpc, inp: MpcInput, tol: float
+                    ) -> tuple[float, np.ndarray, float]:
+    """The lexicographic problem solved independently: scipy's HiGHS LP for the least
+    total slack, then Clarabel (via cvxpy) for the cost among the plans within the
+    tolerance ``tol`` of it. Returns (least total slack, plan, first action)."""
+    from scipy.optimize import linprog
+
+    n, dt = params.horizon_steps, params.step_s
+    q, lower, upper, pred = mpc.build(inp)
+    A = mpc._A.toarray()
+    # stage 1: min sum(delta) s.t. the QP's rows (an LP over x = [a, delta])
+    c = np.concatenate([np.zeros(n), np.ones(n)])
+    finite_l, finite_u = lower > -1e29, upper < 1e29
+    A_ub = np.vstack([-A[finite_l], A[finite_u]])
+    b_ub = np.concatenate([-lower[finite_l], upper[finite_u]])
+    lp = linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=[(None, None)] * (2 * n), method='highs')
+    assert lp.status == 0, lp.message
+    s_min = float(lp.fun)
+    # stage 2: the paper's cost with sum(delta) <= S* + tol, explicit states
+    a = cp.Variable(n)
+    delta = cp.Variable(n)
+    P = mpc._P.toarray()
+    P = P + np.triu(P, 1).T
+    x = cp.hstack([a, delta])
+    cons = [A[finite_l] @ x >= lower[finite_l], A[finite_u] @ x <= upper[finite_u],
+            cp.sum(delta) <= s_min + tol]
+    prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(x, cp.psd_wrap(P)) + q @ x), cons)
+    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10)
+    assert prob.status == cp.OPTIMAL
+    del dt, pred
+    return s_min, np.array(a.value), float(a.value[0])
+
+
+def test_least_slack_closed_form_equals_an_lp_solver() -> None:
+    """S* of the closed form (hardest braking) equals HiGHS's LP optimum on seeded
+    states, feasible and infeasible, with other horizons and time headways too."""
+    rng = np.random.default_rng(11)
+    infeasible = 0
+    for _ in range(150):
+        params, inp = random_instance(rng)
+        params = replace(params, slack='priority')
+        mpc = StochasticMpc(params)
+        _q, lower, _u, _pred = mpc.build(inp)
+        s_closed = mpc.minimal_slack(lower[:params.horizon_steps], inp.speed_mps)
+        s_lp, _plan, _a0 = _hard_reference(params, mpc, inp, 0.0)
+        assert s_closed == pytest.approx(s_lp, abs=1e-6)
+        infeasible += s_lp > 1e-6
+    assert 20 < infeasible < 130      # both kinds of state were tested
+
+
+def test_priority_equals_the_hard_problem_where_it_is_feasible() -> None:
+    """On seeded states where the hard chance-constrained problem is feasible, the
+    priority plan is the hard problem's (Clarabel with delta = 0): first action within
+    1e-3 m/s^2 and no constraint violated by more than the solver tolerance."""
+    rng = np.random.default_rng(5)
+    feasible = 0
+    while feasible < 60:
+        params, inp = random_instance(rng)
+        params = replace(params, slack='priority', prediction='exact')
+        mpc = StochasticMpc(params)
+        s_min, plan, a0 = _hard_reference(params, mpc, inp, 0.0)
+        if s_min > 0:
             continue
-        a, b = fast.solve(inp), public.solve(inp)
-        assert a.status == b.status == 'solved'
-        np.testing.assert_allclose(a.accel_mps2, b.accel_mps2, atol=1e-9)
-        np.testing.assert_allclose(a.slack_m, b.slack_m, atol=1e-9)
-        assert a.cost == pytest.approx(b.cost, rel=1e-9)
+        feasible += 1
+        res = mpc.solve(inp)
+        assert res.ok, res.status
+        assert res.command_mps2 == pytest.approx(a0, abs=1e-4)
+        np.testing.assert_allclose(res.accel_mps2, plan, atol=1e-3)
+        assert max(res.slack_m) < 1e-4
+
+
+def test_priority_minimises_the_total_slack_where_infeasible() -> None:
+    """On seeded infeasible states the priority plan's total slack is the LP's least
+    one (within the tolerance), and its cost is the lexicographic reference's."""
+    rng = np.random.default_rng(6)
+    infeasible = 0
+    while infeasible < 60:
+        params, inp = random_instance(rng)
+        params = replace(params, slack='priority', prediction='exact')
+        mpc = StochasticMpc(params)
+        s_min, plan, a0 = _hard_reference(params, mpc, inp, params.priority_tolerance_m)
+        if s_min <= 1e-6:
+            continue
+        infeasible += 1
+        res = mpc.solve(inp)
+        assert res.ok, res.status
+        assert sum(res.slack_m) <= s_min + 2 * params.priority_tolerance_m
+        assert sum(res.slack_m) >= s_min - 1e-6
+        assert res.command_mps2 == pytest.approx(a0, abs=1e-2)
+
+
+def test_paper_slack_is_outbid_where_priority_brakes_fully() -> None:
+    """The tailgating state of the issue: 3 m behind a lead, 1 m/s faster, 9 m/s below
+    v_s. The paper's L1 slack brakes only moderately; priority brakes at a_min."""
+    inp = MpcInput(Estimate(3.5, 0.05), Estimate(3.0, 0.05), 0.0, 10.0, 19.0)
+    paper = StochasticMpc(profile_params('paper')).solve(inp)
+    safe = StochasticMpc(replace(profile_params('paper'), slack='priority')).solve(inp)
+    assert paper.ok and safe.ok
+    assert paper.command_mps2 > -3.0
+    assert safe.command_mps2 == pytest.approx(-6.0, abs=1e-6)
+    assert sum(safe.slack_m) < sum(paper.slack_m)
 
 
 def test_next_warm_start_is_the_plan_shifted_one_step() -> None:

@@ -17,8 +17,10 @@ from rclpy.node import Node
 
 from acc_controller.diagnostics import tick_diagnostics
 from acc_controller.errors import ControllerError
+from acc_controller.lead_filter import FILTER_DOCS, LeadFilterParams
 from acc_controller.params import PARAM_DOCS, MpcParams
-from acc_controller.supervisor import Supervisor, SupervisorParams, TickResult, TickStatus
+from acc_controller.profiles import DEFAULT_PROFILE, PROFILE_DOC, profile_params
+from acc_controller.supervisor import Supervisor, SupervisorParams, TickResult
 from acc_msgs_py import contract, convert
 from acc_msgs_py.errors import ContractError
 from acc_msgs_py.node_util import Counter, declare_dataclass, run_node
@@ -45,8 +47,14 @@ class ControllerNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         """Declare parameters, create the supervisor, wire topics and the timer."""
         super().__init__('controller_node', **kwargs)
-        mpc_params = declare_dataclass(self, MpcParams, PARAM_DOCS)
+        # the profile first: it sets the defaults of the MPC parameters declared next,
+        # and any of them given explicitly still wins
+        self.profile = str(self.declare_parameter(
+            'profile', DEFAULT_PROFILE, ParameterDescriptor(description=PROFILE_DOC)).value)
+        mpc_params = declare_dataclass(self, MpcParams, PARAM_DOCS,
+                                       defaults=profile_params(self.profile))
         sup_params = declare_dataclass(self, SupervisorParams, SUPERVISOR_DOCS)
+        filter_params = declare_dataclass(self, LeadFilterParams, FILTER_DOCS)
         self.await_s = float(self.declare_parameter(
             'lockstep_await_s', 0.0, ParameterDescriptor(
                 description='lockstep simulation: when a tick finds no estimate or speed '
@@ -54,7 +62,9 @@ class ControllerNode(Node):
                             'them before solving (0 = never wait, for real vehicles)')).value)
         self._pending_tick: int | None = None
         self._pending_deadline = 0.0
-        self.supervisor = Supervisor(mpc_params, sup_params)
+        self.supervisor = Supervisor(mpc_params, sup_params, filter_params)
+        self.get_logger().info(f'controller profile {self.profile}: slack '
+                               f'{mpc_params.slack}, prediction {mpc_params.prediction}')
         self.rejections = Counter(self.get_logger())
         self.last: TickResult | None = None
         self.ticks = 0
@@ -139,7 +149,7 @@ class ControllerNode(Node):
             return
         self.ticks += 1
         self.last = result
-        if result.status is not TickStatus.SOLVED:
+        if result.status.fallback:
             self.fallbacks += 1
             self.get_logger().warning(f'fallback {result.status.value}: {result.detail}',
                                       throttle_duration_sec=2.0)
@@ -148,7 +158,7 @@ class ControllerNode(Node):
     def _publish_diagnostics(self, r: TickResult) -> None:
         self.diag_pub.publish(tick_diagnostics(
             r, set_speed_mps=self.supervisor.set_speed_mps, fallbacks=self.fallbacks,
-            rejected=self.rejections.total, ticks=self.ticks))
+            rejected=self.rejections.total, ticks=self.ticks, supervisor=self.supervisor))
 
 
 def main(args: list[str] | None = None) -> int:

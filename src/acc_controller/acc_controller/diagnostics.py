@@ -4,17 +4,19 @@ from __future__ import annotations
 
 from typing import Any
 
-from acc_controller.supervisor import TickResult, TickStatus
+import math
+
+from acc_controller.supervisor import Supervisor, TickResult, TickStatus
 from acc_msgs_py import contract, convert
 from acc_msgs_py.node_util import diagnostic_status
 
 
 def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rejected: int,
-                     ticks: int) -> Any:
+                     ticks: int, supervisor: Supervisor | None = None) -> Any:
     """Build the DiagnosticArray reporting one control tick."""
     msg = contract.DIAGNOSTICS.python_type()()
     convert.set_stamp(msg.header, r.stamp_ns)
-    level = 0 if r.status is TickStatus.SOLVED else 1
+    level = 0 if r.status is TickStatus.SOLVED else 1   # history_gap too is a warning
     values: dict[str, Any] = {
         'status': r.status.value, 'accel_mps2': r.accel_mps2,
         'solve_time_us': r.mpc.solve_time_us if r.mpc else float('nan'),
@@ -25,5 +27,21 @@ def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rej
         'estimate_gap_s': r.gap_s, 'accel_prev_kinematic_mps2': r.accel_prev_kinematic_mps2,
         'set_speed_mps': set_speed_mps, 'rejected_inputs': rejected, 'ticks': ticks,
     }
+    if r.mpc is not None:
+        values['slack_total_m'] = sum(r.mpc.slack_m)
+    if supervisor is not None:
+        p = supervisor.mpc.params
+        values.update(slack_mode=p.slack, prediction=p.prediction)
+        if p.slack == 'priority':
+            values['least_slack_m'] = supervisor.mpc.last_minimal_slack_m
+        filt = supervisor.filter
+        if filt is not None:
+            values.update(filter_updates=filt.updates, filter_outliers=filt.outliers,
+                          filter_reinits=filt.reinits, late_estimates=filt.late)
+    if r.lead is not None:
+        values.update(lead_gap_m=r.lead.gap_m, lead_gap_std_m=math.sqrt(r.lead.p_dd),
+                      lead_rel_speed_mps=r.lead.rel_speed_mps,
+                      lead_rel_speed_std_mps=math.sqrt(r.lead.p_rr),
+                      lead_gap_rel_cov=r.lead.p_dr)
     msg.status = [diagnostic_status('acc/controller', level, r.detail or r.status.value, values)]
     return msg

@@ -4,16 +4,20 @@ Decision vector x = [a_0 .. a_{N-1}, delta_1 .. delta_N]. Speeds, headway means 
 relative-speed means are condensed as affine functions of a (Prop. 2,
 :mod:`acc_controller.prediction`), so the Hessian P and the constraint matrix A are
 constant: the problem is set up once and every solve only updates q, l and u, warm
-started from the previous solution shifted by one step.
+started from the previous solution shifted by one step. What the plan starts from (p_k,
+p'_k and the horizon's variances, a :class:`HorizonPrior`) comes from two estimates
+(``prediction: paper`` or ``exact``) or from the lead-state filter (``filter``).
 
 Cost: sum_i r1 a_i^2 + r2 (a_i - a_{i-1})^2 + sum_i q1 (v_i - v_s)^2 + q2 p'_i^2 + rho delta_i.
 Rows of A: safety (p_i - T_s v_i + delta_i >= d_s + sqrt(2 s_i^2) erfinv(1 - 2 eps_i)),
-speed limits, acceleration limits, delta >= 0.
+speed limits, acceleration limits, delta >= 0, and with ``slack: priority`` one more,
+sum(delta) <= S* + tolerance (see :class:`StochasticMpc`).
 
 Fallback: if OSQP does not report ``solved`` the result carries
 ``status = 'fallback:<osqp status>'`` and a constant braking command: the
 ``fallback_accel_mps2`` parameter (default -2 m/s^2), or a_min when the current mean
-headway is already inside d_s + T_s v. It is never NaN and never positive.
+headway is already inside d_s + T_s v; with ``slack: priority`` and a positive least
+slack S*, the hardest-braking plan instead. It is never NaN and never positive.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -29,11 +33,12 @@ import osqp
 import scipy.sparse as sp
 from scipy.special import erfinv
 
-from acc_controller.errors import InputError
+from acc_controller.errors import InputError, ParameterError
+from acc_controller.lead_filter import LeadState, horizon_variances
 from acc_controller.params import MpcParams
 from acc_controller.prediction import (
-    Estimate, FloatArray, Prediction, check_estimate, predict, relative_speed,
-    variance_recursion,
+    Estimate, FloatArray, Prediction, check_estimate, exact_variances, predict,
+    relative_speed, variance_recursion,
 )
 
 INF = np.inf
@@ -104,48 +109,32 @@ def safety_margins(params: MpcParams, var_p: FloatArray) -> FloatArray:
 
 OSQP_INFTY = 1e30
 """OSQP's infinity: a bound at or beyond it is treated as absent."""
-_OSQP_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 
 
 class _Osqp:
-    """One OSQP workspace, called through its compiled solver object when possible.
+    """One OSQP workspace behind OSQP's public API (update, warm_start, solve).
 
-    ``osqp.OSQP.update`` and ``osqp.OSQP.solve`` wrap the pybind11 solver with per-call
-    bookkeeping (a derivative cache, a namespace holding every info field) that cost
-    more than the solve itself for this 6-variable QP (about 60 us against 30 us,
-    ``bench/bench_mpc.py``). osqp 1.x keeps the compiled object as ``OSQP._solver``
-    with the same update / warm start / solve calls; it is used when it has them, and
-    the public wrapper otherwise (``tests/acc_controller/test_mpc.py`` runs both).
+    osqp 1.x also keeps its compiled solver as the private ``OSQP._solver``; calling it
+    directly saved about 35 % of a whole tick here (build + update + solve), not the half
+    that would justify depending on a private attribute, so only the public calls are used.
     """
 
-    _EXT_CALLS = ('update_data_vec', 'warm_start', 'solve', 'info', 'solution')
-
-    def __init__(self, P: sp.csc_matrix, A: sp.csc_matrix, settings: dict[str, object],
-                 *, use_compiled: bool = True) -> None:
+    def __init__(self, P: sp.csc_matrix, A: sp.csc_matrix, settings: dict[str, object]) -> None:
         n, m = P.shape[0], A.shape[0]
         self.api = osqp.OSQP()
         self.api.setup(P, np.zeros(n), A, np.full(m, -OSQP_INFTY), np.full(m, OSQP_INFTY),
                        **settings)
-        ext = getattr(self.api, '_solver', None)
-        self.ext = ext if use_compiled and all(hasattr(ext, k) for k in self._EXT_CALLS) \
-            else None
-        self.update: Callable[[FloatArray, FloatArray, FloatArray], object]
-        """update(q, l, u): replace the vectors (bounds already clipped to +-OSQP_INFTY)."""
-        self.warm_start: Callable[[FloatArray, FloatArray], object]
-        """warm_start(x, y): start the next solve from (x, y)."""
-        if self.ext is not None:     # bound methods: no Python frame of ours per call
-            self.update, self.warm_start = self.ext.update_data_vec, self.ext.warm_start
-        else:
-            self.update = lambda q, lower, upper: self.api.update(q=q, l=lower, u=upper)
-            self.warm_start = self.api.warm_start
+
+    def update(self, q: FloatArray, lower: FloatArray, upper: FloatArray) -> None:
+        """Replace the vectors (bounds already clipped to +-OSQP_INFTY)."""
+        self.api.update(q=q, l=lower, u=upper)
+
+    def warm_start(self, x: FloatArray, y: FloatArray) -> None:
+        """Start the next solve from (x, y)."""
+        self.api.warm_start(x=x, y=y)
 
     def solve(self) -> tuple[str, FloatArray, FloatArray, float]:
         """Solve; return (status, x, y, objective)."""
-        if self.ext is not None:
-            self.ext.solve()
-            info, sol = self.ext.info, self.ext.solution
-            status = 'solved' if info.status_val == _OSQP_SOLVED else str(info.status)
-            return status, sol.x, sol.y, info.obj_val
         res = self.api.solve(raise_error=False)
         return str(res.info.status), res.x, res.y, res.info.obj_val
 
@@ -155,6 +144,20 @@ def _block_shift(blocks: int, n: int) -> npt.NDArray[np.intp]:
     earlier, repeating its last entry."""
     one = np.minimum(np.arange(1, n + 1), n - 1)
     return np.concatenate([b * n + one for b in range(blocks)])
+
+
+class HorizonPrior(NamedTuple):
+    """Where a plan starts and how uncertain its horizon is, whatever estimated it.
+
+    ``gap_m`` p_k and ``rel_speed_mps`` p'_k are the means now; ``var_p`` and ``var_rel``
+    (N,) the marginal variances of headway and relative speed at steps 1..N [m^2,
+    (m/s)^2], and ``var_rel_now`` that of p'_k."""
+
+    gap_m: float
+    rel_speed_mps: float
+    var_rel_now: float
+    var_p: FloatArray
+    var_rel: FloatArray
 
 
 class StochasticMpc:
@@ -167,9 +170,27 @@ class StochasticMpc:
     tolerance ``solver_eps`` (1e-6), then solution polishing, which recovers the
     active-set solution (first action within about 3e-6 of Clarabel at tight
     tolerances); without polishing it would still be within about 6e-5.
+
+    ``slack: priority`` (the ``safe`` profile) solves lexicographically. The first stage,
+    the least slack any admissible plan can reach, has a closed form: every entry of the
+    safety rows' map Fp - T_s Fv is < 0 (braking earlier never shortens a later
+    headway), so the plan g that brakes as hard as the acceleration and speed limits
+    allow reaches the least slack of every step at once, need_i = max(0, l_i - (A_s g)_i),
+    and their sum S* is the least total slack (:meth:`minimal_slack`; a test checks it
+    against an LP solver). Where S* > 0, let i* be the last step with need_i > 0: the
+    headway of step i* is strictly decreasing in each of a_0 .. a_{i*-1}, and g is the
+    unique plan that maximises it, so every least-slack plan shares g's first i* actions.
+    The second stage is this same QP with those actions fixed at g, each step's safety
+    bound lowered by its least slack need_i (and by ``priority_tolerance_m`` more where
+    need_i > 0, so that g lies strictly inside) and no further slack allowed: the
+    paper's cost is minimised only among the plans that are as safe as possible. Where
+    the hard chance-constrained problem is feasible, S* = 0 and the plan is the hard
+    problem's; where it is not, the plan brakes as hard as the violation demands. (One
+    row sum(delta) <= S* + tol says the same but leaves OSQP a thin feasible set on which
+    it often needed thousands of iterations.)
     """
 
-    def __init__(self, params: MpcParams | None = None, *, use_compiled: bool = True) -> None:
+    def __init__(self, params: MpcParams | None = None) -> None:
         """Assemble P and A once (fixed sparsity) and set OSQP up."""
         self.params = p = params or MpcParams()
         n = p.horizon_steps
@@ -184,17 +205,24 @@ class StochasticMpc:
                                 format='csc')
         eye = np.eye(n)
         zeros = np.zeros((n, n))
-        safety = np.hstack([self._Fp - p.time_headway_s * self._Fv, eye])
-        self._A = sp.csc_matrix(np.vstack([safety, np.hstack([self._Fv, zeros]),
+        self._safety = self._Fp - p.time_headway_s * self._Fv   # margin map of the plan
+        if (self._safety > 1e-12).any():
+            raise ParameterError('internal: the safety rows must not grow with acceleration')
+        self.priority = p.slack == 'priority'
+        self._A = sp.csc_matrix(np.vstack([np.hstack([self._safety, eye]),
+                                           np.hstack([self._Fv, zeros]),
                                            np.hstack([eye, zeros]), np.hstack([zeros, eye])]))
         self._n = n
         self._solver = _Osqp(self._P, self._A, dict(
             verbose=False, eps_abs=p.solver_eps, eps_rel=p.solver_eps,
             max_iter=p.solver_max_iter, polishing=True, warm_starting=True, scaling=0,
-            check_termination=10, rho=10.0, alpha=1.0, adaptive_rho=False),
-            use_compiled=use_compiled)
+            check_termination=10, rho=10.0, alpha=1.0, adaptive_rho=False))
         self._warm: tuple[FloatArray, FloatArray] | None = None
         self.last_build_us = math.nan
+        self.last_minimal_slack_m = math.nan
+        self.cold_retries = 0
+        self.last_forced_steps = 0
+        self._P_full = self._P.toarray() + np.triu(self._P.toarray(), 1).T
         # constant pieces of q, l, u (the state enters only through a few scalars)
         self._steps = np.arange(1, n + 1, dtype=float)
         self._shift = _block_shift(2, n)
@@ -220,74 +248,233 @@ class StochasticMpc:
         check_estimate(inp.cur, 'current estimate')
         a_kin = inp.accel_prev_mps2 if inp.accel_prev_kinematic_mps2 is None \
             else inp.accel_prev_kinematic_mps2
-        for name, val in (('set_speed_mps', inp.set_speed_mps), ('speed_mps', inp.speed_mps),
-                          ('accel_prev_mps2', inp.accel_prev_mps2), ('a_{k-1}', a_kin)):
-            if not math.isfinite(val):
-                raise InputError(f'{name} is not finite: {val}')
-        if inp.speed_mps < 0:
-            raise InputError(f'speed_mps must be >= 0, got {inp.speed_mps}')
+        if not math.isfinite(a_kin):
+            raise InputError(f'a_{{k-1}} is not finite: {a_kin}')
         return a_kin     # the estimate gap is checked by prediction.relative_speed
 
+    def _check_ego(self, accel_prev_mps2: float, speed_mps: float, set_speed_mps: float) -> None:
+        for name, val in (('set_speed_mps', set_speed_mps), ('speed_mps', speed_mps),
+                          ('accel_prev_mps2', accel_prev_mps2)):
+            if not math.isfinite(val):
+                raise InputError(f'{name} is not finite: {val}')
+        if speed_mps < 0:
+            raise InputError(f'speed_mps must be >= 0, got {speed_mps}')
+
+    def prior_from_input(self, inp: MpcInput) -> HorizonPrior:
+        """The two-point prior of ``inp``: Prop. 2 (``prediction: paper``) or its exact
+        variance (``exact``).
+
+        Raises:
+            InputError: on NaN/inf inputs or negative variances, or with
+                ``prediction: filter``, which needs a lead state (:meth:`solve_state`).
+        """
+        p, n = self.params, self._n
+        self._check_ego(inp.accel_prev_mps2, inp.speed_mps, inp.set_speed_mps)
+        a_kin = self._check(inp)
+        gap = inp.gap_s if inp.gap_s is not None else p.step_s
+        rel_k, var_rel_k = relative_speed(inp.prev, inp.cur, a_kin, gap)
+        if p.prediction == 'paper':
+            var_p, var_rel = variance_recursion(inp.cur.var_m2, var_rel_k, n, p.step_s)
+        elif p.prediction == 'exact':
+            var_p, var_rel = exact_variances(inp.prev, inp.cur, gap, n, p.step_s)
+        else:
+            raise InputError('prediction: filter needs a lead state (solve_state), not '
+                             'two estimates')
+        return HorizonPrior(inp.cur.mean_m, rel_k, var_rel_k, np.array(var_p),
+                            np.array(var_rel))
+
+    def prior_from_state(self, state: LeadState, accel_std_mps2: float) -> HorizonPrior:
+        """The prior of a lead-filter state: its means, and its covariance propagated
+        exactly over the horizon with the lead's acceleration as process noise.
+
+        Raises:
+            InputError: for a non-finite state or a negative variance.
+        """
+        vals = (state.gap_m, state.rel_speed_mps, state.p_dd, state.p_dr, state.p_rr)
+        if not all(math.isfinite(v) for v in vals) or state.p_dd < 0 or state.p_rr < 0:
+            raise InputError(f'lead state is not finite or has a negative variance: {state}')
+        var_p, var_rel = horizon_variances(state, self._n, self.params.step_s,
+                                           accel_std_mps2)
+        return HorizonPrior(state.gap_m, state.rel_speed_mps, state.p_rr, np.array(var_p),
+                            np.array(var_rel))
+
     def build(self, inp: MpcInput) -> tuple[FloatArray, FloatArray, FloatArray, Prediction]:
-        """Return (q, l, u, prediction) of the QP for ``inp`` (the fast path of Prop. 2:
-        the constant maps were built once; only the offsets and variances are new).
-        Absent bounds are +-:data:`OSQP_INFTY`.
+        """Return (q, l, u, prediction) of the QP for ``inp`` (two-point prior). Absent
+        bounds are +-:data:`OSQP_INFTY`; with ``slack: priority`` the solve then bounds
+        the slacks and fixes the forced actions (:meth:`priority_bounds`).
 
         Raises:
             InputError: on NaN/inf inputs or negative variances.
         """
+        return self.build_prior(self.prior_from_input(inp), inp.accel_prev_mps2,
+                                inp.speed_mps, inp.set_speed_mps)
+
+    def build_prior(self, prior: HorizonPrior, accel_prev_mps2: float, speed_mps: float,
+                    set_speed_mps: float
+                    ) -> tuple[FloatArray, FloatArray, FloatArray, Prediction]:
+        """(q, l, u, prediction) for a prior (the fast path: the constant maps were built
+        once; only the offsets and variances are new)."""
         p, n = self.params, self._n
-        a_kin = self._check(inp)
         dt = p.step_s
-        gap = inp.gap_s if inp.gap_s is not None else dt
-        rel_k, var_rel_k = relative_speed(inp.prev, inp.cur, a_kin, gap)
-        var_p, var_rel = variance_recursion(inp.cur.var_m2, var_rel_k, n, dt)
-        var_arr = np.array(var_p)
-        v0 = np.full(n, inp.speed_mps)
-        p0 = inp.cur.mean_m + (rel_k * dt) * self._steps
+        rel_k = prior.rel_speed_mps
+        var_arr = prior.var_p
+        v0 = np.full(n, speed_mps)
+        p0 = prior.gap_m + (rel_k * dt) * self._steps
         pred = Prediction(v0, self._Fv, p0, self._Fp, np.full(n, rel_k), self._Fr, var_arr,
-                          np.array(var_rel), rel_k, var_rel_k)
+                          prior.var_rel, rel_k, prior.var_rel_now)
         q = self._qa.copy()
-        q[:n] = self._qv * (inp.speed_mps - inp.set_speed_mps) + self._qr * rel_k
-        q[0] -= 2.0 * p.r2 * inp.accel_prev_mps2
+        q[:n] = self._qv * (speed_mps - set_speed_mps) + self._qr * rel_k
+        q[0] -= 2.0 * p.r2 * accel_prev_mps2
         lower, upper = self._lower.copy(), self._upper.copy()
         lower[:n] = np.sqrt(2.0 * var_arr) * self._erfinv + (
-            p.stop_distance_m + p.time_headway_s * inp.speed_mps) - p0
+            p.stop_distance_m + p.time_headway_s * speed_mps) - p0
         if self._unconstrained.size:
             lower[self._unconstrained] = -OSQP_INFTY
-        lower[n:2 * n] = p.speed_min_mps - inp.speed_mps
-        upper[n:2 * n] = p.speed_max_mps - inp.speed_mps
+        lower[n:2 * n] = p.speed_min_mps - speed_mps
+        upper[n:2 * n] = p.speed_max_mps - speed_mps
         return q, lower, upper, pred
 
-    def solve(self, inp: MpcInput) -> MpcResult:
-        """Solve one step; never raises for solver trouble (see the fallback above).
+    def hardest_braking(self, speed_mps: float) -> FloatArray:
+        """The plan that brakes as hard as a_min and v_min allow, step by step."""
+        p = self.params
+        a = np.empty(self._n)
+        v = speed_mps
+        for i in range(self._n):
+            a[i] = min(p.accel_max_mps2, max(p.accel_min_mps2, (p.speed_min_mps - v) / p.step_s))
+            v += a[i] * p.step_s
+        return a
 
-        ``solve_time_us`` is the solver part: update of q/l/u, warm start, solve and
-        reading the solution; ``last_build_us`` the Prop. 2 condensation before it.
+    def least_slack(self, safety_lower: FloatArray, speed_mps: float
+                    ) -> tuple[FloatArray, FloatArray]:
+        """(need, g): each step's least slack need_i and the hardest-braking plan g that
+        reaches all of them, for the safety rows' lower bounds ``safety_lower`` (rows
+        A_s a + delta >= l_s; rows at -:data:`OSQP_INFTY` are absent)."""
+        g = self.hardest_braking(speed_mps)
+        need = safety_lower - self._safety @ g
+        need[safety_lower <= -OSQP_INFTY] = 0.0
+        return np.maximum(need, 0.0), g
+
+    def minimal_slack(self, safety_lower: FloatArray, speed_mps: float) -> float:
+        """S*: the least total slack of any admissible plan (see :meth:`least_slack`)."""
+        return float(self.least_slack(safety_lower, speed_mps)[0].sum())
+
+    def priority_bounds(self, lower: FloatArray, upper: FloatArray, speed_mps: float) -> float:
+        """Turn the QP's bounds (l, u from :meth:`build_prior`) into the second stage's,
+        in place, and return S*.
+
+        Each safety row's bound drops by that step's least slack need_i (plus the
+        tolerance where need_i > 0, so the hardest-braking plan is strictly inside), the
+        slack variables are pinned to 0 by their own rows, and the actions before the
+        last violated step are fixed at the hardest-braking plan. The plan's slack is
+        then read off as max(0, l_i - (A_s a)_i) against the original bounds."""
+        n, tol = self._n, self.params.priority_tolerance_m
+        need, g = self.least_slack(lower[:n], speed_mps)
+        violated = np.flatnonzero(need > 0.0)
+        lower[violated] -= need[violated] + tol
+        upper[3 * n:] = 0.0
+        forced = int(violated[-1]) + 1 if violated.size else 0     # a_0 .. a_{i*-1}
+        lower[2 * n:2 * n + forced] = g[:forced]
+        upper[2 * n:2 * n + forced] = g[:forced]
+        self.last_forced_steps = forced
+        return float(need.sum())
+
+    def plan_slack(self, a: FloatArray, safety_lower: FloatArray) -> tuple[float, ...]:
+        """Each step's violation of its chance constraint by plan ``a`` [m]."""
+        slack = np.maximum(safety_lower - self._safety @ a, 0.0)
+        slack[safety_lower <= -OSQP_INFTY] = 0.0
+        return tuple(slack.tolist())
+
+    def solve(self, inp: MpcInput) -> MpcResult:
+        """Solve one step from two estimates; never raises for solver trouble (see the
+        fallback above).
 
         Raises:
             InputError: on NaN/inf inputs or negative variances.
         """
-        p, n = self.params, self._n
         t_build = time.perf_counter()
-        q, lower, upper, pred = self.build(inp)
+        prior = self.prior_from_input(inp)
+        return self.solve_prior(prior, inp.accel_prev_mps2, inp.speed_mps, inp.set_speed_mps,
+                                t_build=t_build)
+
+    def solve_state(self, state: LeadState, accel_std_mps2: float, accel_prev_mps2: float,
+                    speed_mps: float, set_speed_mps: float) -> MpcResult:
+        """Solve one step from a lead-filter state (``prediction: filter``).
+
+        Raises:
+            InputError: on NaN/inf inputs or negative variances.
+        """
+        t_build = time.perf_counter()
+        self._check_ego(accel_prev_mps2, speed_mps, set_speed_mps)
+        prior = self.prior_from_state(state, accel_std_mps2)
+        return self.solve_prior(prior, accel_prev_mps2, speed_mps, set_speed_mps,
+                                t_build=t_build)
+
+    def solve_prior(self, prior: HorizonPrior, accel_prev_mps2: float, speed_mps: float,
+                    set_speed_mps: float, *, t_build: float | None = None) -> MpcResult:
+        """Solve one step for a prior.
+
+        ``solve_time_us`` is the solver part: the first stage (priority), update of
+        q/l/u, warm start, solve and reading the solution; ``last_build_us`` the
+        condensation before it.
+        """
+        p, n = self.params, self._n
+        t_build = time.perf_counter() if t_build is None else t_build
+        self._check_ego(accel_prev_mps2, speed_mps, set_speed_mps)
+        q, lower, upper, pred = self.build_prior(prior, accel_prev_mps2, speed_mps,
+                                                 set_speed_mps)
         t0 = time.perf_counter()
         self.last_build_us = (t0 - t_build) * 1e6
         solver = self._solver
+        safety_lower = lower[:n].copy()
+        if self.priority:
+            forced_before = self.last_forced_steps
+            self.last_minimal_slack_m = self.priority_bounds(lower, upper, speed_mps)
+            if self.last_forced_steps != forced_before:
+                # other actions fixed: the old iterate is a poor start, so start from zero
+                self._warm = (np.zeros(2 * n), np.zeros(4 * n))
+            if lower[3 * n - 1] == upper[3 * n - 1]:    # every action forced: nothing to solve
+                self.reset()
+                return self._forced_result(accel_prev_mps2, speed_mps, set_speed_mps, pred,
+                                           q, safety_lower, lower[2 * n:3 * n], t0)
         solver.update(q, lower, upper)
-        if self._warm is not None:
+        warm = self._warm is not None
+        if warm:
             solver.warm_start(*self._warm)
         status, x, y, obj = solver.solve()
+        if status != 'solved' and warm and self.priority and self._warm[0].any():
+            # a second stage whose forced actions changed can stall from the old iterate;
+            # from zero it converges (bench/bench_mpc.py counts how often this is needed)
+            self.cold_retries += 1
+            solver.warm_start(np.zeros(2 * n), np.zeros(4 * n))
+            status, x, y, obj = solver.solve()
         elapsed_us = (time.perf_counter() - t0) * 1e6
         if status != 'solved' or x is None or not np.isfinite(x).all():
             self.reset()
-            return self._fallback(inp, pred, status, elapsed_us)
+            return self._fallback(prior, speed_mps, pred, status, elapsed_us)
         # next step's warm start: this plan and its multipliers shifted one step (the
         # last entry of each block repeated), prepared now, off the next solve's path
         self._warm = (x[self._shift], y[self._shift_y])
         a = np.minimum(np.maximum(x[:n], p.accel_min_mps2), p.accel_max_mps2)
-        return self._result('solved', a, tuple(max(d, 0.0) for d in x[n:].tolist()), pred,
-                            float(obj) + self._constant_cost(inp, pred), elapsed_us)
+        slack = self.plan_slack(a, safety_lower) if self.priority \
+            else tuple(max(d, 0.0) for d in x[n:].tolist())
+        if self.priority:     # the cost with the plan's own slack, as in the paper's form
+            obj += p.rho * sum(slack)
+        return self._result('solved', a, slack, pred,
+                            float(obj) + self._constant_cost(accel_prev_mps2, speed_mps,
+                                                             set_speed_mps, pred),
+                            elapsed_us)
+
+    def _forced_result(self, accel_prev_mps2: float, speed_mps: float, set_speed_mps: float,
+                       pred: Prediction, q: FloatArray, safety_lower: FloatArray,
+                       a: FloatArray, t0: float) -> MpcResult:
+        """The result when the least-slack stage leaves no freedom: the whole plan is
+        the hardest-braking one, its slacks the least ones."""
+        a = a.copy()
+        slack = self.plan_slack(a, safety_lower)
+        x = np.concatenate([a, slack])
+        obj = float(0.5 * x @ self._P_full @ x + q @ x)
+        cost = obj + self._constant_cost(accel_prev_mps2, speed_mps, set_speed_mps, pred)
+        return self._result('solved', a, slack, pred, cost, (time.perf_counter() - t0) * 1e6)
 
     def _result(self, status: str, a: FloatArray, slack: tuple[float, ...], pred: Prediction,
                 cost: float, elapsed_us: float) -> MpcResult:
@@ -298,14 +485,19 @@ class StochasticMpc:
                          tuple(means[n:2 * n]), tuple(pred.var_p.tolist()),
                          tuple(means[2 * n:]), cost, elapsed_us, pred.rel_k)
 
-    def _constant_cost(self, inp: MpcInput, pred: Prediction) -> float:
+    def _constant_cost(self, accel_prev_mps2: float, speed_mps: float, set_speed_mps: float,
+                       pred: Prediction) -> float:
         """Cost terms that do not depend on x, so ``cost`` is the full objective value."""
         p = self.params
         n = self._n    # v0 and r0 are constant vectors (v_k and p'_k)
-        return (p.r2 * inp.accel_prev_mps2 ** 2 + n * p.q1 * (inp.speed_mps - inp.set_speed_mps) ** 2
+        return (p.r2 * accel_prev_mps2 ** 2 + n * p.q1 * (speed_mps - set_speed_mps) ** 2
                 + n * p.q2 * pred.rel_k ** 2)
 
-    def _fallback(self, inp: MpcInput, pred: Prediction, status: str, elapsed_us: float) -> MpcResult:
+    def _fallback(self, prior: HorizonPrior, speed_mps: float, pred: Prediction, status: str,
+                  elapsed_us: float) -> MpcResult:
         p, n = self.params, self._n
-        a = np.full(n, fallback_accel(p, inp.cur.mean_m, inp.speed_mps))
+        if self.priority and self.last_minimal_slack_m > 0:
+            a = self.hardest_braking(speed_mps)    # the least-slack plan: safety first
+        else:
+            a = np.full(n, fallback_accel(p, prior.gap_m, speed_mps))
         return self._result(f'fallback:{status}', a, (0.0,) * n, pred, math.nan, elapsed_us)

@@ -1,4 +1,5 @@
-"""MPC parameters, validated in one place; defaults are the paper's (Section IV-B)."""
+"""MPC parameters, validated in one place; the dataclass defaults are the paper's
+(Section IV-B), and :mod:`acc_controller.profiles` names the presets built on them."""
 
 from __future__ import annotations
 
@@ -7,6 +8,14 @@ from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from acc_controller.errors import ParameterError
+
+
+SLACK_MODES = ('paper', 'priority')
+"""``paper``: the L1 slack rho * delta in the cost (Prop. 3). ``priority``: the total
+slack is minimised first, the cost only among the plans that reach that minimum."""
+PREDICTION_MODES = ('paper', 'exact', 'filter')
+"""``paper``: Prop. 2 as printed; ``exact``: the two-point estimator with its exact
+variance; ``filter``: the lead-state Kalman filter (:mod:`acc_controller.lead_filter`)."""
 
 
 @dataclass(frozen=True)
@@ -30,6 +39,9 @@ class MpcParams:
     fallback_accel_mps2: float = -2.0
     solver_eps: float = 1e-6
     solver_max_iter: int = 20000
+    slack: str = 'paper'
+    prediction: str = 'paper'
+    priority_tolerance_m: float = 1e-3
 
     def __post_init__(self) -> None:
         """Check every parameter; raise :class:`ParameterError` naming the first bad one."""
@@ -64,6 +76,15 @@ class MpcParams:
             raise ParameterError('fallback_accel_mps2 must be in [accel_min_mps2, 0]')
         if self.solver_eps <= 0 or self.solver_max_iter < 1:
             raise ParameterError('solver_eps must be > 0 and solver_max_iter >= 1')
+        if self.slack not in SLACK_MODES:
+            raise ParameterError(f'slack must be one of {", ".join(SLACK_MODES)}, got '
+                                 f'{self.slack!r}')
+        if self.prediction not in PREDICTION_MODES:
+            raise ParameterError(f'prediction must be one of {", ".join(PREDICTION_MODES)}, '
+                                 f'got {self.prediction!r}')
+        if not (math.isfinite(self.priority_tolerance_m) and self.priority_tolerance_m > 0):
+            raise ParameterError(f'priority_tolerance_m must be > 0, got '
+                                 f'{self.priority_tolerance_m}')
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any], base: MpcParams | None = None) -> MpcParams:
@@ -80,6 +101,10 @@ class MpcParams:
         for k, v in values.items():
             if k == 'epsilon':
                 conv[k] = tuple(float(x) for x in v)
+            elif k in ('slack', 'prediction'):
+                if not isinstance(v, str):
+                    raise ParameterError(f'{k} must be a string, got {v!r}')
+                conv[k] = v
             elif k in ('horizon_steps', 'solver_max_iter'):
                 if isinstance(v, bool) or not float(v).is_integer():
                     raise ParameterError(f'{k} must be an integer, got {v!r}')
@@ -114,4 +139,11 @@ PARAM_DOCS: dict[str, str] = {
     'fallback_accel_mps2': 'command used when the QP cannot be solved [m/s^2]',
     'solver_eps': 'OSQP absolute and relative tolerance (the solution is then polished)',
     'solver_max_iter': 'OSQP iteration limit',
+    'slack': 'paper: L1 slack rho*delta in the cost (Prop. 3); priority: minimise the '
+             'total constraint violation first, the cost only among plans that reach it',
+    'prediction': 'paper: Prop. 2 as printed; exact: two-point estimator with its exact '
+                  'variance; filter: lead-state Kalman filter (needs a history: not in '
+                  'the stateless acc mpc solve)',
+    'priority_tolerance_m': 'slack: priority: how far above the minimal total slack the '
+                            'second solve may go [m]',
 }

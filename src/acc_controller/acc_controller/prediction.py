@@ -82,6 +82,32 @@ def variance_recursion(var_m2: float, var_rel_m2: float, horizon_steps: int, ste
     return var_p, var_rel
 
 
+def exact_variances(prev: Estimate, cur: Estimate, gap_s: float, horizon_steps: int,
+                    step_s: float) -> tuple[list[float], list[float]]:
+    """The exact variances of the two-point predictor (``prediction: exact``).
+
+    With p'_k = (p_k - p_{k-1}) / tau - a tau / 2 the mean headway i steps ahead is
+    p_{k+i} = (1 + g_i) p_k - g_i p_{k-1} + (terms in the known accelerations), with
+    g_i = i Dt / tau. For independent estimate errors
+    Var p_{k+i} = (1 + g_i)^2 s^2_k + g_i^2 s^2_{k-1}, and the relative speed keeps
+    Var p'_{k+i} = (s^2_k + s^2_{k-1}) / tau^2 (the plan's accelerations are known).
+    Prop. 2's recursion gives less (0.75, 1.75, 4.25 s^2 against 1.25, 3.25, 6.25 s^2 for
+    equal variances and tau = Dt): it drops the covariance between p_k and p'_k.
+    Returns (s^2_{k+1..k+N}, s'^2_{k+1..k+N}).
+
+    Raises:
+        InputError: for a gap that is not > 0.
+    """
+    if not gap_s > 0:
+        raise InputError(f'estimate gap must be > 0, got {gap_s}')
+    var_rel = (cur.var_m2 + prev.var_m2) / gap_s ** 2
+    var_p = []
+    for i in range(1, horizon_steps + 1):
+        g = i * step_s / gap_s
+        var_p.append((1.0 + g) ** 2 * cur.var_m2 + g * g * prev.var_m2)
+    return var_p, [var_rel] * horizon_steps
+
+
 def predict(prev: Estimate, cur: Estimate, *, accel_prev_mps2: float, speed_mps: float,
             horizon_steps: int, step_s: float, gap_s: float | None = None) -> Prediction:
     """Propagate Prop. 2's recursion over the horizon as affine maps of a.

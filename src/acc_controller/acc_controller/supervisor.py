@@ -1,6 +1,14 @@
 """The controller's timing logic around the MPC, ROS-free (used by the node and the engine).
 
-Every control tick (0.5 s by default) the supervisor:
+With ``prediction: filter`` (the ``safe`` profile) every tick fuses the estimates that
+arrived since the last one into the lead-state filter (:mod:`acc_controller.lead_filter`)
+in stamp order, with the ego acceleration between two estimates read from the odometry
+speeds (or, where odometry does not cover them, from the commands sent), predicts the
+state to the tick and solves the MPC from it. It needs no history: the first tick
+after the first estimate is solved. Estimates stamped before the filter's time cannot be
+fused and are counted (``late_estimates``).
+
+With the two-point predictions (``paper``, ``exact``) every tick (0.5 s by default):
 
 1. picks the newest headway estimate (p_k, s_k^2) stamped no later than the tick, and the
    estimate closest to Dt earlier as (p_{k-1}, s_{k-1}^2);
@@ -13,7 +21,10 @@ Every control tick (0.5 s by default) the supervisor:
 
 Before an estimate Dt old exists (the first second of a run), the oldest estimate at
 least ``min_gap_s`` older is used with its actual gap tau in place of Dt in the first
-line of Prop. 2; with no such estimate the tick brakes (``no_history`` fallback).
+line of Prop. 2; with no such estimate the tick brakes (``no_history`` fallback). When
+the history is long enough but has a hole around Dt earlier (no estimate within
+``gap_tolerance_s``), the estimate closest to Dt earlier is used with its actual gap, and
+the tick says so (status ``history_gap``, a warning in the diagnostics).
 
 Watchdog: no estimate, the newest estimate older than ``estimate_timeout_s``, or no
 ego speed newer than ``odom_timeout_s`` -> fallback braking (``fallback_accel_mps2``,
@@ -40,6 +51,7 @@ from enum import Enum
 from typing import NamedTuple
 
 from acc_controller.errors import InputError, ParameterError
+from acc_controller.lead_filter import LeadFilter, LeadFilterParams, LeadState
 from acc_controller.mpc import MpcInput, MpcResult, StochasticMpc, fallback_accel
 from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
@@ -58,6 +70,13 @@ class TickStatus(Enum):
     NO_ODOMETRY = 'no_odometry'
     BAD_INPUT = 'bad_input'
     EMERGENCY_BRAKE = 'emergency_brake'
+    HISTORY_GAP = 'history_gap'
+
+    @property
+    def fallback(self) -> bool:
+        """True when the command is not the MPC's plan from complete inputs (counted and
+        logged as a fallback by the node)."""
+        return self not in (TickStatus.SOLVED, TickStatus.HISTORY_GAP)
 
 
 @dataclass(frozen=True)
@@ -104,6 +123,7 @@ class TickResult(NamedTuple):
     gap_s: float
     accel_prev_kinematic_mps2: float
     detail: str = ''
+    lead: LeadState | None = None      # the filter's state at the tick (prediction: filter)
 
 
 def emergency_brake_needed(est: Estimate, rel_speed_mps: float, accel_min_mps2: float,
@@ -141,18 +161,38 @@ def effective_accel(commands: list[tuple[int, float]], t0_ns: int, t1_ns: int) -
     return 2.0 * total / (tau * tau)
 
 
+def _mean_command(commands: list[tuple[int, float]], t0_ns: int, t1_ns: int) -> float:
+    """Time average over [t0, t1] of zero-order-held commands (0 before the first)."""
+    total, seg_start = 0.0, t0_ns
+    stamps = [c[0] for c in commands]
+    i = bisect.bisect_right(stamps, t0_ns) - 1
+    accel = commands[i][1] if i >= 0 else 0.0
+    for j in range(i + 1, len(commands)):
+        if commands[j][0] >= t1_ns:
+            break
+        total += accel * (commands[j][0] - seg_start)
+        seg_start, accel = commands[j][0], commands[j][1]
+    total += accel * (t1_ns - seg_start)
+    return total / (t1_ns - t0_ns)
+
+
 class Supervisor:
     """Estimate history, command history, watchdog and the MPC in one object."""
 
     def __init__(self, mpc_params: MpcParams | None = None,
-                 params: SupervisorParams | None = None) -> None:
-        """Create the supervisor and its MPC workspace."""
+                 params: SupervisorParams | None = None,
+                 filter_params: LeadFilterParams | None = None) -> None:
+        """Create the supervisor, its MPC workspace and (``prediction: filter``) its
+        lead-state filter."""
         self.params = params or SupervisorParams()
         self.mpc = StochasticMpc(mpc_params)
+        self.filter = LeadFilter(filter_params) if self.mpc.params.prediction == 'filter' \
+            else None
         self.set_speed_mps = self.params.set_speed_mps
         self._estimates: deque[tuple[int, Estimate]] = deque()
         self._commands: list[tuple[int, float]] = []
         self._speed: tuple[int, float] | None = None
+        self._odom: deque[tuple[int, float]] = deque()
         self.rejected_inputs = 0
 
     @property
@@ -180,6 +220,9 @@ class Supervisor:
             self.rejected_inputs += 1
             raise InputError(f'estimate ({mean_m}, {var_m2}) rejected')
         est = (stamp_ns, Estimate(mean_m, var_m2))
+        if self.filter is not None and self.filter.state is not None \
+                and stamp_ns <= self.filter.state.stamp_ns:
+            self.filter.late += 1       # older than the filter's time: counted, not fused
         if self._estimates and stamp_ns < self._estimates[-1][0]:
             items = sorted([*self._estimates, est], key=lambda x: x[0])
             self._estimates = deque(items)
@@ -199,6 +242,14 @@ class Supervisor:
             self.rejected_inputs += 1
             raise InputError(f'ego speed {speed_mps} rejected')
         self._speed = (stamp_ns, max(speed_mps, 0.0))
+        if self._odom and stamp_ns <= self._odom[-1][0]:
+            if stamp_ns == self._odom[-1][0]:
+                self._odom[-1] = self._speed
+            return      # older odometry is not needed for the filter's input
+        self._odom.append(self._speed)
+        keep = stamp_ns - int(self.params.history_s * NS)
+        while len(self._odom) > 2 and self._odom[0][0] < keep:
+            self._odom.popleft()
 
     def set_set_speed(self, speed_mps: float) -> None:
         """Change the driver-set speed v_s.
@@ -211,18 +262,27 @@ class Supervisor:
             raise InputError(f'set speed {speed_mps} rejected')
         self.set_speed_mps = speed_mps
 
-    def _select(self, now_ns: int) -> tuple[tuple[int, Estimate] | None, tuple[int, Estimate] | None]:
+    def _select(self, now_ns: int) -> tuple[tuple[int, Estimate] | None,
+                                            tuple[int, Estimate] | None, str]:
+        """(current, previous, note): the newest usable estimate, the one closest to Dt
+        before it among those at least ``min_gap_s`` older, and a note when that one is
+        further than ``gap_tolerance_s`` from Dt although the history reaches back that
+        far (a hole in the estimates)."""
         usable = [e for e in self._estimates if e[0] <= now_ns]
         if not usable:
-            return None, None
+            return None, None, ''
         cur = usable[-1]
         target = cur[0] - int(self.dt_s * NS)
         tol = int(self.params.gap_tolerance_s * NS)
-        best = min(usable, key=lambda e: abs(e[0] - target))
-        if abs(best[0] - target) <= tol:
-            return cur, best
         older = [e for e in usable if cur[0] - e[0] >= int(self.params.min_gap_s * NS)]
-        return cur, (older[0] if older else None)
+        if not older:
+            return cur, None, ''
+        best = min(older, key=lambda e: abs(e[0] - target))
+        note = ''
+        if abs(best[0] - target) > tol and usable[0][0] <= target + tol:
+            note = (f'no estimate within {self.params.gap_tolerance_s:.2f} s of Dt before the '
+                    f'newest; used the one {(cur[0] - best[0]) / NS:.2f} s before it')
+        return cur, best, note
 
     def _fallback(self, now_ns: int, status: TickStatus, est_age: float, odom_age: float,
                   detail: str) -> TickResult:
@@ -247,7 +307,7 @@ class Supervisor:
     def _decide(self, now_ns: int) -> TickResult:
         sp = self.params
         odom_age = (now_ns - self._speed[0]) / NS if self._speed else math.inf
-        cur, prev = self._select(now_ns)
+        cur, prev, note = self._select(now_ns)
         est_age = (now_ns - cur[0]) / NS if cur else math.inf
         if cur is None:
             return self._fallback(now_ns, TickStatus.NO_ESTIMATE, est_age, odom_age,
@@ -258,6 +318,8 @@ class Supervisor:
         if self._speed is None or odom_age > sp.odom_timeout_s:
             return self._fallback(now_ns, TickStatus.NO_ODOMETRY, est_age, odom_age,
                                   'no recent ego speed')
+        if self.filter is not None:
+            return self._decide_filter(now_ns, cur, est_age, odom_age)
         if prev is None:
             return self._fallback(now_ns, TickStatus.NO_HISTORY, est_age, odom_age,
                                   'no estimate old enough for the relative speed')
@@ -272,14 +334,91 @@ class Supervisor:
             self.rejected_inputs += 1
             return self._fallback(now_ns, TickStatus.BAD_INPUT, est_age, odom_age, str(exc))
         status = TickStatus.SOLVED if res.ok else TickStatus.SOLVER_FALLBACK
-        accel, detail = res.command_mps2, res.status
-        if sp.emergency_brake:
-            p = self.mpc.params
-            rel = res.rel_speed_now_mps     # p'_k as the MPC computed it
-            if emergency_brake_needed(cur[1], rel, p.accel_min_mps2, sp.emergency_sigma,
-                                      sp.emergency_reaction_s):
-                accel, status = p.accel_min_mps2, TickStatus.EMERGENCY_BRAKE
-                detail = (f'closing at {-rel:.1f} m/s with {cur[1].mean_m:.1f} m '
-                          f'(sigma {math.sqrt(cur[1].var_m2):.2f} m): full braking; '
-                          f'MPC wanted {res.command_mps2:.2f} m/s^2')
+        detail = res.status
+        if note and res.ok:
+            status, detail = TickStatus.HISTORY_GAP, note
+        accel, status, detail = self._emergency(res, cur[1], status, detail)
         return TickResult(now_ns, accel, status, res, est_age, odom_age, gap, a_kin, detail)
+
+    def _emergency(self, res: MpcResult, est: Estimate, status: TickStatus, detail: str
+                   ) -> tuple[float, TickStatus, str]:
+        """The opt-in emergency-braking layer over the MPC's first action."""
+        accel = res.command_mps2
+        if not self.params.emergency_brake:
+            return accel, status, detail
+        sp, p = self.params, self.mpc.params
+        rel = res.rel_speed_now_mps     # p'_k as the MPC computed it
+        if emergency_brake_needed(est, rel, p.accel_min_mps2, sp.emergency_sigma,
+                                  sp.emergency_reaction_s):
+            return p.accel_min_mps2, TickStatus.EMERGENCY_BRAKE, (
+                f'closing at {-rel:.1f} m/s with {est.mean_m:.1f} m '
+                f'(sigma {math.sqrt(est.var_m2):.2f} m): full braking; '
+                f'MPC wanted {res.command_mps2:.2f} m/s^2')
+        return accel, status, detail
+
+    def _speed_at(self, stamp_ns: int) -> float | None:
+        """Ego speed at ``stamp_ns`` from the odometry history: interpolated between the
+        readings around it, or the nearest one within ``gap_tolerance_s``."""
+        odom = self._odom
+        if not odom:
+            return None
+        stamps = [o[0] for o in odom]
+        i = bisect.bisect_left(stamps, stamp_ns)
+        if i < len(odom) and stamps[i] == stamp_ns:
+            return odom[i][1]
+        if 0 < i < len(odom):
+            (t0, v0), (t1, v1) = odom[i - 1], odom[i]
+            return v0 + (v1 - v0) * (stamp_ns - t0) / (t1 - t0)
+        near = odom[0] if i == 0 else odom[-1]
+        if abs(near[0] - stamp_ns) <= self.params.gap_tolerance_s * NS:
+            return near[1]
+        return None
+
+    def ego_accel(self, t0_ns: int, t1_ns: int) -> float:
+        """Mean ego acceleration over [t0, t1]: from the odometry speeds at both ends
+        where the history covers them, else the mean of the commands sent (held)."""
+        if t1_ns <= t0_ns:
+            return 0.0
+        v0, v1 = self._speed_at(t0_ns), self._speed_at(t1_ns)
+        if v0 is not None and v1 is not None:
+            return (v1 - v0) / ((t1_ns - t0_ns) / NS)
+        return _mean_command(self._commands, t0_ns, t1_ns)
+
+    def _fuse(self, now_ns: int) -> None:
+        """Fuse the stored estimates newer than the filter's time, up to ``now_ns``."""
+        filt = self.filter
+        assert filt is not None
+        for stamp, est in self._estimates:
+            if stamp > now_ns:
+                break
+            last = filt.state.stamp_ns if filt.state is not None else None
+            if last is not None and stamp <= last:
+                continue
+            accel = self.ego_accel(last, stamp) if last is not None else 0.0
+            try:
+                filt.update(stamp, est.mean_m, est.var_m2, accel)
+            except InputError:
+                self.rejected_inputs += 1
+
+    def _decide_filter(self, now_ns: int, cur: tuple[int, Estimate], est_age: float,
+                       odom_age: float) -> TickResult:
+        """A tick with ``prediction: filter``."""
+        filt = self.filter
+        assert filt is not None and self._speed is not None
+        self._fuse(now_ns)
+        if filt.state is None:
+            return self._fallback(now_ns, TickStatus.NO_ESTIMATE, est_age, odom_age,
+                                  'no estimate could be fused')
+        a_last = self._commands[-1][1] if self._commands else 0.0
+        try:
+            state = filt.state_at(now_ns, self.ego_accel(filt.state.stamp_ns, now_ns))
+            res = self.mpc.solve_state(state, filt.params.lead_accel_std_mps2, a_last,
+                                       self._speed[1], self.set_speed_mps)
+        except InputError as exc:
+            self.rejected_inputs += 1
+            return self._fallback(now_ns, TickStatus.BAD_INPUT, est_age, odom_age, str(exc))
+        status = TickStatus.SOLVED if res.ok else TickStatus.SOLVER_FALLBACK
+        accel, status, detail = self._emergency(res, Estimate(state.gap_m, state.p_dd), status,
+                                                res.status)
+        return TickResult(now_ns, accel, status, res, est_age, odom_age, math.nan, math.nan,
+                          detail, state)

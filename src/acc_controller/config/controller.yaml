@@ -1,6 +1,11 @@
-# controller_node parameters; defaults are the paper's (Section IV-B).
+# controller_node parameters. The weights, risks and limits are the paper's (Section IV-B).
+# profile picks the formulation (acc_controller/profiles.py):
+#   safe  (default): slack priority + prediction filter, safety before speed tracking
+#   paper          : the published formulation unchanged (Prop. 2 + L1 slack)
+# Setting slack or prediction here as well would override the profile's choice.
 controller_node:
   ros__parameters:
+    profile: safe
     horizon_steps: 3            # N
     step_s: 1.0                 # Dt [s]
     stop_distance_m: 15.0       # d_s [m]
@@ -23,3 +28,9 @@ controller_node:
     emergency_brake: false      # not in the paper: a_min when p - z sigma cannot absorb the closing speed
     emergency_sigma: 2.0
     emergency_reaction_s: 1.0   # control period + actuator lag [s]
+    # lead-state filter (prediction: filter, the safe profile)
+    lead_accel_std_mps2: 1.5    # lead acceleration std: process noise of filter and horizon
+    initial_rel_speed_std_mps: 5.0
+    gate_nis: 25.0              # outlier gate on the normalised innovation squared
+    reinit_after_rejections: 3
+    gap_variance_floor: true    # gap variance never below the newest estimate's

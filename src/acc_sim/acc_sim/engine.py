@@ -16,7 +16,9 @@ from typing import Callable
 
 from acc_controller.diagnostics import tick_diagnostics
 from acc_controller.params import MpcParams
-from acc_controller.supervisor import Supervisor, SupervisorParams, TickStatus
+from acc_controller.lead_filter import LeadFilterParams
+from acc_controller.profiles import profile_params
+from acc_controller.supervisor import Supervisor, SupervisorParams
 from acc_msgs_py import contract, convert
 from acc_msgs_py.bag import BagWriter
 from acc_perception.diagnostics import PairStats, estimate_messages
@@ -79,17 +81,22 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
                    estimator: HeadwayEstimator | None = None,
                    perception: Perception | None = None, mpc_params: MpcParams | None = None,
                    sup_params: SupervisorParams | None = None,
+                   filter_params: LeadFilterParams | None = None,
                    sim_params: SimParams | None = None,
                    progress: Callable[[float, float], None] | None = None,
                    record_images: bool = True) -> EngineResult:
-    """Run ``scenario`` closed loop in this process and record it to ``bag_path``."""
+    """Run ``scenario`` closed loop in this process and record it to ``bag_path``.
+
+    The controller is the scenario's profile (``controller.profile``) unless
+    ``mpc_params`` is given."""
     if perception is None:
         if estimator is None:
             raise ValueError('give an estimator or a perception')
         perception = EnsemblePerception(estimator)
     sup_params = sup_params or SupervisorParams(set_speed_mps=scenario.set_speed_mps)
     core = SimCore(scenario, sim_params, render=perception.needs_images)
-    supervisor = Supervisor(mpc_params, sup_params)
+    supervisor = Supervisor(mpc_params or profile_params(scenario.controller_profile),
+                            sup_params, filter_params)
     supervisor.set_set_speed(scenario.set_speed_mps)
     rig = core.params.rig
     commands: list[tuple[int, float]] = []
@@ -117,14 +124,14 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
             if frame.is_control_tick:
                 result = supervisor.tick(s)
                 ticks += 1
-                fallbacks += result.status is not TickStatus.SOLVED
+                fallbacks += result.status.fallback
                 core.set_command(result.accel_mps2)
                 commands.append((s, result.accel_mps2))
                 bag.write_message(contract.ACCEL_CMD.name, s, convert.accel_to_msg(
                     convert.AccelCommand(s, result.accel_mps2)))
                 bag.write_message(contract.DIAGNOSTICS.name, s, tick_diagnostics(
                     result, set_speed_mps=supervisor.set_speed_mps, fallbacks=fallbacks,
-                    rejected=supervisor.rejected_inputs, ticks=ticks))
+                    rejected=supervisor.rejected_inputs, ticks=ticks, supervisor=supervisor))
             if frame.index % 10 == 0:
                 bag.write_message(contract.DIAGNOSTICS.name, s, messages.sim_diagnostics(
                     core, s, 'running', missed_estimates=0, missed_commands=0, rejected=0))

@@ -60,6 +60,7 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
                      *(['-p', f'checkpoint:={Path(checkpoint).resolve()}'] if checkpoint else [])])
         graph.start('controller_node', 'acc_controller', 'controller_node',
                     [*_params('acc_controller', 'controller.yaml'), *sim_time,
+                     '-p', f'profile:={scenario.controller_profile}',
                      '-p', f'set_speed_mps:={scenario.set_speed_mps}',
                      '-p', f'lockstep_await_s:={deadline_s if lockstep else 0.0}'])
         say(f'[acc run] domain {graph.domain_id}: waiting for {", ".join(NODES)} ...')

@@ -6,13 +6,14 @@ A scenario is a YAML mapping with these keys (all SI units):
 ``initial_headway_m`` (> 0), ``initial_relative_speed_mps`` (lead minus ego),
 ``lead`` (a profile mapping, see :func:`acc_sim.profiles.build_profile`),
 ``camera`` (``vehicle``: sedan|firetruck, ``weather``: ClearNoon|HardRainSunset|Fog|
-ClearNight) and ``seed`` (int). Unknown keys and out-of-range values are rejected with
+ClearNight), ``seed`` (int) and ``controller`` (``profile``: safe|paper, the controller
+profile the run uses, default safe; see :mod:`acc_controller.profiles`). Unknown keys and out-of-range values are rejected with
 :class:`~acc_sim.errors.ScenarioError` naming the key. Relative paths (``lead.csv``,
 ``lead.directory``) are resolved against the scenario file's folder.
 
 Overrides change a loaded scenario without writing a new file: ``KEY=VALUE`` strings
 (the sim node's ``scenario_set`` parameter, ``acc run --set``), where KEY is a top-level
-key or ``camera.vehicle``, ``camera.weather`` or ``lead.<key>``, and VALUE is read as
+key or ``camera.vehicle``, ``camera.weather``, ``controller.profile`` or ``lead.<key>``, and VALUE is read as
 YAML (``seed=3`` is an integer, ``camera.weather=Fog`` a string, ``lead={profile:
 constant, speed_mps: 20}`` a mapping). ``lead.profile=...`` starts a new lead mapping
 (the old profile's keys do not carry over) before the other ``lead.*`` overrides apply;
@@ -30,13 +31,15 @@ from typing import Any
 
 import yaml
 
+from acc_controller.errors import ParameterError
+from acc_controller.profiles import DEFAULT_PROFILE, PROFILES, check_profile
 from acc_sim.errors import ProfileError, ScenarioError
 from acc_sim.profiles import SpeedProfile, build_profile
 from acc_sim.render import VehicleModel, WeatherName
 
 SCENARIO_DIR = Path(__file__).resolve().parent / 'scenarios'
 _KEYS = {'name', 'duration_s', 'set_speed_mps', 'initial_headway_m',
-         'initial_relative_speed_mps', 'lead', 'camera', 'seed'}
+         'initial_relative_speed_mps', 'lead', 'camera', 'seed', 'controller'}
 _PATH_KEYS = ('csv', 'directory')    # lead keys that name files
 
 
@@ -54,6 +57,7 @@ class Scenario:
     weather: WeatherName = WeatherName.CLEAR_NOON
     seed: int = 0
     base_dir: Path | None = None
+    controller_profile: str = DEFAULT_PROFILE
     profile: SpeedProfile = field(default=None, compare=False, repr=False)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
@@ -70,6 +74,11 @@ class Scenario:
         if not math.isfinite(self.initial_relative_speed_mps) \
                 or abs(self.initial_relative_speed_mps) > 40:
             raise bad('initial_relative_speed_mps', 'must be within [-40, 40]')
+        try:
+            check_profile(self.controller_profile)
+        except ParameterError as exc:
+            raise bad('controller.profile', f'must be one of {", ".join(sorted(PROFILES))}, '
+                      f'got {self.controller_profile!r}') from exc
         if self.profile is None:
             try:
                 object.__setattr__(self, 'profile', build_profile(self.lead,
@@ -100,7 +109,7 @@ class Scenario:
                 'initial_relative_speed_mps': self.initial_relative_speed_mps,
                 'lead': lead,
                 'camera': {'vehicle': self.vehicle.value, 'weather': self.weather.value},
-                'seed': self.seed}
+                'seed': self.seed, 'controller': {'profile': self.controller_profile}}
 
 
 def scenario_from_dict(data: Any, *, base_dir: Path | None = None,
@@ -123,6 +132,12 @@ def scenario_from_dict(data: Any, *, base_dir: Path | None = None,
         raise ScenarioError('camera must be a mapping with keys vehicle and weather only')
     if not isinstance(data['lead'], dict):
         raise ScenarioError('lead must be a mapping with a profile key')
+    controller = data.get('controller', {}) or {}
+    if not isinstance(controller, dict) or set(controller) - {'profile'}:
+        raise ScenarioError('controller must be a mapping with the key profile only')
+    controller_profile = controller.get('profile', DEFAULT_PROFILE)
+    if not isinstance(controller_profile, str):
+        raise ScenarioError(f'controller.profile must be a string, got {controller_profile!r}')
     try:
         vehicle = VehicleModel(camera.get('vehicle', 'sedan'))
     except ValueError as exc:
@@ -146,7 +161,7 @@ def scenario_from_dict(data: Any, *, base_dir: Path | None = None,
     return Scenario(str(data['name']), num('duration_s'), num('set_speed_mps'),
                     num('initial_headway_m'), num('initial_relative_speed_mps', 0.0),
                     dict(data['lead']), vehicle, weather, seed, base_dir,
-                    profile)  # type: ignore[arg-type]
+                    controller_profile, profile)  # type: ignore[arg-type]
 
 
 def parse_overrides(items: Sequence[str]) -> list[tuple[tuple[str, ...], Any]]:
@@ -162,9 +177,10 @@ def parse_overrides(items: Sequence[str]) -> list[tuple[tuple[str, ...], Any]]:
         parts = tuple(k.strip() for k in key.split('.'))
         if not sep or not all(parts):
             raise ScenarioError(f'scenario override {item!r} is not KEY=VALUE')
-        if len(parts) > 2 or (len(parts) == 2 and parts[0] not in ('camera', 'lead')):
-            raise ScenarioError(f'scenario override {item!r}: only camera.<key> and '
-                                f'lead.<key> may be dotted')
+        if len(parts) > 2 or (len(parts) == 2
+                              and parts[0] not in ('camera', 'lead', 'controller')):
+            raise ScenarioError(f'scenario override {item!r}: only camera.<key>, '
+                                f'controller.<key> and lead.<key> may be dotted')
         try:
             value = yaml.safe_load(text) if text.strip() else ''
         except yaml.YAMLError as exc:

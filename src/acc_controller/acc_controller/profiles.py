@@ -1,0 +1,52 @@
+"""The controller's named profiles: one place that says what ``paper`` and ``safe`` are.
+
+* ``paper``: the published formulation, unchanged: Prop. 2 as printed (two-point
+  relative speed, the paper's variance recursion) and Prop. 3's L1 slack rho * delta.
+  It reproduces the paper and is kept for that; every table labels it.
+* ``safe`` (the default of the node and of every command): the same weights, risks and
+  limits, with two changes that make the chance constraint win when it matters:
+  ``slack: priority`` (the constraint violation is minimised before anything else, so an
+  unsafe gap is answered with as much braking as it takes, up to a_min) and
+  ``prediction: filter`` (the lead-state Kalman filter gives the gap and relative speed
+  with their covariance from the first frame on, predicts through dropouts and gates
+  outliers).
+
+A profile only chooses defaults: any parameter set explicitly (a node parameter, a
+``params`` override) still wins.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from acc_controller.errors import ParameterError
+from acc_controller.params import MpcParams
+
+PROFILES: dict[str, dict[str, str]] = {
+    'paper': {'slack': 'paper', 'prediction': 'paper'},
+    'safe': {'slack': 'priority', 'prediction': 'filter'},
+}
+DEFAULT_PROFILE = 'safe'
+PROFILE_DOC = ('controller profile: safe (safety-priority slack and the lead-state '
+               'filter; the default) or paper (the published formulation, unchanged)')
+
+
+def check_profile(name: str) -> str:
+    """Return ``name`` if it is a known profile.
+
+    Raises:
+        ParameterError: naming the known profiles otherwise.
+    """
+    if name not in PROFILES:
+        raise ParameterError(f'unknown controller profile {name!r}; known: '
+                             f'{", ".join(sorted(PROFILES))}')
+    return name
+
+
+def profile_params(name: str, base: MpcParams | None = None) -> MpcParams:
+    """``base`` (default: the paper's parameters) with the profile's choices applied.
+
+    Raises:
+        ParameterError: for an unknown profile.
+    """
+    return replace(base or MpcParams(), **PROFILES[check_profile(name)])
