@@ -1,32 +1,37 @@
 """Lead-state estimation: a Kalman filter over the ensemble's headway estimates (not in
 the paper; the ``safe`` profile's ``prediction: filter``).
 
-State x = (d, r): the bumper-to-bumper gap d [m] and the relative speed r = v_lead -
+Lead state (d, r): the bumper-to-bumper gap d [m] and the relative speed r = v_lead -
 v_ego [m/s]. Over an interval T with ego acceleration a_e (a known input, from the
 odometry speeds at both ends) and lead acceleration w (unknown, white, standard deviation
 ``lead_accel_std_mps2``, constant over the interval):
 
     d+ = d + T r + T^2/2 (w - a_e),   r+ = r + T (w - a_e)
 
-so F = [[1, T], [0, 1]], the input enters through g = (-T^2/2, -T), and the process noise
-is Q = s_w^2 [[T^4/4, T^3/2], [T^3/2, T^2]]. Each estimate (p_k, sigma_k^2) is a direct
-measurement of d with variance sigma_k^2. The filter starts from the first estimate
-(gap p_0, variance sigma_0^2; relative speed 0 with the wide ``initial_rel_speed_std_mps``
-prior), predicts through dropouts with the covariance growing, and gates outliers by the
-normalised innovation squared (NIS); after ``reinit_after_rejections`` consecutive
-rejections it restarts from the newest estimate, since a lead that really changed (a cut
-in, a new lead) would otherwise be rejected for ever.
+so the process noise of (d, r) is s_w^2 [[T^4/4, T^3/2], [T^3/2, T^2]].
 
-The ensemble's errors are strongly correlated from one frame to the next (the same scene
-fools every frame the same way), which a Kalman filter assumes they are not. So the state
-the controller uses (:meth:`LeadFilter.state_at`) never claims to know the gap better
-than the newest estimate does: its gap variance is raised to sigma_k^2 when the filter's
-is smaller (``gap_variance_floor``). The filter's own recursion is left untouched, so its
-covariance is exact for independent errors (``tests/acc_controller/test_lead_filter.py``
-checks it against Monte Carlo).
+The ensemble's errors are not white: the same scene fools consecutive frames the same
+way, so an error persists while the gap changes little (measured: far leads read as a
+near-constant 26 m, a firetruck in rain as 15-25 m while it is 1-5 m away and closing).
+A filter that took them as independent would average them away and read their drift
+as relative speed. So the measurement error is a state of its own, b, a first-order
+Gauss-Markov process with correlation time ``measurement_correlation_s`` (tau_b) whose
+marginal variance is the estimate's own sigma_k^2: z_k = d_k + b_k + v_k with a small
+white part v_k (``white_measurement_var_m2``). Between two estimates
+b+ = a b + u with a = exp(-T / tau_b) * min(1, sigma_new / sigma_old) and
+Var u = sigma_new^2 - a^2 sigma_old^2, which keeps Var b equal to the newest sigma^2.
+The filter cannot know the gap better than the ensemble's error allows over tau_b, and a
+trend in the estimates no faster than the error itself drifts is not taken as motion.
 
-Everything is scalar Python: the 2 x 2 algebra is written out, which is several times
-faster than NumPy for matrices this small.
+The filter starts from the first estimate (gap z_0, the error b with variance
+sigma_0^2; relative speed 0 with the wide ``initial_rel_speed_std_mps`` prior), predicts
+through dropouts with the covariance growing, and gates outliers by the normalised
+innovation squared (NIS); after ``reinit_after_rejections`` consecutive rejections it
+restarts from the newest estimate, since a lead that really changed (a cut-in, a new
+lead) would otherwise be rejected for ever.
+
+Everything is scalar Python: the 3 x 3 symmetric algebra is written out, which is
+several times faster than NumPy for matrices this small.
 """
 
 from __future__ import annotations
@@ -44,17 +49,18 @@ NS = 1_000_000_000
 class LeadFilterParams:
     """Settings of the lead-state filter (SI units)."""
 
-    lead_accel_std_mps2: float = 1.5
-    initial_rel_speed_std_mps: float = 5.0
+    lead_accel_std_mps2: float = 1.0
+    initial_rel_speed_std_mps: float = 10.0
+    measurement_correlation_s: float = 1.0
+    white_measurement_var_m2: float = 1e-3
     gate_nis: float = 25.0
     reinit_after_rejections: int = 3
-    gap_variance_floor: bool = True
-    min_measurement_var_m2: float = 1e-4
+    delay_compensation_s: float = 0.5
 
     def __post_init__(self) -> None:
         """Validate; raise :class:`ParameterError` naming the first bad value."""
         for name in ('lead_accel_std_mps2', 'initial_rel_speed_std_mps', 'gate_nis',
-                     'min_measurement_var_m2'):
+                     'white_measurement_var_m2', 'measurement_correlation_s'):
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
                 raise ParameterError(f'{name} must be finite and > 0, got {val}')
@@ -62,6 +68,9 @@ class LeadFilterParams:
                 self.reinit_after_rejections, int) or self.reinit_after_rejections < 1:
             raise ParameterError(f'reinit_after_rejections must be an integer >= 1, got '
                                  f'{self.reinit_after_rejections}')
+        d = self.delay_compensation_s
+        if not (isinstance(d, (int, float)) and math.isfinite(d) and 0 <= d <= 2.0):
+            raise ParameterError(f'delay_compensation_s must be in [0, 2], got {d}')
 
 
 FILTER_DOCS: dict[str, str] = {
@@ -69,14 +78,17 @@ FILTER_DOCS: dict[str, str] = {
                            'horizon\'s process noise [m/s^2]',
     'initial_rel_speed_std_mps': 'prior standard deviation of the relative speed at the '
                                  'first estimate (mean 0) [m/s]',
+    'measurement_correlation_s': 'correlation time of the ensemble\'s error, modelled as '
+                                 'a Gauss-Markov state of the filter [s]',
+    'white_measurement_var_m2': 'variance of the uncorrelated part of an estimate\'s '
+                                'error (keeps a zero-variance input such as the oracle '
+                                'usable) [m^2]',
+    'delay_compensation_s': 'plan from the state predicted this far ahead, where the '
+                            'command starts to act (the actuator lag; 0 = off) [s]',
     'gate_nis': 'an estimate whose normalised innovation squared exceeds this is rejected '
                 'as an outlier (25 = 5 sigma)',
     'reinit_after_rejections': 'restart the filter from the newest estimate after this '
                                'many consecutive outliers',
-    'gap_variance_floor': 'never report a gap variance below the newest estimate\'s '
-                          '(the ensemble\'s errors are correlated between frames)',
-    'min_measurement_var_m2': 'lower bound on an estimate\'s variance inside the filter '
-                              '(a zero-variance input such as the oracle stays usable) [m^2]',
 }
 
 
@@ -121,6 +133,22 @@ def horizon_variances(s: LeadState, steps: int, step_s: float, accel_std_mps2: f
     return var_p, var_rel
 
 
+class _Full(NamedTuple):
+    """The filter's own state: (d, r, b) and the 6 entries of its symmetric covariance."""
+
+    stamp_ns: int
+    d: float
+    r: float
+    b: float
+    dd: float
+    dr: float
+    db: float
+    rr: float
+    rb: float
+    bb: float
+    var_b: float      # the sigma^2 the error process currently has
+
+
 class LeadFilter:
     """The Kalman filter described in the module docstring.
 
@@ -131,8 +159,7 @@ class LeadFilter:
     def __init__(self, params: LeadFilterParams | None = None) -> None:
         """Create an empty filter (no state until the first estimate)."""
         self.params = params or LeadFilterParams()
-        self.state: LeadState | None = None
-        self.last_measurement_var_m2 = math.nan
+        self.full: _Full | None = None
         self.last_nis = math.nan
         self.updates = 0
         self.outliers = 0
@@ -140,33 +167,58 @@ class LeadFilter:
         self.late = 0
         self._consecutive_outliers = 0
 
+    @property
+    def state(self) -> LeadState | None:
+        """The (gap, relative speed) marginal at the last estimate, or None."""
+        f = self.full
+        return None if f is None else LeadState(f.stamp_ns, f.d, f.r, f.dd, f.dr, f.rr)
+
     def reset(self) -> None:
         """Forget the state (counters are kept)."""
-        self.state = None
+        self.full = None
         self._consecutive_outliers = 0
 
     def _start(self, stamp_ns: int, mean_m: float, var_m2: float) -> None:
         sr = self.params.initial_rel_speed_std_mps
-        self.state = LeadState(stamp_ns, mean_m, 0.0, var_m2, 0.0, sr * sr)
+        w = self.params.white_measurement_var_m2
+        # z = d + b + v: d = z - b - v, so d and b are perfectly anti-correlated at first
+        self.full = _Full(stamp_ns, mean_m, 0.0, 0.0, var_m2 + w, 0.0, -var_m2, sr * sr, 0.0,
+                          var_m2, var_m2)
         self._consecutive_outliers = 0
 
+    def _predict(self, f: _Full, stamp_ns: int, ego_accel_mps2: float, var_b_new: float
+                 ) -> _Full:
+        t = (stamp_ns - f.stamp_ns) / NS
+        if t == 0 and var_b_new == f.var_b:
+            return f
+        q = self.params.lead_accel_std_mps2 ** 2
+        phi = math.exp(-t / self.params.measurement_correlation_s)
+        if var_b_new < f.var_b:
+            phi *= math.sqrt(var_b_new / f.var_b)
+        u = max(var_b_new - phi * phi * f.var_b, 0.0)
+        return _Full(
+            stamp_ns, f.d + t * f.r - 0.5 * t * t * ego_accel_mps2, f.r - t * ego_accel_mps2,
+            phi * f.b,
+            f.dd + 2.0 * t * f.dr + t * t * f.rr + q * t ** 4 / 4.0,
+            f.dr + t * f.rr + q * t ** 3 / 2.0,
+            phi * (f.db + t * f.rb),
+            f.rr + q * t * t,
+            phi * f.rb,
+            phi * phi * f.bb + u, var_b_new)
+
     def predicted(self, stamp_ns: int, ego_accel_mps2: float) -> LeadState:
-        """The state predicted to ``stamp_ns`` (not stored).
+        """The (gap, relative speed) state predicted to ``stamp_ns`` (not stored).
 
         Raises:
             InputError: before the first estimate, or for a stamp before the state's.
         """
-        s = self.state
-        if s is None:
+        f = self.full
+        if f is None:
             raise InputError('the lead filter has no estimate yet')
-        dt = (stamp_ns - s.stamp_ns) / NS
-        if dt < 0:
-            raise InputError(f'cannot predict {-dt:.3f} s backwards')
-        if dt == 0:
-            return s
-        d, r, p_dd, p_dr, p_rr = predict_state(s, dt, ego_accel_mps2,
-                                               self.params.lead_accel_std_mps2)
-        return LeadState(stamp_ns, d, r, p_dd, p_dr, p_rr)
+        if stamp_ns < f.stamp_ns:
+            raise InputError(f'cannot predict {(f.stamp_ns - stamp_ns) / NS:.3f} s backwards')
+        g = self._predict(f, stamp_ns, ego_accel_mps2, f.var_b)
+        return LeadState(stamp_ns, g.d, g.r, g.dd, g.dr, g.rr)
 
     def update(self, stamp_ns: int, mean_m: float, var_m2: float, ego_accel_mps2: float) -> bool:
         """Predict to ``stamp_ns`` with the ego acceleration since the last estimate,
@@ -180,49 +232,49 @@ class LeadFilter:
                 and math.isfinite(ego_accel_mps2)):
             raise InputError(f'lead filter: bad input ({mean_m}, {var_m2}, '
                              f'{ego_accel_mps2})')
-        r_var = max(var_m2, self.params.min_measurement_var_m2)
-        self.last_measurement_var_m2 = r_var
-        if self.state is None:
-            self._start(stamp_ns, mean_m, r_var)
+        if self.full is None:
+            self._start(stamp_ns, mean_m, var_m2)
             self.updates += 1
             return True
-        if stamp_ns <= self.state.stamp_ns:
+        if stamp_ns <= self.full.stamp_ns:
             self.late += 1
             return False
-        s = self.predicted(stamp_ns, ego_accel_mps2)
-        innov = mean_m - s.gap_m
-        s_var = s.p_dd + r_var
+        f = self._predict(self.full, stamp_ns, ego_accel_mps2, var_m2)
+        w = self.params.white_measurement_var_m2
+        innov = mean_m - f.d - f.b
+        h_d, h_r, h_b = f.dd + f.db, f.dr + f.rb, f.db + f.bb     # P H^T, H = (1, 0, 1)
+        s_var = h_d + h_b + w
         self.last_nis = innov * innov / s_var
         if self.last_nis > self.params.gate_nis:
             self.outliers += 1
             self._consecutive_outliers += 1
             if self._consecutive_outliers >= self.params.reinit_after_rejections:
                 self.reinits += 1
-                self._start(stamp_ns, mean_m, r_var)
+                self._start(stamp_ns, mean_m, var_m2)
                 return True
-            self.state = s      # the prediction stands; the covariance has grown
+            self.full = f       # the prediction stands; the covariance has grown
             return False
         self._consecutive_outliers = 0
-        k_d, k_r = s.p_dd / s_var, s.p_dr / s_var
-        # Joseph form, written out for the scalar measurement H = (1, 0): keeps P
-        # symmetric and positive semi-definite under rounding
-        p_dd = (1 - k_d) ** 2 * s.p_dd + k_d * k_d * r_var
-        p_dr = (1 - k_d) * (s.p_dr - k_r * s.p_dd) + k_d * k_r * r_var
-        p_rr = s.p_rr - 2 * k_r * s.p_dr + k_r * k_r * (s.p_dd + r_var)
-        self.state = LeadState(stamp_ns, s.gap_m + k_d * innov, s.rel_speed_mps + k_r * innov,
-                               p_dd, p_dr, p_rr)
+        k_d, k_r, k_b = h_d / s_var, h_r / s_var, h_b / s_var
+        self.full = _Full(
+            stamp_ns, f.d + k_d * innov, f.r + k_r * innov, f.b + k_b * innov,
+            max(f.dd - k_d * h_d, 0.0), f.dr - k_d * h_r, f.db - k_d * h_b,
+            max(f.rr - k_r * h_r, 0.0), f.rb - k_r * h_b, max(f.bb - k_b * h_b, 0.0),
+            f.var_b)
         self.updates += 1
         return True
 
+    def predict_state(self, s: LeadState, dt_s: float, ego_accel_mps2: float) -> LeadState:
+        """A (gap, relative speed) state ``s`` predicted ``dt_s`` ahead with the ego at
+        ``ego_accel_mps2``."""
+        d, r, p_dd, p_dr, p_rr = predict_state(s, dt_s, ego_accel_mps2,
+                                               self.params.lead_accel_std_mps2)
+        return LeadState(s.stamp_ns + int(round(dt_s * NS)), d, r, p_dd, p_dr, p_rr)
+
     def state_at(self, stamp_ns: int, ego_accel_mps2: float) -> LeadState:
-        """The state the controller uses at ``stamp_ns``: predicted there, with the gap
-        variance floored at the newest estimate's when ``gap_variance_floor`` is set.
+        """The state the controller uses at ``stamp_ns`` (predicted there).
 
         Raises:
             InputError: before the first estimate, or for a stamp before the state's.
         """
-        s = self.predicted(stamp_ns, ego_accel_mps2)
-        if self.params.gap_variance_floor and s.p_dd < self.last_measurement_var_m2:
-            # adding to the gap's own variance keeps P positive semi-definite
-            s = s._replace(p_dd=self.last_measurement_var_m2)
-        return s
+        return self.predicted(stamp_ns, ego_accel_mps2)

@@ -412,8 +412,17 @@ class Supervisor:
         a_last = self._commands[-1][1] if self._commands else 0.0
         try:
             state = filt.state_at(now_ns, self.ego_accel(filt.state.stamp_ns, now_ns))
+            speed = self._speed[1]
+            delay = filt.params.delay_compensation_s
+            if delay > 0:
+                # plan from the state at which this command starts to act: the ego goes
+                # on with the acceleration it has now (from the last odometry interval)
+                accel_now = self.ego_accel(now_ns - int(0.1 * NS), now_ns)
+                ahead = filt.predict_state(state, delay, accel_now)
+                state = ahead
+                speed = max(speed + accel_now * delay, 0.0)
             res = self.mpc.solve_state(state, filt.params.lead_accel_std_mps2, a_last,
-                                       self._speed[1], self.set_speed_mps)
+                                       speed, self.set_speed_mps)
         except InputError as exc:
             self.rejected_inputs += 1
             return self._fallback(now_ns, TickStatus.BAD_INPUT, est_age, odom_age, str(exc))

@@ -29,8 +29,10 @@ controller_node:
     emergency_sigma: 2.0
     emergency_reaction_s: 1.0   # control period + actuator lag [s]
     # lead-state filter (prediction: filter, the safe profile)
-    lead_accel_std_mps2: 1.5    # lead acceleration std: process noise of filter and horizon
-    initial_rel_speed_std_mps: 5.0
+    lead_accel_std_mps2: 1.0    # lead acceleration std: process noise of filter and horizon
+    initial_rel_speed_std_mps: 10.0
+    measurement_correlation_s: 1.0   # the ensemble's error is a Gauss-Markov state
+    white_measurement_var_m2: 0.001
     gate_nis: 25.0              # outlier gate on the normalised innovation squared
     reinit_after_rejections: 3
-    gap_variance_floor: true    # gap variance never below the newest estimate's
+    delay_compensation_s: 0.5   # plan from where the command starts to act (actuator lag)

@@ -1,13 +1,17 @@
 """The paper's case studies with baselines: ``acc cases step|batch|ood|all``.
 
-Controllers compared on identical scenarios (same plant, renderer seed and MPC):
+Controllers compared on identical scenarios (same plant, renderer seed and MPC weights),
+each a controller profile (:mod:`acc_controller.profiles`) on a perception:
 
-* ``ensemble``: the paper's system, the deep ensemble's (p_k, sigma_k^2) into the
-  chance-constrained MPC;
-* ``mean``: the same ensemble but the variance set to 0, i.e. a certainty-equivalent MPC
-  trusting the mean (what ignoring perception uncertainty buys);
-* ``oracle``: the true headway with zero variance (perfect perception, an upper bound);
-* ``ensemble_aeb`` (not in the paper, opt-in): ``ensemble`` with the supervisor's
+* ``safe`` (the default profile): the deep ensemble's (p_k, sigma_k^2) into the
+  safety-priority MPC with the lead-state filter;
+* ``paper``: the ensemble into the published formulation (Prop. 2, L1 slack), the
+  paper's own system, labelled as such in every table;
+* ``certainty_equivalent``: ``safe`` with the variance set to 0 (trusts the mean);
+* ``paper_mean``: ``paper`` with the variance set to 0;
+* ``oracle``: the true headway with zero variance into ``safe`` (perfect perception);
+* ``paper_oracle``: the true headway into ``paper``;
+* any of them with ``_aeb`` (not in the paper, opt-in): the supervisor's
   emergency-braking layer on (``SupervisorParams.emergency_brake``).
 
 The batch follows the paper's Section IV-C: lead-speed traces with a standard deviation
@@ -32,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from acc_controller.profiles import profile_params
 from acc_controller.supervisor import SupervisorParams
 from acc_msgs_py.report import (
     RunSeries, collision, frame_metrics, plot_run, read_series, summarize,
@@ -43,14 +48,51 @@ from acc_sim.simcore import SimCore, SimParams
 from acc_sim.profiles import Trace, load_highd, synthetic_batch
 from acc_sim.scenario import Scenario, load_scenario, scenario_from_dict
 
-CONTROLLERS = ('ensemble', 'mean', 'oracle')
-KNOWN_CONTROLLERS = CONTROLLERS + ('ensemble_aeb',)
+BASE_CONTROLLERS: dict[str, tuple[str, str]] = {
+    # name: (controller profile, perception: ensemble | mean | truth)
+    'safe': ('safe', 'ensemble'),
+    'paper': ('paper', 'ensemble'),
+    'certainty_equivalent': ('safe', 'mean'),
+    'paper_mean': ('paper', 'mean'),
+    'oracle': ('safe', 'truth'),
+    'paper_oracle': ('paper', 'truth'),
+}
+KNOWN_CONTROLLERS = tuple(BASE_CONTROLLERS) + tuple(f'{c}_aeb' for c in BASE_CONTROLLERS)
+CONTROLLERS = ('safe', 'paper', 'oracle', 'paper_oracle', 'safe_aeb', 'paper_aeb')
+"""The default comparison of ``acc cases``."""
+CONDITIONS: dict[str, dict[str, str] | None] = {
+    'in_distribution': None,      # the scenario's own camera settings
+    'ood': {'vehicle': 'firetruck', 'weather': 'HardRainSunset'},
+}
 
 
-def _perception(name: str, estimator: Any) -> Perception:
-    if name == 'oracle':
+def controller_spec(name: str) -> tuple[str, str, bool]:
+    """(profile, perception, emergency layer) of a controller name.
+
+    Raises:
+        ValueError: for an unknown name, listing the known ones.
+    """
+    base, aeb = (name[:-4], True) if name.endswith('_aeb') else (name, False)
+    if base not in BASE_CONTROLLERS:
+        raise ValueError(f'unknown controller {name!r}; known: {", ".join(KNOWN_CONTROLLERS)}')
+    profile, perception = BASE_CONTROLLERS[base]
+    return profile, perception, aeb
+
+
+def _perception(kind: str, estimator: Any) -> Perception:
+    if kind == 'truth':
         return OraclePerception()
-    return EnsemblePerception(estimator, variance_scale=0.0 if name == 'mean' else 1.0)
+    return EnsemblePerception(estimator, variance_scale=0.0 if kind == 'mean' else 1.0)
+
+
+def with_condition(scenario: Scenario, condition: str) -> Scenario:
+    """``scenario`` under a named camera condition (``ood``: firetruck, HardRainSunset)."""
+    camera = CONDITIONS[condition]
+    if camera is None:
+        return scenario
+    data = scenario.to_dict()
+    data['camera'] = dict(camera)
+    return scenario_from_dict(data, profile=scenario.profile)
 
 
 def batch_scenarios(count: int, *, seed: int, duration_s: float,
@@ -185,10 +227,11 @@ def run_case(scenario: Scenario, out: Path, controllers: tuple[str, ...], estima
             import shutil
             shutil.rmtree(bag)
         t0 = time.perf_counter()
-        sup = SupervisorParams(set_speed_mps=scenario.set_speed_mps,
-                               emergency_brake=name.endswith('_aeb'))
-        run_in_process(scenario, bag, perception=_perception(name, estimator),
-                       record_images=False, sim_params=sim_params, sup_params=sup)
+        profile, perception, aeb = controller_spec(name)
+        sup = SupervisorParams(set_speed_mps=scenario.set_speed_mps, emergency_brake=aeb)
+        run_in_process(scenario, bag, perception=_perception(perception, estimator),
+                       record_images=False, sim_params=sim_params, sup_params=sup,
+                       mpc_params=profile_params(profile))
         series = read_series(bag)
         summary = summarize(series)
         summary['wall_s'] = time.perf_counter() - t0
@@ -212,6 +255,11 @@ def cases_cli(args: Any) -> int:
     if unknown:
         raise SystemExit(f'acc cases: unknown controller(s) {", ".join(unknown)}; known: '
                          f'{", ".join(KNOWN_CONTROLLERS)}')
+    conditions = tuple(args.conditions.split(','))
+    bad = sorted(set(conditions) - set(CONDITIONS))
+    if bad:
+        raise SystemExit(f'acc cases: unknown condition(s) {", ".join(bad)}; known: '
+                         f'{", ".join(CONDITIONS)}')
     estimator = HeadwayEstimator(args.checkpoint)
     sim_params = SimParams(plant=PlantParams(actuator_tau_s=args.actuator_tau))
     report: dict[str, Any] = {'checkpoint': str(args.checkpoint or 'shipped default'),
@@ -227,22 +275,25 @@ def cases_cli(args: Any) -> int:
                 f'{c}: min d {report[case][c]["min_headway_m"]:.1f} m, collision '
                 f'{report[case][c]["collision"]}' for c in controllers))
         else:
-            scenarios, source = batch_scenarios(args.count, seed=args.seed,
-                                                duration_s=args.duration,
-                                                highd=Path(args.highd) if args.highd else None)
-            series: dict[str, list[RunSeries]] = {c: [] for c in controllers}
-            unavoidable = [full_braking_collision(sc, sim_params) is not None
-                           for sc in scenarios]
-            for sc in tqdm(scenarios, desc='batch', unit='case'):
-                run_case(sc, out / 'batch' / sc.name, controllers, estimator, plot=False,
-                         sim_params=sim_params)
-                for c in controllers:
-                    series[c].append(read_series(out / 'batch' / sc.name / c / 'bag'))
-            pooled = {c: _pooled(series[c], unavoidable=unavoidable) for c in controllers}
-            _plot_batch(pooled, out / 'batch' / 'batch.png')
-            report['batch'] = {'source': source, 'count': len(scenarios),
-                               'duration_s': args.duration, 'actuator_tau_s': args.actuator_tau,
-                               'seed': args.seed,
+            base, source = batch_scenarios(args.count, seed=args.seed,
+                                           duration_s=args.duration,
+                                           highd=Path(args.highd) if args.highd else None)
+            # the camera does not change the physics: one full-braking bound per case
+            unavoidable = [full_braking_collision(sc, sim_params) is not None for sc in base]
+            for condition in conditions:
+                key, folder = batch_key(condition), out / batch_key(condition)
+                scenarios = [with_condition(sc, condition) for sc in base]
+                series: dict[str, list[RunSeries]] = {c: [] for c in controllers}
+                for sc in tqdm(scenarios, desc=key, unit='case'):
+                    run_case(sc, folder / sc.name, controllers, estimator, plot=False,
+                             sim_params=sim_params)
+                    for c in controllers:
+                        series[c].append(read_series(folder / sc.name / c / 'bag'))
+                pooled = {c: _pooled(series[c], unavoidable=unavoidable) for c in controllers}
+                _plot_batch(pooled, folder / 'batch.png')
+                report[key] = {'source': source, 'count': len(scenarios),
+                               'condition': condition, 'duration_s': args.duration,
+                               'actuator_tau_s': args.actuator_tau, 'seed': args.seed,
                                'unavoidable_cases': [k for k, u in enumerate(unavoidable) if u],
                                **{c: {k: v for k, v in p.items() if k != '_hist'}
                                   for c, p in pooled.items()}}
@@ -252,6 +303,11 @@ def cases_cli(args: Any) -> int:
     (out / 'RESULTS.md').write_text(results_markdown(prior))
     print((out / 'RESULTS.md').read_text())
     return 0
+
+
+def batch_key(condition: str) -> str:
+    """The report key and folder of a batch condition: ``batch``, ``batch_ood``."""
+    return 'batch' if condition == 'in_distribution' else f'batch_{condition}'
 
 
 def _fmt(v: Any, spec: str = '{:.2f}') -> str:
@@ -270,10 +326,24 @@ def _avoidable(s: dict[str, Any], batch: dict[str, Any]) -> str:
     return f'{s["avoidable_collisions"]} / {total}' + (f' (cases {cases})' if cases else '')
 
 
+def _describe(name: str) -> str:
+    """A short label of a controller name for the tables' legend."""
+    try:
+        profile, perception, aeb = controller_spec(name)
+    except ValueError:
+        return 'an earlier run\'s controller'
+    what = {'ensemble': 'ensemble', 'mean': 'ensemble mean, variance 0',
+            'truth': 'true headway, variance 0'}[perception]
+    prof = 'the paper\'s formulation' if profile == 'paper' else 'the safe profile'
+    return f'{what} into {prof}' + (' + emergency layer' if aeb else '')
+
+
 def results_markdown(r: dict[str, Any]) -> str:
     """Markdown tables of the case studies."""
     lines: list[str] = []
     controllers = r.get('controllers', list(CONTROLLERS))
+    lines += ['Controllers: ' + '; '.join(
+        f'`{c}` = ' + _describe(c) for c in controllers) + '.', '']
     for case, title in (('step', 'Step-change example (Fig. 5)'),
                         ('ood', 'OOD example: firetruck in HardRainSunset (Fig. 9)')):
         if case not in r:
@@ -284,6 +354,8 @@ def results_markdown(r: dict[str, Any]) -> str:
                   '| estimate RMSE, 1-25 m [m] | mean sigma, 1-25 m [m] |',
                   '|---|---|---|---|---|---|---|---|---|---|']
         for c in controllers:
+            if c not in r[case]:
+                continue
             s = r[case][c]
             est = s.get('estimation', {})
             lines.append(
@@ -293,9 +365,12 @@ def results_markdown(r: dict[str, Any]) -> str:
                 f'{_fmt(s.get("speed_tracking_rmse_mps"))} | {_fmt(est.get("in_range_rmse_m"))} | '
                 f'{_fmt(est.get("in_range_mean_sigma_m"))} |')
         lines.append('')
-    if 'batch' in r:
-        b = r['batch']
-        lines += [f'**Batch of {b["count"]} car-following cases** ({b["source"]}, '
+    for key in sorted(k for k in r if k == 'batch' or k.startswith('batch_')):
+        b = r[key]
+        cond = b.get('condition', 'in_distribution')
+        camera = ('each case\'s own camera (sedan, ClearNoon)' if cond == 'in_distribution'
+                  else 'out of distribution: firetruck in HardRainSunset')
+        lines += [f'**Batch of {b["count"]} car-following cases, {camera}** ({b["source"]}, '
                   f'{b["duration_s"]:.0f} s each, start 5 m behind and 5 m/s faster, actuator '
                   f'lag {b.get("actuator_tau_s", 0.5):g} s)', '']
         if 'unavoidable_cases' in b:
@@ -309,6 +384,8 @@ def results_markdown(r: dict[str, Any]) -> str:
                   '| p95 \\|jerk\\| [m/s^3] | frames \\|jerk\\| < 2 | speed RMSE [m/s] |',
                   '|---|---|---|---|---|---|---|---|---|---|---|---|']
         for c in controllers:
+            if c not in b:
+                continue
             s = b[c]
             lines.append(
                 f'| {c} | {s["collisions"]} / {s["cases"]} | '

@@ -144,12 +144,12 @@ def register_replay(sub: Any) -> None:
 
 def register_cases(sub: Any) -> None:
     """Add ``acc cases``."""
-    from acc_sim.cases import cases_cli
+    from acc_sim.cases import CONTROLLERS, cases_cli
 
     p = sub.add_parser('cases', help="the paper's case studies with baselines",
                        description='Run the step-change example, the batch of car-following '
                                    'cases and the OOD example in process with the ensemble '
-                                   'MPC and two baselines (mean-only, oracle), and write '
+                                   'controllers and baselines side by side, and write '
                                    'OUT/cases.json and OUT/RESULTS.md. Finished cases are '
                                    'skipped on a rerun.')
     p.add_argument('case', choices=['step', 'batch', 'ood', 'all'])
@@ -159,10 +159,14 @@ def register_cases(sub: Any) -> None:
     p.add_argument('--duration', type=float, default=30.0, help='batch case length [s]')
     p.add_argument('--seed', type=int, default=1)
     p.add_argument('--highd', help='folder with highD recordings (NN_tracks.csv ...)')
-    p.add_argument('--controllers', default='ensemble,mean,oracle,ensemble_aeb',
-                   help='comma-separated: ensemble (the paper), mean (variance ignored), '
-                        'oracle (true headway), ensemble_aeb (ensemble + the emergency-'
-                        'braking layer, not in the paper)')
+    p.add_argument('--controllers', default=','.join(CONTROLLERS),
+                   help='comma-separated: safe (ensemble + safe profile), paper (ensemble + '
+                        'the paper\'s formulation), certainty_equivalent / paper_mean '
+                        '(variance ignored), oracle / paper_oracle (true headway), any of '
+                        'them + _aeb (the emergency-braking layer, not in the paper)')
+    p.add_argument('--conditions', default='in_distribution,ood',
+                   help='batch camera conditions: in_distribution (each case\'s own '
+                        'camera), ood (firetruck, HardRainSunset)')
     p.add_argument('--actuator-tau', type=float, default=0.5,
                    help='plant actuator lag [s]; 0 = the paper\'s ideal kinematics (Eq. 1)')
     p.set_defaults(func=cases_cli)
