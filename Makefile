@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PKGS := src/acc_msgs_py src/acc_controller src/acc_perception src/acc_sim
 STAMP := $(VENV)/.setup-stamp
-SETUP_INPUTS := requirements.txt $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
+SETUP_INPUTS := requirements.txt requirements-nodeps.txt $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
 
 .PHONY: setup demo test bench clean-venv
 
@@ -14,6 +14,7 @@ $(STAMP): $(SETUP_INPUTS)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.txt
+	$(PY) -m pip install --quiet --no-deps -r requirements-nodeps.txt
 	$(PY) -m pip install --quiet --no-deps $(foreach p,$(PKGS),-e $(p))
 	@touch $(STAMP)
 

@@ -2,6 +2,13 @@
 
     .venv/bin/python bench/bench_mpc.py [--states 10000] [--json out.json]
 
+Whole control ticks of both profiles in the same run (``tick_safe``, ``tick_paper``):
+``Supervisor.tick`` on closed-loop car following (the batch's synthetic lead traces, the
+plant without rendering, estimates = truth plus an AR(1) error of 0.3 m), timed per
+tick. A ``safe`` tick is the filter fusing the estimates since the last tick, the
+prediction to the command's time, the closed-form least slack and the QP; a ``paper``
+tick the history selection and the QP.
+
 Baselines in the same run, on the same random states: rebuilding the QP with cvxpy every
 step (Clarabel), a parametrized (DPP) cvxpy problem (Clarabel), and pydrake's
 MathematicalProgram (the paper's tool) when the ``drake`` package is installed, each at
@@ -34,6 +41,20 @@ def random_states(n: int, seed: int = 0) -> list[MpcInput]:
                             Estimate(d, float(rng.uniform(0.01, 3))), float(rng.uniform(-3, 3)),
                             float(rng.uniform(0, 34)), float(rng.uniform(10, 30))))
     return out
+
+
+def _cpu_name() -> str:
+    """The CPU model and its bf16 units, from /proc/cpuinfo."""
+    try:
+        text = open('/proc/cpuinfo').read()
+    except OSError:
+        return 'unknown'
+    name = next((ln.split(':', 1)[1].strip() for ln in text.splitlines()
+                 if ln.startswith('model name')), 'unknown')
+    flags = next((ln.split(':', 1)[1].split() for ln in text.splitlines()
+                  if ln.startswith('flags')), [])
+    units = [f for f in ('avx2', 'avx512f', 'avx512_bf16', 'amx_bf16') if f in flags]
+    return f'{name} ({", ".join(units)})'
 
 
 def stats(us: list[float]) -> dict[str, float]:
@@ -151,12 +172,46 @@ def bench_drake(states: list[MpcInput], mpc: StochasticMpc) -> tuple[dict[str, f
     return stats(times), firsts
 
 
+def closed_loop_ticks(profile: str, cases: int, seed: int = 1) -> dict[str, float]:
+    """Time ``Supervisor.tick`` of ``profile`` on closed-loop car following."""
+    from acc_controller.profiles import profile_params
+    from acc_controller.supervisor import Supervisor, SupervisorParams
+    from acc_sim.cases import batch_scenarios
+    from acc_sim.simcore import SimCore
+
+    rng = np.random.default_rng(seed)
+    scenarios, _ = batch_scenarios(cases, seed=seed, duration_s=30.0)
+    times, fallbacks = [], 0
+    for sc in scenarios:
+        core = SimCore(sc, None, render=False)
+        sup = Supervisor(profile_params(profile),
+                         SupervisorParams(set_speed_mps=sc.set_speed_mps))
+        err = 0.0
+        while not core.done:
+            f = core.frame()
+            err = 0.9 * err + rng.normal(0.0, 0.3 * math.sqrt(1 - 0.81))
+            sup.add_estimate(f.stamp_ns, f.headway_m + err, 0.09)
+            sup.set_speed(f.stamp_ns, f.ego.speed_mps)
+            if f.is_control_tick:
+                t0 = time.perf_counter()
+                r = sup.tick(f.stamp_ns)
+                times.append((time.perf_counter() - t0) * 1e6)
+                fallbacks += r.status.fallback
+                core.set_command(r.accel_mps2)
+            core.advance()
+    out = stats(times)
+    out['fallback_ticks'] = fallbacks
+    return out
+
+
 def main() -> int:
     """Run the benchmark and print a table (and JSON)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--states', type=int, default=10_000)
     ap.add_argument('--baseline-states', type=int, default=1000,
                     help='states for the slow baselines (same first states)')
+    ap.add_argument('--tick-cases', type=int, default=56,
+                    help='closed-loop cases for the whole-tick timing of both profiles')
     ap.add_argument('--json')
     args = ap.parse_args()
     states = random_states(args.states)
@@ -164,6 +219,8 @@ def main() -> int:
     mpc = StochasticMpc()
     base = states[:args.baseline_states]
     results: dict[str, object] = {'osqp_update_solve': ours, 'osqp_full_step': ours_total}
+    for profile in ('safe', 'paper'):
+        results[f'tick_{profile}'] = closed_loop_ticks(profile, args.tick_cases)
     reference = np.array(tight_reference(base, mpc))
     agree: dict[str, float] = {
         'osqp': float(np.max(np.abs(np.array(ours_first[:len(base)]) - reference)))}
@@ -176,6 +233,10 @@ def main() -> int:
         results[name], firsts = out
         agree[name] = float(np.max(np.abs(np.array(firsts) - reference)))
     results['max_first_action_error_vs_tight_clarabel_mps2'] = agree
+    import platform
+    results['cpu'] = _cpu_name()
+    results['python'] = platform.python_version()
+    print(f'CPU: {results["cpu"]}')
     print(f'{"method":22s} {"median [us]":>12s} {"p99 [us]":>10s} {"vs OSQP (median)":>18s}')
     for name, r in results.items():
         if isinstance(r, dict) and 'median_us' in r:

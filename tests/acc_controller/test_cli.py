@@ -43,3 +43,39 @@ def test_acc_command_end_to_end() -> None:
                           timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)['status'] == 'solved'
+
+
+CLOSE = {**GOOD, 'headway_prev_mean_m': 5.5, 'headway_mean_m': 4.0, 'speed_mps': 14.0,
+         'set_speed_mps': 19.0}
+
+
+def _cli(*flags: str, line: dict[str, object]) -> dict[str, object]:
+    proc = subprocess.run([sys.executable, '-m', 'acc_msgs_py.cli', 'mpc', 'solve', *flags],
+                          input=json.dumps(line) + '\n', capture_output=True, text=True,
+                          timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def test_slack_and_prediction_flags() -> None:
+    """--slack paper --prediction paper is the published formulation (Prop. 2's variances,
+    a moderate brake at 4 m); the defaults (priority, exact) brake at a_min there, report
+    the exact variance (5, 13, 25 s^2 against Prop. 2's 3, 7, 17 s^2 for equal variances)
+    and the same output keys."""
+    paper = _cli('--slack', 'paper', '--prediction', 'paper', line=CLOSE)
+    default = _cli(line=CLOSE)
+    assert set(paper) == set(default)
+    assert [round(v / 0.4, 9) for v in paper['headway_var_m2']] == [3.0, 7.0, 17.0]
+    assert [round(v / 0.4, 9) for v in default['headway_var_m2']] == [5.0, 13.0, 25.0]
+    assert paper['accel_mps2'][0] > -6.0 + 1e-3
+    assert default['accel_mps2'][0] == -6.0
+    assert abs(sum(default['slack_m']) - sum(paper['slack_m'])) > 1e-3
+
+
+def test_filter_prediction_is_refused() -> None:
+    """The stateless CLI has no history for the filter: a named error, exit status 2."""
+    proc = subprocess.run([sys.executable, '-m', 'acc_msgs_py.cli', 'mpc', 'solve',
+                           '--prediction', 'filter'], input='', capture_output=True, text=True,
+                          timeout=120, check=False)
+    assert proc.returncode == 2
+    assert 'filter' in proc.stderr

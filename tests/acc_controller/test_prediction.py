@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from acc_controller.errors import InputError
-from acc_controller.prediction import Estimate, predict, relative_speed
+from acc_controller.prediction import Estimate, exact_variances, predict, relative_speed
 
 
 def test_relative_speed_hand_case() -> None:
@@ -81,3 +81,32 @@ def test_nan_speed_raises() -> None:
     with pytest.raises(InputError):
         predict(Estimate(1.0, 1.0), Estimate(1.0, 1.0), accel_prev_mps2=0.0,
                 speed_mps=math.nan, horizon_steps=3, step_s=1.0)
+
+
+@pytest.mark.parametrize('gap_s', [1.0, 0.6])
+def test_exact_variance_matches_monte_carlo(gap_s: float) -> None:
+    """The two-point predictor's headway variance: the closed form against 200 000
+    simulated pairs of independent estimate errors pushed through the same prediction;
+    Prop. 2's recursion is below it (it drops the covariance of p_k and p'_k)."""
+    prev, cur = Estimate(22.0, 0.5), Estimate(20.0, 0.3)
+    n, dt = 3, 1.0
+    var_p, var_rel = exact_variances(prev, cur, gap_s, n, dt)
+    rng = np.random.default_rng(3)
+    m = 200_000
+    p_prev = prev.mean_m + rng.normal(0, math.sqrt(prev.var_m2), m)
+    p_cur = cur.mean_m + rng.normal(0, math.sqrt(cur.var_m2), m)
+    rel = (p_cur - p_prev) / gap_s          # the known accelerations shift only the mean
+    for i in range(1, n + 1):
+        pred = p_cur + i * dt * rel
+        assert np.var(pred) == pytest.approx(var_p[i - 1], rel=0.01)
+        assert np.var(rel) == pytest.approx(var_rel[i - 1], rel=0.01)
+    paper = predict(prev, cur, accel_prev_mps2=0.0, speed_mps=10.0, horizon_steps=n,
+                    step_s=dt, gap_s=gap_s).var_p
+    if gap_s == dt:
+        assert np.all(np.array(paper) < np.array(var_p))
+    # equal variances, tau = Dt: 5, 13, 25 s^2 against Prop. 2's 3, 7, 17 s^2
+    eq, _ = exact_variances(Estimate(0.0, 1.0), Estimate(0.0, 1.0), 1.0, 3, 1.0)
+    np.testing.assert_allclose(eq, [5.0, 13.0, 25.0])
+    np.testing.assert_allclose(predict(Estimate(0.0, 1.0), Estimate(0.0, 1.0),
+                                       accel_prev_mps2=0.0, speed_mps=0.0, horizon_steps=3,
+                                       step_s=1.0).var_p, [3.0, 7.0, 17.0])

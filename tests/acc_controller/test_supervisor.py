@@ -154,3 +154,80 @@ def test_emergency_parameters_validated(field: str) -> None:
     """Negative z or dead time is refused, naming the parameter."""
     with pytest.raises(ParameterError, match=field):
         SupervisorParams(**{field: -1.0})
+
+
+def test_hole_in_history_is_reported_not_filled_with_the_oldest() -> None:
+    """With 3 s of estimates but none within the tolerance of Dt before the newest, the
+    closest one is used with its own gap and the tick says so (history_gap); the oldest
+    estimate in the history (3 s back) is not taken silently."""
+    sup = Supervisor()
+    for k in range(31):
+        s = k * NS // 10
+        if not 1.75 <= k / 10 <= 2.25:
+            sup.add_estimate(s, 30.0 - 0.5 * k / 10, 0.2)
+        sup.set_speed(s, 15.0)
+    r = sup.tick(3 * NS)
+    assert r.status is TickStatus.HISTORY_GAP and not r.status.fallback
+    assert r.gap_s == pytest.approx(1.3) or r.gap_s == pytest.approx(0.7)
+    assert 'no estimate within' in r.detail and r.mpc is not None and r.mpc.ok
+    # the relative speed of that gap is right (constant closing at 0.5 m/s)
+    assert r.mpc.rel_speed_now_mps == pytest.approx(-0.5, abs=1e-9)
+    ok = Supervisor()
+    _feed(ok, 3.0)
+    assert ok.tick(3 * NS).status is TickStatus.SOLVED
+
+
+def _safe() -> Supervisor:
+    from acc_controller.profiles import profile_params
+    return Supervisor(profile_params('safe'))
+
+
+def test_filter_solves_from_the_first_frame() -> None:
+    """prediction: filter needs no history: one estimate and one speed give a solved
+    tick, planned from the filter's state with its wide relative-speed prior."""
+    sup = _safe()
+    sup.add_estimate(0, 40.0, 0.2)
+    sup.set_speed(0, 15.0)
+    r = sup.tick(0)
+    assert r.status is TickStatus.SOLVED and r.lead is not None
+    assert r.lead.p_rr == pytest.approx(sup.filter.params.initial_rel_speed_std_mps ** 2,
+                                        rel=0.05)
+    # the paper's profile cannot solve this tick
+    paper = Supervisor()
+    paper.add_estimate(0, 40.0, 0.2)
+    paper.set_speed(0, 15.0)
+    assert paper.tick(0).status is TickStatus.NO_HISTORY
+
+
+def test_filter_predicts_through_a_dropout_and_counts_late_estimates() -> None:
+    """Estimates stop for 0.6 s (within the timeout): the ticks still solve from the
+    predicted state, with a wider gap variance; an estimate older than the filter's
+    time is counted as late and not fused."""
+    sup = _safe()
+    for k in range(21):
+        s = k * NS // 10
+        sup.add_estimate(s, 30.0 - 0.1 * k, 0.1)        # closing at 1 m/s
+        sup.set_speed(s, 15.0)
+    r0 = sup.tick(2 * NS)
+    for k in range(21, 27):
+        sup.set_speed(k * NS // 10, 15.0)
+    r1 = sup.tick(int(2.6 * NS))
+    assert r0.status is r1.status is TickStatus.SOLVED
+    assert r0.lead is not None and r1.lead is not None
+    assert r1.lead.p_dd > r0.lead.p_dd
+    assert r1.lead.gap_m == pytest.approx(r0.lead.gap_m + 0.6 * r0.lead.rel_speed_mps,
+                                          abs=0.05)
+    sup.add_estimate(int(1.55 * NS), 28.0, 0.1)
+    assert sup.filter is not None and sup.filter.late == 1
+
+
+def test_filter_ego_acceleration_from_odometry() -> None:
+    """The filter's known input is the ego acceleration the odometry shows, interpolated
+    between readings; without odometry at the stamps it is the commands' mean."""
+    sup = _safe()
+    for k in range(11):
+        sup.set_speed(k * NS // 10, 10.0 + 0.2 * k)     # +2 m/s^2
+    assert sup.ego_accel(NS // 20, NS // 2) == pytest.approx(2.0)
+    empty = _safe()
+    empty._commands = [(0, -1.0), (NS // 2, 1.0)]
+    assert empty.ego_accel(0, NS) == pytest.approx(0.0)

@@ -106,3 +106,24 @@ def test_build_profile_errors(spec: dict[str, object], match: str) -> None:
     """Unknown kinds, missing keys and unknown keys are named."""
     with pytest.raises(ProfileError, match=match):
         build_profile(spec)
+
+
+def test_wltc_cycle_and_windows() -> None:
+    """The WLTC class 3b cycle as shipped by wltp (1800 s, top speed 131.3 km/h), and the
+    batch's windows: all with speed std > 4 m/s, reproducible by seed, distinct."""
+    from acc_sim.errors import ProfileError
+    from acc_sim.profiles import build_profile, wltc_batch, wltc_class3
+
+    cycle = wltc_class3()
+    assert cycle.duration_s == 1800.0
+    assert float(cycle.speeds_mps.max()) * 3.6 == pytest.approx(131.3)
+    a = wltc_batch(20, 4, duration_s=30.0)
+    assert [t.label for t in a] == [t.label for t in wltc_batch(20, 4, duration_s=30.0)]
+    assert len({t.label for t in a}) == 20
+    assert all(float(np.std(t.speeds_mps)) > 4.0 and t.duration_s == 30.0 for t in a)
+    window = build_profile({'profile': 'wltc', 'start_s': 1500.0, 'duration_s': 60.0})
+    assert window.speed_at(10.0) == pytest.approx(cycle.speed_at(1510.0))
+    with pytest.raises(ProfileError, match='outside'):
+        build_profile({'profile': 'wltc', 'start_s': 1790.0, 'duration_s': 60.0})
+    with pytest.raises(ProfileError, match='asked for'):
+        wltc_batch(5000, 0, duration_s=30.0)

@@ -124,3 +124,17 @@ def test_to_dict_round_trips_from_any_folder(tmp_path: Path,
     again = load_scenario(elsewhere / 'copy.yaml')
     assert again.to_dict() == data
     assert again.profile.speed_at(5.0) == pytest.approx(14.0)
+
+
+def test_controller_profile_key_and_override() -> None:
+    """controller.profile selects the controller profile (safe by default), survives
+    to_dict, can be overridden with --set, and a bad one is a ScenarioError naming it."""
+    sc = load_scenario('step')
+    assert sc.controller_profile == 'safe'
+    paper = load_scenario('step', ['controller.profile=paper'])
+    assert paper.controller_profile == 'paper'
+    assert scenario_from_dict(paper.to_dict()).controller_profile == 'paper'
+    with pytest.raises(ScenarioError, match='controller.profile'):
+        load_scenario('step', ['controller.profile=fast'])
+    with pytest.raises(ScenarioError, match='controller'):
+        load_scenario('step', ['controller.slack=priority'])

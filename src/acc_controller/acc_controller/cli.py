@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from typing import IO, Any
 
-from acc_controller.errors import ControllerError
+from acc_controller.errors import ControllerError, ParameterError
 from acc_controller.mpc import MpcInput, StochasticMpc
 from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
@@ -25,8 +26,10 @@ def _number(obj: dict[str, Any], key: str) -> float:
     return float(val)
 
 
-def solve_line(line: str, cache: dict[MpcParams, StochasticMpc]) -> dict[str, Any]:
-    """Solve one JSON problem; return the result or an ``{"error": ...}`` object."""
+def solve_line(line: str, cache: dict[MpcParams, StochasticMpc],
+               base: MpcParams | None = None) -> dict[str, Any]:
+    """Solve one JSON problem with ``base`` (default: the paper's parameters) under the
+    line's ``params``; return the result or an ``{"error": ...}`` object."""
     try:
         obj = json.loads(line)
     except json.JSONDecodeError as exc:
@@ -40,7 +43,7 @@ def solve_line(line: str, cache: dict[MpcParams, StochasticMpc]) -> dict[str, An
         overrides = obj.get('params', {})
         if not isinstance(overrides, dict):
             raise ControllerError('params must be an object')
-        params = MpcParams.from_mapping(overrides)
+        params = MpcParams.from_mapping(overrides, base)
         vals = {k: _number(obj, k) for k in INPUT_KEYS}
         mpc = cache.get(params)
         if mpc is None:
@@ -57,22 +60,35 @@ def solve_line(line: str, cache: dict[MpcParams, StochasticMpc]) -> dict[str, An
     return out
 
 
-def run_stream(stdin: IO[str], stdout: IO[str]) -> int:
+def run_stream(stdin: IO[str], stdout: IO[str], base: MpcParams | None = None) -> int:
     """Filter ``stdin`` to ``stdout``; return 0, or 1 if any line had an error."""
     cache: dict[MpcParams, StochasticMpc] = {}
     failed = False
     for line in stdin:
         if not line.strip():
             continue
-        out = solve_line(line, cache)
+        out = solve_line(line, cache, base)
         failed |= 'error' in out
         stdout.write(json.dumps(out) + '\n')
         stdout.flush()
     return 1 if failed else 0
 
 
-def _solve(_args: argparse.Namespace) -> int:
-    return run_stream(sys.stdin, sys.stdout)
+def cli_params(slack: str, prediction: str) -> MpcParams:
+    """The paper's weights with the chosen slack and two-point prediction.
+
+    Raises:
+        ParameterError: for an unknown choice (``filter`` needs a history, so the
+            stateless CLI refuses it).
+    """
+    if prediction == 'filter':
+        raise ParameterError('prediction filter needs an estimate history; acc mpc solve '
+                             'is stateless (use paper or exact)')
+    return replace(MpcParams(), slack=slack, prediction=prediction)
+
+
+def _solve(args: argparse.Namespace) -> int:
+    return run_stream(sys.stdin, sys.stdout, cli_params(args.slack, args.prediction))
 
 
 def register(sub: Any) -> None:
@@ -91,6 +107,15 @@ def register(sub: Any) -> None:
                     'accel_mps2, slack_m, speed_mps,\nheadway_mean_m, headway_var_m2, '
                     'rel_speed_mean_mps, cost, solve_time_us,\nrel_speed_now_mps (p\'_k). '
                     'A malformed line gets '
-                    '{"error": ...} and the stream goes on (exit code 1).')
+                    '{"error": ...} and the stream goes on (exit code 1).\n'
+                    'The defaults are the safe profile\'s where they apply: --slack priority '
+                    '(slack_m is then the\nreturned plan\'s own violation) and --prediction '
+                    'exact (the filter needs a history).\n--slack paper --prediction paper is '
+                    'the published formulation.')
+    s.add_argument('--slack', choices=['paper', 'priority'], default='priority',
+                   help='paper: L1 slack in the cost; priority: least violation first '
+                        '(default)')
+    s.add_argument('--prediction', choices=['paper', 'exact'], default='exact',
+                   help='paper: Prop. 2 as printed; exact: its exact variance (default)')
     s.set_defaults(func=_solve)
     p.set_defaults(func=lambda _a: (p.print_help(), 2)[1])

@@ -45,7 +45,7 @@ from acc_sim.engine import EnsemblePerception, OraclePerception, Perception, run
 from acc_sim.plant import PlantParams
 from acc_sim.plant import Collision
 from acc_sim.simcore import SimCore, SimParams
-from acc_sim.profiles import Trace, load_highd, synthetic_batch
+from acc_sim.profiles import Trace, load_highd, synthetic_batch, wltc_batch
 from acc_sim.scenario import Scenario, load_scenario, scenario_from_dict
 
 BASE_CONTROLLERS: dict[str, tuple[str, str]] = {
@@ -96,14 +96,23 @@ def with_condition(scenario: Scenario, condition: str) -> Scenario:
 
 
 def batch_scenarios(count: int, *, seed: int, duration_s: float,
-                    highd: Path | None = None) -> tuple[list[Scenario], str]:
-    """The batch's scenarios and the source of their lead traces."""
+                    highd: Path | None = None, source: str = 'synthetic'
+                    ) -> tuple[list[Scenario], str]:
+    """The batch's scenarios and the source of their lead traces: real highD recordings
+    when ``highd`` is given, else ``source``: ``synthetic`` (the generator) or ``wltc``
+    (windows of the WLTC class 3b cycle with speed std > 4 m/s)."""
+    kind = 'highd' if highd is not None else source
     if highd is not None:
         traces: list[Trace] = load_highd(highd)[:count]
-        source = f'highD ({highd})'
-    else:
+        label = f'highD ({highd})'
+    elif source == 'wltc':
+        traces = wltc_batch(count, seed, duration_s=duration_s)
+        label = 'WLTC class 3b windows (std > 4 m/s)'
+    elif source == 'synthetic':
         traces = synthetic_batch(count, seed, duration_s=duration_s)
-        source = 'SYNTHETIC traces (no highD data given)'
+        label = 'SYNTHETIC traces (no highD data given)'
+    else:
+        raise ValueError(f'unknown lead source {source!r}; known: synthetic, wltc, highd')
     scenarios = []
     for k, trace in enumerate(traces):
         n = int(np.searchsorted(trace.times_s - trace.times_s[0], duration_s, side='right'))
@@ -113,9 +122,9 @@ def batch_scenarios(count: int, *, seed: int, duration_s: float,
             'name': f'batch_{k:02d}', 'duration_s': dur,
             'set_speed_mps': float(np.clip(cut.mean_mps, 0.0, 34.0)),
             'initial_headway_m': 5.0, 'initial_relative_speed_mps': -5.0,
-            'lead': {'profile': 'synthetic' if highd is None else 'highd',
-                     'trace': cut.label}, 'seed': seed * 1000 + k}, profile=cut))
-    return scenarios, source
+            'lead': {'profile': kind, 'trace': cut.label}, 'seed': seed * 1000 + k},
+            profile=cut))
+    return scenarios, label
 
 
 def open_loop_collision(scenario: Scenario, accel_mps2: float,
@@ -277,7 +286,8 @@ def cases_cli(args: Any) -> int:
         else:
             base, source = batch_scenarios(args.count, seed=args.seed,
                                            duration_s=args.duration,
-                                           highd=Path(args.highd) if args.highd else None)
+                                           highd=Path(args.highd) if args.highd else None,
+                                           source=args.source)
             # the camera does not change the physics: one full-braking bound per case
             unavoidable = [full_braking_collision(sc, sim_params) is not None for sc in base]
             for condition in conditions:

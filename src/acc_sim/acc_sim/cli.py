@@ -159,6 +159,10 @@ def register_cases(sub: Any) -> None:
     p.add_argument('--duration', type=float, default=30.0, help='batch case length [s]')
     p.add_argument('--seed', type=int, default=1)
     p.add_argument('--highd', help='folder with highD recordings (NN_tracks.csv ...)')
+    p.add_argument('--source', choices=['synthetic', 'wltc'], default='synthetic',
+                   help='lead traces of the batch when no --highd is given: synthetic (the '
+                        'generator, harsher than real traffic) or wltc (windows of the '
+                        'WLTC class 3b cycle with speed std > 4 m/s)')
     p.add_argument('--controllers', default=','.join(CONTROLLERS),
                    help='comma-separated: safe (ensemble + safe profile), paper (ensemble + '
                         'the paper\'s formulation), certainty_equivalent / paper_mean '

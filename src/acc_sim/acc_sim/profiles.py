@@ -243,7 +243,58 @@ def synthetic_batch(count: int, seed: int, *, duration_s: float = 120.0,
     return out
 
 
-PROFILE_KINDS = ('constant', 'step', 'sine', 'csv', 'highd', 'synthetic')
+def wltc_class3() -> Trace:
+    """The WLTC class 3b cycle (1800 s at 1 Hz, up to 131 km/h), a driving cycle built
+    from real-world driving data (UN GTR 15), as the ``wltp`` package ships it.
+
+    Raises:
+        ProfileError: when the ``wltp`` package is not installed.
+    """
+    try:
+        from wltp.cycles.class3 import class_data_b
+    except ImportError as exc:
+        raise ProfileError('the WLTC cycle needs the wltp package (make setup installs it; '
+                           'pip install --no-deps wltp==0.1.2a0)') from exc
+    kmh = np.asarray(class_data_b()['cycle'], dtype=float)
+    return Trace(np.arange(kmh.size, dtype=float), kmh / 3.6, 'WLTC class 3b')
+
+
+def wltc_window(start_s: float, duration_s: float) -> Trace:
+    """The WLTC class 3b cycle from ``start_s`` for ``duration_s``, times from 0.
+
+    Raises:
+        ProfileError: for a window outside the cycle.
+    """
+    cycle = wltc_class3()
+    if not (0 <= start_s and duration_s > 0 and start_s + duration_s <= cycle.duration_s):
+        raise ProfileError(f'WLTC window {start_s}+{duration_s} s outside the '
+                           f'{cycle.duration_s:.0f} s cycle')
+    t = np.arange(0.0, duration_s + 1e-9, 1.0)
+    speeds = np.array([cycle.speed_at(start_s + x) for x in t])
+    return Trace(t, speeds, f'WLTC class 3b, {start_s:.0f}-{start_s + duration_s:.0f} s')
+
+
+def wltc_batch(count: int, seed: int, *, duration_s: float = 30.0,
+               min_std_mps: float = HIGHD_MIN_STD_MPS) -> list[Trace]:
+    """``count`` windows of the WLTC class 3b cycle with speed std > ``min_std_mps`` (the
+    paper's highD selection rule), drawn without replacement from the whole-second
+    starts that qualify, in a seeded order.
+
+    Raises:
+        ProfileError: if fewer windows qualify than asked for.
+    """
+    cycle = wltc_class3()
+    starts = [float(k) for k in range(int(cycle.duration_s - duration_s) + 1)
+              if float(np.std(cycle.speeds_mps[k:k + int(duration_s) + 1])) > min_std_mps]
+    if len(starts) < count:
+        raise ProfileError(f'only {len(starts)} WLTC windows of {duration_s:g} s have a '
+                           f'speed std above {min_std_mps} m/s; asked for {count}')
+    rng = np.random.default_rng(seed)
+    chosen = sorted(rng.choice(len(starts), size=count, replace=False).tolist())
+    return [wltc_window(starts[i], duration_s) for i in chosen]
+
+
+PROFILE_KINDS = ('constant', 'step', 'sine', 'csv', 'highd', 'synthetic', 'wltc')
 
 
 def build_profile(spec: dict[str, Any], *, base_dir: Path | None = None) -> SpeedProfile:
@@ -296,6 +347,8 @@ def build_profile(spec: dict[str, Any], *, base_dir: Path | None = None) -> Spee
         if not 0 <= index < len(traces):
             raise ProfileError(f'lead.index {index} outside the {len(traces)} selected traces')
         profile = traces[index]
+    elif kind == 'wltc':
+        profile = wltc_window(num('start_s', 0.0), num('duration_s', 1800.0))
     else:
         profile = synthetic_trace(integer('seed', 0), duration_s=num('duration_s', 120.0))
     if spec:

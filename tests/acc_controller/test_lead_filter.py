@@ -1,0 +1,157 @@
+"""The lead-state Kalman filter: covariance against Monte Carlo, dropouts, outliers,
+the first-frame start and late estimates."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from acc_controller.errors import InputError, ParameterError
+from acc_controller.lead_filter import LeadFilter, LeadFilterParams, horizon_variances
+
+NS = 1_000_000_000
+T = 0.1
+
+
+def _simulate(rng: np.random.Generator, params: LeadFilterParams, frames: int,
+              sigma: float, ego_accel: float) -> tuple[np.ndarray, np.ndarray]:
+    """One synthetic lead and its estimates drawn from the filter's own model: lead
+    acceleration white per frame, the estimate error a Gauss-Markov process of variance
+    sigma^2 plus a small white part. Returns (true (d, r) per frame, estimates)."""
+    q = params.lead_accel_std_mps2
+    phi = math.exp(-T / params.measurement_correlation_s)
+    d, r = 30.0, rng.normal(0.0, params.initial_rel_speed_std_mps)
+    b = rng.normal(0.0, sigma)
+    truth, z = [], []
+    for k in range(frames):
+        if k:
+            w = rng.normal(0.0, q)
+            d += T * r + 0.5 * T * T * (w - ego_accel)
+            r += T * (w - ego_accel)
+            b = phi * b + rng.normal(0.0, sigma * math.sqrt(1 - phi * phi))
+        truth.append((d, r))
+        z.append(d + b + rng.normal(0.0, math.sqrt(params.white_measurement_var_m2)))
+    return np.array(truth), np.array(z)
+
+
+def test_covariance_matches_monte_carlo() -> None:
+    """Over 1500 synthetic leads drawn from the filter's model, the errors of the gap and
+    relative speed after 4 s have the covariance the filter reports (within sampling
+    error), and their means are 0."""
+    params = LeadFilterParams(gate_nis=1e9)
+    sigma, frames, ego_accel = 0.8, 40, -1.5
+    rng = np.random.default_rng(42)
+    errors, cov = [], None
+    for _ in range(1500):
+        truth, z = _simulate(rng, params, frames, sigma, ego_accel)
+        f = LeadFilter(params)
+        for k in range(frames):
+            f.update(int(round(k * T * NS)), float(z[k]),
+                     sigma * sigma, ego_accel)
+        s = f.state
+        assert s is not None
+        errors.append((s.gap_m - truth[-1, 0], s.rel_speed_mps - truth[-1, 1]))
+        cov = (s.p_dd, s.p_dr, s.p_rr)
+    e = np.array(errors)
+    emp = np.cov(e.T)
+    assert cov is not None
+    assert emp[0, 0] == pytest.approx(cov[0], rel=0.12)
+    assert emp[1, 1] == pytest.approx(cov[2], rel=0.12)
+    assert emp[0, 1] == pytest.approx(cov[1], abs=0.12 * math.sqrt(cov[0] * cov[2]))
+    assert abs(e[:, 0].mean()) < 3 * math.sqrt(cov[0] / len(e))
+    assert abs(e[:, 1].mean()) < 3 * math.sqrt(cov[2] / len(e))
+    # correlated errors: the filter does not claim to know the gap much better than one
+    # estimate does (averaging cannot remove an error that persists for 1 s)
+    assert cov[0] > 0.3 * sigma * sigma
+
+
+def test_first_estimate_starts_the_filter() -> None:
+    """The first estimate gives a state at once: its gap, relative speed 0 with the wide
+    prior, and the estimate's own variance (plus the white part) on the gap."""
+    f = LeadFilter()
+    assert f.state is None
+    assert f.update(5 * NS, 12.0, 0.25, 0.0)
+    s = f.state
+    assert s is not None and (s.stamp_ns, s.gap_m, s.rel_speed_mps) == (5 * NS, 12.0, 0.0)
+    assert s.p_rr == pytest.approx(f.params.initial_rel_speed_std_mps ** 2)
+    assert s.p_dd == pytest.approx(0.25 + f.params.white_measurement_var_m2)
+    with pytest.raises(InputError):
+        LeadFilter().state_at(0, 0.0)
+
+
+def test_dropout_is_predicted_with_growing_covariance() -> None:
+    """Without estimates the state moves with its relative speed and the ego's
+    acceleration, and the covariance grows with the gap in time."""
+    f = LeadFilter()
+    for k in range(30):
+        f.update(int(round(k * T * NS)), 30.0 - 2.0 * k * T, 0.09, 0.0)   # closing at 2 m/s
+    s = f.state
+    assert s is not None and s.rel_speed_mps == pytest.approx(-2.0, abs=0.3)
+    later = [f.state_at(s.stamp_ns + int(dt * NS), 0.0) for dt in (0.2, 0.5, 1.0)]
+    assert later[-1].gap_m == pytest.approx(s.gap_m + s.rel_speed_mps * 1.0, abs=1e-9)
+    assert s.p_dd < later[0].p_dd < later[1].p_dd < later[2].p_dd
+    assert s.p_rr < later[0].p_rr < later[1].p_rr < later[2].p_rr
+    braking = f.state_at(s.stamp_ns + NS, -2.0)        # the ego brakes: the gap grows
+    assert braking.gap_m == pytest.approx(later[-1].gap_m + 1.0, abs=1e-9)
+    assert braking.rel_speed_mps == pytest.approx(s.rel_speed_mps + 2.0, abs=1e-9)
+
+
+def test_outlier_is_gated_counted_and_a_persistent_change_restarts() -> None:
+    """One estimate 20 m off is rejected and counted; the state is unchanged but for the
+    prediction. Three in a row (a new lead) restart the filter from the newest."""
+    f = LeadFilter()
+    for k in range(20):
+        f.update(int(round(k * T * NS)), 25.0, 0.09, 0.0)
+    before = f.state
+    assert before is not None
+    assert not f.update(int(round(20 * T * NS)), 45.0, 0.09, 0.0)
+    assert f.outliers == 1 and f.reinits == 0
+    assert f.state is not None and f.state.gap_m == pytest.approx(before.gap_m, abs=0.05)
+    assert f.update(int(round(21 * T * NS)), 25.0, 0.09, 0.0)
+    for k in range(22, 25):
+        f.update(int(round(k * T * NS)), 45.0, 0.09, 0.0)
+    assert f.outliers == 4 and f.reinits == 1
+    assert f.state is not None and f.state.gap_m == 45.0 and f.state.rel_speed_mps == 0.0
+
+
+def test_late_and_bad_estimates() -> None:
+    """An estimate older than the filter's time is counted, not fused; NaN is an
+    InputError."""
+    f = LeadFilter()
+    f.update(NS, 20.0, 0.1, 0.0)
+    assert not f.update(NS // 2, 10.0, 0.1, 0.0)
+    assert f.late == 1 and f.state is not None and f.state.gap_m == 20.0
+    with pytest.raises(InputError):
+        f.update(2 * NS, math.nan, 0.1, 0.0)
+    with pytest.raises(InputError):
+        f.update(2 * NS, 20.0, -1.0, 0.0)
+
+
+def test_horizon_variances_are_the_exact_propagation() -> None:
+    """Over the horizon the (gap, relative speed) covariance follows F P F^T + Q with the
+    correlation kept, checked against the matrix form."""
+    f = LeadFilter()
+    for k in range(10):
+        f.update(int(round(k * T * NS)), 20.0 - 0.3 * k, 0.2, 0.5)
+    s = f.state
+    assert s is not None
+    var_p, var_rel = horizon_variances(s, 3, 1.0, 1.0)
+    P = np.array([[s.p_dd, s.p_dr], [s.p_dr, s.p_rr]])
+    F = np.array([[1.0, 1.0], [0.0, 1.0]])
+    Q = np.array([[0.25, 0.5], [0.5, 1.0]])
+    for i in range(3):
+        P = F @ P @ F.T + Q
+        assert var_p[i] == pytest.approx(P[0, 0])
+        assert var_rel[i] == pytest.approx(P[1, 1])
+
+
+@pytest.mark.parametrize('kwargs', [{'lead_accel_std_mps2': 0.0}, {'gate_nis': -1.0},
+                                    {'reinit_after_rejections': 0},
+                                    {'measurement_correlation_s': math.inf},
+                                    {'delay_compensation_s': -0.1}])
+def test_parameters_validated(kwargs: dict[str, float]) -> None:
+    """Each bad setting is a ParameterError naming it."""
+    with pytest.raises(ParameterError, match=next(iter(kwargs))):
+        LeadFilterParams(**kwargs)  # type: ignore[arg-type]
