@@ -172,8 +172,32 @@ def bench_drake(states: list[MpcInput], mpc: StochasticMpc) -> tuple[dict[str, f
     return stats(times), firsts
 
 
-def closed_loop_ticks(profile: str, cases: int, seed: int = 1) -> dict[str, float]:
-    """Time ``Supervisor.tick`` of ``profile`` on closed-loop car following."""
+class _PrivateOsqp:
+    """Baseline only, never used by the package: the same workspace driven through
+    osqp's private compiled object ``OSQP._solver`` (no per-call bookkeeping of the
+    public wrapper), to measure what the public API costs a whole tick."""
+
+    def __init__(self, public: object) -> None:
+        self.ext = public.api._solver  # type: ignore[attr-defined]
+
+    def update(self, q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+        self.ext.update_data_vec(q, lower, upper)
+
+    def warm_start(self, x: np.ndarray, y: np.ndarray) -> None:
+        self.ext.warm_start(x, y)
+
+    def solve(self) -> tuple[str, np.ndarray, np.ndarray, float]:
+        import osqp
+        self.ext.solve()
+        info, sol = self.ext.info, self.ext.solution
+        ok = info.status_val == int(osqp.SolverStatus.OSQP_SOLVED)
+        return ('solved' if ok else str(info.status)), sol.x, sol.y, info.obj_val
+
+
+def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
+                      private_osqp: bool = False) -> dict[str, float]:
+    """Time ``Supervisor.tick`` of ``profile`` on closed-loop car following
+    (``private_osqp``: the baseline with osqp's private compiled object)."""
     from acc_controller.profiles import profile_params
     from acc_controller.supervisor import Supervisor, SupervisorParams
     from acc_sim.cases import batch_scenarios
@@ -186,6 +210,8 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1) -> dict[str, floa
         core = SimCore(sc, None, render=False)
         sup = Supervisor(profile_params(profile),
                          SupervisorParams(set_speed_mps=sc.set_speed_mps))
+        if private_osqp:
+            sup.mpc._solver = _PrivateOsqp(sup.mpc._solver)  # type: ignore[assignment]
         err = 0.0
         while not core.done:
             f = core.frame()
@@ -221,6 +247,8 @@ def main() -> int:
     results: dict[str, object] = {'osqp_update_solve': ours, 'osqp_full_step': ours_total}
     for profile in ('safe', 'paper'):
         results[f'tick_{profile}'] = closed_loop_ticks(profile, args.tick_cases)
+        results[f'tick_{profile}_private_osqp'] = closed_loop_ticks(
+            profile, args.tick_cases, private_osqp=True)
     reference = np.array(tight_reference(base, mpc))
     agree: dict[str, float] = {
         'osqp': float(np.max(np.abs(np.array(ours_first[:len(base)]) - reference)))}

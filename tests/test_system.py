@@ -105,8 +105,8 @@ def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['collision'] is False
     assert summary['missed_deadlines'] == {'estimates': 0, 'commands': 0}
-    # the first tick has a single estimate: documented no-history fallback, then 7 solves
-    assert summary['min_headway_m'] > 0 and summary['solve_time_us']['count'] == 7
+    # the safe profile's filter solves from the first estimate: every tick is a solve
+    assert summary['min_headway_m'] > 0 and summary['solve_time_us']['count'] == 8
     assert summary['controller_fallback_ticks'] == 1
     # perception's WARN count of out-of-range estimates agrees with the estimates recorded
     assert summary['estimates_outside_trained_range'] == _outside_trained_range(out / 'bag')

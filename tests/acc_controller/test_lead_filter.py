@@ -116,6 +116,17 @@ def test_outlier_is_gated_counted_and_a_persistent_change_restarts() -> None:
     assert f.state is not None and f.state.gap_m == 45.0 and f.state.rel_speed_mps == 0.0
 
 
+def test_a_much_closer_estimate_restarts_at_once() -> None:
+    """An estimate far closer than predicted (a lead entering the range, a cut-in) is
+    not dismissed: the filter restarts from it at once, and counts it."""
+    f = LeadFilter()
+    for k in range(20):
+        f.update(int(round(k * T * NS)), 26.5, 0.5, 0.0)       # a saturated far reading
+    assert f.update(int(round(20 * T * NS)), 18.0, 0.1, 0.0)
+    assert (f.outliers, f.reinits) == (1, 1)
+    assert f.state is not None and f.state.gap_m == 18.0
+
+
 def test_late_and_bad_estimates() -> None:
     """An estimate older than the filter's time is counted, not fused; NaN is an
     InputError."""

@@ -63,3 +63,30 @@ def test_batch_reports_avoidable_collisions(tmp_path: Path) -> None:
     assert set(expected) <= set(collided)       # nothing beats full braking
     table = (out / 'RESULTS.md').read_text()
     assert 'in avoidable cases' in table and f'{len(expected)} of the 6 cases' in table
+
+
+def test_controller_names() -> None:
+    """Every controller name is a profile on a perception, _aeb adds the emergency
+    layer, and an unknown name lists the known ones."""
+    from acc_sim.cases import KNOWN_CONTROLLERS, controller_spec
+
+    assert controller_spec('safe') == ('safe', 'ensemble', False)
+    assert controller_spec('paper') == ('paper', 'ensemble', False)
+    assert controller_spec('certainty_equivalent') == ('safe', 'mean', False)
+    assert controller_spec('paper_oracle_aeb') == ('paper', 'truth', True)
+    assert len(KNOWN_CONTROLLERS) == 12
+    with pytest.raises(ValueError, match='known: safe'):
+        controller_spec('ensemble')
+
+
+def test_ood_condition_changes_only_the_camera() -> None:
+    """The ood condition puts the firetruck in HardRainSunset on the same case: same
+    lead trace, start and seed."""
+    from acc_sim.cases import with_condition
+
+    sc = batch_scenarios(1, seed=1, duration_s=10.0)[0][0]
+    ood = with_condition(sc, 'ood')
+    assert (ood.vehicle.value, ood.weather.value) == ('firetruck', 'HardRainSunset')
+    assert ood.profile is sc.profile and ood.seed == sc.seed
+    assert ood.initial_headway_m == sc.initial_headway_m
+    assert with_condition(sc, 'in_distribution') is sc

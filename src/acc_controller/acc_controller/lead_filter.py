@@ -26,9 +26,12 @@ trend in the estimates no faster than the error itself drifts is not taken as mo
 The filter starts from the first estimate (gap z_0, the error b with variance
 sigma_0^2; relative speed 0 with the wide ``initial_rel_speed_std_mps`` prior), predicts
 through dropouts with the covariance growing, and gates outliers by the normalised
-innovation squared (NIS); after ``reinit_after_rejections`` consecutive rejections it
-restarts from the newest estimate, since a lead that really changed (a cut-in, a new
-lead) would otherwise be rejected for ever.
+innovation squared (NIS). The gate is one-sided where safety needs it: an estimate much
+further than predicted is rejected, and after ``reinit_after_rejections`` consecutive
+rejections the filter restarts from the newest estimate (a lead that really changed
+would otherwise be rejected for ever); an estimate much closer than predicted (a lead
+coming into range, a cut-in) restarts the filter at once, since dismissing it would
+delay the braking it calls for. Both are counted.
 
 Everything is scalar Python: the 3 x 3 symmetric algebra is written out, which is
 several times faster than NumPy for matrices this small.
@@ -248,7 +251,9 @@ class LeadFilter:
         if self.last_nis > self.params.gate_nis:
             self.outliers += 1
             self._consecutive_outliers += 1
-            if self._consecutive_outliers >= self.params.reinit_after_rejections:
+            if innov < 0 or self._consecutive_outliers >= self.params.reinit_after_rejections:
+                # a lead much closer than predicted is never dismissed: it may be a lead
+                # that came into range or cut in, and rejecting it would delay braking
                 self.reinits += 1
                 self._start(stamp_ns, mean_m, var_m2)
                 return True

@@ -437,13 +437,13 @@ class StochasticMpc:
                 return self._forced_result(accel_prev_mps2, speed_mps, set_speed_mps, pred,
                                            q, safety_lower, lower[2 * n:3 * n], t0)
         solver.update(q, lower, upper)
-        warm = self._warm is not None
-        if warm:
-            solver.warm_start(*self._warm)
+        warm = self._warm
+        if warm is not None:
+            solver.warm_start(*warm)
         status, x, y, obj = solver.solve()
-        if status != 'solved' and warm and self.priority and self._warm[0].any():
+        if status != 'solved' and warm is not None and self.priority and warm[0].any():
             # a second stage whose forced actions changed can stall from the old iterate;
-            # from zero it converges (bench/bench_mpc.py counts how often this is needed)
+            # from zero it converges (counted in cold_retries)
             self.cold_retries += 1
             solver.warm_start(np.zeros(2 * n), np.zeros(4 * n))
             status, x, y, obj = solver.solve()

@@ -49,4 +49,5 @@ def profile_params(name: str, base: MpcParams | None = None) -> MpcParams:
     Raises:
         ParameterError: for an unknown profile.
     """
-    return replace(base or MpcParams(), **PROFILES[check_profile(name)])
+    choice = PROFILES[check_profile(name)]
+    return replace(base or MpcParams(), slack=choice['slack'], prediction=choice['prediction'])

@@ -220,8 +220,8 @@ class Supervisor:
             self.rejected_inputs += 1
             raise InputError(f'estimate ({mean_m}, {var_m2}) rejected')
         est = (stamp_ns, Estimate(mean_m, var_m2))
-        if self.filter is not None and self.filter.state is not None \
-                and stamp_ns <= self.filter.state.stamp_ns:
+        if self.filter is not None and self.filter.full is not None \
+                and stamp_ns <= self.filter.full.stamp_ns:
             self.filter.late += 1       # older than the filter's time: counted, not fused
         if self._estimates and stamp_ns < self._estimates[-1][0]:
             items = sorted([*self._estimates, est], key=lambda x: x[0])
@@ -307,7 +307,11 @@ class Supervisor:
     def _decide(self, now_ns: int) -> TickResult:
         sp = self.params
         odom_age = (now_ns - self._speed[0]) / NS if self._speed else math.inf
-        cur, prev, note = self._select(now_ns)
+        if self.filter is not None:       # the filter needs only the newest estimate
+            cur = next((e for e in reversed(self._estimates) if e[0] <= now_ns), None)
+            prev, note = None, ''
+        else:
+            cur, prev, note = self._select(now_ns)
         est_age = (now_ns - cur[0]) / NS if cur else math.inf
         if cur is None:
             return self._fallback(now_ns, TickStatus.NO_ESTIMATE, est_age, odom_age,
@@ -358,18 +362,24 @@ class Supervisor:
 
     def _speed_at(self, stamp_ns: int) -> float | None:
         """Ego speed at ``stamp_ns`` from the odometry history: interpolated between the
-        readings around it, or the nearest one within ``gap_tolerance_s``."""
+        readings around it, or the nearest one within ``gap_tolerance_s``. The search
+        starts at the newest reading: the filter asks about recent stamps."""
         odom = self._odom
         if not odom:
             return None
-        stamps = [o[0] for o in odom]
-        i = bisect.bisect_left(stamps, stamp_ns)
-        if i < len(odom) and stamps[i] == stamp_ns:
-            return odom[i][1]
-        if 0 < i < len(odom):
-            (t0, v0), (t1, v1) = odom[i - 1], odom[i]
-            return v0 + (v1 - v0) * (stamp_ns - t0) / (t1 - t0)
-        near = odom[0] if i == 0 else odom[-1]
+        newer: tuple[int, float] | None = None
+        for reading in reversed(odom):
+            if reading[0] == stamp_ns:
+                return reading[1]
+            if reading[0] < stamp_ns:
+                if newer is None:
+                    near = reading
+                    break
+                (t0, v0), (t1, v1) = reading, newer
+                return v0 + (v1 - v0) * (stamp_ns - t0) / (t1 - t0)
+            newer = reading
+        else:
+            near = odom[0]
         if abs(near[0] - stamp_ns) <= self.params.gap_tolerance_s * NS:
             return near[1]
         return None
@@ -388,17 +398,20 @@ class Supervisor:
         """Fuse the stored estimates newer than the filter's time, up to ``now_ns``."""
         filt = self.filter
         assert filt is not None
-        for stamp, est in self._estimates:
-            if stamp > now_ns:
-                break
-            last = filt.state.stamp_ns if filt.state is not None else None
+        last = filt.full.stamp_ns if filt.full is not None else None
+        pending = []
+        for stamp, est in reversed(self._estimates):     # newest first, stop at the fused
             if last is not None and stamp <= last:
-                continue
+                break
+            if stamp <= now_ns:
+                pending.append((stamp, est))
+        for stamp, est in reversed(pending):
             accel = self.ego_accel(last, stamp) if last is not None else 0.0
             try:
                 filt.update(stamp, est.mean_m, est.var_m2, accel)
             except InputError:
                 self.rejected_inputs += 1
+            last = filt.full.stamp_ns if filt.full is not None else None
 
     def _decide_filter(self, now_ns: int, cur: tuple[int, Estimate], est_age: float,
                        odom_age: float) -> TickResult:
@@ -406,12 +419,13 @@ class Supervisor:
         filt = self.filter
         assert filt is not None and self._speed is not None
         self._fuse(now_ns)
-        if filt.state is None:
+        if filt.full is None:
             return self._fallback(now_ns, TickStatus.NO_ESTIMATE, est_age, odom_age,
                                   'no estimate could be fused')
         a_last = self._commands[-1][1] if self._commands else 0.0
         try:
-            state = filt.state_at(now_ns, self.ego_accel(filt.state.stamp_ns, now_ns))
+            assert filt.full is not None
+            state = filt.state_at(now_ns, self.ego_accel(filt.full.stamp_ns, now_ns))
             speed = self._speed[1]
             delay = filt.params.delay_compensation_s
             if delay > 0:
