@@ -23,6 +23,15 @@ Var u = sigma_new^2 - a^2 sigma_old^2, which keeps Var b equal to the newest sig
 The filter cannot know the gap better than the ensemble's error allows over tau_b, and a
 trend in the estimates no faster than the error itself drifts is not taken as motion.
 
+Out of distribution the error is often systematic rather than Gauss-Markov (a firetruck
+in rain reads about 15 m whatever its distance), and over many correlation times the
+filter would average it down. So the state the controller plans from
+(:meth:`LeadFilter.state_at`) never takes the gap as better known than the newest
+estimate says: its gap variance is at least that estimate's sigma^2
+(``gap_variance_floor``). In distribution the floor hardly binds (sigma about 0.3 m);
+out of distribution it keeps the chance constraint as wide as the ensemble's own doubt.
+The published ``/acc/lead`` is the filter's own state.
+
 The filter starts from the first estimate (gap z_0, the error b with variance
 sigma_0^2; relative speed 0 with the wide ``initial_rel_speed_std_mps`` prior), predicts
 through dropouts with the covariance growing, and gates outliers by the normalised
@@ -59,6 +68,7 @@ class LeadFilterParams:
     gate_nis: float = 25.0
     reinit_after_rejections: int = 3
     delay_compensation_s: float = 0.5
+    gap_variance_floor: bool = True
 
     def __post_init__(self) -> None:
         """Validate; raise :class:`ParameterError` naming the first bad value."""
@@ -88,6 +98,8 @@ FILTER_DOCS: dict[str, str] = {
                                 'usable) [m^2]',
     'delay_compensation_s': 'plan from the state predicted this far ahead, where the '
                             'command starts to act (the actuator lag; 0 = off) [s]',
+    'gap_variance_floor': 'the controller never takes the gap as better known than the '
+                          'newest estimate says (its variance at least sigma_k^2)',
     'gate_nis': 'an estimate whose normalised innovation squared exceeds this is rejected '
                 'as an outlier (25 = 5 sigma)',
     'reinit_after_rejections': 'restart the filter from the newest estimate after this '
@@ -277,9 +289,16 @@ class LeadFilter:
         return LeadState(s.stamp_ns + int(round(dt_s * NS)), d, r, p_dd, p_dr, p_rr)
 
     def state_at(self, stamp_ns: int, ego_accel_mps2: float) -> LeadState:
-        """The state the controller uses at ``stamp_ns`` (predicted there).
+        """The state the controller uses at ``stamp_ns``: predicted there, and with
+        ``gap_variance_floor`` its gap variance raised to the newest estimate's sigma^2
+        where it is smaller (adding to the gap's own variance keeps P positive
+        semi-definite).
 
         Raises:
             InputError: before the first estimate, or for a stamp before the state's.
         """
-        return self.predicted(stamp_ns, ego_accel_mps2)
+        s = self.predicted(stamp_ns, ego_accel_mps2)
+        f = self.full
+        if self.params.gap_variance_floor and f is not None and s.p_dd < f.var_b:
+            s = s._replace(p_dd=f.var_b)
+        return s

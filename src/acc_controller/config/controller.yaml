@@ -36,3 +36,4 @@ controller_node:
     gate_nis: 25.0              # outlier gate on the normalised innovation squared
     reinit_after_rejections: 3
     delay_compensation_s: 0.5   # plan from where the command starts to act (actuator lag)
+    gap_variance_floor: true    # planned gap variance never below the newest estimate's
