@@ -96,6 +96,8 @@ def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None
                   contract.CLOCK):
         assert counts[topic.name] == frames, topic.name
     assert counts[contract.ACCEL_CMD.name] == 8   # ticks at scenario t = 0, 0.5, ... 3.5 s
+    assert counts[contract.SPEED_CMD.name] == 8   # lockstep: one command per tick
+    assert counts[contract.LEAD_STATE.name] == frames     # one lead state per estimate
     assert counts[contract.SET_SPEED.name] == 1
     assert counts[contract.DIAGNOSTICS.name] > frames
     assert _sim_scenario_names(out / 'bag') == {'short_dds'}
@@ -107,7 +109,8 @@ def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None
     assert summary['missed_deadlines'] == {'estimates': 0, 'commands': 0}
     # the safe profile's filter solves from the first estimate: every tick is a solve
     assert summary['min_headway_m'] > 0 and summary['solve_time_us']['count'] == 8
-    assert summary['controller_fallback_ticks'] == 1
+    assert summary['controller_fallback_ticks'] == 0
+    assert summary['lead_state']['count'] == frames
     # perception's WARN count of out-of-range estimates agrees with the estimates recorded
     assert summary['estimates_outside_trained_range'] == _outside_trained_range(out / 'bag')
     assert (out / 'run.png').stat().st_size > 20_000
@@ -127,6 +130,44 @@ def test_in_process_gives_the_same_commands(dds_run: dict[str, Any], tmp_path: P
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['collision'] is False
     assert summary['estimates_outside_trained_range'] == _outside_trained_range(out / 'bag')
+
+
+def _lead_states(bag: Path) -> list[tuple[int, float, float]]:
+    return [(s, float(m.pose.pose.position.x), float(m.twist.twist.linear.x))
+            for _t, s, m in read_messages(bag, [contract.LEAD_STATE.name])]
+
+
+def test_in_process_gives_the_same_lead_states(dds_run: dict[str, Any], tmp_path: Path) -> None:
+    """The controller node's /acc/lead over DDS equals the in-process engine's."""
+    out = tmp_path / 'ip_lead'
+    proc = subprocess.run([*ACC, 'run', '--scenario', 'short', '--out', str(out), '--in-process',
+                           '--checkpoint', str(dds_run['checkpoint'])], capture_output=True,
+                          text=True, timeout=600, check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    dds, ip = _lead_states(dds_run['out'] / 'bag'), _lead_states(out / 'bag')
+    assert len(dds) == len(ip) == 40
+    np.testing.assert_allclose(np.array(ip), np.array(dds), atol=1e-6, rtol=0)
+
+
+def test_every_input_topic_remapped(dds_run: dict[str, Any], tmp_path: Path) -> None:
+    """The graph with every input topic renamed (as a vehicle stack would name them),
+    through acc run --remap: the same commands as the plain run, and the bag keeps the
+    contract names."""
+    out = tmp_path / 'remapped'
+    remaps = [f'{t.name}:=/stack{t.name}' for t in (
+        contract.LEFT_IMAGE, contract.RIGHT_IMAGE, contract.EGO_ODOM, contract.SET_SPEED,
+        contract.HEADWAY, contract.ACCEL_CMD)]
+    proc = subprocess.run([*ACC, 'run', '--scenario', 'short', '--set', 'name=short_dds',
+                           '--out', str(out), '--checkpoint', str(dds_run['checkpoint']),
+                           *[x for r in remaps for x in ('--remap', r)]],
+                          env=_env(212), capture_output=True, text=True, timeout=600,
+                          check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    dds, remapped = _commands(dds_run['out'] / 'bag'), _commands(out / 'bag')
+    assert len(remapped) == 8
+    np.testing.assert_allclose([a for _, a in remapped], [a for _, a in dds], atol=1e-6, rtol=0)
+    assert '/stack/vehicle/odom' not in BagReader(out / 'bag').topics
+    assert not _domain_procs(212)
 
 
 def test_replay_reproduces_estimates(dds_run: dict[str, Any], tmp_path: Path) -> None:

@@ -24,6 +24,13 @@ class _Harness:
         self.exe.add_node(self.peer)
         self.cmds: list[Any] = []
         self.diags: list[Any] = []
+        self.speeds: list[Any] = []
+        self.leads: list[Any] = []
+        self.peer.create_subscription(contract.SPEED_CMD.python_type(), contract.SPEED_CMD.name,
+                                      self.speeds.append, contract.SPEED_CMD.qos.to_rclpy())
+        self.peer.create_subscription(contract.LEAD_STATE.python_type(),
+                                      contract.LEAD_STATE.name, self.leads.append,
+                                      contract.LEAD_STATE.qos.to_rclpy())
         self.peer.create_subscription(contract.ACCEL_CMD.python_type(), contract.ACCEL_CMD.name,
                                       self.cmds.append, contract.ACCEL_CMD.qos.to_rclpy())
         self.peer.create_subscription(contract.DIAGNOSTICS.python_type(),
@@ -53,7 +60,7 @@ def _status(diag: Any) -> str:
 
 def test_stale_and_missing_inputs_fall_back(rclpy_context: Any) -> None:
     """With no inputs the node publishes fallback braking, flagged in diagnostics."""
-    h = _Harness(rclpy_context, control_period_s=0.1)
+    h = _Harness(rclpy_context, control_period_s=0.1, command_rate_hz=0.0)
     try:
         h.spin(0.6)
         assert h.cmds, 'no command published'
@@ -69,7 +76,7 @@ def test_solves_with_fresh_inputs_and_rejects_bad_ones(rclpy_context: Any, profi
     from acc_sim import messages
     from acc_sim.plant import VehicleState
 
-    h = _Harness(rclpy_context, control_period_s=0.1, profile=profile)
+    h = _Harness(rclpy_context, control_period_s=0.1, profile=profile, command_rate_hz=0.0)
     try:
         t0 = h.node.get_clock().now().nanoseconds
         for k in range(15):
@@ -135,3 +142,51 @@ def test_profile_sets_defaults_and_explicit_parameters_win(rclpy_context: Any) -
         assert (p.slack, p.prediction, node.supervisor.filter) == ('priority', 'paper', None)
     finally:
         node.destroy_node()
+
+
+def test_command_stream_holds_the_plan_and_publishes_the_lead(rclpy_context: Any) -> None:
+    """With command_rate_hz = 20 and a 0.5 s control period the node sends about 20
+    commands a second, each with its own increasing stamp and a target speed; between
+    solves it repeats the plan; the lead state comes with every fused estimate. When the
+    ticks stop (a 5 s control period), the plan is held only plan_timeout_s, then the
+    fallback braking is sent."""
+    from acc_sim import messages
+    from acc_sim.plant import VehicleState
+
+    h = _Harness(rclpy_context, control_period_s=0.5, command_rate_hz=20.0)
+    try:
+        def keep_fresh() -> None:
+            now = h.node.get_clock().now().nanoseconds
+            h.headway.publish(convert.headway_to_msg(convert.HeadwayEstimate(now, 40.0, 0.3)))
+            h.odom.publish(messages.odometry(VehicleState(0.0, 15.0, 0.0), now, 'base_link'))
+        h.peer.create_timer(0.1, keep_fresh)
+        h.spin(0.8)                       # the first tick, then the stream
+        n0, t0 = len(h.cmds), time.monotonic()
+        h.spin(2.0)
+        rate = (len(h.cmds) - n0) / (time.monotonic() - t0)
+        assert 15.0 < rate < 25.0, rate
+        stamps = [convert.stamp_to_ns(c.header.stamp) for c in h.cmds]
+        assert all(b > a for a, b in zip(stamps, stamps[1:]))
+        assert len(h.speeds) == len(h.cmds)
+        assert all(s.twist.linear.x >= 0 for s in h.speeds)
+        assert h.node.held_commands > 0 and h.node.stale_plan_commands == 0
+        assert len(h.leads) >= 15
+        lead = convert.lead_from_msg(h.leads[-1])
+        assert lead.in_range is False                           # 40 m: beyond range
+        assert h.leads[-1].child_frame_id == contract.LEAD_BEYOND_RANGE
+        assert abs(lead.gap_m - 40.0) < 1.0 and lead.gap_var_m2 > 0
+    finally:
+        h.close()
+    h = _Harness(rclpy_context, control_period_s=5.0, command_rate_hz=20.0,
+                 plan_timeout_s=0.3)
+    try:
+        now = h.node.get_clock().now().nanoseconds
+        h.headway.publish(convert.headway_to_msg(convert.HeadwayEstimate(now, 40.0, 0.3)))
+        h.odom.publish(messages.odometry(VehicleState(0.0, 15.0, 0.0), now, 'base_link'))
+        h.spin(0.3)
+        h.node._solve_and_publish(h.node.get_clock().now().nanoseconds)   # one plan
+        h.spin(1.0)
+        assert h.node.held_commands > 0 and h.node.stale_plan_commands > 0
+        assert h.cmds[-1].accel.linear.x == h.node.supervisor.mpc.params.fallback_accel_mps2
+    finally:
+        h.close()

@@ -87,3 +87,56 @@ def test_pairs_skips_and_rejects(rclpy_context: Any, tiny_checkpoint: Path) -> N
         exe.shutdown()
         node.destroy_node()
         peer.destroy_node()
+
+
+def _estimates_from(ctx: Any, checkpoint: Path, image_qos: str, publisher_qos: Any) -> int:
+    """Start perception with ``image_qos``, publish 3 pairs with ``publisher_qos`` and
+    count the estimates that come back within 20 s."""
+    node = PerceptionNode(context=ctx, parameter_overrides=[
+        Parameter('checkpoint', value=str(checkpoint)), Parameter('image_qos', value=image_qos)])
+    peer = rclpy.create_node('test_driver', context=ctx)
+    exe = MultiThreadedExecutor(context=ctx)
+    exe.add_node(node)
+    exe.add_node(peer)
+    got: list[Any] = []
+    peer.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name, got.append,
+                             contract.HEADWAY.qos.to_rclpy())
+    left = peer.create_publisher(contract.LEFT_IMAGE.python_type(), contract.LEFT_IMAGE.name,
+                                 publisher_qos)
+    right = peer.create_publisher(contract.RIGHT_IMAGE.python_type(), contract.RIGHT_IMAGE.name,
+                                  publisher_qos)
+
+    def spin(seconds: float, until: Any) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not until():
+            exe.spin_once(timeout_sec=0.02)
+
+    try:
+        spin(3.0, lambda: node.count_publishers(contract.LEFT_IMAGE.name) > 0
+             and left.get_subscription_count() > 0)
+        img = np.random.default_rng(1).integers(0, 255, (224, 224, 3), dtype=np.uint8)
+        for k in range(3):
+            left.publish(convert.rgb_to_image(img, stamp_ns=1000 + k, frame_id='l'))
+            right.publish(convert.rgb_to_image(img, stamp_ns=1000 + k, frame_id='r'))
+            spin(5.0, lambda: len(got) > k)
+        spin(2.0, lambda: len(got) >= 3)
+        return len(got)
+    finally:
+        node.close()
+        exe.shutdown()
+        node.destroy_node()
+        peer.destroy_node()
+
+
+def test_camera_driver_qos(rclpy_context: Any, tiny_checkpoint: Path) -> None:
+    """The default image_qos (sensor_data) gets estimates from a best-effort camera
+    driver (the sensor-data profile) and from a reliable one; with image_qos reliable a
+    best-effort driver is not matched at all (why it is not the default)."""
+    from rclpy.qos import qos_profile_sensor_data
+
+    reliable = contract.LEFT_IMAGE.qos.to_rclpy()
+    assert _estimates_from(rclpy_context, tiny_checkpoint, 'sensor_data',
+                           qos_profile_sensor_data) >= 1
+    assert _estimates_from(rclpy_context, tiny_checkpoint, 'sensor_data', reliable) >= 1
+    assert _estimates_from(rclpy_context, tiny_checkpoint, 'reliable',
+                           qos_profile_sensor_data) == 0

@@ -3,20 +3,27 @@
 Subscribes ``/perception/headway``, ``/vehicle/odom`` and ``/acc/set_speed``; every
 ``control_period_s`` (on sim time when ``use_sim_time`` is set) asks the
 :class:`~acc_controller.supervisor.Supervisor` for a command and publishes it on
-``/control/accel_cmd`` stamped with the tick's time, plus ``/diagnostics``.
+``/control/accel_cmd`` stamped with the tick's time, its target speed on
+``/control/speed_cmd``, plus ``/diagnostics``. Between ticks it republishes the plan at
+``command_rate_hz`` with its own stamps, for vehicle interfaces that expect a steady
+stream, and never a plan older than ``plan_timeout_s``: after that it sends the
+fallback braking. Each estimate the lead-state filter fuses is published on
+``/acc/lead``.
 """
 
 from __future__ import annotations
 
+import math
 import time
+from dataclasses import dataclass
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from acc_controller.diagnostics import tick_diagnostics
-from acc_controller.errors import ControllerError
+from acc_controller.diagnostics import command_messages, lead_message, tick_diagnostics
+from acc_controller.errors import ControllerError, ParameterError
 from acc_controller.lead_filter import FILTER_DOCS, LeadFilterParams
 from acc_controller.params import PARAM_DOCS, MpcParams
 from acc_controller.profiles import DEFAULT_PROFILE, PROFILE_DOC, profile_params
@@ -38,6 +45,39 @@ SUPERVISOR_DOCS = {
     'emergency_sigma': 'z of the pessimistic headway p - z sigma used by emergency_brake',
     'emergency_reaction_s': 'dead time before full braking acts, for emergency_brake [s] '
                             '(control period + actuator lag)',
+    'lead_range_max_m': 'upper end of the perception\'s range (the shipped model: 25 m); '
+                        '/acc/lead says lead_beyond_range above it [m]',
+}
+
+
+@dataclass(frozen=True)
+class StreamParams:
+    """How the node talks to the vehicle interface (not the MPC's business)."""
+
+    command_rate_hz: float = 20.0
+    plan_timeout_s: float = 1.0
+    odom_qos: str = 'sensor_data'
+
+    def __post_init__(self) -> None:
+        """Validate."""
+        if not (math.isfinite(self.command_rate_hz) and 0 <= self.command_rate_hz <= 200):
+            raise ParameterError(f'command_rate_hz must be in [0, 200], got '
+                                 f'{self.command_rate_hz}')
+        if not (math.isfinite(self.plan_timeout_s) and self.plan_timeout_s > 0):
+            raise ParameterError(f'plan_timeout_s must be > 0, got {self.plan_timeout_s}')
+        if self.odom_qos not in contract.SUB_QOS_CHOICES:
+            raise ParameterError(f'odom_qos must be one of '
+                                 f'{", ".join(contract.SUB_QOS_CHOICES)}, got {self.odom_qos!r}')
+
+
+STREAM_DOCS = {
+    'command_rate_hz': 'rate of /control/accel_cmd and /control/speed_cmd: the latest '
+                       'plan held between solves (0 = only at solves, as in lockstep '
+                       'simulation) [Hz]',
+    'plan_timeout_s': 'never republish a plan older than this; send the fallback braking '
+                      'instead [s]',
+    'odom_qos': 'odometry subscription: sensor_data (best effort, matches any publisher) '
+                'or reliable (lossless lockstep simulation)',
 }
 
 
@@ -55,6 +95,7 @@ class ControllerNode(Node):
                                        defaults=profile_params(self.profile))
         sup_params = declare_dataclass(self, SupervisorParams, SUPERVISOR_DOCS)
         filter_params = declare_dataclass(self, LeadFilterParams, FILTER_DOCS)
+        self.stream = declare_dataclass(self, StreamParams, STREAM_DOCS)
         self.await_s = float(self.declare_parameter(
             'lockstep_await_s', 0.0, ParameterDescriptor(
                 description='lockstep simulation: when a tick finds no estimate or speed '
@@ -71,19 +112,30 @@ class ControllerNode(Node):
         self.fallbacks = 0
         self.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name,
                                  self.on_headway, contract.HEADWAY.qos.to_rclpy())
+        odom_qos = contract.subscription_qos(self.stream.odom_qos, contract.EGO_ODOM.qos)
         self.create_subscription(contract.EGO_ODOM.python_type(), contract.EGO_ODOM.name,
-                                 self.on_odom, contract.EGO_ODOM.qos.to_rclpy())
+                                 self.on_odom, odom_qos.to_rclpy())
         self.create_subscription(contract.SET_SPEED.python_type(), contract.SET_SPEED.name,
                                  self.on_set_speed, contract.SET_SPEED.qos.to_rclpy())
         self.cmd_pub = self.create_publisher(contract.ACCEL_CMD.python_type(),
                                              contract.ACCEL_CMD.name,
                                              contract.ACCEL_CMD.qos.to_rclpy())
+        self.speed_pub = self.create_publisher(contract.SPEED_CMD.python_type(),
+                                               contract.SPEED_CMD.name,
+                                               contract.SPEED_CMD.qos.to_rclpy())
+        self.lead_pub = self.create_publisher(contract.LEAD_STATE.python_type(),
+                                              contract.LEAD_STATE.name,
+                                              contract.LEAD_STATE.qos.to_rclpy())
+        self.held_commands = 0
+        self.stale_plan_commands = 0
         self.diag_pub = self.create_publisher(contract.DIAGNOSTICS.python_type(),
                                               contract.DIAGNOSTICS.name,
                                               contract.DIAGNOSTICS.qos.to_rclpy())
         self.timer = self.create_timer(sup_params.control_period_s, self.on_tick)
         self._wait_timer = self.create_timer(0.05, self.on_wait_timer,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if self.stream.command_rate_hz > 0:
+            self.create_timer(1.0 / self.stream.command_rate_hz, self.on_stream)
 
     def on_headway(self, msg: Any) -> None:
         """Store a headway estimate (and run a tick that was waiting for it)."""
@@ -92,7 +144,16 @@ class ControllerNode(Node):
             self.supervisor.add_estimate(est.stamp_ns, est.mean_m, est.var_m2)
         except (ContractError, ControllerError) as exc:
             self.rejections.reject('headway', str(exc))
+        self._publish_leads()
         self._run_pending()
+
+    def _publish_leads(self) -> None:
+        """Publish the lead state at each estimate the filter can fuse now."""
+        for state in self.supervisor.fuse_ready():
+            try:
+                self.lead_pub.publish(lead_message(self.supervisor, state))
+            except ContractError as exc:
+                self.rejections.reject('lead_state', str(exc))
 
     def _inputs_ready(self, now_ns: int) -> bool:
         sup = self.supervisor
@@ -113,6 +174,7 @@ class ControllerNode(Node):
                                       float(msg.twist.twist.linear.x))
         except ControllerError as exc:
             self.rejections.reject('odometry', str(exc))
+        self._publish_leads()
         self._run_pending()
 
     def on_set_speed(self, msg: Any) -> None:
@@ -139,11 +201,38 @@ class ControllerNode(Node):
         """Give up waiting for a pending tick's inputs after ``lockstep_await_s``."""
         self._run_pending()
 
+    def _send(self, stamp_ns: int, accel_mps2: float, target_speed_mps: float) -> None:
+        accel, speed = command_messages(stamp_ns, accel_mps2, target_speed_mps)
+        self.cmd_pub.publish(accel)
+        self.speed_pub.publish(speed)
+
+    def on_stream(self) -> None:
+        """Republish the latest plan between solves (or the fallback once it is too old)."""
+        last = self.last
+        if last is None:
+            return      # nothing planned yet: the first tick sends the first command
+        now_ns = self.get_clock().now().nanoseconds
+        if now_ns <= last.stamp_ns:
+            return
+        try:
+            if (now_ns - last.stamp_ns) / 1e9 <= self.stream.plan_timeout_s:
+                self._send(now_ns, last.accel_mps2, self.supervisor.target_speed(last))
+                self.held_commands += 1
+            else:
+                p = self.supervisor.mpc.params
+                self._send(now_ns, p.fallback_accel_mps2,
+                           max(self.supervisor.speed_mps + p.fallback_accel_mps2 * p.step_s, 0.0))
+                self.stale_plan_commands += 1
+                self.get_logger().warning(
+                    f'no plan for {(now_ns - last.stamp_ns) / 1e9:.2f} s: fallback braking',
+                    throttle_duration_sec=2.0)
+        except ContractError as exc:
+            self.rejections.reject('stream', str(exc))
+
     def _solve_and_publish(self, now_ns: int) -> None:
         try:
             result = self.supervisor.tick(now_ns)
-            self.cmd_pub.publish(convert.accel_to_msg(convert.AccelCommand(now_ns,
-                                                                           result.accel_mps2)))
+            self._send(now_ns, result.accel_mps2, self.supervisor.target_speed(result))
         except (ContractError, ControllerError) as exc:
             self.rejections.reject('tick', str(exc))
             return

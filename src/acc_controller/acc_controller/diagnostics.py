@@ -1,4 +1,5 @@
-"""The controller's ``/diagnostics`` message, shared by the node and the in-process engine."""
+"""The controller's output messages shared by the node and the in-process engine:
+``/diagnostics``, ``/acc/lead`` and the command pair."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ from typing import Any
 
 import math
 
+from acc_controller.lead_filter import LeadState
 from acc_controller.supervisor import Supervisor, TickResult, TickStatus
 from acc_msgs_py import contract, convert
 from acc_msgs_py.node_util import diagnostic_status
@@ -45,3 +47,25 @@ def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rej
                       lead_gap_rel_cov=r.lead.p_dr)
     msg.status = [diagnostic_status('acc/controller', level, r.detail or r.status.value, values)]
     return msg
+
+
+def lead_message(supervisor: Supervisor, state: LeadState) -> Any:
+    """The ``/acc/lead`` message of a filter state.
+
+    Raises:
+        ContractError: for a non-finite state.
+    """
+    return convert.lead_to_msg(convert.LeadEstimate(
+        state.stamp_ns, state.gap_m, state.p_dd, state.rel_speed_mps, state.p_rr,
+        supervisor.in_range(state)))
+
+
+def command_messages(stamp_ns: int, accel_mps2: float, target_speed_mps: float
+                     ) -> tuple[Any, Any]:
+    """The ``/control/accel_cmd`` and ``/control/speed_cmd`` messages of one command.
+
+    Raises:
+        ContractError: for a non-finite acceleration or speed.
+    """
+    return (convert.accel_to_msg(convert.AccelCommand(stamp_ns, accel_mps2)),
+            convert.speed_cmd_to_msg(stamp_ns, target_speed_mps))

@@ -93,6 +93,7 @@ class SupervisorParams:
     emergency_brake: bool = False
     emergency_sigma: float = 2.0
     emergency_reaction_s: float = 1.0
+    lead_range_max_m: float = 25.0
 
     def __post_init__(self) -> None:
         """Validate the settings."""
@@ -105,6 +106,8 @@ class SupervisorParams:
             raise ParameterError('need 0 <= gap_tolerance_s < min_gap_s')
         if not math.isfinite(self.set_speed_mps) or self.set_speed_mps < 0:
             raise ParameterError(f'set_speed_mps must be >= 0, got {self.set_speed_mps}')
+        if not (math.isfinite(self.lead_range_max_m) and self.lead_range_max_m > 0):
+            raise ParameterError(f'lead_range_max_m must be > 0, got {self.lead_range_max_m}')
         for name in ('emergency_sigma', 'emergency_reaction_s'):
             val = getattr(self, name)
             if not (math.isfinite(val) and val >= 0):
@@ -186,8 +189,10 @@ class Supervisor:
         lead-state filter."""
         self.params = params or SupervisorParams()
         self.mpc = StochasticMpc(mpc_params)
-        self.filter = LeadFilter(filter_params) if self.mpc.params.prediction == 'filter' \
-            else None
+        # one filter: the MPC plans from it with prediction: filter, and with any profile
+        # it gives the lead-state output (/acc/lead)
+        self.lead_filter = LeadFilter(filter_params)
+        self.filter = self.lead_filter if self.mpc.params.prediction == 'filter' else None
         self.set_speed_mps = self.params.set_speed_mps
         self._estimates: deque[tuple[int, Estimate]] = deque()
         self._commands: list[tuple[int, float]] = []
@@ -199,6 +204,11 @@ class Supervisor:
     def newest_estimate_ns(self) -> int | None:
         """Stamp of the newest stored estimate."""
         return self._estimates[-1][0] if self._estimates else None
+
+    @property
+    def speed_mps(self) -> float:
+        """The newest ego speed (0 before any) [m/s]."""
+        return self._speed[1] if self._speed else 0.0
 
     @property
     def speed_stamp_ns(self) -> int | None:
@@ -220,9 +230,8 @@ class Supervisor:
             self.rejected_inputs += 1
             raise InputError(f'estimate ({mean_m}, {var_m2}) rejected')
         est = (stamp_ns, Estimate(mean_m, var_m2))
-        if self.filter is not None and self.filter.full is not None \
-                and stamp_ns <= self.filter.full.stamp_ns:
-            self.filter.late += 1       # older than the filter's time: counted, not fused
+        if self.lead_filter.full is not None and stamp_ns <= self.lead_filter.full.stamp_ns:
+            self.lead_filter.late += 1       # older than the filter's time: counted, not fused
         if self._estimates and stamp_ns < self._estimates[-1][0]:
             items = sorted([*self._estimates, est], key=lambda x: x[0])
             self._estimates = deque(items)
@@ -394,10 +403,10 @@ class Supervisor:
             return (v1 - v0) / ((t1_ns - t0_ns) / NS)
         return _mean_command(self._commands, t0_ns, t1_ns)
 
-    def _fuse(self, now_ns: int) -> None:
-        """Fuse the stored estimates newer than the filter's time, up to ``now_ns``."""
-        filt = self.filter
-        assert filt is not None
+    def _fuse(self, now_ns: int) -> list[LeadState]:
+        """Fuse the stored estimates newer than the filter's time, up to ``now_ns``;
+        return the state at each one fused."""
+        filt = self.lead_filter
         last = filt.full.stamp_ns if filt.full is not None else None
         pending = []
         for stamp, est in reversed(self._estimates):     # newest first, stop at the fused
@@ -405,13 +414,38 @@ class Supervisor:
                 break
             if stamp <= now_ns:
                 pending.append((stamp, est))
+        out = []
         for stamp, est in reversed(pending):
             accel = self.ego_accel(last, stamp) if last is not None else 0.0
             try:
-                filt.update(stamp, est.mean_m, est.var_m2, accel)
+                if filt.update(stamp, est.mean_m, est.var_m2, accel):
+                    state = filt.state
+                    assert state is not None
+                    out.append(state)
             except InputError:
                 self.rejected_inputs += 1
             last = filt.full.stamp_ns if filt.full is not None else None
+        return out
+
+    def fuse_ready(self) -> list[LeadState]:
+        """Fuse every stored estimate the odometry already covers (stamp at or before
+        the newest ego speed), so the filter's ego input comes from odometry; return the
+        state at each one fused. The node calls this on each estimate and odometry
+        message to publish the lead state; a tick fuses whatever is left."""
+        if self._speed is None:
+            return []
+        return self._fuse(self._speed[0])
+
+    def target_speed(self, result: TickResult) -> float:
+        """The speed the command aims at one step ahead: the plan's v_{k+1}, or for a
+        fallback the newest speed moved by the held command over Dt, at least 0 [m/s]."""
+        if result.mpc is not None and result.mpc.ok and not result.status.fallback:
+            return max(result.mpc.speed_mps[0], 0.0)
+        return max(self.speed_mps + result.accel_mps2 * self.dt_s, 0.0)
+
+    def in_range(self, state: LeadState) -> bool:
+        """Whether a lead state's gap lies inside the perception's range."""
+        return state.gap_m <= self.params.lead_range_max_m
 
     def _decide_filter(self, now_ns: int, cur: tuple[int, Estimate], est_age: float,
                        odom_age: float) -> TickResult:

@@ -28,6 +28,11 @@ controller_node:
     emergency_brake: false      # not in the paper: a_min when p - z sigma cannot absorb the closing speed
     emergency_sigma: 2.0
     emergency_reaction_s: 1.0   # control period + actuator lag [s]
+    lead_range_max_m: 25.0      # perception's range: /acc/lead says lead_beyond_range above it
+    # the command stream to the vehicle interface
+    command_rate_hz: 20.0       # plan held between solves (acc run's lockstep sets 0: tick only)
+    plan_timeout_s: 1.0         # never republish a plan older than this: fallback braking
+    odom_qos: sensor_data       # best effort matches any odometry publisher
     # lead-state filter (prediction: filter, the safe profile)
     lead_accel_std_mps2: 1.0    # lead acceleration std: process noise of filter and horizon
     initial_rel_speed_std_mps: 10.0

@@ -3,7 +3,8 @@
 Nodes import these names and never spell a topic themselves, so one remapping table
 (standard ``--ros-args -r old:=new``) is all a vehicle integration needs.
 
-QoS choice, per topic class:
+QoS choice, per topic class (offered by this stack's publishers; what its subscribers
+request is below):
 
 * Camera images and camera info use ``RELIABLE`` + ``KEEP_LAST(10)`` + ``VOLATILE``.
   A KEEP_LAST writer overwrites samples a slow reader has not acknowledged yet, so the
@@ -23,6 +24,17 @@ QoS choice, per topic class:
   time-source subscription and the reliable ones of recorders; depth 1 lost one tick
   of 40 in a recording made while the CPU was busy elsewhere (the writer overwrote a
   sample the recorder had not acknowledged yet).
+
+Subscriptions to sensor inputs (camera images for perception, odometry for the
+controller) default to ``BEST_EFFORT`` + ``KEEP_LAST(10)`` + ``VOLATILE``
+(:data:`SENSOR_SUB_QOS`, the ``sensor_data`` profile of REP 2003): a best-effort reader
+matches both best-effort and reliable writers, so any camera driver or localization
+node gets through, where a reliable reader would not match a best-effort driver at all.
+The lockstep simulation needs every frame delivered, so ``acc run`` sets the nodes'
+``image_qos`` / ``odom_qos`` parameters to ``reliable`` for it: then, and only then, the
+no-loss guarantee holds (every frame's images, estimate and command reach their readers;
+the system test counts them in the bag). In real time a lost frame is one skipped
+estimate, which the controller's filter predicts through.
 """
 
 from __future__ import annotations
@@ -92,7 +104,25 @@ class QosSpec:
 
 
 SENSOR_QOS = QosSpec(depth=10)
+SENSOR_SUB_QOS = QosSpec(depth=10, reliability=Reliability.BEST_EFFORT)
+"""What perception and the controller request of sensor inputs by default."""
 STATE_QOS = QosSpec(depth=10)
+SUB_QOS_CHOICES = ('sensor_data', 'reliable')
+"""Values of the nodes' ``image_qos`` / ``odom_qos`` parameters."""
+
+
+def subscription_qos(choice: str, topic_qos: QosSpec) -> QosSpec:
+    """The QoS a sensor subscription requests: ``sensor_data`` (best effort, matches any
+    publisher) or ``reliable`` (the topic's own profile, for lossless lockstep).
+
+    Raises:
+        ValueError: for another choice.
+    """
+    if choice == 'sensor_data':
+        return QosSpec(depth=topic_qos.depth, reliability=Reliability.BEST_EFFORT)
+    if choice == 'reliable':
+        return topic_qos
+    raise ValueError(f'QoS choice must be one of {", ".join(SUB_QOS_CHOICES)}, got {choice!r}')
 LATCHED_QOS = QosSpec(depth=1, durability=Durability.TRANSIENT_LOCAL)
 CLOCK_QOS = QosSpec(depth=10)
 
@@ -137,14 +167,23 @@ HEADWAY = Topic('/perception/headway', 'geometry_msgs/msg/PoseWithCovarianceStam
 HEADWAY_MEMBERS = Topic('/perception/headway/members', 'std_msgs/msg/Float64MultiArray',
                         STATE_QOS, 'perception', 'per-member (p_i, sigma_i^2), n x 2')
 ACCEL_CMD = Topic('/control/accel_cmd', 'geometry_msgs/msg/AccelStamped', STATE_QOS,
-                  'controller', 'commanded acceleration a_k [m/s^2] in accel.linear.x')
+                  'controller', 'commanded acceleration a_k [m/s^2] in accel.linear.x, '
+                  'at command_rate_hz (the plan held between solves)')
+SPEED_CMD = Topic('/control/speed_cmd', 'geometry_msgs/msg/TwistStamped', STATE_QOS,
+                  'controller', 'the plan\'s target speed one step ahead, v_k + a_k Dt '
+                  '[m/s] in twist.linear.x, with every /control/accel_cmd')
+LEAD_STATE = Topic('/acc/lead', 'nav_msgs/msg/Odometry', STATE_QOS, 'controller',
+                   'lead-state estimate at each fused estimate: pose.position.x = gap [m], '
+                   'twist.linear.x = relative speed (lead minus ego) [m/s], covariances '
+                   'in [0] of each; child_frame_id lead | lead_beyond_range')
 DIAGNOSTICS = Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', STATE_QOS,
                     'every node', 'health: latencies, solve status, rejections, fallback')
 CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', CLOCK_QOS, 'sim', 'simulated time')
 
 ALL_TOPICS: tuple[Topic, ...] = (
     LEFT_IMAGE, RIGHT_IMAGE, LEFT_INFO, RIGHT_INFO, EGO_ODOM, SET_SPEED, GT_HEADWAY,
-    GT_LEAD_ODOM, HEADWAY, HEADWAY_MEMBERS, ACCEL_CMD, DIAGNOSTICS, CLOCK,
+    GT_LEAD_ODOM, HEADWAY, HEADWAY_MEMBERS, ACCEL_CMD, SPEED_CMD, LEAD_STATE, DIAGNOSTICS,
+    CLOCK,
 )
 TOPICS_BY_NAME: dict[str, Topic] = {t.name: t for t in ALL_TOPICS}
 
@@ -152,7 +191,8 @@ TOPICS_BY_NAME: dict[str, Topic] = {t.name: t for t in ALL_TOPICS}
 STAMP_FIRST_TYPES = frozenset({
     'sensor_msgs/msg/Image', 'sensor_msgs/msg/CameraInfo', 'sensor_msgs/msg/Range',
     'nav_msgs/msg/Odometry', 'geometry_msgs/msg/PoseWithCovarianceStamped',
-    'geometry_msgs/msg/AccelStamped', 'diagnostic_msgs/msg/DiagnosticArray',
+    'geometry_msgs/msg/AccelStamped', 'geometry_msgs/msg/TwistStamped',
+    'diagnostic_msgs/msg/DiagnosticArray',
     'rosgraph_msgs/msg/Clock',
 })
 
@@ -186,7 +226,7 @@ NODE_ENDPOINTS: dict[str, NodeEndpoints] = {
                                  subscribes=(HEADWAY,)),
     'perception_node': NodeEndpoints(publishes=(HEADWAY, HEADWAY_MEMBERS, DIAGNOSTICS),
                                      subscribes=(LEFT_IMAGE, RIGHT_IMAGE)),
-    'controller_node': NodeEndpoints(publishes=(ACCEL_CMD, DIAGNOSTICS),
+    'controller_node': NodeEndpoints(publishes=(ACCEL_CMD, SPEED_CMD, LEAD_STATE, DIAGNOSTICS),
                                      subscribes=(HEADWAY, EGO_ODOM, SET_SPEED)),
     'recorder_node': NodeEndpoints(publishes=(), subscribes=ALL_TOPICS),
 }
@@ -198,6 +238,11 @@ FRAME_EGO_FRONT_BUMPER = 'ego_front_bumper'
 FRAME_LEFT_CAMERA = 'camera_left_optical'
 FRAME_RIGHT_CAMERA = 'camera_right_optical'
 FRAME_LEAD = 'lead_base_link'
+LEAD_IN_RANGE = 'lead'
+"""``child_frame_id`` of ``/acc/lead`` while the gap lies inside the perception's range."""
+LEAD_BEYOND_RANGE = 'lead_beyond_range'
+"""``child_frame_id`` of ``/acc/lead`` when the gap lies beyond it (the estimate there is
+a lower bound at best: the shipped ensemble reads far leads as about 26 m)."""
 
 # Layout labels of the members array.
 MEMBERS_DIM_LABELS = ('member', 'mean_var')

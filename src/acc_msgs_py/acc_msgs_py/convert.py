@@ -281,3 +281,77 @@ def accel_from_msg(msg: Any) -> AccelCommand:
     if not math.isfinite(a):
         raise EstimateError(f'acceleration {a} is not finite')
     return AccelCommand(stamp_to_ns(msg.header.stamp), a)
+
+
+class LeadEstimate(NamedTuple):
+    """The controller's lead state: gap and relative speed (lead minus ego) with their
+    variances, and whether the gap lies inside the perception's range."""
+
+    stamp_ns: int
+    gap_m: float
+    gap_var_m2: float
+    rel_speed_mps: float
+    rel_speed_var_m2s2: float
+    in_range: bool = True
+
+
+def lead_to_msg(lead: LeadEstimate, *, msg_type: Any = None) -> Any:
+    """Build the ``/acc/lead`` message (``nav_msgs/Odometry`` in ``ego_front_bumper``:
+    position.x = gap, twist.linear.x = relative speed, their variances in [0] of the
+    pose and twist covariances; child_frame_id says in range or beyond).
+
+    Raises:
+        EstimateError: on a non-finite value or a negative variance.
+    """
+    vals = (lead.gap_m, lead.gap_var_m2, lead.rel_speed_mps, lead.rel_speed_var_m2s2)
+    if not all(math.isfinite(v) for v in vals) or min(lead.gap_var_m2,
+                                                        lead.rel_speed_var_m2s2) < 0:
+        raise EstimateError(f'lead state {lead} is not finite or has a negative variance')
+    if msg_type is None:
+        from nav_msgs.msg import Odometry
+        msg_type = Odometry
+    msg = msg_type()
+    set_stamp(msg.header, lead.stamp_ns)
+    msg.header.frame_id = contract.FRAME_EGO_FRONT_BUMPER
+    msg.child_frame_id = contract.LEAD_IN_RANGE if lead.in_range else contract.LEAD_BEYOND_RANGE
+    msg.pose.pose.position.x = float(lead.gap_m)
+    msg.pose.pose.orientation.w = 1.0
+    msg.pose.covariance[0] = float(lead.gap_var_m2)
+    msg.twist.twist.linear.x = float(lead.rel_speed_mps)
+    msg.twist.covariance[0] = float(lead.rel_speed_var_m2s2)
+    return msg
+
+
+def lead_from_msg(msg: Any) -> LeadEstimate:
+    """Read an ``/acc/lead`` message.
+
+    Raises:
+        EstimateError: on a non-finite value or a negative variance.
+    """
+    lead = LeadEstimate(stamp_to_ns(msg.header.stamp), float(msg.pose.pose.position.x),
+                        float(msg.pose.covariance[0]), float(msg.twist.twist.linear.x),
+                        float(msg.twist.covariance[0]),
+                        msg.child_frame_id != contract.LEAD_BEYOND_RANGE)
+    vals = (lead.gap_m, lead.gap_var_m2, lead.rel_speed_mps, lead.rel_speed_var_m2s2)
+    if not all(math.isfinite(v) for v in vals) or min(lead.gap_var_m2,
+                                                        lead.rel_speed_var_m2s2) < 0:
+        raise EstimateError(f'lead state {lead} is not finite or has a negative variance')
+    return lead
+
+
+def speed_cmd_to_msg(stamp_ns: int, speed_mps: float, *, msg_type: Any = None) -> Any:
+    """Build the ``/control/speed_cmd`` message (``twist.linear.x`` = target speed).
+
+    Raises:
+        EstimateError: on a non-finite or negative speed.
+    """
+    if not math.isfinite(speed_mps) or speed_mps < 0:
+        raise EstimateError(f'target speed {speed_mps} must be finite and >= 0')
+    if msg_type is None:
+        from geometry_msgs.msg import TwistStamped
+        msg_type = TwistStamped
+    msg = msg_type()
+    set_stamp(msg.header, stamp_ns)
+    msg.header.frame_id = contract.FRAME_EGO
+    msg.twist.linear.x = float(speed_mps)
+    return msg

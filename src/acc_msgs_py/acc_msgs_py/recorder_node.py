@@ -80,7 +80,8 @@ class RecorderNode(Node):
     def _register(self, topic: contract.Topic) -> None:
         qos = topic.qos
         try:
-            infos = self.get_publishers_info_by_topic(topic.name)
+            # under this node's remapping rules (the bag keeps the contract name)
+            infos = self.get_publishers_info_by_topic(self.resolve_topic_name(topic.name))
             if infos:
                 qos = qos_from_endpoint(infos[0].qos_profile, topic.qos)
         except Exception as exc:  # noqa: BLE001 - graph queries must not stop recording

@@ -42,6 +42,12 @@ class RunSeries:
     est_var: list[float] = field(default_factory=list)
     cmd_t: list[float] = field(default_factory=list)
     cmd_a: list[float] = field(default_factory=list)
+    lead_est_t: list[float] = field(default_factory=list)     # the controller's /acc/lead
+    lead_est_gap: list[float] = field(default_factory=list)
+    lead_est_gap_var: list[float] = field(default_factory=list)
+    lead_est_rel: list[float] = field(default_factory=list)
+    lead_est_rel_var: list[float] = field(default_factory=list)
+    lead_est_in_range: list[bool] = field(default_factory=list)
     set_speed: float = math.nan
     diagnostics: dict[str, list[dict[str, str]]] = field(default_factory=dict)
     truncated: bool = False
@@ -53,7 +59,7 @@ def read_series(bag: Path | str) -> RunSeries:
     s = RunSeries()
     topics = [contract.GT_HEADWAY.name, contract.EGO_ODOM.name, contract.GT_LEAD_ODOM.name,
               contract.HEADWAY.name, contract.ACCEL_CMD.name, contract.SET_SPEED.name,
-              contract.DIAGNOSTICS.name]
+              contract.LEAD_STATE.name, contract.DIAGNOSTICS.name]
     for topic, stamp, msg in reader.messages(topics):
         t = stamp / 1e9
         if topic == contract.GT_HEADWAY.name:
@@ -76,6 +82,14 @@ def read_series(bag: Path | str) -> RunSeries:
             s.cmd_a.append(cmd.accel_mps2)
         elif topic == contract.SET_SPEED.name:
             s.set_speed = float(msg.data)
+        elif topic == contract.LEAD_STATE.name:
+            lead = convert.lead_from_msg(msg)
+            s.lead_est_t.append(lead.stamp_ns / 1e9)
+            s.lead_est_gap.append(lead.gap_m)
+            s.lead_est_gap_var.append(lead.gap_var_m2)
+            s.lead_est_rel.append(lead.rel_speed_mps)
+            s.lead_est_rel_var.append(lead.rel_speed_var_m2s2)
+            s.lead_est_in_range.append(lead.in_range)
         else:
             for st in msg.status:
                 s.diagnostics.setdefault(st.name, []).append(
@@ -85,7 +99,7 @@ def read_series(bag: Path | str) -> RunSeries:
     # times relative to the first ground-truth sample (scenario time; the simulator's
     # stamps start one control period after 0)
     t0 = s.gt_t[0] if s.gt_t else (s.est_t[0] if s.est_t else 0.0)
-    for name in ('gt_t', 'ego_t', 'lead_t', 'est_t', 'cmd_t'):
+    for name in ('gt_t', 'ego_t', 'lead_t', 'est_t', 'cmd_t', 'lead_est_t'):
         setattr(s, name, [x - t0 for x in getattr(s, name)])
     return s
 
@@ -156,6 +170,26 @@ def collision(series: RunSeries, fm: FrameMetrics | None = None) -> tuple[bool, 
     return collided, None
 
 
+def lead_state_metrics(s: RunSeries, fm: FrameMetrics) -> dict[str, Any]:
+    """The controller's lead state (``/acc/lead``) against the truth: gap and relative
+    speed errors over the frames it called in range (its gap within the perception's
+    range), and the 2-sigma coverage of the relative speed there."""
+    t = np.array(s.lead_est_t)
+    gap_true = np.interp(t, fm.t, fm.d)
+    rel_true = np.interp(t, s.lead_t, s.lead_v) - np.interp(t, s.ego_t, s.ego_v)
+    gap_err = np.array(s.lead_est_gap) - gap_true
+    rel_err = np.array(s.lead_est_rel) - rel_true
+    rel_sd = np.sqrt(np.maximum(np.array(s.lead_est_rel_var), 0.0))
+    inside = np.array(s.lead_est_in_range) & (gap_true <= 25.0)
+    out: dict[str, Any] = {'count': int(t.size), 'in_range_count': int(inside.sum())}
+    if inside.any():
+        out.update(gap_rmse_in_range_m=float(np.sqrt(np.mean(gap_err[inside] ** 2))),
+                   rel_speed_rmse_in_range_mps=float(np.sqrt(np.mean(rel_err[inside] ** 2))),
+                   rel_speed_coverage_2sigma_in_range=float(
+                       np.mean(np.abs(rel_err[inside]) <= 2 * rel_sd[inside])))
+    return out
+
+
 def summarize(series: RunSeries, *, stop_distance_m: float = 15.0,
               time_headway_s: float = 0.0) -> dict[str, Any]:
     """Compute the run metrics (see the module docstring)."""
@@ -205,6 +239,8 @@ def summarize(series: RunSeries, *, stop_distance_m: float = 15.0,
                 'in_range_mean_sigma_m': float(np.mean(sd[inside])),
                 'in_range_coverage_1sigma': float(np.mean(np.abs(err[inside]) <= sd[inside])),
                 'in_range_coverage_2sigma': float(np.mean(np.abs(err[inside]) <= 2 * sd[inside]))})
+    if s.lead_est_t and n and len(s.lead_t) and len(s.ego_t):
+        out['lead_state'] = lead_state_metrics(s, fm)
     out['missed_deadlines'] = {
         'estimates': int(float(sim_final.get('missed_estimate_deadlines', 0) or 0)),
         'commands': int(float(sim_final.get('missed_command_deadlines', 0) or 0))}
@@ -228,7 +264,9 @@ def plot_run(series: RunSeries, path: Path | str, *, title: str = '',
     import matplotlib.pyplot as plt
 
     s = series
-    fig, ax = plt.subplots(4, 1, figsize=(8, 11), sharex=False)
+    lead_panel = bool(s.lead_est_t)
+    fig, ax = plt.subplots(5 if lead_panel else 4, 1, figsize=(8, 13.5 if lead_panel else 11),
+                           sharex=False)
     et, em = np.array(s.est_t), np.array(s.est_mean)
     sd = np.sqrt(np.maximum(np.array(s.est_var), 0.0))
     for k, alpha in ((3, 0.15), (2, 0.25), (1, 0.4)):
@@ -267,6 +305,20 @@ def plot_run(series: RunSeries, path: Path | str, *, title: str = '',
     ax[3].set_ylabel('command [m/s$^2$]')
     ax[3].set_xlabel('time [s]')
     ax[3].set_title('(d) commanded acceleration', fontsize=10)
+    if lead_panel:
+        lt, lr = np.array(s.lead_est_t), np.array(s.lead_est_rel)
+        lsd = np.sqrt(np.maximum(np.array(s.lead_est_rel_var), 0.0))
+        ax[4].fill_between(lt, lr - 2 * lsd, lr + 2 * lsd, color='tab:purple', alpha=0.25,
+                           lw=0, label='2$\\sigma$')
+        ax[4].plot(lt, lr, color='tab:blue', lw=1.2, label='controller\'s lead state')
+        m = min(len(s.lead_t), len(s.ego_t))
+        if m:
+            ax[4].plot(s.lead_t[:m], np.array(s.lead_v[:m]) - np.array(s.ego_v[:m]),
+                       color='tab:red', lw=1.2, label='true')
+        ax[4].set_ylabel('relative speed [m/s]')
+        ax[4].set_xlabel('time [s]')
+        ax[4].legend(fontsize=8)
+        ax[4].set_title('(e) lead state (/acc/lead): relative speed', fontsize=10)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

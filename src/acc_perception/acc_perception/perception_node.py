@@ -35,12 +35,17 @@ class PerceptionParams:
     pair_buffer: int = 8
     jit: bool = True
     warmup_image_size: int = 224
+    image_qos: str = 'sensor_data'
 
     def __post_init__(self) -> None:
         """Validate."""
         if self.threads < 0 or self.pair_buffer < 1 or self.warmup_image_size < 0:
             raise PerceptionError('threads and warmup_image_size must be >= 0 and '
                                   'pair_buffer >= 1')
+        if self.image_qos not in contract.SUB_QOS_CHOICES:
+            raise PerceptionError(f'image_qos must be one of '
+                                  f'{", ".join(contract.SUB_QOS_CHOICES)}, got '
+                                  f'{self.image_qos!r}')
 
 
 DOCS = {'checkpoint': 'checkpoint directory ("" = the shipped compact ensemble)',
@@ -49,7 +54,9 @@ DOCS = {'checkpoint': 'checkpoint directory ("" = the shipped compact ensemble)'
         'pair_buffer': 'half pairs kept while waiting for the other image',
         'jit': 'frozen TorchScript graph with the members run in parallel (CPU, fp32)',
         'warmup_image_size': 'prepare the model for square camera images of this size at '
-                             'start (0 = on the first frame)'}
+                             'start (0 = on the first frame)',
+        'image_qos': 'image subscriptions: sensor_data (best effort, matches any camera '
+                     'driver) or reliable (lossless lockstep simulation and replay)'}
 
 
 class PerceptionNode(Node):
@@ -75,7 +82,8 @@ class PerceptionNode(Node):
         for topic, side in ((contract.LEFT_IMAGE, 'left'), (contract.RIGHT_IMAGE, 'right')):
             self.create_subscription(topic.python_type(), topic.name,
                                      functools.partial(self.on_image, side),
-                                     topic.qos.to_rclpy())
+                                     contract.subscription_qos(self.params.image_qos,
+                                                               topic.qos).to_rclpy())
         self.headway_pub = self.create_publisher(contract.HEADWAY.python_type(),
                                                  contract.HEADWAY.name,
                                                  contract.HEADWAY.qos.to_rclpy())

@@ -7,3 +7,4 @@ perception_node:
     pair_buffer: 8
     jit: true           # frozen TorchScript, members in parallel (CPU, fp32)
     warmup_image_size: 224   # prepare for 224x224 cameras at start (0 = first frame)
+    image_qos: sensor_data   # best effort: matches any camera driver (acc run's lockstep sets reliable)

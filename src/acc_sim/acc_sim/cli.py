@@ -121,6 +121,10 @@ def register_run(sub: Any) -> None:
     p.add_argument('--in-process', action='store_true', help='no DDS: one process')
     p.add_argument('--deadline', type=float, default=30.0,
                    help='lockstep wall-clock deadline per estimate/command [s]')
+    p.add_argument('--remap', action='append', metavar='FROM:=TO', default=[],
+                   help='rename a topic for every node (repeatable; as a vehicle stack '
+                        'would name it, e.g. /vehicle/odom:=/localization/odom); the bag '
+                        'keeps the contract names')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')
     p.set_defaults(func=run_cli)
 

@@ -14,12 +14,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from acc_controller.diagnostics import tick_diagnostics
+from acc_controller.diagnostics import command_messages, lead_message, tick_diagnostics
 from acc_controller.params import MpcParams
 from acc_controller.lead_filter import LeadFilterParams
 from acc_controller.profiles import profile_params
 from acc_controller.supervisor import Supervisor, SupervisorParams
-from acc_msgs_py import contract, convert
+from acc_msgs_py import contract
 from acc_msgs_py.bag import BagWriter
 from acc_perception.diagnostics import PairStats, estimate_messages
 from acc_perception.inference import HeadwayEstimator, PairEstimate
@@ -120,6 +120,9 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
                 s, est, skipped=0, unpaired=0, rejected=0))
             supervisor.add_estimate(s, est.mean_m, est.var_m2)
             supervisor.set_speed(s, frame.ego.speed_mps)
+            for state in supervisor.fuse_ready():
+                bag.write_message(contract.LEAD_STATE.name, state.stamp_ns,
+                                  lead_message(supervisor, state))
             bag.write_message(contract.CLOCK.name, s, messages.clock(s))
             if frame.is_control_tick:
                 result = supervisor.tick(s)
@@ -127,8 +130,10 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
                 fallbacks += result.status.fallback
                 core.set_command(result.accel_mps2)
                 commands.append((s, result.accel_mps2))
-                bag.write_message(contract.ACCEL_CMD.name, s, convert.accel_to_msg(
-                    convert.AccelCommand(s, result.accel_mps2)))
+                accel_msg, speed_msg = command_messages(s, result.accel_mps2,
+                                                        supervisor.target_speed(result))
+                bag.write_message(contract.ACCEL_CMD.name, s, accel_msg)
+                bag.write_message(contract.SPEED_CMD.name, s, speed_msg)
                 bag.write_message(contract.DIAGNOSTICS.name, s, tick_diagnostics(
                     result, set_speed_mps=supervisor.set_speed_mps, fallbacks=fallbacks,
                     rejected=supervisor.rejected_inputs, ticks=ticks, supervisor=supervisor))

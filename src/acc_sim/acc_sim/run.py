@@ -38,15 +38,35 @@ def _params(package: str, name: str) -> list[str]:
     return ['--params-file', str(path)] if path else []
 
 
-def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: str | None,
-            mode: str, startup_timeout_s: float = 120.0, deadline_s: float = 30.0,
-            echo: bool = True) -> dict[str, Any]:
-    """Run the graph over DDS; return the summary. ``scenario_file`` is ``scenario``
-    written as YAML (:meth:`Scenario.to_dict`): the simulator node loads it.
+def remap_args(remaps: list[str]) -> list[str]:
+    """``-r FROM:=TO`` arguments for each ``FROM:=TO``.
 
     Raises:
-        RunError: if a node dies or does not come up (everything is stopped first).
+        RunError: for a remap that is not FROM:=TO with two absolute topic names.
     """
+    out = []
+    for item in remaps:
+        src, sep, dst = item.partition(':=')
+        if not sep or not src.startswith('/') or not dst.startswith('/') or ' ' in item:
+            raise RunError(f'remap {item!r} is not FROM:=TO with absolute topic names')
+        out += ['-r', f'{src}:={dst}']
+    return out
+
+
+def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: str | None,
+            mode: str, startup_timeout_s: float = 120.0, deadline_s: float = 30.0,
+            echo: bool = True, remaps: list[str] | None = None) -> dict[str, Any]:
+    """Run the graph over DDS; return the summary. ``scenario_file`` is ``scenario``
+    written as YAML (:meth:`Scenario.to_dict`): the simulator node loads it. ``remaps``
+    (``FROM:=TO``) rename topics for every node alike, as a vehicle stack with other names
+    would; the recorder subscribes under the new names and writes the contract names, so
+    the bag and its report read as usual.
+
+    Raises:
+        RunError: if a node dies or does not come up (everything is stopped first), or
+            for a malformed remap.
+    """
+    remap = remap_args(remaps or [])
     out.mkdir(parents=True, exist_ok=True)
     graph = Graph(out / 'logs')
     lockstep = mode == 'lockstep'
@@ -54,15 +74,21 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
     say = print if echo else (lambda *_a, **_k: None)
     try:
         graph.start('recorder_node', 'acc_msgs_py', 'recorder_node',
-                    ['-p', f'output:={(out / "bag").resolve()}', *sim_time])
+                    ['-p', f'output:={(out / "bag").resolve()}', *sim_time, *remap])
+        # lockstep: every frame delivered (reliable sensor subscriptions) and one command
+        # per control tick, which the simulator waits for; real time: the drop-in defaults
+        qos = 'reliable' if lockstep else 'sensor_data'
         graph.start('perception_node', 'acc_perception', 'perception_node',
-                    [*_params('acc_perception', 'perception.yaml'),
-                     *(['-p', f'checkpoint:={Path(checkpoint).resolve()}'] if checkpoint else [])])
+                    [*_params('acc_perception', 'perception.yaml'), '-p', f'image_qos:={qos}',
+                     *(['-p', f'checkpoint:={Path(checkpoint).resolve()}'] if checkpoint else []),
+                     *remap])
         graph.start('controller_node', 'acc_controller', 'controller_node',
                     [*_params('acc_controller', 'controller.yaml'), *sim_time,
                      '-p', f'profile:={scenario.controller_profile}',
                      '-p', f'set_speed_mps:={scenario.set_speed_mps}',
-                     '-p', f'lockstep_await_s:={deadline_s if lockstep else 0.0}'])
+                     '-p', f'odom_qos:={qos}',
+                     *(['-p', 'command_rate_hz:=0.0'] if lockstep else []),
+                     '-p', f'lockstep_await_s:={deadline_s if lockstep else 0.0}', *remap])
         say(f'[acc run] domain {graph.domain_id}: waiting for {", ".join(NODES)} ...')
         graph.wait_for_nodes(list(NODES), startup_timeout_s)
         say('[acc run] all nodes up; starting sim_node')
@@ -70,7 +96,8 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
                     [*_params('acc_sim', 'sim.yaml'),
                      '-p', f'scenario:={scenario_file.resolve()}',
                      '-p', f'mode:={mode}', '-p', f'deadline_s:={deadline_s}',
-                     '-p', 'wait_for_nodes:=[perception_node, controller_node, recorder_node]'])
+                     '-p', 'wait_for_nodes:=[perception_node, controller_node, recorder_node]',
+                     *remap])
         _watch(graph, scenario, say)
     finally:
         graph.stop(['sim_node', 'perception_node', 'controller_node'])
@@ -153,7 +180,8 @@ def run_cli(args: Any) -> int:
             summary = run_in_process_cli(scenario, out, checkpoint=args.checkpoint)
         else:
             summary = run_dds(scenario, scenario_file, out, checkpoint=args.checkpoint,
-                              mode=args.mode, deadline_s=args.deadline)
+                              mode=args.mode, deadline_s=args.deadline,
+                              remaps=list(getattr(args, 'remap', None) or []))
     except RunError as exc:
         print(f'[acc run] FAILED: {exc}')
         (out / 'error.txt').write_text(str(exc))
@@ -182,6 +210,7 @@ def replay_cli(args: Any) -> int:
                     ['-p', f'output:={(out / "bag").resolve()}', '-p', 'use_sim_time:=true'])
         graph.start('perception_node', 'acc_perception', 'perception_node',
                     [*_params('acc_perception', 'perception.yaml'),
+                     '-p', f'image_qos:={"reliable" if args.mode == "lockstep" else "sensor_data"}',
                      *(['-p', f'checkpoint:={Path(args.checkpoint).resolve()}']
                        if args.checkpoint else [])])
         graph.wait_for_nodes(['recorder_node', 'perception_node'], 120.0)

@@ -28,11 +28,14 @@ def generate_launch_description() -> LaunchDescription:
     return LaunchDescription([
         DeclareLaunchArgument('scenario', default_value='step',
                               description='shipped scenario name or scenario YAML path'),
+        # lockstep simulation: lossless sensor subscriptions, one command per control tick
         Node(package='acc_perception', executable='perception_node', name='perception_node',
-             parameters=[_config('acc_perception', 'perception.yaml')], output='screen'),
+             parameters=[_config('acc_perception', 'perception.yaml'),
+                         {'image_qos': 'reliable'}], output='screen'),
         Node(package='acc_controller', executable='controller_node', name='controller_node',
              parameters=[_config('acc_controller', 'controller.yaml'), use_sim_time,
-                         {'lockstep_await_s': 30.0}], output='screen'),
+                         {'lockstep_await_s': 30.0, 'odom_qos': 'reliable',
+                          'command_rate_hz': 0.0}], output='screen'),
         Node(package='acc_sim', executable='sim_node', name='sim_node',
              parameters=[_config('acc_sim', 'sim.yaml'), {'scenario': scenario}],
              output='screen'),
