@@ -111,3 +111,37 @@ def test_accel_round_trip_and_nan() -> None:
     assert convert.accel_from_msg(msg) == convert.AccelCommand(7, -2.5)
     with pytest.raises(EstimateError):
         convert.accel_to_msg(convert.AccelCommand(7, math.nan))
+
+
+def test_lead_state_round_trip_and_bad_values() -> None:
+    """/acc/lead carries gap, relative speed and their variances in the standard slots,
+    in the front-bumper frame, with the range flag in child_frame_id; NaN or a negative
+    variance is refused both ways."""
+    from acc_msgs_py import contract
+
+    lead = convert.LeadEstimate(123_000_000, 18.5, 0.2, -1.5, 0.3, True)
+    msg = convert.lead_to_msg(lead)
+    assert msg.header.frame_id == contract.FRAME_EGO_FRONT_BUMPER
+    assert (msg.pose.pose.position.x, msg.pose.covariance[0]) == (18.5, 0.2)
+    assert (msg.twist.twist.linear.x, msg.twist.covariance[0]) == (-1.5, 0.3)
+    assert msg.child_frame_id == contract.LEAD_IN_RANGE
+    assert convert.lead_from_msg(msg) == lead
+    far = convert.lead_to_msg(lead._replace(in_range=False))
+    assert far.child_frame_id == contract.LEAD_BEYOND_RANGE
+    assert convert.lead_from_msg(far).in_range is False
+    with pytest.raises(EstimateError):
+        convert.lead_to_msg(lead._replace(gap_m=math.nan))
+    with pytest.raises(EstimateError):
+        convert.lead_to_msg(lead._replace(rel_speed_var_m2s2=-1.0))
+    msg.twist.covariance[0] = -1.0
+    with pytest.raises(EstimateError):
+        convert.lead_from_msg(msg)
+
+
+def test_speed_command() -> None:
+    """/control/speed_cmd: twist.linear.x is the target speed; NaN and negatives refused."""
+    msg = convert.speed_cmd_to_msg(5, 12.5)
+    assert msg.twist.linear.x == 12.5 and convert.stamp_to_ns(msg.header.stamp) == 5
+    for bad in (math.nan, -0.1):
+        with pytest.raises(EstimateError):
+            convert.speed_cmd_to_msg(5, bad)
