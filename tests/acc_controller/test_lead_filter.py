@@ -166,3 +166,47 @@ def test_parameters_validated(kwargs: dict[str, float]) -> None:
     """Each bad setting is a ParameterError naming it."""
     with pytest.raises(ParameterError, match=next(iter(kwargs))):
         LeadFilterParams(**kwargs)  # type: ignore[arg-type]
+
+
+def test_covariance_stays_psd_after_a_useless_estimate() -> None:
+    """A first estimate with variance 1e16 (taken as the 1e4 m^2 bound) and ordinary
+    ones after it: the (gap, relative speed, error) covariance stays positive
+    semi-definite (Joseph form)."""
+    f = LeadFilter()
+    f.update(0, 20.0, 1e16, 0.0)
+    for k in range(1, 30):
+        f.update(int(round(k * T * NS)), 20.0 - 0.2 * k, 1.0 if k % 7 else 1e9, -0.5)
+        full = f.full
+        assert full is not None
+        P = np.array([[full.dd, full.dr, full.db], [full.dr, full.rr, full.rb],
+                      [full.db, full.rb, full.bb]])
+        assert np.linalg.eigvalsh(P).min() > -1e-9 * max(1.0, np.abs(P).max())
+
+
+def test_rejected_outlier_leaves_the_error_model_alone() -> None:
+    """A rejected (far) outlier with a tiny claimed variance does not reset the
+    measurement-error state: the next good estimate sees the same model."""
+    def run(outlier_var: float) -> float:
+        f = LeadFilter()
+        for k in range(20):
+            f.update(int(round(k * T * NS)), 25.0, 1.0, 0.0)
+        assert not f.update(int(round(20 * T * NS)), 60.0, outlier_var, 0.0)
+        f.update(int(round(21 * T * NS)), 25.0, 1.0, 0.0)
+        assert f.state is not None
+        return f.state.p_dd
+    assert run(1e-6) == pytest.approx(run(4.0), rel=1e-9)
+
+
+def test_closer_restart_keeps_the_closing_speed() -> None:
+    """A lead closing at 8 m/s, then one estimate far closer than predicted: the gap
+    restarts there, the relative speed keeps its mean (still closing), wider."""
+    f = LeadFilter()
+    for k in range(30):
+        f.update(int(round(k * T * NS)), 50.0 - 0.8 * k, 0.09, 0.0)
+    before = f.state
+    assert before is not None and before.rel_speed_mps == pytest.approx(-8.0, abs=0.5)
+    assert f.update(int(round(30 * T * NS)), before.gap_m - 0.8 - 6.0, 0.09, 0.0)
+    after = f.state
+    assert after is not None and f.reinits == 1
+    assert after.rel_speed_mps == pytest.approx(before.rel_speed_mps, abs=1e-9)
+    assert after.p_rr > before.p_rr + 50

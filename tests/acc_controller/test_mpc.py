@@ -362,3 +362,26 @@ def test_next_warm_start_is_the_plan_shifted_one_step() -> None:
                                atol=1e-9)
     mpc.reset()
     assert mpc._warm is None
+
+
+def test_a_failed_solve_does_not_poison_the_next() -> None:
+    """A huge but finite variance ends at OSQP's iteration limit; the workspace is set up
+    anew, so the next valid problem solves at once with the same plan as before."""
+    mpc = StochasticMpc(profile_params('paper'))
+    good = MpcInput(Estimate(40.0, 1.0), Estimate(40.0, 1.0), 0.0, 15.0, 20.0)
+    first = mpc.solve(good)
+    bad = mpc.solve(MpcInput(Estimate(10.0, 1e200), Estimate(8.0, 1e200), 0.0, 15.0, 20.0))
+    assert bad.status.startswith('fallback') and mpc.rebuilds == 1
+    again = mpc.solve(good)
+    assert again.ok and again.command_mps2 == pytest.approx(first.command_mps2, abs=1e-6)
+
+
+def test_priority_never_plans_positive_braking_when_below_v_min() -> None:
+    """With v_min = 8 m/s and the ego at 1 m/s behind a close lead, no admissible plan
+    exists: the result is a fallback that brakes, never full throttle marked solved."""
+    params = replace(profile_params('paper'), slack='priority', prediction='exact',
+                     speed_min_mps=8.0)
+    res = StochasticMpc(params).solve(MpcInput(Estimate(6.0, 0.1), Estimate(5.0, 0.1), 0.0,
+                                               1.0, 20.0))
+    assert res.status.startswith('fallback')
+    assert max(res.accel_mps2) <= 0.0

@@ -231,3 +231,43 @@ def test_filter_ego_acceleration_from_odometry() -> None:
     empty = _safe()
     empty._commands = [(0, -1.0), (NS // 2, 1.0)]
     assert empty.ego_accel(0, NS) == pytest.approx(0.0)
+
+
+def test_speeds_and_set_speeds_out_of_range() -> None:
+    """An odometry speed above 100 m/s is rejected (it overflowed the cost before); a set
+    speed above v_max is clamped and counted; a late odometry reading does not move the
+    speed back."""
+    sup = _safe()
+    with pytest.raises(InputError):
+        sup.set_speed(0, 1e300)
+    sup.set_set_speed(1e6)
+    assert sup.set_speed_mps == sup.mpc.params.speed_max_mps and sup.clamped_set_speeds == 1
+    sup.set_speed(2 * NS, 10.0)
+    sup.set_speed(NS, 5.0)
+    assert sup.speed_mps == 10.0 and sup.speed_stamp_ns == 2 * NS
+
+
+def test_future_stamps_and_a_clock_that_jumps_back() -> None:
+    """An estimate stamped an hour ahead of the receiver's clock is rejected and counted
+    (it no longer prunes the history); odometry stamped in the future does not keep the
+    watchdog quiet; a clock jumping back (a restarted simulation) resets the histories
+    and the ticks solve again on the new estimates."""
+    sup = Supervisor()
+    _feed(sup, 2.0)
+    with pytest.raises(InputError, match='future'):
+        sup.add_estimate(3600 * NS, 30.0, 0.2, now_ns=2 * NS)
+    assert sup.tick(2 * NS).status is TickStatus.SOLVED
+    odd = _safe()
+    odd.add_estimate(0, 30.0, 0.2)
+    odd.set_speed(100 * NS, 15.0)
+    assert odd.tick(0).status is TickStatus.NO_ODOMETRY
+    jump = _safe()
+    for k in range(100):
+        jump.add_estimate(k * NS // 10 + 60 * NS, 30.0, 0.2)
+        jump.set_speed(k * NS // 10 + 60 * NS, 15.0)
+    assert jump.tick(int(69.9 * NS)).status is TickStatus.SOLVED
+    for k in range(11):
+        jump.add_estimate(k * NS // 10, 30.0, 0.2)
+        jump.set_speed(k * NS // 10, 15.0)
+    r = jump.tick(NS)
+    assert jump.time_resets == 1 and r.status is TickStatus.SOLVED

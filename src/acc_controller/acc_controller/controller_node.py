@@ -45,6 +45,8 @@ SUPERVISOR_DOCS = {
     'emergency_sigma': 'z of the pessimistic headway p - z sigma used by emergency_brake',
     'emergency_reaction_s': 'dead time before full braking acts, for emergency_brake [s] '
                             '(control period + actuator lag)',
+    'max_future_s': 'estimates stamped more than this ahead of the node\'s clock are '
+                    'rejected (they would prune the history) [s]',
     'lead_range_max_m': 'upper end of the perception\'s range (the shipped model: 25 m); '
                         '/acc/lead says lead_beyond_range above it [m]',
 }
@@ -139,9 +141,21 @@ class ControllerNode(Node):
 
     def on_headway(self, msg: Any) -> None:
         """Store a headway estimate (and run a tick that was waiting for it)."""
+        self._guard(self._on_headway, msg, 'headway')
+
+    def _guard(self, fn: Any, msg: Any, what: str) -> None:
+        """Run a callback body; an unexpected exception is counted and logged as an
+        internal error, never raised into the executor (the node keeps running)."""
+        try:
+            fn(msg)
+        except Exception as exc:  # noqa: BLE001 - the last line of defence
+            self.rejections.reject(f'{what}_internal_error', f'{type(exc).__name__}: {exc}')
+
+    def _on_headway(self, msg: Any) -> None:
         try:
             est = convert.headway_from_msg(msg)
-            self.supervisor.add_estimate(est.stamp_ns, est.mean_m, est.var_m2)
+            self.supervisor.add_estimate(est.stamp_ns, est.mean_m, est.var_m2,
+                                         now_ns=self.get_clock().now().nanoseconds)
         except (ContractError, ControllerError) as exc:
             self.rejections.reject('headway', str(exc))
         self._publish_leads()
@@ -149,7 +163,8 @@ class ControllerNode(Node):
 
     def _publish_leads(self) -> None:
         """Publish the lead state at each estimate the filter can fuse now."""
-        for state in self.supervisor.fuse_ready():
+        for state in self.supervisor.fuse_ready(self.get_clock().now().nanoseconds
+                                                + int(self.supervisor.params.max_future_s * 1e9)):
             try:
                 self.lead_pub.publish(lead_message(self.supervisor, state))
             except ContractError as exc:
@@ -169,6 +184,9 @@ class ControllerNode(Node):
 
     def on_odom(self, msg: Any) -> None:
         """Store the ego speed."""
+        self._guard(self._on_odom, msg, 'odometry')
+
+    def _on_odom(self, msg: Any) -> None:
         try:
             self.supervisor.set_speed(convert.stamp_to_ns(msg.header.stamp),
                                       float(msg.twist.twist.linear.x))
@@ -179,6 +197,9 @@ class ControllerNode(Node):
 
     def on_set_speed(self, msg: Any) -> None:
         """Change v_s."""
+        self._guard(self._on_set_speed, msg, 'set_speed')
+
+    def _on_set_speed(self, msg: Any) -> None:
         try:
             self.supervisor.set_set_speed(float(msg.data))
         except ControllerError as exc:
@@ -208,6 +229,9 @@ class ControllerNode(Node):
 
     def on_stream(self) -> None:
         """Republish the latest plan between solves (or the fallback once it is too old)."""
+        self._guard(lambda _m: self._on_stream(), None, 'stream')
+
+    def _on_stream(self) -> None:
         last = self.last
         if last is None:
             return      # nothing planned yet: the first tick sends the first command
@@ -235,6 +259,15 @@ class ControllerNode(Node):
             self._send(now_ns, result.accel_mps2, self.supervisor.target_speed(result))
         except (ContractError, ControllerError) as exc:
             self.rejections.reject('tick', str(exc))
+            return
+        except Exception as exc:  # noqa: BLE001 - the last line of defence: never crash
+            # a defect, not an input: say so, brake, keep running
+            self.rejections.reject('internal_error', f'{type(exc).__name__}: {exc}')
+            p = self.supervisor.mpc.params
+            try:
+                self._send(now_ns, p.fallback_accel_mps2, 0.0)
+            except ContractError:
+                pass
             return
         self.ticks += 1
         self.last = result

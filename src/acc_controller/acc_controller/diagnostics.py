@@ -33,7 +33,9 @@ def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rej
         values['slack_total_m'] = sum(r.mpc.slack_m)
     if supervisor is not None:
         p = supervisor.mpc.params
-        values.update(slack_mode=p.slack, prediction=p.prediction)
+        values.update(slack_mode=p.slack, prediction=p.prediction,
+                      clamped_set_speeds=supervisor.clamped_set_speeds,
+                      time_resets=supervisor.time_resets, solver_rebuilds=supervisor.mpc.rebuilds)
         if p.slack == 'priority':
             values['least_slack_m'] = supervisor.mpc.last_minimal_slack_m
         filt = supervisor.filter

@@ -36,11 +36,14 @@ The filter starts from the first estimate (gap z_0, the error b with variance
 sigma_0^2; relative speed 0 with the wide ``initial_rel_speed_std_mps`` prior), predicts
 through dropouts with the covariance growing, and gates outliers by the normalised
 innovation squared (NIS). The gate is one-sided where safety needs it: an estimate much
-further than predicted is rejected, and after ``reinit_after_rejections`` consecutive
-rejections the filter restarts from the newest estimate (a lead that really changed
-would otherwise be rejected for ever); an estimate much closer than predicted (a lead
-coming into range, a cut-in) restarts the filter at once, since dismissing it would
-delay the braking it calls for. Both are counted.
+further than predicted is rejected (the prediction stands), and after
+``reinit_after_rejections`` consecutive rejections the filter restarts from the newest
+estimate (a lead that really changed would otherwise be rejected for ever); an estimate
+much closer than predicted (a lead coming into range, a cut-in) restarts the gap and
+the error state from it at once, keeping the relative speed's mean with the prior's
+variance added, since dismissing it would delay the braking it calls for. Both are
+counted. Variances above ``max_measurement_var_m2`` are taken as that bound: no
+information, without the rounding trouble of a 1e16 m^2 input.
 
 Everything is scalar Python: the 3 x 3 symmetric algebra is written out, which is
 several times faster than NumPy for matrices this small.
@@ -65,6 +68,7 @@ class LeadFilterParams:
     initial_rel_speed_std_mps: float = 10.0
     measurement_correlation_s: float = 1.0
     white_measurement_var_m2: float = 1e-3
+    max_measurement_var_m2: float = 1e4
     gate_nis: float = 25.0
     reinit_after_rejections: int = 3
     delay_compensation_s: float = 0.5
@@ -73,7 +77,8 @@ class LeadFilterParams:
     def __post_init__(self) -> None:
         """Validate; raise :class:`ParameterError` naming the first bad value."""
         for name in ('lead_accel_std_mps2', 'initial_rel_speed_std_mps', 'gate_nis',
-                     'white_measurement_var_m2', 'measurement_correlation_s'):
+                     'white_measurement_var_m2', 'measurement_correlation_s',
+                     'max_measurement_var_m2'):
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
                 raise ParameterError(f'{name} must be finite and > 0, got {val}')
@@ -96,6 +101,8 @@ FILTER_DOCS: dict[str, str] = {
     'white_measurement_var_m2': 'variance of the uncorrelated part of an estimate\'s '
                                 'error (keeps a zero-variance input such as the oracle '
                                 'usable) [m^2]',
+    'max_measurement_var_m2': 'an estimate\'s variance above this is taken as this: no '
+                              'information about the gap, and no numerical trouble [m^2]',
     'delay_compensation_s': 'plan from the state predicted this far ahead, where the '
                             'command starts to act (the actuator lag; 0 = off) [s]',
     'gap_variance_floor': 'the controller never takes the gap as better known than the '
@@ -162,6 +169,21 @@ class _Full(NamedTuple):
     rb: float
     bb: float
     var_b: float      # the sigma^2 the error process currently has
+
+
+def _joseph(f: _Full, stamp_ns: int, innov: float, k: tuple[float, float, float],
+            w: float) -> _Full:
+    """The update of ``f`` with gain ``k`` for the measurement z = d + b + v (Var v = w)
+    in Joseph form, P+ = (I - K H) P (I - K H)^T + w K K^T, which stays symmetric and
+    positive semi-definite under rounding (the short form lost that after a very
+    uncertain estimate)."""
+    p = ((f.dd, f.dr, f.db), (f.dr, f.rr, f.rb), (f.db, f.rb, f.bb))
+    a = ((1.0 - k[0], 0.0, -k[0]), (-k[1], 1.0, -k[1]), (-k[2], 0.0, 1.0 - k[2]))
+    ap = [[sum(a[i][m] * p[m][j] for m in range(3)) for j in range(3)] for i in range(3)]
+    q = [[sum(ap[i][m] * a[j][m] for m in range(3)) + w * k[i] * k[j] for j in range(3)]
+         for i in range(3)]
+    return _Full(stamp_ns, f.d + k[0] * innov, f.r + k[1] * innov, f.b + k[2] * innov,
+                 q[0][0], q[0][1], q[0][2], q[1][1], q[1][2], q[2][2], f.var_b)
 
 
 class LeadFilter:
@@ -248,12 +270,13 @@ class LeadFilter:
             raise InputError(f'lead filter: bad input ({mean_m}, {var_m2}, '
                              f'{ego_accel_mps2})')
         if self.full is None:
-            self._start(stamp_ns, mean_m, var_m2)
+            self._start(stamp_ns, mean_m, min(var_m2, self.params.max_measurement_var_m2))
             self.updates += 1
             return True
         if stamp_ns <= self.full.stamp_ns:
             self.late += 1
             return False
+        var_m2 = min(var_m2, self.params.max_measurement_var_m2)
         f = self._predict(self.full, stamp_ns, ego_accel_mps2, var_m2)
         w = self.params.white_measurement_var_m2
         innov = mean_m - f.d - f.b
@@ -263,23 +286,33 @@ class LeadFilter:
         if self.last_nis > self.params.gate_nis:
             self.outliers += 1
             self._consecutive_outliers += 1
-            if innov < 0 or self._consecutive_outliers >= self.params.reinit_after_rejections:
+            if innov < 0:
                 # a lead much closer than predicted is never dismissed: it may be a lead
-                # that came into range or cut in, and rejecting it would delay braking
+                # that came into range or cut in, and rejecting it would delay braking.
+                # Gap and error restart from it; the relative speed keeps its mean with
+                # the prior's variance added (a closing lead stays closing)
+                self.reinits += 1
+                self._restart_keeping_speed(stamp_ns, mean_m, var_m2, f)
+                return True
+            if self._consecutive_outliers >= self.params.reinit_after_rejections:
                 self.reinits += 1
                 self._start(stamp_ns, mean_m, var_m2)
                 return True
-            self.full = f       # the prediction stands; the covariance has grown
+            # the prediction stands, with the error model of the estimates it trusts
+            self.full = self._predict(self.full, stamp_ns, ego_accel_mps2, self.full.var_b)
             return False
         self._consecutive_outliers = 0
-        k_d, k_r, k_b = h_d / s_var, h_r / s_var, h_b / s_var
-        self.full = _Full(
-            stamp_ns, f.d + k_d * innov, f.r + k_r * innov, f.b + k_b * innov,
-            max(f.dd - k_d * h_d, 0.0), f.dr - k_d * h_r, f.db - k_d * h_b,
-            max(f.rr - k_r * h_r, 0.0), f.rb - k_r * h_b, max(f.bb - k_b * h_b, 0.0),
-            f.var_b)
+        self.full = _joseph(f, stamp_ns, innov, (h_d / s_var, h_r / s_var, h_b / s_var), w)
         self.updates += 1
         return True
+
+    def _restart_keeping_speed(self, stamp_ns: int, mean_m: float, var_m2: float,
+                               f: _Full) -> None:
+        sr2 = self.params.initial_rel_speed_std_mps ** 2
+        w = self.params.white_measurement_var_m2
+        self.full = _Full(stamp_ns, mean_m, f.r, 0.0, var_m2 + w, 0.0, -var_m2, f.rr + sr2,
+                          0.0, var_m2, var_m2)
+        self._consecutive_outliers = 0
 
     def predict_state(self, s: LeadState, dt_s: float, ego_accel_mps2: float) -> LeadState:
         """A (gap, relative speed) state ``s`` predicted ``dt_s`` ahead with the ego at

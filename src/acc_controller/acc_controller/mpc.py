@@ -10,8 +10,9 @@ p'_k and the horizon's variances, a :class:`HorizonPrior`) comes from two estima
 
 Cost: sum_i r1 a_i^2 + r2 (a_i - a_{i-1})^2 + sum_i q1 (v_i - v_s)^2 + q2 p'_i^2 + rho delta_i.
 Rows of A: safety (p_i - T_s v_i + delta_i >= d_s + sqrt(2 s_i^2) erfinv(1 - 2 eps_i)),
-speed limits, acceleration limits, delta >= 0, and with ``slack: priority`` one more,
-sum(delta) <= S* + tolerance (see :class:`StochasticMpc`).
+speed limits, acceleration limits, delta >= 0 (``slack: priority`` changes bounds, not
+rows; see :class:`StochasticMpc`). Bounds are clipped to +-:data:`OSQP_INFTY`; a problem
+whose bounds cross (l > u, only from absurd inputs) is not sent to OSQP but falls back.
 
 Fallback: if OSQP does not report ``solved`` the result carries
 ``status = 'fallback:<osqp status>'`` and a constant braking command: the
@@ -213,10 +214,12 @@ class StochasticMpc:
                                            np.hstack([self._Fv, zeros]),
                                            np.hstack([eye, zeros]), np.hstack([zeros, eye])]))
         self._n = n
-        self._solver = _Osqp(self._P, self._A, dict(
+        self._settings: dict[str, object] = dict(
             verbose=False, eps_abs=p.solver_eps, eps_rel=p.solver_eps,
             max_iter=p.solver_max_iter, polishing=True, warm_starting=True, scaling=0,
-            check_termination=10, rho=10.0, alpha=1.0, adaptive_rho=False))
+            check_termination=10, rho=10.0, alpha=1.0, adaptive_rho=False)
+        self._solver = _Osqp(self._P, self._A, self._settings)
+        self.rebuilds = 0
         self._warm: tuple[FloatArray, FloatArray] | None = None
         self.last_build_us = math.nan
         self.last_minimal_slack_m = math.nan
@@ -332,15 +335,18 @@ class StochasticMpc:
             lower[self._unconstrained] = -OSQP_INFTY
         lower[n:2 * n] = p.speed_min_mps - speed_mps
         upper[n:2 * n] = p.speed_max_mps - speed_mps
+        np.clip(lower, -OSQP_INFTY, OSQP_INFTY, out=lower)
+        np.clip(upper, -OSQP_INFTY, OSQP_INFTY, out=upper)
         return q, lower, upper, pred
 
     def hardest_braking(self, speed_mps: float) -> FloatArray:
-        """The plan that brakes as hard as a_min and v_min allow, step by step."""
+        """The plan that brakes as hard as a_min and v_min allow, step by step (never
+        positive: below v_min it holds 0 and the speed rows make the QP infeasible)."""
         p = self.params
         a = np.empty(self._n)
         v = speed_mps
         for i in range(self._n):
-            a[i] = min(p.accel_max_mps2, max(p.accel_min_mps2, (p.speed_min_mps - v) / p.step_s))
+            a[i] = min(0.0, max(p.accel_min_mps2, (p.speed_min_mps - v) / p.step_s))
             v += a[i] * p.step_s
         return a
 
@@ -419,12 +425,17 @@ class StochasticMpc:
         """
         p, n = self.params, self._n
         t_build = time.perf_counter() if t_build is None else t_build
+        self.last_minimal_slack_m = math.nan
         self._check_ego(accel_prev_mps2, speed_mps, set_speed_mps)
         q, lower, upper, pred = self.build_prior(prior, accel_prev_mps2, speed_mps,
                                                  set_speed_mps)
         t0 = time.perf_counter()
         self.last_build_us = (t0 - t_build) * 1e6
         solver = self._solver
+        if (lower > upper).any():       # only from absurd inputs: never sent to OSQP
+            self.reset()
+            return self._fallback(prior, speed_mps, pred, 'bounds cross',
+                                  (time.perf_counter() - t0) * 1e6)
         safety_lower = lower[:n].copy()
         if self.priority:
             forced_before = self.last_forced_steps
@@ -434,8 +445,13 @@ class StochasticMpc:
                 self._warm = (np.zeros(2 * n), np.zeros(4 * n))
             if lower[3 * n - 1] == upper[3 * n - 1]:    # every action forced: nothing to solve
                 self.reset()
+                forced = lower[2 * n:3 * n]
+                speeds = self._Fv @ forced        # the speed rows: is the plan admissible?
+                if ((speeds < lower[n:2 * n] - 1e-9) | (speeds > upper[n:2 * n] + 1e-9)).any():
+                    return self._fallback(prior, speed_mps, pred, 'primal infeasible',
+                                          (time.perf_counter() - t0) * 1e6)
                 return self._forced_result(accel_prev_mps2, speed_mps, set_speed_mps, pred,
-                                           q, safety_lower, lower[2 * n:3 * n], t0)
+                                           q, safety_lower, forced, t0)
         solver.update(q, lower, upper)
         warm = self._warm
         if warm is not None:
@@ -449,7 +465,11 @@ class StochasticMpc:
             status, x, y, obj = solver.solve()
         elapsed_us = (time.perf_counter() - t0) * 1e6
         if status != 'solved' or x is None or not np.isfinite(x).all():
+            # the workspace's iterate may be poisoned (a huge input leaves OSQP unable to
+            # converge on the valid ones after it): set it up anew, not just the warm start
             self.reset()
+            self._solver = _Osqp(self._P, self._A, self._settings)
+            self.rebuilds += 1
             return self._fallback(prior, speed_mps, pred, status, elapsed_us)
         # next step's warm start: this plan and its multipliers shifted one step (the
         # last entry of each block repeated), prepared now, off the next solve's path
@@ -490,8 +510,9 @@ class StochasticMpc:
         """Cost terms that do not depend on x, so ``cost`` is the full objective value."""
         p = self.params
         n = self._n    # v0 and r0 are constant vectors (v_k and p'_k)
-        return (p.r2 * accel_prev_mps2 ** 2 + n * p.q1 * (speed_mps - set_speed_mps) ** 2
-                + n * p.q2 * pred.rel_k ** 2)
+        err = speed_mps - set_speed_mps
+        return (p.r2 * accel_prev_mps2 * accel_prev_mps2 + n * p.q1 * err * err
+                + n * p.q2 * pred.rel_k * pred.rel_k)
 
     def _fallback(self, prior: HorizonPrior, speed_mps: float, pred: Prediction, status: str,
                   elapsed_us: float) -> MpcResult:

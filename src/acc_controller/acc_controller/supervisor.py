@@ -57,6 +57,8 @@ from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
 
 NS = 1_000_000_000
+MAX_SPEED_MPS = 100.0
+"""Odometry speeds above this are rejected [m/s]."""
 
 
 class TickStatus(Enum):
@@ -94,11 +96,12 @@ class SupervisorParams:
     emergency_sigma: float = 2.0
     emergency_reaction_s: float = 1.0
     lead_range_max_m: float = 25.0
+    max_future_s: float = 1.0
 
     def __post_init__(self) -> None:
         """Validate the settings."""
         for name in ('control_period_s', 'estimate_timeout_s', 'odom_timeout_s', 'min_gap_s',
-                     'history_s'):
+                     'history_s', 'max_future_s'):
             val = getattr(self, name)
             if not (math.isfinite(val) and val > 0):
                 raise ParameterError(f'{name} must be > 0, got {val}')
@@ -199,6 +202,9 @@ class Supervisor:
         self._speed: tuple[int, float] | None = None
         self._odom: deque[tuple[int, float]] = deque()
         self.rejected_inputs = 0
+        self.clamped_set_speeds = 0
+        self.time_resets = 0
+        self._last_tick_ns: int | None = None
 
     @property
     def newest_estimate_ns(self) -> int | None:
@@ -220,15 +226,24 @@ class Supervisor:
         """Prediction step Dt [s]."""
         return self.mpc.params.step_s
 
-    def add_estimate(self, stamp_ns: int, mean_m: float, var_m2: float) -> None:
+    def add_estimate(self, stamp_ns: int, mean_m: float, var_m2: float,
+                     now_ns: int | None = None) -> None:
         """Store an estimate (out-of-order ones are inserted in place).
 
         Raises:
-            InputError: for a non-finite mean or a non-finite or negative variance.
+            InputError: for a non-finite mean or a non-finite or negative variance, or
+                (given the receiver's clock ``now_ns``) a stamp more than
+                ``max_future_s`` ahead of it, which would otherwise prune the history.
         """
         if not (math.isfinite(mean_m) and math.isfinite(var_m2)) or var_m2 < 0:
             self.rejected_inputs += 1
             raise InputError(f'estimate ({mean_m}, {var_m2}) rejected')
+        if now_ns is not None and stamp_ns > now_ns + int(self.params.max_future_s * NS):
+            self.rejected_inputs += 1
+            raise InputError(f'estimate stamped {(stamp_ns - now_ns) / NS:.2f} s in the '
+                             f'future rejected')
+        if self._estimates and stamp_ns < self._estimates[-1][0] - int(self.params.history_s * NS):
+            self._jumped_back()      # far older than the newest: the clock went back
         est = (stamp_ns, Estimate(mean_m, var_m2))
         if self.lead_filter.full is not None and stamp_ns <= self.lead_filter.full.stamp_ns:
             self.lead_filter.late += 1       # older than the filter's time: counted, not fused
@@ -242,26 +257,32 @@ class Supervisor:
             self._estimates.popleft()
 
     def set_speed(self, stamp_ns: int, speed_mps: float) -> None:
-        """Store the newest ego speed.
+        """Store the newest ego speed (an older reading than the newest is ignored).
 
         Raises:
-            InputError: for a NaN, infinite or negative speed.
+            InputError: for a NaN, infinite or negative speed, or one above
+                ``MAX_SPEED_MPS`` (no road vehicle; an overflow risk for the QP).
         """
-        if not math.isfinite(speed_mps) or speed_mps < -1e-6:
+        if not math.isfinite(speed_mps) or speed_mps < -1e-6 or speed_mps > MAX_SPEED_MPS:
             self.rejected_inputs += 1
-            raise InputError(f'ego speed {speed_mps} rejected')
-        self._speed = (stamp_ns, max(speed_mps, 0.0))
+            raise InputError(f'ego speed {speed_mps} rejected (valid: 0 to {MAX_SPEED_MPS})')
+        reading = (stamp_ns, max(speed_mps, 0.0))
+        if self._speed is not None and stamp_ns < self._speed[0] - int(self.params.history_s * NS):
+            self._jumped_back()
+        if self._speed is not None and stamp_ns < self._speed[0]:
+            return      # late: the newest reading stands
+        self._speed = reading
         if self._odom and stamp_ns <= self._odom[-1][0]:
-            if stamp_ns == self._odom[-1][0]:
-                self._odom[-1] = self._speed
-            return      # older odometry is not needed for the filter's input
-        self._odom.append(self._speed)
+            self._odom[-1] = reading      # the same stamp again
+            return
+        self._odom.append(reading)
         keep = stamp_ns - int(self.params.history_s * NS)
         while len(self._odom) > 2 and self._odom[0][0] < keep:
             self._odom.popleft()
 
     def set_set_speed(self, speed_mps: float) -> None:
-        """Change the driver-set speed v_s.
+        """Change the driver-set speed v_s; a value above the MPC's ``speed_max_mps`` is
+        clamped to it and counted (``clamped_set_speeds``).
 
         Raises:
             InputError: for a NaN, infinite or negative value.
@@ -269,6 +290,10 @@ class Supervisor:
         if not math.isfinite(speed_mps) or speed_mps < 0:
             self.rejected_inputs += 1
             raise InputError(f'set speed {speed_mps} rejected')
+        top = self.mpc.params.speed_max_mps
+        if speed_mps > top:
+            self.clamped_set_speeds += 1
+            speed_mps = top
         self.set_speed_mps = speed_mps
 
     def _select(self, now_ns: int) -> tuple[tuple[int, Estimate] | None,
@@ -304,8 +329,31 @@ class Supervisor:
         return TickResult(now_ns, accel, status, None, est_age, odom_age, math.nan, math.nan,
                           detail)
 
+    def reset(self) -> None:
+        """Forget every history, the filter's state and the warm start (a clock that
+        jumped back: a restarted simulation, a replayed bag)."""
+        self._estimates.clear()
+        self._commands.clear()
+        self._odom.clear()
+        self._speed = None
+        self.lead_filter.reset()
+        self.mpc.reset()
+        self._last_tick_ns = None
+
+    def _jumped_back(self) -> None:
+        self.reset()
+        self.time_resets += 1
+
     def tick(self, now_ns: int) -> TickResult:
-        """Decide the command for the tick at ``now_ns`` (and remember it as sent)."""
+        """Decide the command for the tick at ``now_ns`` (and remember it as sent).
+
+        A tick, estimate or speed stamped more than ``history_s`` before the newest one
+        means the clock jumped back (a restarted simulation, a replayed bag): everything
+        is forgotten first, counted in ``time_resets``."""
+        if self._last_tick_ns is not None and \
+                now_ns < self._last_tick_ns - int(self.params.history_s * NS):
+            self._jumped_back()
+        self._last_tick_ns = now_ns
         result = self._decide(now_ns)
         self._commands.append((now_ns, result.accel_mps2))
         keep = now_ns - int(self.params.history_s * NS)
@@ -328,9 +376,10 @@ class Supervisor:
         if est_age > sp.estimate_timeout_s:
             return self._fallback(now_ns, TickStatus.STALE_ESTIMATE, est_age, odom_age,
                                   f'newest estimate is {est_age:.2f} s old')
-        if self._speed is None or odom_age > sp.odom_timeout_s:
+        if self._speed is None or abs(odom_age) > sp.odom_timeout_s:
             return self._fallback(now_ns, TickStatus.NO_ODOMETRY, est_age, odom_age,
-                                  'no recent ego speed')
+                                  'no recent ego speed' if odom_age >= 0 else
+                                  f'ego speed stamped {-odom_age:.2f} s in the future')
         if self.filter is not None:
             return self._decide_filter(now_ns, cur, est_age, odom_age)
         if prev is None:
@@ -427,14 +476,16 @@ class Supervisor:
             last = filt.full.stamp_ns if filt.full is not None else None
         return out
 
-    def fuse_ready(self) -> list[LeadState]:
+    def fuse_ready(self, now_ns: int | None = None) -> list[LeadState]:
         """Fuse every stored estimate the odometry already covers (stamp at or before
-        the newest ego speed), so the filter's ego input comes from odometry; return the
-        state at each one fused. The node calls this on each estimate and odometry
-        message to publish the lead state; a tick fuses whatever is left."""
+        the newest ego speed, and not after ``now_ns``), so the filter's ego input comes
+        from odometry; return the state at each one fused. The node calls this on each
+        estimate and odometry message to publish the lead state; a tick fuses whatever
+        is left."""
         if self._speed is None:
             return []
-        return self._fuse(self._speed[0])
+        limit = self._speed[0] if now_ns is None else min(self._speed[0], now_ns)
+        return self._fuse(limit)
 
     def target_speed(self, result: TickResult) -> float:
         """The speed the command aims at one step ahead: the plan's v_{k+1}, or for a
@@ -459,7 +510,8 @@ class Supervisor:
         a_last = self._commands[-1][1] if self._commands else 0.0
         try:
             assert filt.full is not None
-            state = filt.state_at(now_ns, self.ego_accel(filt.full.stamp_ns, now_ns))
+            at = max(now_ns, filt.full.stamp_ns)      # never predict backwards
+            state = filt.state_at(at, self.ego_accel(filt.full.stamp_ns, at))
             speed = self._speed[1]
             delay = filt.params.delay_compensation_s
             if delay > 0:
