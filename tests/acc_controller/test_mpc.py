@@ -335,7 +335,14 @@ def test_priority_minimises_the_total_slack_where_infeasible() -> None:
         assert res.ok, res.status
         assert sum(res.slack_m) <= s_min + 2 * params.priority_tolerance_m
         assert sum(res.slack_m) >= s_min - 1e-6
-        assert res.command_mps2 == pytest.approx(a0, abs=1e-2)
+        if mpc.standstill_brakes:
+            # the plan stops within its first step: commanded at a_min (see the test
+            # below); the lexicographic plan itself stops exactly at Dt
+            assert res.command_mps2 == params.accel_min_mps2
+            assert a0 == pytest.approx((params.speed_min_mps - inp.speed_mps) / params.step_s,
+                                       abs=1e-2)
+        else:
+            assert res.command_mps2 == pytest.approx(a0, abs=1e-2)
 
 
 def test_paper_slack_is_outbid_where_priority_brakes_fully() -> None:
@@ -385,3 +392,18 @@ def test_priority_never_plans_positive_braking_when_below_v_min() -> None:
                                                1.0, 20.0))
     assert res.status.startswith('fallback')
     assert max(res.accel_mps2) <= 0.0
+
+
+def test_priority_brakes_fully_to_a_standstill() -> None:
+    """5 m behind a stopped lead at 5 m/s: the model's v_1 >= 0 row alone would cap the
+    braking at -5 m/s^2 (stop exactly at Dt); with the constraint violated the command
+    is a_min, and the rest of the plan is unchanged. Without a violation the cap
+    stays (a gentle stop is not turned into full braking)."""
+    params = replace(profile_params('paper'), slack='priority', prediction='exact')
+    mpc = StochasticMpc(params)
+    res = mpc.solve(MpcInput(Estimate(5.0, 0.01), Estimate(5.0, 0.01), 0.0, 5.0, 6.0))
+    assert res.ok and res.command_mps2 == params.accel_min_mps2
+    assert mpc.standstill_brakes == 1
+    calm = StochasticMpc(params).solve(MpcInput(Estimate(60.0, 0.01), Estimate(60.0, 0.01),
+                                                0.0, 1.0, 0.0))
+    assert calm.ok and calm.command_mps2 > params.accel_min_mps2

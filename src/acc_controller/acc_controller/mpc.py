@@ -224,6 +224,7 @@ class StochasticMpc:
         self.last_build_us = math.nan
         self.last_minimal_slack_m = math.nan
         self.cold_retries = 0
+        self.standstill_brakes = 0
         self.last_forced_steps = 0
         self._P_full = self._P.toarray() + np.triu(self._P.toarray(), 1).T
         # constant pieces of q, l, u (the state enters only through a few scalars)
@@ -477,12 +478,30 @@ class StochasticMpc:
         a = np.minimum(np.maximum(x[:n], p.accel_min_mps2), p.accel_max_mps2)
         slack = self.plan_slack(a, safety_lower) if self.priority \
             else tuple(max(d, 0.0) for d in x[n:].tolist())
+        if self.priority:
+            self._brake_to_standstill(a, speed_mps)
         if self.priority:     # the cost with the plan's own slack, as in the paper's form
             obj += p.rho * sum(slack)
         return self._result('solved', a, slack, pred,
                             float(obj) + self._constant_cost(accel_prev_mps2, speed_mps,
                                                              set_speed_mps, pred),
                             elapsed_us)
+
+    def _brake_to_standstill(self, a: FloatArray, speed_mps: float) -> None:
+        """Where the constraint is violated (S* > 0) and the plan brakes to v_min within
+        its first step, command a_min now (in place).
+
+        The model steps the speed in Dt = 1 s, so its row v_1 >= v_min caps the first
+        braking at (v_min - v_k) / Dt: -5 m/s^2 from 5 m/s. Replanned every 0.5 s that
+        cap shrinks with the speed and the ego never brakes fully, though a vehicle
+        simply stops and stands at 0 (measured: collisions behind stopped leads in the
+        WLTC windows that full braking avoids). Braking harder only shortens every
+        later travel, so this never lowers a headway."""
+        p = self.params
+        if self.last_minimal_slack_m > 0 and a[0] < 0 and \
+                speed_mps + a[0] * p.step_s <= p.speed_min_mps + 1e-6:
+            a[0] = p.accel_min_mps2
+            self.standstill_brakes += 1
 
     def _forced_result(self, accel_prev_mps2: float, speed_mps: float, set_speed_mps: float,
                        pred: Prediction, q: FloatArray, safety_lower: FloatArray,
@@ -491,6 +510,7 @@ class StochasticMpc:
         the hardest-braking one, its slacks the least ones."""
         a = a.copy()
         slack = self.plan_slack(a, safety_lower)
+        self._brake_to_standstill(a, speed_mps)
         x = np.concatenate([a, slack])
         obj = float(0.5 * x @ self._P_full @ x + q @ x)
         cost = obj + self._constant_cost(accel_prev_mps2, speed_mps, set_speed_mps, pred)
