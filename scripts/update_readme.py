@@ -48,6 +48,11 @@ def bench_block() -> str:
     if (d / 'mpc.json').exists():
         r = json.loads((d / 'mpc.json').read_text())
         base = r['osqp_update_solve']['median_us']
+        if 'cpu' in r:
+            out += [f'MPC figures on {r["cpu"]}, Python {r.get("python", "?")}; '
+                    '`tick_*` rows are whole control ticks of each profile on closed-loop '
+                    'car following (`tick_*_private_osqp`: the same with osqp\'s private '
+                    'compiled object, a baseline the package does not use).', '']
         out += ['| MPC step | median [us] | p99 [us] | median vs OSQP update+solve |',
                 '|---|---|---|---|']
         for k, v in r.items():
@@ -79,11 +84,20 @@ def bench_block() -> str:
 
 def cases_block() -> str:
     text = (ROOT / 'results/RESULTS.md').read_text().strip()
+    wltc = ROOT / 'results/wltc/RESULTS.md'
+    if wltc.exists():
+        body = wltc.read_text().strip().split('\n', 2)[-1].strip()   # legend printed once
+        text += ('\n\nThe same batch protocol on windows of the WLTC class 3b driving cycle '
+                 '(built from real-world driving data; `acc cases batch --source wltc '
+                 '--controllers safe,paper,oracle,paper_oracle,safe_aeb --out '
+                 'results/wltc`):\n\n' + body)
     extra = ROOT / 'results/ideal_actuator/RESULTS.md'
     if extra.exists():
-        text += '\n\nThe same protocol with the paper\'s ideal kinematics (no actuator lag, ' \
-                '`acc cases batch --actuator-tau 0 --count 28 --controllers ensemble,oracle ' \
-                '--out results/ideal_actuator`):\n\n' + extra.read_text().strip()
+        body = extra.read_text().strip().split('\n', 2)[-1].strip()
+        text += ('\n\nThe synthetic batch with the paper\'s ideal kinematics (no actuator '
+                 'lag, `acc cases batch --actuator-tau 0 --count 28 --conditions '
+                 'in_distribution --controllers safe,paper,oracle,paper_oracle --out '
+                 'results/ideal_actuator`):\n\n' + body)
     return text
 
 
