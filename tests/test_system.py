@@ -117,8 +117,14 @@ def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None
     assert not _domain_procs(dds_run['domain'])
 
 
+def _lead_states(bag: Path) -> list[tuple[int, float, float]]:
+    return [(s, float(m.pose.pose.position.x), float(m.twist.twist.linear.x))
+            for _t, s, m in read_messages(bag, [contract.LEAD_STATE.name])]
+
+
 def test_in_process_gives_the_same_commands(dds_run: dict[str, Any], tmp_path: Path) -> None:
-    """acc run --in-process reproduces the DDS run's commands to 1e-6 m/s^2."""
+    """acc run --in-process reproduces the DDS run's commands to 1e-6 m/s^2, and the
+    controller node's /acc/lead over DDS equals the in-process engine's."""
     out = tmp_path / 'ip'
     proc = subprocess.run([*ACC, 'run', '--scenario', 'short', '--out', str(out), '--in-process',
                            '--checkpoint', str(dds_run['checkpoint'])], capture_output=True,
@@ -127,26 +133,12 @@ def test_in_process_gives_the_same_commands(dds_run: dict[str, Any], tmp_path: P
     dds, ip = _commands(dds_run['out'] / 'bag'), _commands(out / 'bag')
     assert [s for s, _ in dds] == [s for s, _ in ip]
     np.testing.assert_allclose([a for _, a in ip], [a for _, a in dds], atol=1e-6, rtol=0)
+    lead_dds, lead_ip = _lead_states(dds_run['out'] / 'bag'), _lead_states(out / 'bag')
+    assert len(lead_dds) == len(lead_ip) == 40
+    np.testing.assert_allclose(np.array(lead_ip), np.array(lead_dds), atol=1e-6, rtol=0)
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['collision'] is False
     assert summary['estimates_outside_trained_range'] == _outside_trained_range(out / 'bag')
-
-
-def _lead_states(bag: Path) -> list[tuple[int, float, float]]:
-    return [(s, float(m.pose.pose.position.x), float(m.twist.twist.linear.x))
-            for _t, s, m in read_messages(bag, [contract.LEAD_STATE.name])]
-
-
-def test_in_process_gives_the_same_lead_states(dds_run: dict[str, Any], tmp_path: Path) -> None:
-    """The controller node's /acc/lead over DDS equals the in-process engine's."""
-    out = tmp_path / 'ip_lead'
-    proc = subprocess.run([*ACC, 'run', '--scenario', 'short', '--out', str(out), '--in-process',
-                           '--checkpoint', str(dds_run['checkpoint'])], capture_output=True,
-                          text=True, timeout=600, check=False)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    dds, ip = _lead_states(dds_run['out'] / 'bag'), _lead_states(out / 'bag')
-    assert len(dds) == len(ip) == 40
-    np.testing.assert_allclose(np.array(ip), np.array(dds), atol=1e-6, rtol=0)
 
 
 def test_every_input_topic_remapped(dds_run: dict[str, Any], tmp_path: Path) -> None:

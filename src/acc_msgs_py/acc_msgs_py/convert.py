@@ -295,6 +295,14 @@ class LeadEstimate(NamedTuple):
     in_range: bool = True
 
 
+def _check_lead(lead: LeadEstimate) -> None:
+    """Raise EstimateError unless every value is finite and both variances are >= 0."""
+    vals = (lead.gap_m, lead.gap_var_m2, lead.rel_speed_mps, lead.rel_speed_var_m2s2)
+    if not all(math.isfinite(v) for v in vals) or min(lead.gap_var_m2,
+                                                        lead.rel_speed_var_m2s2) < 0:
+        raise EstimateError(f'lead state {lead} is not finite or has a negative variance')
+
+
 def lead_to_msg(lead: LeadEstimate, *, msg_type: Any = None) -> Any:
     """Build the ``/acc/lead`` message (``nav_msgs/Odometry`` in ``ego_front_bumper``:
     position.x = gap, twist.linear.x = relative speed, their variances in [0] of the
@@ -303,10 +311,7 @@ def lead_to_msg(lead: LeadEstimate, *, msg_type: Any = None) -> Any:
     Raises:
         EstimateError: on a non-finite value or a negative variance.
     """
-    vals = (lead.gap_m, lead.gap_var_m2, lead.rel_speed_mps, lead.rel_speed_var_m2s2)
-    if not all(math.isfinite(v) for v in vals) or min(lead.gap_var_m2,
-                                                        lead.rel_speed_var_m2s2) < 0:
-        raise EstimateError(f'lead state {lead} is not finite or has a negative variance')
+    _check_lead(lead)
     if msg_type is None:
         from nav_msgs.msg import Odometry
         msg_type = Odometry
@@ -332,10 +337,7 @@ def lead_from_msg(msg: Any) -> LeadEstimate:
                         float(msg.pose.covariance[0]), float(msg.twist.twist.linear.x),
                         float(msg.twist.covariance[0]),
                         msg.child_frame_id != contract.LEAD_BEYOND_RANGE)
-    vals = (lead.gap_m, lead.gap_var_m2, lead.rel_speed_mps, lead.rel_speed_var_m2s2)
-    if not all(math.isfinite(v) for v in vals) or min(lead.gap_var_m2,
-                                                        lead.rel_speed_var_m2s2) < 0:
-        raise EstimateError(f'lead state {lead} is not finite or has a negative variance')
+    _check_lead(lead)
     return lead
 
 
