@@ -139,3 +139,51 @@ def test_gate_follows_a_consistent_remapping(rclpy_context: Any) -> None:
     finally:
         peer.destroy_node()
         me.destroy_node()
+
+
+def test_gate_waits_for_the_recorder_to_match_every_writer(rclpy_context: Any,
+                                                           tmp_path: Path) -> None:
+    """With the recorder among the peers, the gate stays shut until the recorder has
+    reported matching the writers of this node and of the other named peers; a real
+    recorder's report opens it."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from acc_msgs_py.node_util import diagnostic_status
+    from acc_msgs_py.recorder_node import MATCH_STATUS, WRITERS_KEY, RecorderNode
+    from acc_sim.peers import MatchReports
+
+    me = rclpy.create_node('gate', context=rclpy_context)
+    reports = MatchReports(me)
+    me.create_publisher(contract.HEADWAY.python_type(), contract.HEADWAY.name,
+                        contract.HEADWAY.qos.to_rclpy())
+    assert 'recorder_node has not reported its matched writers yet' not in not_ready(
+        me, ['recorder_node'], reports)  # the recorder is not even in the graph yet
+    # a report that misses our headway writer keeps the gate shut
+    msg = contract.DIAGNOSTICS.python_type()()
+    msg.status = [diagnostic_status(MATCH_STATUS, 0, 'recording',
+                                    {f'{WRITERS_KEY}{contract.HEADWAY.name}': 0,
+                                     f'{WRITERS_KEY}/x': 'junk'}),
+                  diagnostic_status('acc/other', 0, '', {f'{WRITERS_KEY}/y': 3})]
+    reports.on_diagnostics(msg)
+    assert reports.counts() == {contract.HEADWAY.name: 0}
+    recorder = RecorderNode(context=rclpy_context, parameter_overrides=[
+        Parameter('output', value=str(tmp_path / 'rec'))])
+    try:
+        assert _until(lambda: 'recorder_node' in me.get_node_names())
+        assert (f'recorder_node matched 0 of 1 writers on {contract.HEADWAY.name}'
+                in not_ready(me, ['recorder_node'], reports))
+        executor = SingleThreadedExecutor(context=rclpy_context)
+        executor.add_node(me)
+        executor.add_node(recorder)
+        spinner = threading.Thread(target=executor.spin, daemon=True)
+        spinner.start()
+        try:
+            wait_for_peers(me, ['recorder_node'], 20.0, 0.0, threading.Event(), reports)
+            assert (reports.counts() or {}).get(contract.HEADWAY.name, 0) >= 1
+        finally:
+            executor.shutdown()
+            spinner.join(timeout=5.0)
+    finally:
+        recorder.close()
+        recorder.destroy_node()
+        me.destroy_node()

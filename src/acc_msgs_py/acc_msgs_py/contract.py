@@ -216,19 +216,20 @@ class NodeEndpoints:
 # peers are wired (the simulator, the replayer) waits until the graph shows every
 # endpoint of each peer it names, not just the peer's name: a node is in the graph from
 # its first line, while perception creates its topics only after loading and preparing
-# its model.
+# its model. The two listen to /diagnostics for the recorder's report of the writers it
+# has matched (acc_sim.peers.MatchReports).
 NODE_ENDPOINTS: dict[str, NodeEndpoints] = {
     'sim_node': NodeEndpoints(
         publishes=(CLOCK, LEFT_IMAGE, RIGHT_IMAGE, LEFT_INFO, RIGHT_INFO, EGO_ODOM,
                    GT_LEAD_ODOM, GT_HEADWAY, SET_SPEED, DIAGNOSTICS),
-        subscribes=(HEADWAY, ACCEL_CMD)),
+        subscribes=(HEADWAY, ACCEL_CMD, DIAGNOSTICS)),
     'replay_node': NodeEndpoints(publishes=(*REPLAY_TOPICS, CLOCK, DIAGNOSTICS),
-                                 subscribes=(HEADWAY,)),
+                                 subscribes=(HEADWAY, DIAGNOSTICS)),
     'perception_node': NodeEndpoints(publishes=(HEADWAY, HEADWAY_MEMBERS, DIAGNOSTICS),
                                      subscribes=(LEFT_IMAGE, RIGHT_IMAGE)),
     'controller_node': NodeEndpoints(publishes=(ACCEL_CMD, SPEED_CMD, LEAD_STATE, DIAGNOSTICS),
                                      subscribes=(HEADWAY, EGO_ODOM, SET_SPEED)),
-    'recorder_node': NodeEndpoints(publishes=(), subscribes=ALL_TOPICS),
+    'recorder_node': NodeEndpoints(publishes=(DIAGNOSTICS,), subscribes=ALL_TOPICS),
 }
 
 # Frames.

@@ -24,7 +24,7 @@ from acc_msgs_py.errors import BagError, ContractError
 from acc_msgs_py.node_util import Counter, declare_dataclass, diagnostic_status, run_node
 from acc_sim import messages
 from acc_sim.errors import SimError
-from acc_sim.peers import StampWaiter, wait_for_peers
+from acc_sim.peers import MatchReports, StampWaiter, wait_for_peers
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,8 @@ DOCS = {'bag': 'bag directory to replay', 'mode': 'lockstep or realtime',
         'rate': 'realtime playback factor', 'deadline_s': 'lockstep wait per estimate [s]',
         'wait_for_nodes': 'nodes that must be up, with all their contract topics in the '
                           'graph, before playback',
-        'settle_s': 'extra wall time after they are ready, for them to match each other [s]',
+        'settle_s': 'extra wall time after they are ready, for peers other than the recorder '
+                    'to match each other [s]',
         'startup_timeout_s': 'how long to wait for those nodes [s]'}
 
 
@@ -68,6 +69,7 @@ class ReplayNode(Node):
         self._estimates = StampWaiter()
         self.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name,
                                  self.on_headway, contract.HEADWAY.qos.to_rclpy())
+        self._reports = MatchReports(self)
         self.rejections = Counter(self.get_logger())
         self.frames = 0
         self.missed = 0
@@ -86,7 +88,7 @@ class ReplayNode(Node):
     def _run(self) -> None:
         try:
             wait_for_peers(self, self.params.wait_for_nodes, self.params.startup_timeout_s,
-                           self.params.settle_s, self._stop)
+                           self.params.settle_s, self._stop, self._reports)
             self._play()
         except (SimError, BagError) as exc:
             self.get_logger().error(str(exc))

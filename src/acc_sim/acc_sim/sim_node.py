@@ -29,7 +29,7 @@ from acc_msgs_py.errors import ContractError
 from acc_msgs_py.node_util import Counter, declare_dataclass, run_node
 from acc_sim import messages
 from acc_sim.errors import SimError
-from acc_sim.peers import StampWaiter, wait_for_peers
+from acc_sim.peers import MatchReports, StampWaiter, wait_for_peers
 from acc_sim.scenario import load_scenario
 from acc_sim.simcore import SimCore
 
@@ -66,7 +66,8 @@ DOCS = {'scenario': 'shipped scenario name or path to a scenario YAML',
         'wait_for_nodes': 'nodes that must be up, with every contract topic they publish or '
                           'subscribe to in the graph, before the simulation starts',
         'startup_timeout_s': 'how long to wait for those nodes [s]',
-        'settle_s': 'extra wall time after they are ready, for them to match each other [s]',
+        'settle_s': 'extra wall time after they are ready, for peers other than the recorder '
+                    'to match each other [s]',
         'exit_on_finish': 'shut down when the scenario ends'}
 
 
@@ -89,6 +90,7 @@ class SimNode(Node):
                                  self.on_headway, contract.HEADWAY.qos.to_rclpy())
         self.create_subscription(contract.ACCEL_CMD.python_type(), contract.ACCEL_CMD.name,
                                  self.on_accel_cmd, contract.ACCEL_CMD.qos.to_rclpy())
+        self._reports = MatchReports(self)
         self.missed_estimates = 0
         self.missed_commands = 0
         self.finished = threading.Event()
@@ -121,7 +123,7 @@ class SimNode(Node):
     def _run(self) -> None:
         try:
             wait_for_peers(self, self.params.wait_for_nodes, self.params.startup_timeout_s,
-                           self.params.settle_s, self._stop)
+                           self.params.settle_s, self._stop, self._reports)
             self._simulate()
         except SimError as exc:
             self.get_logger().error(str(exc))
