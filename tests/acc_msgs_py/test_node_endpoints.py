@@ -141,37 +141,35 @@ def test_gate_follows_a_consistent_remapping(rclpy_context: Any) -> None:
         me.destroy_node()
 
 
-def test_gate_waits_for_the_recorder_to_match_every_writer(rclpy_context: Any,
-                                                           tmp_path: Path) -> None:
-    """With the recorder among the peers, the gate stays shut until the recorder has
-    reported matching the writers of this node and of the other named peers; a real
-    recorder's report opens it."""
+def test_gate_waits_until_each_peer_reports_its_endpoints_matched(rclpy_context: Any,
+                                                                  tmp_path: Path) -> None:
+    """The gate also waits for each peer's own report (on /acc/matches) that it has
+    matched the endpoints this node and the other named peers have: a recorder that has
+    not yet heard our headway writer keeps it shut; the real recorder's report opens it."""
     from rclpy.executors import SingleThreadedExecutor
 
     from acc_msgs_py.node_util import diagnostic_status
-    from acc_msgs_py.recorder_node import MATCH_STATUS, WRITERS_KEY, RecorderNode
+    from acc_msgs_py.recorder_node import RecorderNode
     from acc_sim.peers import MatchReports
 
     me = rclpy.create_node('gate', context=rclpy_context)
     reports = MatchReports(me)
     me.create_publisher(contract.HEADWAY.python_type(), contract.HEADWAY.name,
                         contract.HEADWAY.qos.to_rclpy())
-    assert 'recorder_node has not reported its matched writers yet' not in not_ready(
-        me, ['recorder_node'], reports)  # the recorder is not even in the graph yet
-    # a report that misses our headway writer keeps the gate shut
-    msg = contract.DIAGNOSTICS.python_type()()
-    msg.status = [diagnostic_status(MATCH_STATUS, 0, 'recording',
-                                    {f'{WRITERS_KEY}{contract.HEADWAY.name}': 0,
-                                     f'{WRITERS_KEY}/x': 'junk'}),
-                  diagnostic_status('acc/other', 0, '', {f'{WRITERS_KEY}/y': 3})]
-    reports.on_diagnostics(msg)
-    assert reports.counts() == {contract.HEADWAY.name: 0}
     recorder = RecorderNode(context=rclpy_context, parameter_overrides=[
         Parameter('output', value=str(tmp_path / 'rec'))])
     try:
         assert _until(lambda: 'recorder_node' in me.get_node_names())
-        assert (f'recorder_node matched 0 of 1 writers on {contract.HEADWAY.name}'
-                in not_ready(me, ['recorder_node'], reports))
+        assert 'recorder_node has not reported its matched endpoints yet' in not_ready(
+            me, ['recorder_node'], reports)
+        headway = f'{contract.MATCH_WRITERS}{contract.HEADWAY.name}'
+        msg = contract.MATCHES.python_type()()
+        msg.status = [diagnostic_status('recorder_node', 0, '', {headway: 0, 'junk': 'x'})]
+        reports.on_report(msg)
+        assert reports.get('recorder_node') == {headway: 0}
+        assert _until(lambda: (f"recorder_node's {contract.HEADWAY.name} subscription matched "
+                               f'0 of 1 writers') in not_ready(me, ['recorder_node'], reports))
+        assert _until(lambda: not_ready(me, ['recorder_node']) == [])  # without reports: unseen
         executor = SingleThreadedExecutor(context=rclpy_context)
         executor.add_node(me)
         executor.add_node(recorder)
@@ -179,7 +177,7 @@ def test_gate_waits_for_the_recorder_to_match_every_writer(rclpy_context: Any,
         spinner.start()
         try:
             wait_for_peers(me, ['recorder_node'], 20.0, 0.0, threading.Event(), reports)
-            assert (reports.counts() or {}).get(contract.HEADWAY.name, 0) >= 1
+            assert (reports.get('recorder_node') or {}).get(headway, 0) >= 1
         finally:
             executor.shutdown()
             spinner.join(timeout=5.0)

@@ -138,3 +138,21 @@ def test_controller_profile_key_and_override() -> None:
         load_scenario('step', ['controller.profile=fast'])
     with pytest.raises(ScenarioError, match='controller'):
         load_scenario('step', ['controller.slack=priority'])
+
+
+def test_controller_spacing_keys() -> None:
+    """controller.stop_distance_m and controller.time_headway_s are optional numbers that
+    survive to_dict and --set; absent, the profile's own values apply; bad ones are
+    ScenarioErrors naming the key."""
+    sc = load_scenario('step')
+    assert sc.controller_overrides() == {}
+    assert 'time_headway_s' not in sc.to_dict()['controller']
+    spaced = load_scenario('step', ['controller.time_headway_s=1.5',
+                                    'controller.stop_distance_m=10'])
+    assert spaced.controller_overrides() == {'stop_distance_m': 10.0, 'time_headway_s': 1.5}
+    assert scenario_from_dict(spaced.to_dict()).controller_overrides() == \
+        spaced.controller_overrides()
+    for bad in ('controller.time_headway_s=-1', 'controller.time_headway_s=.nan',
+                'controller.stop_distance_m=fast', 'controller.stop_distance_m=true'):
+        with pytest.raises(ScenarioError, match='controller.(time_headway_s|stop_distance_m)'):
+            load_scenario('step', [bad])

@@ -87,3 +87,43 @@ def test_scenario_set_parameter_overrides_the_file(rclpy_context: Any) -> None:
     finally:
         node.close()
         node.destroy_node()
+
+
+def _spin_until_finished(node: SimNode, ctx: Any, seconds: float) -> None:
+    exe = SingleThreadedExecutor(context=ctx)
+    exe.add_node(node)
+    try:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not node.finished.is_set():
+            exe.spin_once(timeout_sec=0.05)
+    finally:
+        exe.shutdown()
+
+
+def test_strict_lockstep_fails_the_run_on_a_missed_deadline(rclpy_context: Any) -> None:
+    """Lockstep with nobody estimating: the first frame's estimate deadline passes, and
+    the run ends with an error naming it (strict_lockstep, the default) instead of
+    going on without the estimate; with strict_lockstep false it is counted and the run
+    goes on."""
+    node = SimNode(context=rclpy_context, parameter_overrides=[
+        Parameter('scenario', value='short'), Parameter('deadline_s', value=0.05)])
+    try:
+        _spin_until_finished(node, rclpy_context, 30.0)
+        assert node.finished.is_set()
+        assert node.error is not None
+        assert f'missed estimate deadline at {node.core.stamp_ns} ns' in node.error
+        assert node.missed_estimates == 1 and node.core.frame_index == 0
+    finally:
+        node.close()
+        node.destroy_node()
+    lax = SimNode(context=rclpy_context, parameter_overrides=[
+        Parameter('scenario', value='short'), Parameter('deadline_s', value=0.01),
+        Parameter('strict_lockstep', value=False), Parameter('scenario_set',
+                                                              value=['duration_s=0.5'])])
+    try:
+        _spin_until_finished(lax, rclpy_context, 60.0)
+        assert lax.finished.is_set() and lax.error is None
+        assert lax.missed_estimates >= 5 and lax.missed_commands >= 1
+    finally:
+        lax.close()
+        lax.destroy_node()

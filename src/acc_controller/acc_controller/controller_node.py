@@ -30,7 +30,7 @@ from acc_controller.profiles import DEFAULT_PROFILE, PROFILE_DOC, profile_params
 from acc_controller.supervisor import Supervisor, SupervisorParams, TickResult
 from acc_msgs_py import contract, convert
 from acc_msgs_py.errors import ContractError
-from acc_msgs_py.node_util import Counter, declare_dataclass, run_node
+from acc_msgs_py.node_util import Counter, MatchReporter, declare_dataclass, run_node
 
 SUPERVISOR_DOCS = {
     'control_period_s': 'time between MPC solves [s] (paper: 0.5)',
@@ -138,6 +138,7 @@ class ControllerNode(Node):
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         if self.stream.command_rate_hz > 0:
             self.create_timer(1.0 / self.stream.command_rate_hz, self.on_stream)
+        self._matches = MatchReporter(self)
 
     def on_headway(self, msg: Any) -> None:
         """Store a headway estimate (and run a tick that was waiting for it)."""

@@ -34,6 +34,7 @@ def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rej
     if supervisor is not None:
         p = supervisor.mpc.params
         values.update(slack_mode=p.slack, prediction=p.prediction,
+                      stop_distance_m=p.stop_distance_m, time_headway_s=p.time_headway_s,
                       clamped_set_speeds=supervisor.clamped_set_speeds,
                       time_resets=supervisor.time_resets, solver_rebuilds=supervisor.mpc.rebuilds)
         if p.slack == 'priority':

@@ -179,6 +179,13 @@ LEAD_STATE = Topic('/acc/lead', 'nav_msgs/msg/Odometry', STATE_QOS, 'controller'
 DIAGNOSTICS = Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', STATE_QOS,
                     'every node', 'health: latencies, solve status, rejections, fallback')
 CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', CLOCK_QOS, 'sim', 'simulated time')
+MATCHES = Topic('/acc/matches', 'diagnostic_msgs/msg/DiagnosticArray',
+                QosSpec(depth=1, durability=Durability.TRANSIENT_LOCAL), 'every node',
+                'start-up handshake, not recorded: one status per node (named after it) '
+                'with readers:<topic> and writers:<topic> = how many endpoints its '
+                'publishers and subscriptions have matched')
+MATCH_READERS = 'readers:'
+MATCH_WRITERS = 'writers:'
 
 ALL_TOPICS: tuple[Topic, ...] = (
     LEFT_IMAGE, RIGHT_IMAGE, LEFT_INFO, RIGHT_INFO, EGO_ODOM, SET_SPEED, GT_HEADWAY,
@@ -216,20 +223,22 @@ class NodeEndpoints:
 # peers are wired (the simulator, the replayer) waits until the graph shows every
 # endpoint of each peer it names, not just the peer's name: a node is in the graph from
 # its first line, while perception creates its topics only after loading and preparing
-# its model. The two listen to /diagnostics for the recorder's report of the writers it
-# has matched (acc_sim.peers.MatchReports).
+# its model. Peers matching each other is invisible to a third node, so every node also
+# reports on MATCHES (outside ALL_TOPICS: a handshake, not data) how many endpoints each
+# of its contract publishers and subscriptions has matched; the gate waits for those
+# reports too (acc_sim.peers).
 NODE_ENDPOINTS: dict[str, NodeEndpoints] = {
     'sim_node': NodeEndpoints(
         publishes=(CLOCK, LEFT_IMAGE, RIGHT_IMAGE, LEFT_INFO, RIGHT_INFO, EGO_ODOM,
                    GT_LEAD_ODOM, GT_HEADWAY, SET_SPEED, DIAGNOSTICS),
-        subscribes=(HEADWAY, ACCEL_CMD, DIAGNOSTICS)),
+        subscribes=(HEADWAY, ACCEL_CMD)),
     'replay_node': NodeEndpoints(publishes=(*REPLAY_TOPICS, CLOCK, DIAGNOSTICS),
-                                 subscribes=(HEADWAY, DIAGNOSTICS)),
+                                 subscribes=(HEADWAY,)),
     'perception_node': NodeEndpoints(publishes=(HEADWAY, HEADWAY_MEMBERS, DIAGNOSTICS),
                                      subscribes=(LEFT_IMAGE, RIGHT_IMAGE)),
     'controller_node': NodeEndpoints(publishes=(ACCEL_CMD, SPEED_CMD, LEAD_STATE, DIAGNOSTICS),
                                      subscribes=(HEADWAY, EGO_ODOM, SET_SPEED)),
-    'recorder_node': NodeEndpoints(publishes=(DIAGNOSTICS,), subscribes=ALL_TOPICS),
+    'recorder_node': NodeEndpoints(publishes=(), subscribes=ALL_TOPICS),
 }
 
 # Frames.

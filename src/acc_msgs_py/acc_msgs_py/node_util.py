@@ -6,7 +6,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+import time
 from typing import Any, Callable, Sequence, TypeVar
+
+from acc_msgs_py import contract
 
 T = TypeVar('T')
 
@@ -87,6 +90,51 @@ class Counter:
     def total(self) -> int:
         """All rejections so far."""
         return sum(self.counts.values())
+
+
+class MatchReporter:
+    """Publish on :data:`contract.MATCHES` how many endpoints each of ``node``'s contract
+    publishers and subscriptions has matched: at once when a count changes (checked every
+    ``poll_s``) and every ``period_s`` anyway. Create it after the node's last contract
+    endpoint. Wall-clock timers: the handshake runs before any simulated clock exists.
+    """
+
+    def __init__(self, node: Any, poll_s: float = 0.1, period_s: float = 1.0) -> None:
+        """Start reporting for ``node``."""
+        from rclpy.clock import Clock, ClockType
+
+        self._node = node
+        self._period = period_s
+        self._topics = {node.resolve_topic_name(t.name) for t in contract.ALL_TOPICS}
+        self._pub = node.create_publisher(contract.MATCHES.python_type(), contract.MATCHES.name,
+                                          contract.MATCHES.qos.to_rclpy())
+        self._last: dict[str, int] | None = None
+        self._sent = 0.0
+        self._timer = node.create_timer(poll_s, self.report,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def counts(self) -> dict[str, int]:
+        """``readers:<topic>`` and ``writers:<topic>`` counts of the node's endpoints."""
+        out: dict[str, int] = {}
+        for pub in self._node.publishers:
+            if pub.topic_name in self._topics:
+                key = f'{contract.MATCH_READERS}{pub.topic_name}'
+                out[key] = out.get(key, 0) + pub.get_subscription_count()
+        for sub in self._node.subscriptions:
+            if sub.topic_name in self._topics:
+                key = f'{contract.MATCH_WRITERS}{sub.topic_name}'
+                out[key] = out.get(key, 0) + sub.get_publisher_count()
+        return out
+
+    def report(self) -> None:
+        """Publish the counts if they changed or ``period_s`` has passed."""
+        counts, now = self.counts(), time.monotonic()
+        if counts == self._last and now - self._sent < self._period:
+            return
+        self._last, self._sent = counts, now
+        msg = contract.MATCHES.python_type()()
+        msg.status = [diagnostic_status(self._node.get_name(), 0, 'matched endpoints', counts)]
+        self._pub.publish(msg)
 
 
 def run_node(factory: Callable[[], Any], description: str,

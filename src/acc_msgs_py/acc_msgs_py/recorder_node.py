@@ -8,20 +8,11 @@ topic is the one its publisher offered (looked up when the topic's first message
 arrives; the contract's profile if the graph does not say). The bag's finished chunks
 are flushed to disk every ``flush_period_s``; SIGINT/SIGTERM close the bag cleanly, and
 nothing already received is lost.
-
-The recorder also says on ``/diagnostics`` (status :data:`MATCH_STATUS`) how many writers
-each of its subscriptions has matched, whenever that changes and every
-``report_period_s``. A node that starts a run (the simulator, the replayer) cannot see
-whether two other nodes have matched each other; it waits for this report instead of
-guessing a settle time, so the first messages of a run are not published before the
-recorder hears them. The recorder does not record its own reports.
 """
 
 from __future__ import annotations
 
 import functools
-import time
-import uuid
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -33,17 +24,11 @@ from rclpy.node import Node
 from acc_msgs_py import contract
 from acc_msgs_py.bag import BagWriter, stamp_from_cdr
 from acc_msgs_py.errors import BagError
-from acc_msgs_py.node_util import Counter, diagnostic_status, run_node
+from acc_msgs_py.node_util import Counter, MatchReporter, run_node
 
 
 RECORDER_DEPTH = 100
 """Reader queue depth of every recorder subscription."""
-
-MATCH_STATUS = 'acc/recorder'
-"""Name of the recorder's diagnostic status; its values ``writers:<topic>`` hold each
-subscription's matched writer count (the topic as this node resolves it)."""
-
-WRITERS_KEY = 'writers:'
 
 
 def qos_from_endpoint(profile: Any, fallback: contract.QosSpec) -> contract.QosSpec:
@@ -74,58 +59,24 @@ class RecorderNode(Node):
             description='bag directory to create')).value
         flush = float(self.declare_parameter('flush_period_s', 1.0, ParameterDescriptor(
             description='wall time between flushes of finished chunks [s]')).value)
-        self._report_period = float(self.declare_parameter(
-            'report_period_s', 1.0, ParameterDescriptor(
-                description='wall time between reports of matched writers on /diagnostics '
-                            '(also sent whenever a count changes) [s]')).value)
-        if not flush > 0 or not self._report_period > 0:
-            raise ValueError('flush_period_s and report_period_s must be > 0')
         self.path = Path(out)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.writer = BagWriter(self.path)
         self.rejections = Counter(self.get_logger())
         self.received = 0
         self._closed = False
-        self._subs: list[Any] = []
         for topic in contract.ALL_TOPICS:
             # the contract's reliability and durability, with a deeper reader queue: a
             # recorder busy writing must not drop what has already arrived
             qos = contract.QosSpec(max(topic.qos.depth, RECORDER_DEPTH), topic.qos.reliability,
                                    topic.qos.durability)
-            self._subs.append(self.create_subscription(
-                topic.python_type(), topic.name, functools.partial(self.on_message, topic),
-                qos.to_rclpy(), raw=True))
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._flush_timer = self.create_timer(flush, self.writer.flush, clock=steady)
-        self._diag_pub = self.create_publisher(contract.DIAGNOSTICS.python_type(),
-                                               contract.DIAGNOSTICS.name,
-                                               contract.DIAGNOSTICS.qos.to_rclpy())
-        self._reported: dict[str, int] | None = None
-        # our reports carry this hardware id, so the recorder knows them when they come back
-        self._token = f'acc-recorder-{uuid.uuid4().hex}'
-        self._token_bytes = self._token.encode()
-        self._last_report = 0.0
-        self._match_timer = self.create_timer(0.1, self._report_matches, clock=steady)
+            self.create_subscription(topic.python_type(), topic.name,
+                                     functools.partial(self.on_message, topic),
+                                     qos.to_rclpy(), raw=True)
+        self._flush_timer = self.create_timer(flush, self.writer.flush,
+                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._matches = MatchReporter(self)
         self.get_logger().info(f'recording to {self.path}')
-
-    def matched_writers(self) -> dict[str, int]:
-        """Matched writer count of each subscription, by resolved topic name."""
-        return {sub.topic_name: sub.get_publisher_count() for sub in self._subs}
-
-    def _report_matches(self) -> None:
-        if self._closed:
-            return
-        counts = self.matched_writers()
-        now = time.monotonic()
-        if counts == self._reported and now - self._last_report < self._report_period:
-            return
-        self._reported, self._last_report = counts, now
-        msg = contract.DIAGNOSTICS.python_type()()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [diagnostic_status(MATCH_STATUS, 0, 'recording', {
-            'received': self.received, **{f'{WRITERS_KEY}{t}': n for t, n in counts.items()}},
-            hardware_id=self._token)]
-        self._diag_pub.publish(msg)
 
     def _register(self, topic: contract.Topic) -> None:
         qos = topic.qos
@@ -158,8 +109,6 @@ class RecorderNode(Node):
         """Write one serialized message."""
         if self._closed:
             return
-        if topic is contract.DIAGNOSTICS and self._token_bytes in data:
-            return  # our own report: not part of the recording
         try:
             if topic.name not in self.writer.counts:
                 self._register(topic)

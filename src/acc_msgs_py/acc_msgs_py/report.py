@@ -123,6 +123,53 @@ def _diag_values(s: RunSeries, name: str, key: str) -> list[float]:
     return out
 
 
+DEFAULT_STOP_DISTANCE_M = 15.0
+"""d_s assumed for a bag whose controller diagnostics do not carry it (the controller's
+default)."""
+DEFAULT_TIME_HEADWAY_S = 0.0
+"""T_s assumed likewise."""
+DEFAULT_TRAINED_RANGE_M = (1.0, 25.0)
+"""The model's trained range assumed for a bag whose perception diagnostics do not carry
+it (the shipped models' range)."""
+
+
+@dataclass(frozen=True)
+class RunParams:
+    """The parameters a run's metrics depend on, as the run itself reported them."""
+
+    stop_distance_m: float
+    time_headway_s: float
+    trained_range_m: tuple[float, float]
+    spacing_from: str           # 'bag' (controller diagnostics), 'default' or 'argument'
+    trained_range_from: str     # 'bag' (perception diagnostics) or 'default'
+
+
+def _last_value(s: RunSeries, name: str, key: str) -> float | None:
+    values = [v for v in _diag_values(s, name, key) if math.isfinite(v)]
+    return values[-1] if values else None
+
+
+def run_params(series: RunSeries, *, stop_distance_m: float | None = None,
+               time_headway_s: float | None = None) -> RunParams:
+    """d_s, T_s and the trained range of the run in ``series``: given arguments win,
+    then what the controller's and perception's diagnostics in the bag say, then the
+    defaults above (and the result says which)."""
+    ds = _last_value(series, 'acc/controller', 'stop_distance_m')
+    ts = _last_value(series, 'acc/controller', 'time_headway_s')
+    spacing_from = 'bag' if ds is not None and ts is not None else 'default'
+    if stop_distance_m is not None or time_headway_s is not None:
+        spacing_from = 'argument'
+    ds = stop_distance_m if stop_distance_m is not None else (
+        ds if ds is not None else DEFAULT_STOP_DISTANCE_M)
+    ts = time_headway_s if time_headway_s is not None else (
+        ts if ts is not None else DEFAULT_TIME_HEADWAY_S)
+    lo = _last_value(series, 'acc/perception', 'trained_min_m')
+    hi = _last_value(series, 'acc/perception', 'trained_max_m')
+    if lo is not None and hi is not None and lo < hi:
+        return RunParams(ds, ts, (lo, hi), spacing_from, 'bag')
+    return RunParams(ds, ts, DEFAULT_TRAINED_RANGE_M, spacing_from, 'default')
+
+
 @dataclass(frozen=True)
 class FrameMetrics:
     """Per-frame safety and comfort quantities of a run (ground truth, 10 Hz frames)."""
@@ -170,17 +217,19 @@ def collision(series: RunSeries, fm: FrameMetrics | None = None) -> tuple[bool, 
     return collided, None
 
 
-def lead_state_metrics(s: RunSeries, fm: FrameMetrics) -> dict[str, Any]:
+def lead_state_metrics(s: RunSeries, fm: FrameMetrics,
+                       range_max_m: float = DEFAULT_TRAINED_RANGE_M[1]) -> dict[str, Any]:
     """The controller's lead state (``/acc/lead``) against the truth: gap and relative
     speed errors over the frames it called in range (its gap within the perception's
-    range), and the 2-sigma coverage of the relative speed there."""
+    range, and the true gap within ``range_max_m``), and the 2-sigma coverage of the
+    relative speed there."""
     t = np.array(s.lead_est_t)
     gap_true = np.interp(t, fm.t, fm.d)
     rel_true = np.interp(t, s.lead_t, s.lead_v) - np.interp(t, s.ego_t, s.ego_v)
     gap_err = np.array(s.lead_est_gap) - gap_true
     rel_err = np.array(s.lead_est_rel) - rel_true
     rel_sd = np.sqrt(np.maximum(np.array(s.lead_est_rel_var), 0.0))
-    inside = np.array(s.lead_est_in_range) & (gap_true <= 25.0)
+    inside = np.array(s.lead_est_in_range) & (gap_true <= range_max_m)
     out: dict[str, Any] = {'count': int(t.size), 'in_range_count': int(inside.sum())}
     if inside.any():
         out.update(gap_rmse_in_range_m=float(np.sqrt(np.mean(gap_err[inside] ** 2))),
@@ -190,14 +239,22 @@ def lead_state_metrics(s: RunSeries, fm: FrameMetrics) -> dict[str, Any]:
     return out
 
 
-def summarize(series: RunSeries, *, stop_distance_m: float = 15.0,
-              time_headway_s: float = 0.0) -> dict[str, Any]:
-    """Compute the run metrics (see the module docstring)."""
+def summarize(series: RunSeries, *, stop_distance_m: float | None = None,
+              time_headway_s: float | None = None) -> dict[str, Any]:
+    """Compute the run metrics (see the module docstring) with the run's own d_s, T_s
+    and trained range (:func:`run_params`)."""
     s = series
-    fm = frame_metrics(s, stop_distance_m=stop_distance_m, time_headway_s=time_headway_s)
+    rp = run_params(s, stop_distance_m=stop_distance_m, time_headway_s=time_headway_s)
+    fm = frame_metrics(s, stop_distance_m=rp.stop_distance_m, time_headway_s=rp.time_headway_s)
     t, d, v, vl, n = fm.t, fm.d, fm.v, fm.v_lead, fm.t.size
     out: dict[str, Any] = {'duration_s': float(t[-1] - t[0]) if n else 0.0, 'samples': n,
-                           'bag_truncated': s.truncated}
+                           'bag_truncated': s.truncated,
+                           'spacing': {'stop_distance_m': rp.stop_distance_m,
+                                       'time_headway_s': rp.time_headway_s,
+                                       'from': rp.spacing_from},
+                           'trained_range_m': {'min': rp.trained_range_m[0],
+                                               'max': rp.trained_range_m[1],
+                                               'from': rp.trained_range_from}}
     sim_final = (s.diagnostics.get('acc/sim') or [{}])[-1]
     out['collision'], out['collision_time_s'] = collision(s, fm)
     if n:
@@ -230,8 +287,9 @@ def summarize(series: RunSeries, *, stop_distance_m: float = 15.0,
                              'mean_sigma_m': float(np.mean(sd)),
                              'coverage_1sigma': float(np.mean(np.abs(err) <= sd)),
                              'coverage_2sigma': float(np.mean(np.abs(err) <= 2 * sd))}
-        # the ensemble is trained on 1-25 m; report that range on its own as well
-        inside = (truth >= 1.0) & (truth <= 25.0)
+        # the model's trained range on its own as well
+        lo, hi = rp.trained_range_m
+        inside = (truth >= lo) & (truth <= hi)
         if inside.any():
             out['estimation'].update({
                 'in_range_count': int(inside.sum()),
@@ -240,7 +298,7 @@ def summarize(series: RunSeries, *, stop_distance_m: float = 15.0,
                 'in_range_coverage_1sigma': float(np.mean(np.abs(err[inside]) <= sd[inside])),
                 'in_range_coverage_2sigma': float(np.mean(np.abs(err[inside]) <= 2 * sd[inside]))})
     if s.lead_est_t and n and len(s.lead_t) and len(s.ego_t):
-        out['lead_state'] = lead_state_metrics(s, fm)
+        out['lead_state'] = lead_state_metrics(s, fm, rp.trained_range_m[1])
     out['missed_deadlines'] = {
         'estimates': int(float(sim_final.get('missed_estimate_deadlines', 0) or 0)),
         'commands': int(float(sim_final.get('missed_command_deadlines', 0) or 0))}
@@ -255,7 +313,7 @@ def summarize(series: RunSeries, *, stop_distance_m: float = 15.0,
 
 
 def plot_run(series: RunSeries, path: Path | str, *, title: str = '',
-             stop_distance_m: float = 15.0, time_headway_s: float = 0.0) -> Path:
+             stop_distance_m: float | None = None, time_headway_s: float | None = None) -> Path:
     """Draw the paper's Fig. 5 panels: (a) estimate vs truth with 1/2/3-sigma bands,
     (b) unsafe region and trajectory, (c) lead and ego speeds, (d) commanded acceleration."""
     import matplotlib
@@ -264,6 +322,8 @@ def plot_run(series: RunSeries, path: Path | str, *, title: str = '',
     import matplotlib.pyplot as plt
 
     s = series
+    rp = run_params(series, stop_distance_m=stop_distance_m, time_headway_s=time_headway_s)
+    stop_distance_m, time_headway_s = rp.stop_distance_m, rp.time_headway_s
     lead_panel = bool(s.lead_est_t)
     fig, ax = plt.subplots(5 if lead_panel else 4, 1, figsize=(8, 13.5 if lead_panel else 11),
                            sharex=False)
@@ -329,7 +389,7 @@ def plot_run(series: RunSeries, path: Path | str, *, title: str = '',
 
 
 def report(bag: Path | str, *, out_dir: Path | str | None = None, title: str = '',
-           stop_distance_m: float = 15.0, time_headway_s: float = 0.0,
+           stop_distance_m: float | None = None, time_headway_s: float | None = None,
            plot: bool = True) -> dict[str, Any]:
     """Write ``summary.json`` (and ``run.png``) for ``bag`` into ``out_dir``; return the summary."""
     series = read_series(bag)

@@ -17,7 +17,7 @@ from rclpy.node import Node
 
 from acc_msgs_py import contract, convert
 from acc_msgs_py.errors import ContractError
-from acc_msgs_py.node_util import Counter, declare_dataclass, run_node
+from acc_msgs_py.node_util import Counter, MatchReporter, declare_dataclass, run_node
 from acc_perception.diagnostics import PairStats, estimate_messages
 from acc_perception.errors import PerceptionError
 from acc_perception.inference import HeadwayEstimator, InferenceOptions, PairEstimate
@@ -93,6 +93,7 @@ class PerceptionNode(Node):
         self.diag_pub = self.create_publisher(contract.DIAGNOSTICS.python_type(),
                                               contract.DIAGNOSTICS.name,
                                               contract.DIAGNOSTICS.qos.to_rclpy())
+        self._matches = MatchReporter(self)
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name='perception-worker', daemon=True)
         self._worker.start()

@@ -39,7 +39,7 @@ import numpy as np
 from acc_controller.profiles import profile_params
 from acc_controller.supervisor import SupervisorParams
 from acc_msgs_py.report import (
-    RunSeries, collision, frame_metrics, plot_run, read_series, summarize,
+    RunSeries, collision, frame_metrics, plot_run, read_series, run_params, summarize,
 )
 from acc_sim.engine import EnsemblePerception, OraclePerception, Perception, run_in_process
 from acc_sim.plant import PlantParams
@@ -150,12 +150,14 @@ def full_braking_collision(scenario: Scenario, sim_params: SimParams | None = No
     return open_loop_collision(scenario, params.plant.accel_min_mps2, params)
 
 
-def _pooled(series: list[RunSeries], d_s: float = 15.0,
+def _pooled(series: list[RunSeries],
             unavoidable: list[bool] | None = None) -> dict[str, Any]:
     ttc, tts, acc, jerk, unsafe, rmse, collisions, min_d = [], [], [], [], [], [], 0, []
     avoidable_collisions: list[int] = []
     for k, s in enumerate(series):
-        fm = frame_metrics(s, stop_distance_m=d_s)
+        rp = run_params(s)   # each run's own d_s and T_s, from its bag
+        fm = frame_metrics(s, stop_distance_m=rp.stop_distance_m,
+                           time_headway_s=rp.time_headway_s)
         t, d, v, vl, safe = fm.t, fm.d, fm.v, fm.v_lead, fm.safe
         ttc.append(fm.ttc)
         tts.append(float(t[np.argmax(safe)] - t[0]) if safe.any() else math.inf)

@@ -10,7 +10,7 @@ same acceleration commands from both.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
@@ -88,15 +88,17 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
     """Run ``scenario`` closed loop in this process and record it to ``bag_path``.
 
     The controller is the scenario's profile (``controller.profile``) unless
-    ``mpc_params`` is given."""
+    ``mpc_params`` is given; the scenario's spacing keys (``controller.stop_distance_m``,
+    ``controller.time_headway_s``) apply to either."""
     if perception is None:
         if estimator is None:
             raise ValueError('give an estimator or a perception')
         perception = EnsemblePerception(estimator)
     sup_params = sup_params or SupervisorParams(set_speed_mps=scenario.set_speed_mps)
     core = SimCore(scenario, sim_params, render=perception.needs_images)
-    supervisor = Supervisor(mpc_params or profile_params(scenario.controller_profile),
-                            sup_params, filter_params)
+    mpc = replace(mpc_params or profile_params(scenario.controller_profile),
+                  **scenario.controller_overrides())
+    supervisor = Supervisor(mpc, sup_params, filter_params)
     supervisor.set_set_speed(scenario.set_speed_mps)
     rig = core.params.rig
     commands: list[tuple[int, float]] = []

@@ -10,45 +10,38 @@ from acc_msgs_py import contract
 from acc_sim.errors import SimError
 
 
-RECORDER = 'recorder_node'
-
-
 class MatchReports:
-    """The latest matched-writer counts the recorder reported on ``/diagnostics``.
+    """The latest matched-endpoint report of every node on :data:`contract.MATCHES`
+    (sent by :class:`acc_msgs_py.node_util.MatchReporter`).
 
-    Created in a node's constructor (the subscription's callback runs on the node's
-    executor); read by the loop thread through :func:`not_ready`.
+    Created in a node's constructor (the callback runs on the node's executor); read by
+    the loop thread through :func:`not_ready`.
     """
 
     def __init__(self, node: Any) -> None:
-        """Subscribe ``node`` to the diagnostics topic."""
-        from acc_msgs_py.recorder_node import MATCH_STATUS, WRITERS_KEY
-
-        self._status, self._key = MATCH_STATUS, WRITERS_KEY
+        """Subscribe ``node`` to the reports."""
         self._lock = threading.Lock()
-        self._counts: dict[str, int] | None = None
-        node.create_subscription(contract.DIAGNOSTICS.python_type(), contract.DIAGNOSTICS.name,
-                                 self.on_diagnostics, contract.DIAGNOSTICS.qos.to_rclpy())
+        self._reports: dict[str, dict[str, int]] = {}
+        node.create_subscription(contract.MATCHES.python_type(), contract.MATCHES.name,
+                                 self.on_report, contract.MATCHES.qos.to_rclpy())
 
-    def on_diagnostics(self, msg: Any) -> None:
-        """Keep the counts of the newest recorder status (other statuses are ignored)."""
+    def on_report(self, msg: Any) -> None:
+        """Keep each node's newest counts (values that are not counts are ignored)."""
         for status in msg.status:
-            if status.name != self._status:
-                continue
             counts: dict[str, int] = {}
             for kv in status.values:
-                if kv.key.startswith(self._key):
-                    try:
-                        counts[kv.key[len(self._key):]] = int(kv.value)
-                    except ValueError:
-                        continue
+                try:
+                    counts[kv.key] = int(kv.value)
+                except ValueError:
+                    continue
             with self._lock:
-                self._counts = counts
+                self._reports[status.name] = counts
 
-    def counts(self) -> dict[str, int] | None:
-        """Matched writers per resolved topic name; None before the first report."""
+    def get(self, name: str) -> dict[str, int] | None:
+        """The node ``name``'s newest counts; None before its first report."""
         with self._lock:
-            return None if self._counts is None else dict(self._counts)
+            got = self._reports.get(name)
+            return None if got is None else dict(got)
 
 
 def not_ready(node: Any, names: Iterable[str],
@@ -59,10 +52,10 @@ def not_ready(node: Any, names: Iterable[str],
     (:data:`acc_msgs_py.contract.NODE_ENDPOINTS`), the graph shows every one of them;
     ``node``'s own contract publishers and subscriptions must also have matched (same
     topic, compatible QoS) at least as many endpoints as the ready peers offer. With
-    ``reports`` and the recorder among ``names``, the recorder must also have reported
-    matching every writer that ``node`` and the other named peers have on each topic
-    (peers matching each other is invisible to ``node``; this closes that gap for the
-    one peer that must hear everything). An empty list means ready. Peers without a contract entry are checked by name only. Topic
+    ``reports``, each peer with a contract entry must also have reported matching every
+    endpoint that ``node`` and the other named peers have on its topics: peers matching
+    each other is invisible to ``node``, and without this the first estimate of a run
+    could go out before the controller hears perception. An empty list means ready. Peers without a contract entry are checked by name only. Topic
     names go through ``node``'s own remapping rules, so a stack remapped consistently
     (the same ``-r`` rules for every node) is checked on its real names.
     """
@@ -86,8 +79,11 @@ def not_ready(node: Any, names: Iterable[str],
                 need[real] = need.get(real, 0) + 1
                 if name not in {info.node_name for info in lookup(real)}:
                     problems.append(f'{name} does not {kind} {real} yet')
-    if reports is not None and RECORDER in wanted and RECORDER in present:
-        problems += _recorder_gaps(node, wanted, resolved.values(), reports)
+    if reports is not None:
+        group = set(wanted) | {node.get_name()}
+        for name in wanted:
+            if name in present and name in contract.NODE_ENDPOINTS:
+                problems += _peer_gaps(node, name, group, resolved, reports)
     for pub in node.publishers:
         got, want = pub.get_subscription_count(), need_subs.get(pub.topic_name, 0)
         if pub.topic_name in ours and got < want:
@@ -99,25 +95,33 @@ def not_ready(node: Any, names: Iterable[str],
     return problems
 
 
-def _recorder_gaps(node: Any, wanted: tuple[str, ...], topics: Iterable[str],
-                   reports: MatchReports) -> list[str]:
-    counts = reports.counts()
-    if counts is None:
-        return [f'{RECORDER} has not reported its matched writers yet']
-    writers = (set(wanted) | {node.get_name()}) - {RECORDER}
+def _peer_gaps(node: Any, name: str, group: set[str], resolved: dict[str, str],
+               reports: MatchReports) -> list[str]:
+    """What the peer ``name`` reports it has not matched yet among the endpoints that the
+    nodes of ``group`` have in the graph."""
+    report = reports.get(name)
+    if report is None:
+        return [f'{name} has not reported its matched endpoints yet']
+    ends = contract.NODE_ENDPOINTS[name]
     gaps = []
-    for real in dict.fromkeys(topics):
-        want = sum(info.node_name in writers for info in node.get_publishers_info_by_topic(real))
-        got = counts.get(real, 0)
-        if got < want:
-            gaps.append(f'{RECORDER} matched {got} of {want} writers on {real}')
+    for kind, topics, lookup, key, other in (
+            ('publisher', ends.publishes, node.get_subscriptions_info_by_topic,
+             contract.MATCH_READERS, 'readers'),
+            ('subscription', ends.subscribes, node.get_publishers_info_by_topic,
+             contract.MATCH_WRITERS, 'writers')):
+        for topic in topics:
+            real = resolved[topic.name]
+            want = sum(info.node_name in group for info in lookup(real))
+            got = report.get(f'{key}{real}', 0)
+            if got < want:
+                gaps.append(f'{name}\'s {real} {kind} matched {got} of {want} {other}')
     return gaps
 
 
 def wait_for_peers(node: Any, names: Iterable[str], timeout_s: float, settle_s: float,
                    stop: threading.Event, reports: MatchReports | None = None) -> None:
-    """Block until :func:`not_ready` is empty for ``names``, then ``settle_s`` more (for
-    the peers to match each other's endpoints, which this node cannot see).
+    """Block until :func:`not_ready` is empty for ``names``, then ``settle_s`` more (a
+    margin; with ``reports`` the peers' mutual matching is already checked).
 
     Raises:
         SimError: if they are not ready within ``timeout_s``; the message lists what is

@@ -21,7 +21,8 @@ from rclpy.node import Node
 from acc_msgs_py import contract, convert
 from acc_msgs_py.bag import BagReader, stamp_from_cdr
 from acc_msgs_py.errors import BagError, ContractError
-from acc_msgs_py.node_util import Counter, declare_dataclass, diagnostic_status, run_node
+from acc_msgs_py.node_util import (Counter, MatchReporter, declare_dataclass, diagnostic_status,
+                                   run_node)
 from acc_sim import messages
 from acc_sim.errors import SimError
 from acc_sim.peers import MatchReports, StampWaiter, wait_for_peers
@@ -51,8 +52,8 @@ DOCS = {'bag': 'bag directory to replay', 'mode': 'lockstep or realtime',
         'rate': 'realtime playback factor', 'deadline_s': 'lockstep wait per estimate [s]',
         'wait_for_nodes': 'nodes that must be up, with all their contract topics in the '
                           'graph, before playback',
-        'settle_s': 'extra wall time after they are ready, for peers other than the recorder '
-                    'to match each other [s]',
+        'settle_s': 'extra wall time after every peer has reported its endpoints matched '
+                    '(a margin) [s]',
         'startup_timeout_s': 'how long to wait for those nodes [s]'}
 
 
@@ -70,6 +71,7 @@ class ReplayNode(Node):
         self.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name,
                                  self.on_headway, contract.HEADWAY.qos.to_rclpy())
         self._reports = MatchReports(self)
+        self._matches = MatchReporter(self)
         self.rejections = Counter(self.get_logger())
         self.frames = 0
         self.missed = 0

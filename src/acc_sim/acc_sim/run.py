@@ -85,6 +85,8 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
         graph.start('controller_node', 'acc_controller', 'controller_node',
                     [*_params('acc_controller', 'controller.yaml'), *sim_time,
                      '-p', f'profile:={scenario.controller_profile}',
+                     *[a for k, v in scenario.controller_overrides().items()
+                       for a in ('-p', f'{k}:={v}')],
                      '-p', f'set_speed_mps:={scenario.set_speed_mps}',
                      '-p', f'odom_qos:={qos}',
                      *(['-p', 'command_rate_hz:=0.0'] if lockstep else []),

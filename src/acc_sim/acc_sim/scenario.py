@@ -7,13 +7,15 @@ A scenario is a YAML mapping with these keys (all SI units):
 ``lead`` (a profile mapping, see :func:`acc_sim.profiles.build_profile`),
 ``camera`` (``vehicle``: sedan|firetruck, ``weather``: ClearNoon|HardRainSunset|Fog|
 ClearNight), ``seed`` (int) and ``controller`` (``profile``: safe|paper, the controller
-profile the run uses, default safe; see :mod:`acc_controller.profiles`). Unknown keys and out-of-range values are rejected with
+profile the run uses, default safe, see :mod:`acc_controller.profiles`; optionally
+``stop_distance_m`` d_s and ``time_headway_s`` T_s of the safe spacing d_s + T_s v, which
+the run's metrics then use too). Unknown keys and out-of-range values are rejected with
 :class:`~acc_sim.errors.ScenarioError` naming the key. Relative paths (``lead.csv``,
 ``lead.directory``) are resolved against the scenario file's folder.
 
 Overrides change a loaded scenario without writing a new file: ``KEY=VALUE`` strings
 (the sim node's ``scenario_set`` parameter, ``acc run --set``), where KEY is a top-level
-key or ``camera.vehicle``, ``camera.weather``, ``controller.profile`` or ``lead.<key>``, and VALUE is read as
+key or ``camera.<key>``, ``controller.<key>`` or ``lead.<key>``, and VALUE is read as
 YAML (``seed=3`` is an integer, ``camera.weather=Fog`` a string, ``lead={profile:
 constant, speed_mps: 20}`` a mapping). ``lead.profile=...`` starts a new lead mapping
 (the old profile's keys do not carry over) before the other ``lead.*`` overrides apply;
@@ -40,6 +42,7 @@ from acc_sim.render import VehicleModel, WeatherName
 SCENARIO_DIR = Path(__file__).resolve().parent / 'scenarios'
 _KEYS = {'name', 'duration_s', 'set_speed_mps', 'initial_headway_m',
          'initial_relative_speed_mps', 'lead', 'camera', 'seed', 'controller'}
+_CONTROLLER_KEYS = {'profile', 'stop_distance_m', 'time_headway_s'}
 _PATH_KEYS = ('csv', 'directory')    # lead keys that name files
 
 
@@ -58,6 +61,8 @@ class Scenario:
     seed: int = 0
     base_dir: Path | None = None
     controller_profile: str = DEFAULT_PROFILE
+    stop_distance_m: float | None = None
+    time_headway_s: float | None = None
     profile: SpeedProfile = field(default=None, compare=False, repr=False)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
@@ -79,6 +84,10 @@ class Scenario:
         except ParameterError as exc:
             raise bad('controller.profile', f'must be one of {", ".join(sorted(PROFILES))}, '
                       f'got {self.controller_profile!r}') from exc
+        for key in ('stop_distance_m', 'time_headway_s'):
+            val = getattr(self, key)
+            if val is not None and not (math.isfinite(val) and 0 <= val <= 100):
+                raise bad(f'controller.{key}', f'must be in [0, 100], got {val}')
         if self.profile is None:
             try:
                 object.__setattr__(self, 'profile', build_profile(self.lead,
@@ -87,6 +96,11 @@ class Scenario:
                 raise ScenarioError(f'scenario {self.name!r}: {exc}') from exc
         if self.initial_ego_speed_mps < 0:
             raise bad('initial_relative_speed_mps', 'makes the initial ego speed negative')
+
+    def controller_overrides(self) -> dict[str, float]:
+        """The controller parameters this scenario sets beyond its profile."""
+        return {k: v for k, v in (('stop_distance_m', self.stop_distance_m),
+                                  ('time_headway_s', self.time_headway_s)) if v is not None}
 
     @property
     def initial_lead_speed_mps(self) -> float:
@@ -109,7 +123,9 @@ class Scenario:
                 'initial_relative_speed_mps': self.initial_relative_speed_mps,
                 'lead': lead,
                 'camera': {'vehicle': self.vehicle.value, 'weather': self.weather.value},
-                'seed': self.seed, 'controller': {'profile': self.controller_profile}}
+                'seed': self.seed,
+                'controller': {'profile': self.controller_profile,
+                               **self.controller_overrides()}}
 
 
 def scenario_from_dict(data: Any, *, base_dir: Path | None = None,
@@ -133,8 +149,9 @@ def scenario_from_dict(data: Any, *, base_dir: Path | None = None,
     if not isinstance(data['lead'], dict):
         raise ScenarioError('lead must be a mapping with a profile key')
     controller = data.get('controller', {}) or {}
-    if not isinstance(controller, dict) or set(controller) - {'profile'}:
-        raise ScenarioError('controller must be a mapping with the key profile only')
+    if not isinstance(controller, dict) or set(controller) - _CONTROLLER_KEYS:
+        raise ScenarioError(f'controller must be a mapping with the keys '
+                            f'{", ".join(sorted(_CONTROLLER_KEYS))} only')
     controller_profile = controller.get('profile', DEFAULT_PROFILE)
     if not isinstance(controller_profile, str):
         raise ScenarioError(f'controller.profile must be a string, got {controller_profile!r}')
@@ -155,13 +172,20 @@ def scenario_from_dict(data: Any, *, base_dir: Path | None = None,
             raise ScenarioError(f'{key} must be a number, got {val!r}')
         return float(val)
 
+    spacing: dict[str, float | None] = {}
+    for key in ('stop_distance_m', 'time_headway_s'):
+        val = controller.get(key)
+        if val is not None and (isinstance(val, bool) or not isinstance(val, (int, float))):
+            raise ScenarioError(f'controller.{key} must be a number, got {val!r}')
+        spacing[key] = None if val is None else float(val)
     seed = data.get('seed', 0)
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise ScenarioError(f'seed must be an integer, got {seed!r}')
     return Scenario(str(data['name']), num('duration_s'), num('set_speed_mps'),
                     num('initial_headway_m'), num('initial_relative_speed_mps', 0.0),
                     dict(data['lead']), vehicle, weather, seed, base_dir,
-                    controller_profile, profile)  # type: ignore[arg-type]
+                    controller_profile, spacing['stop_distance_m'], spacing['time_headway_s'],
+                    profile)  # type: ignore[arg-type]
 
 
 def parse_overrides(items: Sequence[str]) -> list[tuple[tuple[str, ...], Any]]:

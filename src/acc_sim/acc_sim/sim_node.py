@@ -26,7 +26,7 @@ from rclpy.node import Node
 
 from acc_msgs_py import contract, convert
 from acc_msgs_py.errors import ContractError
-from acc_msgs_py.node_util import Counter, declare_dataclass, run_node
+from acc_msgs_py.node_util import Counter, MatchReporter, declare_dataclass, run_node
 from acc_sim import messages
 from acc_sim.errors import SimError
 from acc_sim.peers import MatchReports, StampWaiter, wait_for_peers
@@ -47,6 +47,7 @@ class SimNodeParams:
     startup_timeout_s: float = 60.0
     settle_s: float = 1.0
     exit_on_finish: bool = True
+    strict_lockstep: bool = True
 
     def __post_init__(self) -> None:
         """Validate."""
@@ -66,9 +67,12 @@ DOCS = {'scenario': 'shipped scenario name or path to a scenario YAML',
         'wait_for_nodes': 'nodes that must be up, with every contract topic they publish or '
                           'subscribe to in the graph, before the simulation starts',
         'startup_timeout_s': 'how long to wait for those nodes [s]',
-        'settle_s': 'extra wall time after they are ready, for peers other than the recorder '
-                    'to match each other [s]',
-        'exit_on_finish': 'shut down when the scenario ends'}
+        'settle_s': 'extra wall time after every peer has reported its endpoints matched '
+                    '(a margin) [s]',
+        'exit_on_finish': 'shut down when the scenario ends',
+        'strict_lockstep': 'lockstep: a missed estimate or command deadline ends the run with '
+                           'an error and a non-zero exit (the run would no longer be the '
+                           'in-process one); false: count it and go on'}
 
 
 class SimNode(Node):
@@ -91,9 +95,11 @@ class SimNode(Node):
         self.create_subscription(contract.ACCEL_CMD.python_type(), contract.ACCEL_CMD.name,
                                  self.on_accel_cmd, contract.ACCEL_CMD.qos.to_rclpy())
         self._reports = MatchReports(self)
+        self._matches = MatchReporter(self)
         self.missed_estimates = 0
         self.missed_commands = 0
         self.finished = threading.Event()
+        self.error: str | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='sim-loop', daemon=True)
         self._thread.start()
@@ -126,6 +132,7 @@ class SimNode(Node):
                            self.params.settle_s, self._stop, self._reports)
             self._simulate()
         except SimError as exc:
+            self.error = str(exc)
             self.get_logger().error(str(exc))
             self._final_diagnostics(f'error: {exc}')
         finally:
@@ -147,13 +154,13 @@ class SimNode(Node):
             if lockstep:
                 if self._estimates.wait(frame.stamp_ns, self.params.deadline_s, self._stop) is None:
                     self.missed_estimates += 1
-                    self.get_logger().warning(f'missed estimate deadline at {frame.stamp_ns} ns')
+                    self._missed('estimate', frame.stamp_ns)
                 self._publish(contract.CLOCK, messages.clock(frame.stamp_ns))
                 if frame.is_control_tick:
                     cmd = self._commands.wait(frame.stamp_ns, self.params.deadline_s, self._stop)
                     if cmd is None:
                         self.missed_commands += 1
-                        self.get_logger().warning(f'missed command deadline at {frame.stamp_ns} ns')
+                        self._missed('command', frame.stamp_ns)
                     else:
                         core.set_command(cmd)
             elif self._latest_cmd is not None:
@@ -169,6 +176,15 @@ class SimNode(Node):
         self._final_diagnostics(outcome)
         self.get_logger().info(f'scenario {self.scenario.name} {outcome} at '
                                f'{core.stamp_ns / 1e9:.2f} s')
+
+    def _missed(self, what: str, stamp_ns: int) -> None:
+        text = (f'missed {what} deadline at {stamp_ns} ns ({self.params.deadline_s:g} s '
+                f'wall without the {what} for this stamp)')
+        if self._stop.is_set():
+            return
+        if self.params.strict_lockstep:
+            raise SimError(f'{text}; strict_lockstep ends the run')
+        self.get_logger().warning(text)
 
     def _diagnostics(self, stamp_ns: int, message: str, level: int = 0) -> None:
         self._publish(contract.DIAGNOSTICS, messages.sim_diagnostics(
@@ -201,8 +217,10 @@ def main(args: list[str] | None = None) -> int:
             threading.Thread(target=watch, daemon=True).start()
         return node
 
-    return run_node(factory, 'Car-following simulator with stereo cameras (publishes the '
-                             'contract topics; lockstep or real time).', args)
+    status = run_node(factory, 'Car-following simulator with stereo cameras (publishes the '
+                               'contract topics; lockstep or real time).', args)
+    # an aborted run (peers never ready, a strict lockstep deadline missed) is a failure
+    return 1 if holder and holder[0].error is not None else status
 
 
 if __name__ == '__main__':

@@ -9,3 +9,4 @@ sim_node:
     startup_timeout_s: 60.0
     settle_s: 1.0
     exit_on_finish: true
+    strict_lockstep: true   # lockstep: a missed deadline fails the run (non-zero exit)

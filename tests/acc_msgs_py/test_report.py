@@ -1,0 +1,60 @@
+"""Run metrics use the run's own parameters (d_s, T_s, trained range), read from its bag."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acc_msgs_py.report import (
+    DEFAULT_TRAINED_RANGE_M, RunSeries, read_series, run_params, summarize,
+)
+from acc_sim.engine import OraclePerception, run_in_process
+from acc_sim.scenario import scenario_from_dict
+
+
+def test_unsafe_share_uses_the_time_headway_the_run_was_given(tmp_path: Path) -> None:
+    """A run with T_s = 1.5 s (scenario key controller.time_headway_s): the summary's
+    unsafe share is the share of frames with d < d_s + 1.5 v, computed here directly from
+    the recorded truth, and it differs from the T_s = 0 share."""
+    scenario = scenario_from_dict({
+        'name': 'spacing', 'duration_s': 6.0, 'set_speed_mps': 10.0,
+        'initial_headway_m': 22.0, 'initial_relative_speed_mps': 0.0,
+        'lead': {'profile': 'constant', 'speed_mps': 10.0},
+        'controller': {'time_headway_s': 1.5}})
+    bag = tmp_path / 'bag'
+    run_in_process(scenario, bag, perception=OraclePerception(), record_images=False)
+    series = read_series(bag)
+    summary = summarize(series)
+    assert summary['spacing'] == {'stop_distance_m': 15.0, 'time_headway_s': 1.5,
+                                  'from': 'bag'}
+    n = min(len(series.gt_d), len(series.ego_v))
+    d, v = np.array(series.gt_d[:n]), np.array(series.ego_v[:n])
+    want = float(np.mean(d < 15.0 + 1.5 * v))
+    assert summary['unsafe_share'] == pytest.approx(want)
+    assert want > 0.2
+    zero = summarize(series, time_headway_s=0.0)
+    assert zero['spacing']['from'] == 'argument'
+    assert zero['unsafe_share'] == pytest.approx(float(np.mean(d < 15.0))) and \
+        zero['unsafe_share'] < summary['unsafe_share']
+
+
+def test_run_params_fall_back_to_defaults_and_read_perceptions_range() -> None:
+    """Without diagnostics the defaults apply and say so; perception's trained range in
+    the bag replaces the default one (an inverted range is ignored)."""
+    empty = run_params(RunSeries())
+    assert (empty.stop_distance_m, empty.time_headway_s, empty.spacing_from) == (
+        15.0, 0.0, 'default')
+    assert empty.trained_range_m == DEFAULT_TRAINED_RANGE_M
+    assert empty.trained_range_from == 'default'
+    s = RunSeries(diagnostics={
+        'acc/perception': [{'trained_min_m': '2', 'trained_max_m': '60'}],
+        'acc/controller': [{'stop_distance_m': '10', 'time_headway_s': 'nan'},
+                           {'stop_distance_m': '12', 'time_headway_s': '1'}]})
+    rp = run_params(s)
+    assert (rp.stop_distance_m, rp.time_headway_s, rp.spacing_from) == (12.0, 1.0, 'bag')
+    assert rp.trained_range_m == (2.0, 60.0) and rp.trained_range_from == 'bag'
+    bad = RunSeries(diagnostics={'acc/perception': [{'trained_min_m': '30',
+                                                     'trained_max_m': '20'}]})
+    assert run_params(bad).trained_range_from == 'default'
