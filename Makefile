@@ -2,7 +2,7 @@
 PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
-PKGS := src/acc_msgs_py src/acc_controller src/acc_perception src/acc_sim
+PKGS := src/acc_msgs_py src/acc_controller src/acc_perception src/acc_sim src/acc_bringup
 STAMP := $(VENV)/.setup-stamp
 SETUP_INPUTS := requirements.txt requirements-nodeps.txt $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
 

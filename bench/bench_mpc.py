@@ -200,7 +200,7 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
     (``private_osqp``: the baseline with osqp's private compiled object)."""
     from acc_controller.profiles import profile_params
     from acc_controller.supervisor import Supervisor, SupervisorParams
-    from acc_sim.cases import batch_scenarios
+    from acc_bringup.cases import batch_scenarios
     from acc_sim.simcore import SimCore
 
     rng = np.random.default_rng(seed)

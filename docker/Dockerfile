@@ -15,4 +15,4 @@ COPY src /ws/src
 RUN source /opt/ros/jazzy/setup.bash && colcon build --base-paths src
 ENV ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 CMD source /opt/ros/jazzy/setup.bash && source /ws/install/setup.bash && \
-    /ws/install/acc_msgs_py/lib/acc_msgs_py/acc run --out /ws/bags/demo
+    /ws/install/acc_bringup/lib/acc_bringup/acc run --out /ws/bags/demo

@@ -22,7 +22,7 @@ from acc_msgs_py import contract
 from acc_msgs_py.bag import BagReader, read_messages
 from acc_sim.scenario import load_scenario
 
-ACC = [sys.executable, '-m', 'acc_msgs_py.cli']
+ACC = [sys.executable, '-m', 'acc_bringup.cli']
 NODE_NAMES = ('sim_node', 'perception_node', 'controller_node', 'recorder_node', 'replay_node')
 
 

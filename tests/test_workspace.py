@@ -11,12 +11,13 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ('acc_msgs_py', 'acc_sim', 'acc_perception', 'acc_controller')
+PACKAGES = ('acc_msgs_py', 'acc_sim', 'acc_perception', 'acc_controller', 'acc_bringup')
 EXECUTABLES = {
-    'acc_msgs_py': {'acc', 'recorder_node'},
+    'acc_msgs_py': {'recorder_node'},
     'acc_sim': {'sim_node', 'replay_node'},
     'acc_perception': {'perception_node'},
     'acc_controller': {'controller_node'},
+    'acc_bringup': {'acc'},
 }
 
 
@@ -83,11 +84,12 @@ def test_packages_are_ament_python() -> None:
         assert root.find('export/build_type').text == 'ament_python'  # type: ignore[union-attr]
         assert f'$base/lib/{pkg}' in (ROOT / 'src' / pkg / 'setup.cfg').read_text()
         assert (ROOT / 'src' / pkg / 'resource' / pkg).exists()
-        assert list((ROOT / 'src' / pkg / 'config').glob('*.yaml')) or pkg == 'acc_msgs_py'
+        assert list((ROOT / 'src' / pkg / 'config').glob('*.yaml')) or pkg in ('acc_msgs_py',
+                                                                                'acc_bringup')
 
 
 def test_packages_type_check(tmp_path: Path) -> None:
-    """mypy finds no type error in the four packages (their own code; third-party
+    """mypy finds no type error in the five packages (their own code; third-party
     libraries without type information are taken as they are)."""
     paths = [str(ROOT / 'src' / p / p) for p in PACKAGES]
     proc = subprocess.run([sys.executable, '-m', 'mypy', '--ignore-missing-imports',
@@ -98,7 +100,7 @@ def test_packages_type_check(tmp_path: Path) -> None:
 
 def test_launch_file_parses_and_names_existing_executables() -> None:
     """ros2 launch is not on PyPI: check the file parses and names real executables."""
-    tree = ast.parse((ROOT / 'src' / 'acc_sim' / 'launch' / 'acc.launch.py').read_text())
+    tree = ast.parse((ROOT / 'src' / 'acc_bringup' / 'launch' / 'acc.launch.py').read_text())
     named = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Call) and getattr(node.func, 'id', '') == 'Node':

@@ -22,11 +22,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'acc = acc_msgs_py.cli:main',
             'recorder_node = acc_msgs_py.recorder_node:main',
-        ],
-        'acc.commands': [
-            'report = acc_msgs_py.report:register',
         ],
     },
 )

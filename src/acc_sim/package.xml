@@ -3,12 +3,10 @@
 <package format="3">
   <name>acc_sim</name>
   <version>0.1.0</version>
-  <description>Longitudinal car-following simulator with stereo camera rendering, closed-loop engine, run/replay tooling.</description>
+  <description>Longitudinal car-following simulator: plant, lead profiles, stereo rendering, scenarios, dataset generation, sim_node and replay_node.</description>
   <maintainer email="maintainers@acc-ensemble.invalid">ACC ensemble maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>acc_msgs_py</exec_depend>
-  <exec_depend>acc_controller</exec_depend>
-  <exec_depend>acc_perception</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>

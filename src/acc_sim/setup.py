@@ -14,11 +14,10 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
-        ('share/' + PACKAGE + '/launch', glob('launch/*.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
-    description='Longitudinal car-following simulator with stereo camera rendering, closed-loop engine, run/replay tooling.',
+    description='Longitudinal car-following simulator: plant, lead profiles, stereo rendering, scenarios, dataset generation, sim_node and replay_node.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
@@ -28,9 +27,6 @@ setup(
         'acc.commands': [
             'render = acc_sim.cli:register_render',
             'dataset = acc_sim.cli:register_dataset',
-            'run = acc_sim.cli:register_run',
-            'replay = acc_sim.cli:register_replay',
-            'cases = acc_sim.cli:register_cases',
         ],
     },
 )

@@ -38,7 +38,7 @@ def test_stream_goes_on_after_errors() -> None:
 
 def test_acc_command_end_to_end() -> None:
     """The installed ``acc mpc solve`` reads stdin and writes JSON lines."""
-    proc = subprocess.run([sys.executable, '-m', 'acc_msgs_py.cli', 'mpc', 'solve'],
+    proc = subprocess.run([sys.executable, '-m', 'acc_bringup.cli', 'mpc', 'solve'],
                           input=json.dumps(GOOD) + '\n', capture_output=True, text=True,
                           timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
@@ -50,7 +50,7 @@ CLOSE = {**GOOD, 'headway_prev_mean_m': 5.5, 'headway_mean_m': 4.0, 'speed_mps':
 
 
 def _cli(*flags: str, line: dict[str, object]) -> dict[str, object]:
-    proc = subprocess.run([sys.executable, '-m', 'acc_msgs_py.cli', 'mpc', 'solve', *flags],
+    proc = subprocess.run([sys.executable, '-m', 'acc_bringup.cli', 'mpc', 'solve', *flags],
                           input=json.dumps(line) + '\n', capture_output=True, text=True,
                           timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
@@ -74,7 +74,7 @@ def test_slack_and_prediction_flags() -> None:
 
 def test_filter_prediction_is_refused() -> None:
     """The stateless CLI has no history for the filter: a named error, exit status 2."""
-    proc = subprocess.run([sys.executable, '-m', 'acc_msgs_py.cli', 'mpc', 'solve',
+    proc = subprocess.run([sys.executable, '-m', 'acc_bringup.cli', 'mpc', 'solve',
                            '--prediction', 'filter'], input='', capture_output=True, text=True,
                           timeout=120, check=False)
     assert proc.returncode == 2

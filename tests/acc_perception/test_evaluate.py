@@ -47,7 +47,7 @@ def test_bins() -> None:
 
 def test_evaluate_cli(tiny_checkpoint: Path, tiny_dataset: Path, tmp_path: Path) -> None:
     """acc evaluate writes metrics, predictions and the plot."""
-    cmd = [sys.executable, '-m', 'acc_msgs_py.cli', 'evaluate', '--checkpoint',
+    cmd = [sys.executable, '-m', 'acc_bringup.cli', 'evaluate', '--checkpoint',
            str(tiny_checkpoint), '--data', str(tiny_dataset), '--json', str(tmp_path / 'm.json'),
            '--predictions', str(tmp_path / 'p.csv'), '--plot', str(tmp_path / 'p.png'),
            '--ood-data', str(tiny_dataset)]

@@ -21,12 +21,15 @@ from dataclasses import replace
 
 from acc_controller.errors import ParameterError
 from acc_controller.params import MpcParams
+from acc_msgs_py import contract
 
 PROFILES: dict[str, dict[str, str]] = {
     'paper': {'slack': 'paper', 'prediction': 'paper'},
     'safe': {'slack': 'priority', 'prediction': 'filter'},
 }
-DEFAULT_PROFILE = 'safe'
+DEFAULT_PROFILE = contract.DEFAULT_CONTROLLER_PROFILE
+if set(PROFILES) != set(contract.CONTROLLER_PROFILES):  # pragma: no cover - a coding error
+    raise ImportError('acc_controller.profiles and contract.CONTROLLER_PROFILES disagree')
 PROFILE_DOC = ('controller profile: safe (safety-priority slack and the lead-state '
                'filter; the default) or paper (the published formulation, unchanged)')
 

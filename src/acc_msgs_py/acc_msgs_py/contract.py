@@ -187,6 +187,11 @@ MATCHES = Topic('/acc/matches', 'diagnostic_msgs/msg/DiagnosticArray',
 MATCH_READERS = 'readers:'
 MATCH_WRITERS = 'writers:'
 
+# Values of controller_node's ``profile`` parameter (and of a scenario's
+# controller.profile): what each one means is acc_controller.profiles' business.
+CONTROLLER_PROFILES: tuple[str, ...] = ('paper', 'safe')
+DEFAULT_CONTROLLER_PROFILE = 'safe'
+
 ALL_TOPICS: tuple[Topic, ...] = (
     LEFT_IMAGE, RIGHT_IMAGE, LEFT_INFO, RIGHT_INFO, EGO_ODOM, SET_SPEED, GT_HEADWAY,
     GT_LEAD_ODOM, HEADWAY, HEADWAY_MEMBERS, ACCEL_CMD, SPEED_CMD, LEAD_STATE, DIAGNOSTICS,

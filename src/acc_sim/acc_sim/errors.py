@@ -17,7 +17,3 @@ class ProfileError(SimError):
 
 class RenderError(SimError):
     """The renderer was given an impossible camera or scene."""
-
-
-class RunError(SimError):
-    """A closed-loop run could not start or one of its processes died."""

@@ -33,8 +33,7 @@ from typing import Any
 
 import yaml
 
-from acc_controller.errors import ParameterError
-from acc_controller.profiles import DEFAULT_PROFILE, PROFILES, check_profile
+from acc_msgs_py.contract import CONTROLLER_PROFILES, DEFAULT_CONTROLLER_PROFILE
 from acc_sim.errors import ProfileError, ScenarioError
 from acc_sim.profiles import SpeedProfile, build_profile
 from acc_sim.render import VehicleModel, WeatherName
@@ -60,7 +59,7 @@ class Scenario:
     weather: WeatherName = WeatherName.CLEAR_NOON
     seed: int = 0
     base_dir: Path | None = None
-    controller_profile: str = DEFAULT_PROFILE
+    controller_profile: str = DEFAULT_CONTROLLER_PROFILE
     stop_distance_m: float | None = None
     time_headway_s: float | None = None
     profile: SpeedProfile = field(default=None, compare=False, repr=False)  # type: ignore[assignment]
@@ -79,11 +78,10 @@ class Scenario:
         if not math.isfinite(self.initial_relative_speed_mps) \
                 or abs(self.initial_relative_speed_mps) > 40:
             raise bad('initial_relative_speed_mps', 'must be within [-40, 40]')
-        try:
-            check_profile(self.controller_profile)
-        except ParameterError as exc:
-            raise bad('controller.profile', f'must be one of {", ".join(sorted(PROFILES))}, '
-                      f'got {self.controller_profile!r}') from exc
+        if self.controller_profile not in CONTROLLER_PROFILES:
+            raise bad('controller.profile', f'must be one of '
+                      f'{", ".join(sorted(CONTROLLER_PROFILES))}, '
+                      f'got {self.controller_profile!r}')
         for key in ('stop_distance_m', 'time_headway_s'):
             val = getattr(self, key)
             if val is not None and not (math.isfinite(val) and 0 <= val <= 100):
@@ -152,7 +150,7 @@ def scenario_from_dict(data: Any, *, base_dir: Path | None = None,
     if not isinstance(controller, dict) or set(controller) - _CONTROLLER_KEYS:
         raise ScenarioError(f'controller must be a mapping with the keys '
                             f'{", ".join(sorted(_CONTROLLER_KEYS))} only')
-    controller_profile = controller.get('profile', DEFAULT_PROFILE)
+    controller_profile = controller.get('profile', DEFAULT_CONTROLLER_PROFILE)
     if not isinstance(controller_profile, str):
         raise ScenarioError(f'controller.profile must be a string, got {controller_profile!r}')
     try:

@@ -1,4 +1,4 @@
-"""Launch the ACC graph on a full ROS 2 install: ros2 launch acc_sim acc.launch.py
+"""Launch the ACC graph on a full ROS 2 install: ros2 launch acc_bringup acc.launch.py
 
 Starts sim_node, perception_node and controller_node with the packages' parameter
 files (the simulator in lockstep with the paper's step scenario). On a vehicle, launch

@@ -8,28 +8,20 @@ entry point is a function ``register(subparsers)`` that adds one parser and sets
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from importlib.metadata import entry_points
 from typing import Sequence
 
+from acc_bringup.errors import BringupError
+from acc_controller.errors import ControllerError
 from acc_msgs_py.errors import ContractError
+from acc_perception.errors import PerceptionError
+from acc_sim.errors import SimError
 
-# the named base error of every package: a command that raises one prints its message on
-# one line and exits with status 2, instead of a traceback
-_ERROR_BASES = (('acc_sim.errors', 'SimError'), ('acc_perception.errors', 'PerceptionError'),
-                ('acc_controller.errors', 'ControllerError'))
-
-
-def named_errors() -> tuple[type[Exception], ...]:
-    """ContractError and the other installed packages' base errors."""
-    found: list[type[Exception]] = [ContractError]
-    for module, name in _ERROR_BASES:
-        try:
-            found.append(getattr(importlib.import_module(module), name))
-        except ImportError:
-            continue
-    return tuple(found)
+NAMED_ERRORS: tuple[type[Exception], ...] = (ContractError, SimError, PerceptionError,
+                                             ControllerError, BringupError)
+"""The named base error of every package: a command that raises one prints its message
+on one line and exits with status 2, instead of a traceback."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,7 +49,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print('interrupted', file=sys.stderr)
         return 130
     except Exception as exc:
-        if not isinstance(exc, named_errors()):
+        if not isinstance(exc, NAMED_ERRORS):
             raise
         print(f'acc {args.command}: error: {exc} ({type(exc).__name__})', file=sys.stderr)
         return 2

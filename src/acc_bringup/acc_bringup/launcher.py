@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from acc_sim.errors import RunError
+from acc_bringup.errors import RunError
 
 
 def find_executable(package: str, executable: str) -> Path:

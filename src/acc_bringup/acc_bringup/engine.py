@@ -97,7 +97,7 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
     sup_params = sup_params or SupervisorParams(set_speed_mps=scenario.set_speed_mps)
     core = SimCore(scenario, sim_params, render=perception.needs_images)
     mpc = replace(mpc_params or profile_params(scenario.controller_profile),
-                  **scenario.controller_overrides())
+                  **scenario.controller_overrides())  # type: ignore[arg-type]
     supervisor = Supervisor(mpc, sup_params, filter_params)
     supervisor.set_set_speed(scenario.set_speed_mps)
     rig = core.params.rig

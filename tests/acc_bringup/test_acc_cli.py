@@ -1,4 +1,4 @@
-"""The ``acc`` entry point (acc_msgs_py.cli): named errors end a command with one line
+"""The ``acc`` entry point (acc_bringup.cli): named errors end a command with one line
 and status 2."""
 
 from __future__ import annotations
@@ -7,16 +7,19 @@ from pathlib import Path
 
 import pytest
 
-from acc_msgs_py.cli import main, named_errors
+from acc_bringup.cli import NAMED_ERRORS, main
 from acc_msgs_py.errors import ContractError
 
 
 def test_named_errors_cover_every_package() -> None:
-    """The base error of each of the four packages is recognised."""
+    """The base error of each of the five packages is recognised."""
+    from acc_bringup.errors import BringupError, RunError
     from acc_controller.errors import ControllerError
     from acc_perception.errors import PerceptionError
     from acc_sim.errors import SimError
-    assert set(named_errors()) == {ContractError, SimError, PerceptionError, ControllerError}
+    assert set(NAMED_ERRORS) == {ContractError, SimError, PerceptionError, ControllerError,
+                                 BringupError}
+    assert issubclass(RunError, BringupError)
 
 
 @pytest.mark.parametrize(('argv', 'message'), [
@@ -36,10 +39,10 @@ def test_bad_input_is_one_line_and_status_2(argv: list[str], message: str, tmp_p
 
 def test_other_exceptions_still_raise(monkeypatch: pytest.MonkeyPatch) -> None:
     """Only the named errors are turned into a message; a bug keeps its traceback."""
-    import acc_sim.run
+    import acc_bringup.run
 
     def boom(_args: object) -> int:
         raise ZeroDivisionError('a bug')
-    monkeypatch.setattr(acc_sim.run, 'run_cli', boom)
+    monkeypatch.setattr(acc_bringup.run, 'run_cli', boom)
     with pytest.raises(ZeroDivisionError):
         main(['run'])

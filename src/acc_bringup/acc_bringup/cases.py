@@ -38,10 +38,10 @@ import numpy as np
 
 from acc_controller.profiles import profile_params
 from acc_controller.supervisor import SupervisorParams
-from acc_msgs_py.report import (
+from acc_bringup.report import (
     RunSeries, collision, frame_metrics, plot_run, read_series, run_params, summarize,
 )
-from acc_sim.engine import EnsemblePerception, OraclePerception, Perception, run_in_process
+from acc_bringup.engine import EnsemblePerception, OraclePerception, Perception, run_in_process
 from acc_sim.plant import PlantParams
 from acc_sim.plant import Collision
 from acc_sim.simcore import SimCore, SimParams

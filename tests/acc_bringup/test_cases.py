@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from acc_sim.cases import batch_scenarios, full_braking_collision, open_loop_collision
+from acc_bringup.cases import batch_scenarios, full_braking_collision, open_loop_collision
 from acc_sim.plant import PlantParams
 from acc_sim.scenario import Scenario, scenario_from_dict
 from acc_sim.simcore import SimParams
@@ -44,7 +44,7 @@ def test_batch_reports_avoidable_collisions(tmp_path: Path) -> None:
     those where full braking collides, and every oracle collision outside them is counted
     as avoidable, in the JSON and in the table."""
     out = tmp_path / 'cases'
-    proc = subprocess.run([sys.executable, '-m', 'acc_msgs_py.cli', 'cases', 'batch',
+    proc = subprocess.run([sys.executable, '-m', 'acc_bringup.cli', 'cases', 'batch',
                            '--count', '6', '--duration', '4', '--controllers', 'oracle',
                            '--out', str(out)], capture_output=True, text=True, timeout=600,
                           check=False)
@@ -68,7 +68,7 @@ def test_batch_reports_avoidable_collisions(tmp_path: Path) -> None:
 def test_controller_names() -> None:
     """Every controller name is a profile on a perception, _aeb adds the emergency
     layer, and an unknown name lists the known ones."""
-    from acc_sim.cases import KNOWN_CONTROLLERS, controller_spec
+    from acc_bringup.cases import KNOWN_CONTROLLERS, controller_spec
 
     assert controller_spec('safe') == ('safe', 'ensemble', False)
     assert controller_spec('paper') == ('paper', 'ensemble', False)
@@ -82,7 +82,7 @@ def test_controller_names() -> None:
 def test_ood_condition_changes_only_the_camera() -> None:
     """The ood condition puts the firetruck in HardRainSunset on the same case: same
     lead trace, start and seed."""
-    from acc_sim.cases import with_condition
+    from acc_bringup.cases import with_condition
 
     sc = batch_scenarios(1, seed=1, duration_s=10.0)[0][0]
     ood = with_condition(sc, 'ood')
