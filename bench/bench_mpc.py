@@ -117,7 +117,8 @@ def tight_reference(states: list[MpcInput], mpc: StochasticMpc) -> list[float]:
     return out
 
 
-def bench_cvxpy_rebuild(states: list[MpcInput], mpc: StochasticMpc) -> tuple[dict[str, float], list[float]]:
+def bench_cvxpy_rebuild(states: list[MpcInput],
+                        mpc: StochasticMpc) -> tuple[dict[str, float], list[float]]:
     """Build and solve a new cvxpy problem every step."""
     import cvxpy as cp
 
@@ -131,7 +132,8 @@ def bench_cvxpy_rebuild(states: list[MpcInput], mpc: StochasticMpc) -> tuple[dic
     return stats(times), firsts
 
 
-def bench_cvxpy_dpp(states: list[MpcInput], mpc: StochasticMpc) -> tuple[dict[str, float], list[float]]:
+def bench_cvxpy_dpp(states: list[MpcInput],
+                    mpc: StochasticMpc) -> tuple[dict[str, float], list[float]]:
     """One parametrized cvxpy problem; per step set parameters and solve."""
     import cvxpy as cp
 
@@ -147,7 +149,8 @@ def bench_cvxpy_dpp(states: list[MpcInput], mpc: StochasticMpc) -> tuple[dict[st
     return stats(times), firsts
 
 
-def bench_drake(states: list[MpcInput], mpc: StochasticMpc) -> tuple[dict[str, float], list[float]] | None:
+def bench_drake(states: list[MpcInput],
+                mpc: StochasticMpc) -> tuple[dict[str, float], list[float]] | None:
     """pydrake MathematicalProgram built per step (as the paper's setup would)."""
     try:
         from pydrake.solvers import MathematicalProgram, Solve
@@ -198,9 +201,9 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
                       private_osqp: bool = False) -> dict[str, float]:
     """Time ``Supervisor.tick`` of ``profile`` on closed-loop car following
     (``private_osqp``: the baseline with osqp's private compiled object)."""
+    from acc_bringup.cases import batch_scenarios
     from acc_controller.profiles import profile_params
     from acc_controller.supervisor import Supervisor, SupervisorParams
-    from acc_bringup.cases import batch_scenarios
     from acc_sim.simcore import SimCore
 
     rng = np.random.default_rng(seed)

@@ -12,8 +12,9 @@ import pytest
 def pytest_configure(config: pytest.Config) -> None:
     """Silence one known third-party warning: lark (a ROS 2 message-parsing dependency)
     imports sre_parse/sre_constants, deprecated since Python 3.11."""
-    config.addinivalue_line('filterwarnings',
-                            r'ignore:module .sre_(parse|constants). is deprecated:DeprecationWarning')
+    config.addinivalue_line(
+        'filterwarnings',
+        r'ignore:module .sre_(parse|constants). is deprecated:DeprecationWarning')
 
 
 @pytest.fixture()

@@ -54,24 +54,26 @@ def _commands(bag: Path) -> list[tuple[int, float]]:
 
 
 def _outside_trained_range(bag: Path) -> int:
-    """Estimates in the bag whose mean lies outside the tiny model's 1-25 m training range."""
+    """Estimates in the bag whose mean lies outside the models' 1-25 m training range."""
     return sum(not 1.0 <= float(m.pose.pose.position.x) <= 25.0
                for _t, _s, m in read_messages(bag, [contract.HEADWAY.name]))
 
 
 @pytest.fixture(scope='module')
-def dds_run(tiny_checkpoint: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    """One short lockstep run over DDS, shared by the tests below."""
+def dds_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """One short lockstep run over DDS with the shipped model, shared by the tests below."""
+    from acc_perception.checkpoint import DEFAULT_CHECKPOINT
+    checkpoint = DEFAULT_CHECKPOINT
     out = tmp_path_factory.mktemp('run') / 'short'
     domain = 211
     # the renamed scenario reaches sim_node through DIR/scenario.yaml, which acc run
     # writes and the node loads (nothing else changes: the in-process run below uses the
     # plain file)
     proc = subprocess.run([*ACC, 'run', '--scenario', 'short', '--set', 'name=short_dds',
-                           '--out', str(out), '--checkpoint', str(tiny_checkpoint)],
+                           '--out', str(out), '--checkpoint', str(checkpoint)],
                           env=_env(domain), capture_output=True, text=True, timeout=600,
                           check=False)
-    return {'out': out, 'proc': proc, 'domain': domain, 'checkpoint': tiny_checkpoint}
+    return {'out': out, 'proc': proc, 'domain': domain, 'checkpoint': checkpoint}
 
 
 def _sim_scenario_names(bag: Path) -> set[str]:
@@ -122,9 +124,19 @@ def _lead_states(bag: Path) -> list[tuple[int, float, float]]:
             for _t, s, m in read_messages(bag, [contract.LEAD_STATE.name])]
 
 
+def _trajectory(bag: Path) -> np.ndarray:
+    """(stamp, true gap, ego speed) per frame."""
+    gaps = {s: float(m.range) for _t, s, m in read_messages(bag, [contract.GT_HEADWAY.name])}
+    speeds = {s: float(m.twist.twist.linear.x)
+              for _t, s, m in read_messages(bag, [contract.EGO_ODOM.name])}
+    assert set(gaps) == set(speeds)
+    return np.array([(s, gaps[s], speeds[s]) for s in sorted(gaps)])
+
+
 def test_in_process_gives_the_same_commands(dds_run: dict[str, Any], tmp_path: Path) -> None:
-    """acc run --in-process reproduces the DDS run's commands to 1e-6 m/s^2, and the
-    controller node's /acc/lead over DDS equals the in-process engine's."""
+    """acc run --in-process reproduces the DDS run (shipped model): the same commands to
+    1e-6 m/s^2, the same true gap and ego speed at every frame, and the controller node's
+    /acc/lead over DDS equals the in-process engine's."""
     out = tmp_path / 'ip'
     proc = subprocess.run([*ACC, 'run', '--scenario', 'short', '--out', str(out), '--in-process',
                            '--checkpoint', str(dds_run['checkpoint'])], capture_output=True,
@@ -133,6 +145,9 @@ def test_in_process_gives_the_same_commands(dds_run: dict[str, Any], tmp_path: P
     dds, ip = _commands(dds_run['out'] / 'bag'), _commands(out / 'bag')
     assert [s for s, _ in dds] == [s for s, _ in ip]
     np.testing.assert_allclose([a for _, a in ip], [a for _, a in dds], atol=1e-6, rtol=0)
+    traj_dds, traj_ip = _trajectory(dds_run['out'] / 'bag'), _trajectory(out / 'bag')
+    assert traj_dds.shape == traj_ip.shape == (40, 3)
+    np.testing.assert_allclose(traj_ip, traj_dds, atol=1e-6, rtol=0)
     lead_dds, lead_ip = _lead_states(dds_run['out'] / 'bag'), _lead_states(out / 'bag')
     assert len(lead_dds) == len(lead_ip) == 40
     np.testing.assert_allclose(np.array(lead_ip), np.array(lead_dds), atol=1e-6, rtol=0)
@@ -197,7 +212,7 @@ def test_replay_of_a_foreign_bag(tiny_checkpoint: Path, tmp_path: Path) -> None:
         for k in range(5):
             stamp = 1_000_000_000 + k * 100_000_000
             data = rng.integers(0, 255, 224 * 224 * 3, dtype=np.uint8)
-            for topic, conn in conns.items():
+            for _topic, conn in conns.items():
                 msg = Image(header=Header(stamp=Time(sec=stamp // 10 ** 9,
                                                      nanosec=stamp % 10 ** 9), frame_id='cam'),
                             height=224, width=224, encoding='rgb8', is_bigendian=0, step=672,

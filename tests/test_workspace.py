@@ -136,3 +136,34 @@ def test_foxglove_layout_names_contract_topics() -> None:
             if key in cfg:
                 topics.add(cfg[key])
     assert topics and topics <= set(contract.TOPICS_BY_NAME)
+
+
+def test_lint_is_clean() -> None:
+    """ruff (configured in ruff.toml) finds nothing in the sources, tests, benchmarks
+    and scripts."""
+    proc = subprocess.run([sys.executable, '-m', 'ruff', 'check', '--no-cache', 'src', 'tests',
+                           'bench', 'scripts'], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300, check=False)
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+
+
+def test_cores_depend_only_on_the_contract() -> None:
+    """The dependency arrows point one way: acc_sim, acc_perception and acc_controller
+    import no other project package than acc_msgs_py, acc_msgs_py imports none, and
+    acc_bringup is imported by nobody."""
+    project = set(PACKAGES)
+    allowed = {'acc_msgs_py': {'acc_msgs_py'}, 'acc_sim': {'acc_sim', 'acc_msgs_py'},
+               'acc_perception': {'acc_perception', 'acc_msgs_py'},
+               'acc_controller': {'acc_controller', 'acc_msgs_py'},
+               'acc_bringup': project}
+    bad = []
+    for pkg, ok in allowed.items():
+        for path in (ROOT / 'src' / pkg).rglob('*.py'):
+            for node in ast.walk(ast.parse(path.read_text())):
+                names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                         [node.module or ''] if isinstance(node, ast.ImportFrom) else [])
+                for name in names:
+                    top = name.split('.')[0]
+                    if top in project and top not in ok:
+                        bad.append(f'{path.relative_to(ROOT)} imports {name}')
+    assert not bad, bad

@@ -18,7 +18,8 @@ setup(
     ],
     install_requires=['setuptools'],
     zip_safe=True,
-    description='Topic contract, message converters, dataset format and rosbag2/MCAP bag I/O for the uncertainty-aware ACC stack.',
+    description='Topic contract, message converters, dataset format and rosbag2/MCAP bag '
+                'I/O for the uncertainty-aware ACC stack.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

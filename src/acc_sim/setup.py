@@ -17,7 +17,8 @@ setup(
     ],
     install_requires=['setuptools'],
     zip_safe=True,
-    description='Longitudinal car-following simulator: plant, lead profiles, stereo rendering, scenarios, dataset generation, sim_node and replay_node.',
+    description='Longitudinal car-following simulator: plant, lead profiles, stereo '
+                'rendering, scenarios, dataset generation, sim_node and replay_node.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

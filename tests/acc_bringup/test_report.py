@@ -7,10 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from acc_bringup.report import (
-    DEFAULT_TRAINED_RANGE_M, RunSeries, read_series, run_params, summarize,
-)
 from acc_bringup.engine import OraclePerception, run_in_process
+from acc_bringup.report import (
+    DEFAULT_TRAINED_RANGE_M,
+    RunSeries,
+    read_series,
+    run_params,
+    summarize,
+)
 from acc_sim.scenario import scenario_from_dict
 
 

@@ -11,10 +11,10 @@ from typing import Any
 
 import pytest
 
-from acc_controller.profiles import profile_params
-from acc_controller.supervisor import SupervisorParams
 from acc_bringup.cases import full_braking_collision
 from acc_bringup.engine import EnsemblePerception, run_in_process
+from acc_controller.profiles import profile_params
+from acc_controller.supervisor import SupervisorParams
 from acc_sim.scenario import Scenario, scenario_from_dict
 
 

@@ -96,7 +96,7 @@ def test_solves_with_fresh_inputs_and_rejects_bad_ones(rclpy_context: Any, profi
         statuses = [_status(d) for d in h.diags]
         assert 'solved' in statuses
         assert h.node.rejections.counts.get('headway', 0) == 1
-        solved = [c for c, s in zip(h.cmds, statuses) if s == 'solved']
+        solved = [c for c, s in zip(h.cmds, statuses, strict=True) if s == 'solved']
         assert solved and all(c.accel.linear.x > 0 for c in solved)   # far lead, v < v_s
         values = [{kv.key: kv.value for kv in d.status[0].values} for d in h.diags]
         assert {v['prediction'] for v in values} == {'paper' if profile == 'paper' else 'filter'}
@@ -166,7 +166,7 @@ def test_command_stream_holds_the_plan_and_publishes_the_lead(rclpy_context: Any
         rate = (len(h.cmds) - n0) / (time.monotonic() - t0)
         assert 15.0 < rate < 25.0, rate
         stamps = [convert.stamp_to_ns(c.header.stamp) for c in h.cmds]
-        assert all(b > a for a, b in zip(stamps, stamps[1:]))
+        assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
         assert len(h.speeds) == len(h.cmds)
         assert all(s.twist.linear.x >= 0 for s in h.speeds)
         assert h.node.held_commands > 0 and h.node.stale_plan_commands == 0

@@ -21,7 +21,8 @@ from acc_controller.profiles import profile_params
 DATA = Path(__file__).resolve().parent / 'data'
 
 
-def reference_first_action(params: MpcParams, inp: MpcInput) -> tuple[float, np.ndarray, np.ndarray]:
+def reference_first_action(params: MpcParams,
+                           inp: MpcInput) -> tuple[float, np.ndarray, np.ndarray]:
     """Solve Prop. 3 with explicit state variables (not condensed) using Clarabel."""
     n, dt = params.horizon_steps, params.step_s
     a = cp.Variable(n)
@@ -214,7 +215,7 @@ def test_fast_build_equals_prop2_reference() -> None:
         ref = predict(inp.prev, inp.cur, accel_prev_mps2=inp.accel_prev_mps2,
                       speed_mps=inp.speed_mps, horizon_steps=params.horizon_steps,
                       step_s=params.step_s, gap_s=inp.gap_s)
-        for a, b in zip(pred[:8], ref[:8]):
+        for a, b in zip(pred[:8], ref[:8], strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
         n = params.horizon_steps
         need = params.stop_distance_m + safety_margins(params, ref.var_p) - ref.p0 \

@@ -7,11 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from acc_controller.errors import InputError
-from acc_controller.errors import ParameterError
+from acc_controller.errors import InputError, ParameterError
 from acc_controller.prediction import Estimate
 from acc_controller.supervisor import (
-    NS, Supervisor, SupervisorParams, TickStatus, effective_accel, emergency_brake_needed,
+    NS,
+    Supervisor,
+    SupervisorParams,
+    TickStatus,
+    effective_accel,
+    emergency_brake_needed,
 )
 from acc_sim.plant import PlantParams, VehicleState, kinematic_step
 

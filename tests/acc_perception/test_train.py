@@ -40,7 +40,8 @@ def test_resume_is_exact(tiny_dataset: Path, tmp_path: Path) -> None:
     state['done'] = False
     (part / 'work' / 'member_0' / 'state.json').write_text(json.dumps(state))
     train_ensemble(tiny_dataset, part, cfg, members=members)
-    a, b = load_file(str(full / 'weights.safetensors')), load_file(str(part / 'weights.safetensors'))
+    a = load_file(str(full / 'weights.safetensors'))
+    b = load_file(str(part / 'weights.safetensors'))
     assert a.keys() == b.keys()
     for k in a:
         torch.testing.assert_close(a[k], b[k])

@@ -10,7 +10,14 @@ import pytest
 
 from acc_sim.errors import ProfileError
 from acc_sim.profiles import (
-    Constant, Sine, Step, build_profile, load_csv, load_highd, synthetic_batch, synthetic_trace,
+    Constant,
+    Sine,
+    Step,
+    build_profile,
+    load_csv,
+    load_highd,
+    synthetic_batch,
+    synthetic_trace,
 )
 
 

@@ -36,17 +36,22 @@ from typing import Any
 
 import numpy as np
 
+from acc_bringup.engine import EnsemblePerception, OraclePerception, Perception, run_in_process
+from acc_bringup.report import (
+    RunSeries,
+    collision,
+    frame_metrics,
+    plot_run,
+    read_series,
+    run_params,
+    summarize,
+)
 from acc_controller.profiles import profile_params
 from acc_controller.supervisor import SupervisorParams
-from acc_bringup.report import (
-    RunSeries, collision, frame_metrics, plot_run, read_series, run_params, summarize,
-)
-from acc_bringup.engine import EnsemblePerception, OraclePerception, Perception, run_in_process
-from acc_sim.plant import PlantParams
-from acc_sim.plant import Collision
-from acc_sim.simcore import SimCore, SimParams
+from acc_sim.plant import Collision, PlantParams
 from acc_sim.profiles import Trace, load_highd, synthetic_batch, wltc_batch
 from acc_sim.scenario import Scenario, load_scenario, scenario_from_dict
+from acc_sim.simcore import SimCore, SimParams
 
 BASE_CONTROLLERS: dict[str, tuple[str, str]] = {
     # name: (controller profile, perception: ensemble | mean | truth)
@@ -204,7 +209,7 @@ def _plot_batch(pooled: dict[str, dict[str, Any]], path: Path) -> None:
     fig, ax = plt.subplots(2, 2, figsize=(9, 6.5))
     keys = (('ttc', 'time to collision [s]', (0, 20)), ('tts', 'time to safety [s]', None),
             ('acc', '|acceleration| [m/s$^2$]', None), ('jerk', '|jerk| [m/s$^3$]', (0, 6)))
-    for a, (key, label, rng) in zip(ax.ravel(), keys):
+    for a, (key, label, rng) in zip(ax.ravel(), keys, strict=True):
         for name, p in pooled.items():
             data = np.array(p['_hist'][key])
             if data.size:

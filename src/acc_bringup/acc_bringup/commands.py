@@ -11,7 +11,8 @@ def register_run(sub: Any) -> None:
     """Add ``acc run``."""
     from acc_bringup.run import run_cli
 
-    p = sub.add_parser('run', help='run the closed loop (sim, perception, controller) and record it',
+    p = sub.add_parser('run',
+                       help='run the closed loop (sim, perception, controller) and record it',
                        description='Start sim_node, perception_node, controller_node and a '
                                    'recorder as separate processes on an isolated ROS domain, '
                                    'run a scenario, and write DIR/bag, DIR/summary.json, '

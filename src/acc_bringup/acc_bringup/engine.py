@@ -10,13 +10,14 @@ same acceleration commands from both.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable
 
+from acc_bringup.errors import RunError
 from acc_controller.diagnostics import command_messages, lead_message, tick_diagnostics
-from acc_controller.params import MpcParams
 from acc_controller.lead_filter import LeadFilterParams
+from acc_controller.params import MpcParams
 from acc_controller.profiles import profile_params
 from acc_controller.supervisor import Supervisor, SupervisorParams
 from acc_msgs_py import contract
@@ -24,6 +25,7 @@ from acc_msgs_py.bag import BagWriter
 from acc_perception.diagnostics import PairStats, estimate_messages
 from acc_perception.inference import HeadwayEstimator, PairEstimate
 from acc_sim import messages
+from acc_sim.loop import run_loop
 from acc_sim.scenario import Scenario
 from acc_sim.simcore import Frame, SimCore, SimParams
 
@@ -77,6 +79,73 @@ class OraclePerception:
 Perception = EnsemblePerception | OraclePerception
 
 
+class _EngineHooks:
+    """:class:`~acc_sim.loop.LoopHooks` in one process: perception and the supervisor
+    are called directly, and every message goes into the bag (never a missed deadline)."""
+
+    def __init__(self, bag: BagWriter, core: SimCore, perception: Perception,
+                 supervisor: Supervisor, commands: list[tuple[int, float]], images: bool,
+                 progress: Callable[[float, float], None] | None, wall0: float) -> None:
+        self.bag, self.core, self.perception, self.supervisor = bag, core, perception, supervisor
+        self.commands, self.images, self.progress, self.wall0 = commands, images, progress, wall0
+        self.stats = PairStats(perception.trained_range_m)
+        self.fallbacks = self.ticks = 0
+
+    def frame(self, frame: Frame) -> None:
+        for topic, msg in messages.frame_messages(frame, self.core.params.rig,
+                                                  images=self.images):
+            self.bag.write_message(topic.name, frame.stamp_ns, msg)
+
+    def clock(self, stamp_ns: int) -> None:
+        self.bag.write_message(contract.CLOCK.name, stamp_ns, messages.clock(stamp_ns))
+
+    def estimate(self, frame: Frame) -> bool:
+        s, sup = frame.stamp_ns, self.supervisor
+        est = self.perception(frame)
+        self.stats.add(est)
+        headway, members = estimate_messages(s, est, self.perception.names)
+        self.bag.write_message(contract.HEADWAY.name, s, headway)
+        self.bag.write_message(contract.HEADWAY_MEMBERS.name, s, members)
+        self.bag.write_message(contract.DIAGNOSTICS.name, s, self.stats.diagnostics(
+            s, est, skipped=0, unpaired=0, rejected=0))
+        sup.add_estimate(s, est.mean_m, est.var_m2)
+        sup.set_speed(s, frame.ego.speed_mps)
+        for state in sup.fuse_ready():
+            self.bag.write_message(contract.LEAD_STATE.name, state.stamp_ns,
+                                   lead_message(sup, state))
+        return True
+
+    def command(self, frame: Frame) -> float | None:
+        s, sup = frame.stamp_ns, self.supervisor
+        result = sup.tick(s)
+        self.ticks += 1
+        self.fallbacks += result.status.fallback
+        self.commands.append((s, result.accel_mps2))
+        accel_msg, speed_msg = command_messages(s, result.accel_mps2, sup.target_speed(result))
+        self.bag.write_message(contract.ACCEL_CMD.name, s, accel_msg)
+        self.bag.write_message(contract.SPEED_CMD.name, s, speed_msg)
+        self.bag.write_message(contract.DIAGNOSTICS.name, s, tick_diagnostics(
+            result, set_speed_mps=sup.set_speed_mps, fallbacks=self.fallbacks,
+            rejected=sup.rejected_inputs, ticks=self.ticks, supervisor=sup))
+        return result.accel_mps2
+
+    def latest_command(self) -> float | None:
+        raise AssertionError('the in-process loop is lockstep only')
+
+    def status(self, frame: Frame) -> None:
+        s = frame.stamp_ns
+        self.bag.write_message(contract.DIAGNOSTICS.name, s, messages.sim_diagnostics(
+            self.core, s, 'running', missed_estimates=0, missed_commands=0, rejected=0))
+        if self.progress:
+            self.progress(s / 1e9, time.perf_counter() - self.wall0)
+
+    def finished(self, outcome: str) -> None:
+        s = self.core.stamp_ns
+        self.bag.write_message(contract.DIAGNOSTICS.name, s, messages.sim_diagnostics(
+            self.core, s, outcome, missed_estimates=0, missed_commands=0, rejected=0,
+            level=0 if outcome == 'finished' else 1))
+
+
 def run_in_process(scenario: Scenario, bag_path: Path | str, *,
                    estimator: HeadwayEstimator | None = None,
                    perception: Perception | None = None, mpc_params: MpcParams | None = None,
@@ -96,59 +165,20 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
         perception = EnsemblePerception(estimator)
     sup_params = sup_params or SupervisorParams(set_speed_mps=scenario.set_speed_mps)
     core = SimCore(scenario, sim_params, render=perception.needs_images)
+    if abs(sup_params.control_period_s - core.params.control_period_s) > 1e-9:
+        raise RunError(f'the controller ticks every {sup_params.control_period_s:g} s but the '
+                       f'simulator every {core.params.control_period_s:g} s')
     mpc = replace(mpc_params or profile_params(scenario.controller_profile),
                   **scenario.controller_overrides())  # type: ignore[arg-type]
     supervisor = Supervisor(mpc, sup_params, filter_params)
     supervisor.set_set_speed(scenario.set_speed_mps)
-    rig = core.params.rig
     commands: list[tuple[int, float]] = []
-    stats = PairStats(perception.trained_range_m)
-    fallbacks, ticks = 0, 0
     wall0 = time.perf_counter()
     with BagWriter(bag_path) as bag:
         bag.write_message(contract.SET_SPEED.name, 0, messages.set_speed(scenario.set_speed_mps))
-        while not core.done:
-            frame = core.frame()
-            s = frame.stamp_ns
-            images = record_images and perception.needs_images
-            for topic, msg in messages.frame_messages(frame, rig, images=images):
-                bag.write_message(topic.name, s, msg)
-            est = perception(frame)
-            stats.add(est)
-            headway, members = estimate_messages(s, est, perception.names)
-            bag.write_message(contract.HEADWAY.name, s, headway)
-            bag.write_message(contract.HEADWAY_MEMBERS.name, s, members)
-            bag.write_message(contract.DIAGNOSTICS.name, s, stats.diagnostics(
-                s, est, skipped=0, unpaired=0, rejected=0))
-            supervisor.add_estimate(s, est.mean_m, est.var_m2)
-            supervisor.set_speed(s, frame.ego.speed_mps)
-            for state in supervisor.fuse_ready():
-                bag.write_message(contract.LEAD_STATE.name, state.stamp_ns,
-                                  lead_message(supervisor, state))
-            bag.write_message(contract.CLOCK.name, s, messages.clock(s))
-            if frame.is_control_tick:
-                result = supervisor.tick(s)
-                ticks += 1
-                fallbacks += result.status.fallback
-                core.set_command(result.accel_mps2)
-                commands.append((s, result.accel_mps2))
-                accel_msg, speed_msg = command_messages(s, result.accel_mps2,
-                                                        supervisor.target_speed(result))
-                bag.write_message(contract.ACCEL_CMD.name, s, accel_msg)
-                bag.write_message(contract.SPEED_CMD.name, s, speed_msg)
-                bag.write_message(contract.DIAGNOSTICS.name, s, tick_diagnostics(
-                    result, set_speed_mps=supervisor.set_speed_mps, fallbacks=fallbacks,
-                    rejected=supervisor.rejected_inputs, ticks=ticks, supervisor=supervisor))
-            if frame.index % 10 == 0:
-                bag.write_message(contract.DIAGNOSTICS.name, s, messages.sim_diagnostics(
-                    core, s, 'running', missed_estimates=0, missed_commands=0, rejected=0))
-                if progress:
-                    progress(s / 1e9, time.perf_counter() - wall0)
-            core.advance()
-        outcome = 'collision' if core.collision else 'finished'
-        bag.write_message(contract.DIAGNOSTICS.name, core.stamp_ns, messages.sim_diagnostics(
-            core, core.stamp_ns, outcome, missed_estimates=0, missed_commands=0, rejected=0,
-            level=0 if outcome == 'finished' else 1))
+        hooks = _EngineHooks(bag, core, perception, supervisor, commands,
+                             record_images and perception.needs_images, progress, wall0)
+        run_loop(core, hooks, lockstep=True, strict=True)
     return EngineResult(Path(bag_path), commands,
                         core.collision.time_s if core.collision else None,
                         time.perf_counter() - wall0, core.stamp_ns / 1e9)

@@ -154,8 +154,8 @@ def run_params(series: RunSeries, *, stop_distance_m: float | None = None,
     """d_s, T_s and the trained range of the run in ``series``: given arguments win,
     then what the controller's and perception's diagnostics in the bag say, then the
     defaults above (and the result says which)."""
-    ds = _last_value(series, 'acc/controller', 'stop_distance_m')
-    ts = _last_value(series, 'acc/controller', 'time_headway_s')
+    ds = _last_value(series, contract.DIAG_CONTROLLER, 'stop_distance_m')
+    ts = _last_value(series, contract.DIAG_CONTROLLER, 'time_headway_s')
     spacing_from = 'bag' if ds is not None and ts is not None else 'default'
     if stop_distance_m is not None or time_headway_s is not None:
         spacing_from = 'argument'
@@ -163,8 +163,8 @@ def run_params(series: RunSeries, *, stop_distance_m: float | None = None,
         ds if ds is not None else DEFAULT_STOP_DISTANCE_M)
     ts = time_headway_s if time_headway_s is not None else (
         ts if ts is not None else DEFAULT_TIME_HEADWAY_S)
-    lo = _last_value(series, 'acc/perception', 'trained_min_m')
-    hi = _last_value(series, 'acc/perception', 'trained_max_m')
+    lo = _last_value(series, contract.DIAG_PERCEPTION, 'trained_min_m')
+    hi = _last_value(series, contract.DIAG_PERCEPTION, 'trained_max_m')
     if lo is not None and hi is not None and lo < hi:
         return RunParams(ds, ts, (lo, hi), spacing_from, 'bag')
     return RunParams(ds, ts, DEFAULT_TRAINED_RANGE_M, spacing_from, 'default')
@@ -207,7 +207,7 @@ def collision(series: RunSeries, fm: FrameMetrics | None = None) -> tuple[bool, 
     the simulator's final diagnostics decide as well."""
     fm = fm or frame_metrics(series)
     t, d = fm.t, fm.d
-    sim_final = (series.diagnostics.get('acc/sim') or [{}])[-1]
+    sim_final = (series.diagnostics.get(contract.DIAG_SIM) or [{}])[-1]
     touched = bool(d.size and d.min() <= 0)
     collided = touched or sim_final.get('message') == 'collision'
     if touched:
@@ -255,7 +255,7 @@ def summarize(series: RunSeries, *, stop_distance_m: float | None = None,
                            'trained_range_m': {'min': rp.trained_range_m[0],
                                                'max': rp.trained_range_m[1],
                                                'from': rp.trained_range_from}}
-    sim_final = (s.diagnostics.get('acc/sim') or [{}])[-1]
+    sim_final = (s.diagnostics.get(contract.DIAG_SIM) or [{}])[-1]
     out['collision'], out['collision_time_s'] = collision(s, fm)
     if n:
         ttc, safe = fm.ttc, fm.safe
@@ -302,12 +302,13 @@ def summarize(series: RunSeries, *, stop_distance_m: float | None = None,
     out['missed_deadlines'] = {
         'estimates': int(float(sim_final.get('missed_estimate_deadlines', 0) or 0)),
         'commands': int(float(sim_final.get('missed_command_deadlines', 0) or 0))}
-    out['inference_latency_s'] = _stats(_diag_values(s, 'acc/perception', 'inference_latency_s'))
+    out['inference_latency_s'] = _stats(_diag_values(s, contract.DIAG_PERCEPTION,
+                                                     'inference_latency_s'))
     # perception's count of estimates outside its model's training range (WARN status)
-    outside = _diag_values(s, 'acc/perception', 'outside_trained_range_pairs')
+    outside = _diag_values(s, contract.DIAG_PERCEPTION, 'outside_trained_range_pairs')
     out['estimates_outside_trained_range'] = int(max(outside)) if outside else None
-    out['solve_time_us'] = _stats(_diag_values(s, 'acc/controller', 'solve_time_us'))
-    statuses = [r.get('status', '') for r in s.diagnostics.get('acc/controller', [])]
+    out['solve_time_us'] = _stats(_diag_values(s, contract.DIAG_CONTROLLER, 'solve_time_us'))
+    statuses = [r.get('status', '') for r in s.diagnostics.get(contract.DIAG_CONTROLLER, [])]
     out['controller_fallback_ticks'] = int(sum(1 for x in statuses if x and x != 'solved'))
     return out
 
@@ -411,15 +412,17 @@ def human_summary(summary: dict[str, Any]) -> str:
 
     est = summary.get('estimation', {})
     lines = [
-        f"collision: {'YES at ' + f('collision_time_s') + ' s' if summary.get('collision') else 'no'}",
+        "collision: " + ('YES at ' + f('collision_time_s') + ' s'
+                         if summary.get('collision') else 'no'),
         f"min headway {f('min_headway_m')} m, min TTC {f('min_ttc_s')} s, "
         f"time to safety {f('time_to_safety_s')} s, unsafe share {f('unsafe_share', '{:.1%}')}",
         f"jerk max {f('jerk_max_abs_mps3')} / p95 {f('jerk_p95_abs_mps3')} m/s^3, "
         f"speed-tracking RMSE {f('speed_tracking_rmse_mps')} m/s",
     ]
     if est:
-        lines.append(f"estimate RMSE {est['rmse_m']:.2f} m, mean sigma {est['mean_sigma_m']:.2f} m, "
-                     f"1/2-sigma coverage {est['coverage_1sigma']:.0%}/{est['coverage_2sigma']:.0%}")
+        lines.append(f"estimate RMSE {est['rmse_m']:.2f} m, "
+                     f"mean sigma {est['mean_sigma_m']:.2f} m, 1/2-sigma coverage "
+                     f"{est['coverage_1sigma']:.0%}/{est['coverage_2sigma']:.0%}")
         if 'in_range_rmse_m' in est:
             lines.append(f"  within the trained 1-25 m: RMSE {est['in_range_rmse_m']:.2f} m, mean "
                          f"sigma {est['in_range_mean_sigma_m']:.2f} m, 1/2-sigma coverage "

@@ -20,9 +20,9 @@ from typing import Any
 
 import yaml
 
-from acc_bringup.report import human_summary, report
 from acc_bringup.errors import RunError
 from acc_bringup.launcher import Graph, config_file
+from acc_bringup.report import human_summary, report
 from acc_sim.scenario import Scenario, load_scenario
 
 NODES = ('recorder_node', 'perception_node', 'controller_node')
@@ -137,8 +137,8 @@ def _finish(out: Path, scenario: Scenario, say: Any) -> dict[str, Any]:
 def run_in_process_cli(scenario: Scenario, out: Path, *, checkpoint: str | None,
                        echo: bool = True) -> dict[str, Any]:
     """``acc run --in-process``: the same loop without DDS, the same outputs."""
-    from acc_perception.inference import HeadwayEstimator
     from acc_bringup.engine import run_in_process
+    from acc_perception.inference import HeadwayEstimator
 
     out.mkdir(parents=True, exist_ok=True)
     say = print if echo else (lambda *_a, **_k: None)

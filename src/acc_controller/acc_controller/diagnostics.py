@@ -3,9 +3,8 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import math
+from typing import Any
 
 from acc_controller.lead_filter import LeadState
 from acc_controller.supervisor import Supervisor, TickResult, TickStatus
@@ -48,7 +47,8 @@ def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rej
                       lead_rel_speed_mps=r.lead.rel_speed_mps,
                       lead_rel_speed_std_mps=math.sqrt(r.lead.p_rr),
                       lead_gap_rel_cov=r.lead.p_dr)
-    msg.status = [diagnostic_status('acc/controller', level, r.detail or r.status.value, values)]
+    msg.status = [diagnostic_status(contract.DIAG_CONTROLLER, level,
+                                    r.detail or r.status.value, values)]
     return msg
 
 

@@ -38,8 +38,14 @@ from acc_controller.errors import InputError, ParameterError
 from acc_controller.lead_filter import LeadState, horizon_variances
 from acc_controller.params import MpcParams
 from acc_controller.prediction import (
-    Estimate, FloatArray, Prediction, check_estimate, exact_variances, predict,
-    relative_speed, variance_recursion,
+    Estimate,
+    FloatArray,
+    Prediction,
+    check_estimate,
+    exact_variances,
+    predict,
+    relative_speed,
+    variance_recursion,
 )
 
 INF = np.inf
@@ -103,7 +109,7 @@ def fallback_accel(params: MpcParams, headway_m: float, speed_mps: float) -> flo
 def safety_margins(params: MpcParams, var_p: FloatArray) -> FloatArray:
     """sqrt(2 s_i^2) erfinv(1 - 2 eps_i) per step; -inf where eps_i = 1 (no constraint)."""
     out = np.empty(params.horizon_steps)
-    for i, (eps, var) in enumerate(zip(params.epsilon, var_p)):
+    for i, (eps, var) in enumerate(zip(params.epsilon, var_p, strict=True)):
         out[i] = -INF if eps >= 1.0 else math.sqrt(2.0 * var) * float(erfinv(1.0 - 2.0 * eps))
     return out
 

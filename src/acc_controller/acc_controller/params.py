@@ -9,7 +9,6 @@ from typing import Any
 
 from acc_controller.errors import ParameterError
 
-
 SLACK_MODES = ('paper', 'priority')
 """``paper``: the L1 slack rho * delta in the cost (Prop. 3). ``priority``: the total
 slack is minimised first, the cost only among the plans that reach that minimum."""

@@ -55,6 +55,7 @@ from acc_controller.lead_filter import LeadFilter, LeadFilterParams, LeadState
 from acc_controller.mpc import MpcInput, MpcResult, StochasticMpc, fallback_accel
 from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
+from acc_msgs_py import contract
 
 NS = 1_000_000_000
 MAX_SPEED_MPS = 100.0
@@ -85,7 +86,7 @@ class TickStatus(Enum):
 class SupervisorParams:
     """Timing and watchdog settings of the controller (SI units)."""
 
-    control_period_s: float = 0.5
+    control_period_s: float = contract.CONTROL_PERIOD_S
     estimate_timeout_s: float = 1.0
     odom_timeout_s: float = 1.0
     min_gap_s: float = 0.2

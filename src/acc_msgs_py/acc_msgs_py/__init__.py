@@ -9,7 +9,11 @@ is the on-disk training-data format.
 from __future__ import annotations
 
 from acc_msgs_py.errors import (
-    BagError, BagTruncatedError, ContractError, DatasetError, EstimateError,
+    BagError,
+    BagTruncatedError,
+    ContractError,
+    DatasetError,
+    EstimateError,
     ImageConversionError,
 )
 

@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import logging
 import struct
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Iterable, Iterator, NamedTuple
+from typing import Any, NamedTuple
 
 from acc_msgs_py import contract
 from acc_msgs_py.errors import BagError, BagTruncatedError

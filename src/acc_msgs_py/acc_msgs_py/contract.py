@@ -10,8 +10,8 @@ request is below):
   A KEEP_LAST writer overwrites samples a slow reader has not acknowledged yet, so the
   depth bounds how far a reader may lag before it loses frames: in lockstep simulation
   the simulator publishes one frame and waits for its estimate, so a recorder would have
-  to fall a whole second behind to lose one (measured: depth 2 lost 2 of 40 frames in a
-  recorder starved by a CPU-bound training job; depth 10 lost none). In real time the
+  to fall a whole second behind to lose one (a depth of 2 did lose frames in a recorder
+  starved by a CPU-bound job). In real time the
   queue never becomes a backlog for perception: its callbacks only buffer images, and
   the pairer keeps just the newest complete pair for inference, skipping (and counting)
   older ones. A reliable publisher also serves best-effort subscribers, so RViz or a
@@ -88,7 +88,13 @@ class QosSpec:
     def to_rosbags(self) -> Any:
         """Build the ``rosbags.interfaces.Qos`` recorded as the topic's offered profile."""
         from rosbags.interfaces import (
-            Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+            Qos,
+            QosDurability,
+            QosHistory,
+            QosLiveliness,
+            QosReliability,
+            QosTime,
+        )
 
         infinite = QosTime(sec=9223372036, nsec=854775807)
         return Qos(
@@ -186,6 +192,17 @@ MATCHES = Topic('/acc/matches', 'diagnostic_msgs/msg/DiagnosticArray',
                 'publishers and subscriptions have matched')
 MATCH_READERS = 'readers:'
 MATCH_WRITERS = 'writers:'
+
+# Names of the nodes' diagnostic statuses on DIAGNOSTICS (report tools read them back).
+DIAG_SIM = 'acc/sim'
+DIAG_PERCEPTION = 'acc/perception'
+DIAG_CONTROLLER = 'acc/controller'
+DIAG_REPLAY = 'acc/replay'
+
+CONTROL_PERIOD_S = 0.5
+"""Time between two MPC solves [s] (the paper's 2 Hz): the controller's default period
+and the simulator's lockstep tick; the in-process loop refuses two different values, and
+over DDS a mismatch shows as missed command deadlines, which end a strict lockstep run."""
 
 # Values of controller_node's ``profile`` parameter (and of a scenario's
 # controller.profile): what each one means is acc_controller.profiles' business.

@@ -7,7 +7,8 @@ rosbags' dataclasses, test doubles), so the same code serves nodes, replay and b
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -121,7 +122,8 @@ def rgb_to_image(rgb: RgbImage, *, stamp_ns: int, frame_id: str, encoding: str =
         ImageConversionError: on a wrong array shape/dtype or unknown encoding.
     """
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8 or rgb.size == 0:
-        raise ImageConversionError(f'expected non-empty (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}')
+        raise ImageConversionError(f'expected non-empty (H, W, 3) uint8, got {rgb.shape} '
+                                   f'{rgb.dtype}')
     if encoding not in _ENCODINGS:
         raise ImageConversionError(f'unknown encoding {encoding!r}')
     channels, order = _ENCODINGS[encoding]
@@ -209,7 +211,7 @@ def members_to_msg(members: MemberEstimates, *, names: Sequence[str] = (),
     """
     if len(members.means_m) != len(members.vars_m2) or not members.means_m:
         raise EstimateError('members: means and variances must be non-empty and equal length')
-    for i, (m, v) in enumerate(zip(members.means_m, members.vars_m2)):
+    for i, (m, v) in enumerate(zip(members.means_m, members.vars_m2, strict=True)):
         _check_gaussian(m, v, f'member {i}')
     if msg_type is None:
         from std_msgs.msg import Float64MultiArray
@@ -225,7 +227,7 @@ def members_to_msg(members: MemberEstimates, *, names: Sequence[str] = (),
                       dim_type(label=label1, size=2, stride=2)]
     msg.layout.data_offset = 0
     flat: list[float] = []
-    for m, v in zip(members.means_m, members.vars_m2):
+    for m, v in zip(members.means_m, members.vars_m2, strict=True):
         flat.extend((float(m), float(v)))
     msg.data = flat
     return msg
@@ -248,7 +250,7 @@ def members_from_msg(msg: Any) -> tuple[MemberEstimates, tuple[str, ...]]:
     names = tuple(label0.split(':', 1)[1].split(',')) if ':' in label0 else ()
     stamp_ns = int(label1.split('@', 1)[1]) if '@' in label1 else 0
     means, variances = tuple(data[0::2]), tuple(data[1::2])
-    for i, (m, v) in enumerate(zip(means, variances)):
+    for i, (m, v) in enumerate(zip(means, variances, strict=True)):
         _check_gaussian(m, v, f'member {i}')
     return MemberEstimates(stamp_ns, means, variances), names
 

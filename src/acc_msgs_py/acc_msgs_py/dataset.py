@@ -126,7 +126,8 @@ def load_dataset(path: Path | str) -> Dataset:
         raise DatasetError(f'{path}: no manifest.json (not a dataset directory)')
     try:
         manifest = json.loads(mpath.read_text())
-        count, height, width = int(manifest['count']), int(manifest['height']), int(manifest['width'])
+        count = int(manifest['count'])
+        height, width = int(manifest['height']), int(manifest['width'])
     except (ValueError, KeyError, TypeError) as exc:
         raise DatasetError(f'{mpath}: unreadable manifest ({exc})') from exc
     if manifest.get('format_version') != FORMAT_VERSION:

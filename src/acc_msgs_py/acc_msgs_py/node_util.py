@@ -7,7 +7,8 @@ import argparse
 import dataclasses
 import sys
 import time
-from typing import Any, Callable, Sequence, TypeVar
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
 
 from acc_msgs_py import contract
 

@@ -26,7 +26,6 @@ from acc_msgs_py.bag import BagWriter, stamp_from_cdr
 from acc_msgs_py.errors import BagError
 from acc_msgs_py.node_util import Counter, MatchReporter, run_node
 
-
 RECORDER_DEPTH = 100
 """Reader queue depth of every recorder subscription."""
 

@@ -13,16 +13,17 @@ through a learned linear projection to 1280.
 blocks (BasicBlock, Inception, InvertedResidual, MBConv) or the family's layer pattern
 (AlexNet's large strided first convolution, VGG's 3x3 stacks), sized to train on a
 2-core CPU: their first layer has stride 4 and the rest runs at 56 x 56 and below
-(documented deviation from the families' stride-2 stems). Their final feature map is average-pooled to a 4 x 4 grid and flattened
-before the projection to 1280, so the embedding keeps where the lead sits in the image,
-which shallow encoders cannot encode in a single pooled vector.
+(documented deviation from the families' stride-2 stems). Their final feature map is
+average-pooled to a 4 x 4 grid and flattened before the projection to 1280, so the
+embedding keeps where the lead sits in the image, which shallow encoders cannot encode
+in a single pooled vector.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from enum import Enum
 from functools import partial
-from typing import Callable
 
 import torch
 from torch import nn

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from acc_msgs_py import contract, convert
 from acc_msgs_py.node_util import diagnostic_status
@@ -55,7 +56,7 @@ def pair_diagnostics(stamp_ns: int, est: PairEstimate, *, processed: int, skippe
             level = 1
             message = (f'estimate {est.mean_m:.1f} m outside the trained {lo:g}-{hi:g} m '
                        'range: its variance is not calibrated there')
-    msg.status = [diagnostic_status('acc/perception', level, message, values)]
+    msg.status = [diagnostic_status(contract.DIAG_PERCEPTION, level, message, values)]
     return msg
 
 

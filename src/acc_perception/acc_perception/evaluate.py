@@ -64,10 +64,12 @@ def predict_dataset(estimator: HeadwayEstimator, ds: Dataset, *, batch: int = 64
                                        np.asarray(ds.right[s:s + batch]))
         means.append(m.numpy())
         variances.append(v.numpy())
-    return np.concatenate(means, 1).astype(np.float64), np.concatenate(variances, 1).astype(np.float64)
+    return (np.concatenate(means, 1).astype(np.float64),
+            np.concatenate(variances, 1).astype(np.float64))
 
 
-def evaluate(estimator: HeadwayEstimator, ds: Dataset) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+def evaluate(estimator: HeadwayEstimator,
+             ds: Dataset) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Metrics of the ensemble and each member on ``ds``, and the raw predictions."""
     means, variances = predict_dataset(estimator, ds)
     mix = mixture(torch.from_numpy(means), torch.from_numpy(variances))

@@ -10,10 +10,10 @@ On the CPU the default path (``InferenceOptions.jit``) traces the ensemble once 
 shape into a frozen TorchScript graph (batch norms folded into the convolutions, oneDNN
 kernels via ``torch.jit.optimize_for_inference``) in which every member is a forked task:
 the members, each too small to keep two cores busy, then run side by side on torch's
-inter-op threads instead of one after another. Measured on this 2-core CPU
-(``bench/bench_inference.py``): 37 pairs/s eager, 47 frozen, 68 frozen and forked;
-outputs equal the eager ones to about 1e-5 m. ``torch.compile`` was slower here (44
-pairs/s after a 73 s compile). TorchScript is deprecated upstream but still shipped by
+inter-op threads instead of one after another. ``bench/bench_inference.py`` measures
+each path against eager (figures in the README and results/bench/); a test requires
+the outputs to equal the eager ones. ``torch.compile`` was tried and was slower on a
+2-core CPU after a long compile. TorchScript is deprecated upstream but still shipped by
 the pinned torch; ``jit=False`` gives the eager path.
 """
 

@@ -18,9 +18,10 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -83,7 +84,8 @@ class MemberLog:
     done: bool = False
 
 
-def resize_dataset(ds: Dataset, size: int, *, chunk: int = 512) -> tuple[torch.Tensor, torch.Tensor]:
+def resize_dataset(ds: Dataset, size: int, *,
+                   chunk: int = 512) -> tuple[torch.Tensor, torch.Tensor]:
     """Load both image stacks into memory at the model's input size (uint8)."""
     pre = Preprocess(size)
     n = len(ds)
@@ -96,7 +98,8 @@ def resize_dataset(ds: Dataset, size: int, *, chunk: int = 512) -> tuple[torch.T
     return left, right
 
 
-def member_split(n: int, seed: int, index: int, val_fraction: float) -> tuple[np.ndarray, np.ndarray]:
+def member_split(n: int, seed: int, index: int,
+                 val_fraction: float) -> tuple[np.ndarray, np.ndarray]:
     """The member's own random train/validation split (indices)."""
     perm = np.random.default_rng([seed, index, 17]).permutation(n)
     n_val = max(1, int(round(n * val_fraction)))

@@ -84,9 +84,10 @@ class StereoRig:
                 'baseline_m': self.baseline_m,
                 'camera_to_front_bumper_m': self.camera_to_front_bumper_m}
 
-    def world_to_camera(self, side: Side, lateral_m: npt.ArrayLike, up_m: npt.ArrayLike,
-                        forward_m: npt.ArrayLike,
-                        pitch_deg: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def world_to_camera(
+            self, side: Side, lateral_m: npt.ArrayLike, up_m: npt.ArrayLike,
+            forward_m: npt.ArrayLike,
+            pitch_deg: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Transform road-frame points (lateral right, height above road, forward from the
         cameras) into the camera's optical frame."""
         pitch = math.radians(self.pitch_deg if pitch_deg is None else pitch_deg)

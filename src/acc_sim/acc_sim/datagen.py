@@ -1,9 +1,10 @@
 """Generate (d_k, I_left, I_right) training triplets with the stereo renderer.
 
 In ``trajectory`` mode the samples form a 10 Hz drive along a smooth headway sweep
-(the paper's 20 s test trajectory of Fig. 3). Otherwise sample i is drawn from ``numpy.random.default_rng([seed, i])``, so the dataset is the
-same whatever the number of workers and however often generation was interrupted and
-resumed. Headways are uniform in [min_distance, max_distance]; ego speed, the lead's
+(the paper's 20 s test trajectory of Fig. 3). Otherwise sample i is drawn from
+``numpy.random.default_rng([seed, i])``, so the dataset is the same whatever the number
+of workers and however often generation was interrupted and resumed. Headways are
+uniform in [min_distance, max_distance]; ego speed, the lead's
 lateral offset within the lane, the odometer (lane-dash phase) and the rig's pitch
 jitter vary per sample.
 """
@@ -11,9 +12,10 @@ jitter vary per sample.
 from __future__ import annotations
 
 import multiprocessing as mp
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 

@@ -105,7 +105,7 @@ def sim_diagnostics(core: SimCore, stamp_ns: int, message: str, *, missed_estima
     c = core.collision
     msg = contract.DIAGNOSTICS.python_type()()
     convert.set_stamp(msg.header, stamp_ns)
-    msg.status = [diagnostic_status('acc/sim', level, message, {
+    msg.status = [diagnostic_status(contract.DIAG_SIM, level, message, {
         'sim_time_s': core.stamp_ns / 1e9, 'frames': core.frame_index,
         'missed_estimate_deadlines': missed_estimates,
         'missed_command_deadlines': missed_commands, 'collision': c is not None,

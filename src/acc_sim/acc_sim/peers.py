@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 from acc_msgs_py import contract
 from acc_sim.errors import SimError
@@ -55,9 +56,10 @@ def not_ready(node: Any, names: Iterable[str],
     ``reports``, each peer with a contract entry must also have reported matching every
     endpoint that ``node`` and the other named peers have on its topics: peers matching
     each other is invisible to ``node``, and without this the first estimate of a run
-    could go out before the controller hears perception. An empty list means ready. Peers without a contract entry are checked by name only. Topic
-    names go through ``node``'s own remapping rules, so a stack remapped consistently
-    (the same ``-r`` rules for every node) is checked on its real names.
+    could go out before the controller hears perception. An empty list means ready.
+    Peers without a contract entry are checked by name only. Topic names go through
+    ``node``'s own remapping rules, so a stack remapped consistently (the same ``-r``
+    rules for every node) is checked on its real names.
     """
     wanted = tuple(dict.fromkeys(names))
     present = set(node.get_node_names())

@@ -154,15 +154,18 @@ class VehicleShape:
     parts: tuple[Part, ...]
 
 
-def _rect(l0: float, l1: float, u0: float, u1: float, f: float) -> tuple[tuple[float, float, float], ...]:
+def _rect(l0: float, l1: float, u0: float, u1: float,
+          f: float) -> tuple[tuple[float, float, float], ...]:
     return ((l0, u0, f), (l1, u0, f), (l1, u1, f), (l0, u1, f))
 
 
-def _side(lat: float, u0: float, u1: float, f0: float, f1: float) -> tuple[tuple[float, float, float], ...]:
+def _side(lat: float, u0: float, u1: float, f0: float,
+          f1: float) -> tuple[tuple[float, float, float], ...]:
     return ((lat, u0, f0), (lat, u0, f1), (lat, u1, f1), (lat, u1, f0))
 
 
-def _top(l0: float, l1: float, u: float, f0: float, f1: float) -> tuple[tuple[float, float, float], ...]:
+def _top(l0: float, l1: float, u: float, f0: float,
+         f1: float) -> tuple[tuple[float, float, float], ...]:
     return ((l0, u, f0), (l1, u, f0), (l1, u, f1), (l0, u, f1))
 
 
@@ -502,12 +505,13 @@ class StereoRenderer:
         for i in visible:
             cv2.fillPoly(img, [polys[i]], shades[i], cv2.LINE_AA, _SHIFT)
 
-    def lead_mask(self, side: Side, state: SceneState, part_names: tuple[str, ...] = ()) -> np.ndarray:
+    def lead_mask(self, side: Side, state: SceneState,
+                  part_names: tuple[str, ...] = ()) -> np.ndarray:
         """Anti-aliased coverage in [0, 1] of the lead (or of the named parts), float32 H x W."""
         h, w = self.rig.height_px + 2 * _MARGIN, self.rig.width_px
         mask = np.zeros((h, w), np.uint8)
         parts, polys = self._polygons(side, state)
-        for part, poly in zip(parts, polys):
+        for part, poly in zip(parts, polys, strict=True):
             if not part_names or part.name in part_names:
                 cv2.fillPoly(mask, [poly], 255, cv2.LINE_AA, _SHIFT)
         return mask[_MARGIN:_MARGIN + self.rig.height_px].astype(np.float32) / 255.0
@@ -545,7 +549,6 @@ class StereoRenderer:
         return self._sensor(np.ascontiguousarray(img), rng)
 
     def _sensor(self, img: Image, rng: np.random.Generator) -> Image:
-        wx = self.weather
         if self._streaks:
             layer = self._streaks[int(rng.integers(len(self._streaks)))]
             off = int(rng.integers(self.rig.height_px))

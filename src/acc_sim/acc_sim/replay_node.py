@@ -21,8 +21,13 @@ from rclpy.node import Node
 from acc_msgs_py import contract, convert
 from acc_msgs_py.bag import BagReader, stamp_from_cdr
 from acc_msgs_py.errors import BagError, ContractError
-from acc_msgs_py.node_util import (Counter, MatchReporter, declare_dataclass, diagnostic_status,
-                                   run_node)
+from acc_msgs_py.node_util import (
+    Counter,
+    MatchReporter,
+    declare_dataclass,
+    diagnostic_status,
+    run_node,
+)
 from acc_sim import messages
 from acc_sim.errors import SimError
 from acc_sim.peers import MatchReports, StampWaiter, wait_for_peers
@@ -125,7 +130,7 @@ class ReplayNode(Node):
                 self.missed += 1
             self.pubs[contract.CLOCK.name].publish(messages.clock(stamp))
         diag = contract.DIAGNOSTICS.python_type()()
-        diag.status = [diagnostic_status('acc/replay', 0, 'finished', {
+        diag.status = [diagnostic_status(contract.DIAG_REPLAY, 0, 'finished', {
             'frames': self.frames, 'missed_estimate_deadlines': self.missed,
             'bag_truncated': self.reader.truncated})]
         self.pubs[contract.DIAGNOSTICS.name].publish(diag)

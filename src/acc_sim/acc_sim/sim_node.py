@@ -29,9 +29,10 @@ from acc_msgs_py.errors import ContractError
 from acc_msgs_py.node_util import Counter, MatchReporter, declare_dataclass, run_node
 from acc_sim import messages
 from acc_sim.errors import SimError
+from acc_sim.loop import run_loop
 from acc_sim.peers import MatchReports, StampWaiter, wait_for_peers
 from acc_sim.scenario import load_scenario
-from acc_sim.simcore import SimCore
+from acc_sim.simcore import Frame, SimCore
 
 
 @dataclass(frozen=True)
@@ -140,51 +141,19 @@ class SimNode(Node):
 
     def _simulate(self) -> None:
         core, lockstep = self.core, self.params.mode == 'lockstep'
-        rig = core.params.rig
         self._publish(contract.SET_SPEED, messages.set_speed(self.scenario.set_speed_mps))
-        wall0 = time.monotonic()
-        while not core.done and not self._stop.is_set():
-            frame = core.frame()
-            if not lockstep:
-                target = wall0 + frame.stamp_ns / 1e9 / self.params.rate
-                time.sleep(max(0.0, target - time.monotonic()))
-                self._publish(contract.CLOCK, messages.clock(frame.stamp_ns))
-            for topic, msg in messages.frame_messages(frame, rig):
-                self._publish(topic, msg)
-            if lockstep:
-                if self._estimates.wait(frame.stamp_ns, self.params.deadline_s, self._stop) is None:
-                    self.missed_estimates += 1
-                    self._missed('estimate', frame.stamp_ns)
-                self._publish(contract.CLOCK, messages.clock(frame.stamp_ns))
-                if frame.is_control_tick:
-                    cmd = self._commands.wait(frame.stamp_ns, self.params.deadline_s, self._stop)
-                    if cmd is None:
-                        self.missed_commands += 1
-                        self._missed('command', frame.stamp_ns)
-                    else:
-                        core.set_command(cmd)
-            elif self._latest_cmd is not None:
-                core.set_command(self._latest_cmd)
-            if frame.index % 10 == 0:
-                self._diagnostics(frame.stamp_ns, 'running')
-            if frame.index % 50 == 0:
-                sim_s = frame.stamp_ns / 1e9
-                self.get_logger().info(f'progress sim_time_s={sim_s:.1f} real_time_factor='
-                                       f'{sim_s / max(time.monotonic() - wall0, 1e-9):.2f}')
-            core.advance()
-        outcome = 'collision' if core.collision else 'finished'
-        self._final_diagnostics(outcome)
-        self.get_logger().info(f'scenario {self.scenario.name} {outcome} at '
-                               f'{core.stamp_ns / 1e9:.2f} s')
+        self._wall0 = time.monotonic()
 
-    def _missed(self, what: str, stamp_ns: int) -> None:
-        text = (f'missed {what} deadline at {stamp_ns} ns ({self.params.deadline_s:g} s '
-                f'wall without the {what} for this stamp)')
-        if self._stop.is_set():
-            return
-        if self.params.strict_lockstep:
-            raise SimError(f'{text}; strict_lockstep ends the run')
-        self.get_logger().warning(text)
+        def pace(stamp_ns: int) -> None:
+            target = self._wall0 + stamp_ns / 1e9 / self.params.rate
+            time.sleep(max(0.0, target - time.monotonic()))
+
+        outcome = run_loop(core, _NodeHooks(self), lockstep=lockstep,
+                           strict=self.params.strict_lockstep, pace=pace,
+                           should_stop=self._stop.is_set)
+        if outcome is not None:
+            self.get_logger().info(f'scenario {self.scenario.name} {outcome} at '
+                                   f'{core.stamp_ns / 1e9:.2f} s')
 
     def _diagnostics(self, stamp_ns: int, message: str, level: int = 0) -> None:
         self._publish(contract.DIAGNOSTICS, messages.sim_diagnostics(
@@ -198,6 +167,57 @@ class SimNode(Node):
         """Stop the simulation thread."""
         self._stop.set()
         self._thread.join(timeout=5.0)
+
+
+class _NodeHooks:
+    """:class:`~acc_sim.loop.LoopHooks` over DDS: publish, and wait for the peers."""
+
+    def __init__(self, node: SimNode) -> None:
+        self.node = node
+        self.rig = node.core.params.rig
+
+    def frame(self, frame: Frame) -> None:
+        for topic, msg in messages.frame_messages(frame, self.rig):
+            self.node._publish(topic, msg)
+
+    def clock(self, stamp_ns: int) -> None:
+        self.node._publish(contract.CLOCK, messages.clock(stamp_ns))
+
+    def estimate(self, frame: Frame) -> bool:
+        n = self.node
+        if n._estimates.wait(frame.stamp_ns, n.params.deadline_s, n._stop) is not None:
+            return True
+        n.missed_estimates += 1
+        self._warn('estimate', frame.stamp_ns)
+        return False
+
+    def command(self, frame: Frame) -> float | None:
+        n = self.node
+        cmd = n._commands.wait(frame.stamp_ns, n.params.deadline_s, n._stop)
+        if cmd is None:
+            n.missed_commands += 1
+            self._warn('command', frame.stamp_ns)
+        return cmd
+
+    def latest_command(self) -> float | None:
+        return self.node._latest_cmd
+
+    def status(self, frame: Frame) -> None:
+        n = self.node
+        n._diagnostics(frame.stamp_ns, 'running')
+        if frame.index % 50 == 0:
+            sim_s = frame.stamp_ns / 1e9
+            n.get_logger().info(f'progress sim_time_s={sim_s:.1f} real_time_factor='
+                                f'{sim_s / max(time.monotonic() - n._wall0, 1e-9):.2f}')
+
+    def finished(self, outcome: str) -> None:
+        self.node._final_diagnostics(outcome)
+
+    def _warn(self, what: str, stamp_ns: int) -> None:
+        n = self.node
+        if not n._stop.is_set():
+            n.get_logger().warning(f'missed {what} deadline at {stamp_ns} ns '
+                                   f'({n.params.deadline_s:g} s wall without it)')
 
 
 def main(args: list[str] | None = None) -> int:

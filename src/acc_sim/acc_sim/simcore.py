@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from acc_msgs_py import contract
 from acc_sim.camera import StereoRig
 from acc_sim.errors import SimError
 from acc_sim.plant import CarFollowingPlant, Collision, PlantParams, VehicleState
@@ -29,7 +30,7 @@ class SimParams:
     """Rates and models of a run."""
 
     camera_rate_hz: float = 10.0
-    control_period_s: float = 0.5
+    control_period_s: float = contract.CONTROL_PERIOD_S
     time_offset_s: float = 0.5        # stamp of scenario time 0 (= one control period)
     plant: PlantParams = PlantParams()
     rig: StereoRig = StereoRig()
