@@ -22,6 +22,7 @@ import yaml
 
 from acc_bringup.errors import RunError
 from acc_bringup.launcher import Graph, config_file
+from acc_bringup.modes import graph_parameters, ros_args
 from acc_bringup.report import human_summary, report
 from acc_sim.scenario import Scenario, load_scenario
 
@@ -69,35 +70,31 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
     remap = remap_args(remaps or [])
     out.mkdir(parents=True, exist_ok=True)
     graph = Graph(out / 'logs')
-    lockstep = mode == 'lockstep'
-    sim_time = ['-p', 'use_sim_time:=true']
+    modes = graph_parameters(mode, deadline_s)
     say = print if echo else (lambda *_a, **_k: None)
     try:
         graph.start('recorder_node', 'acc_msgs_py', 'recorder_node',
-                    ['-p', f'output:={(out / "bag").resolve()}', *sim_time, *remap])
-        # lockstep: every frame delivered (reliable sensor subscriptions) and one command
-        # per control tick, which the simulator waits for; real time: the drop-in defaults
-        qos = 'reliable' if lockstep else 'sensor_data'
+                    ['-p', f'output:={(out / "bag").resolve()}',
+                     *ros_args(modes['recorder_node']), *remap])
         graph.start('perception_node', 'acc_perception', 'perception_node',
-                    [*_params('acc_perception', 'perception.yaml'), '-p', f'image_qos:={qos}',
+                    [*_params('acc_perception', 'perception.yaml'),
+                     *ros_args(modes['perception_node']),
                      *(['-p', f'checkpoint:={Path(checkpoint).resolve()}'] if checkpoint else []),
                      *remap])
         graph.start('controller_node', 'acc_controller', 'controller_node',
-                    [*_params('acc_controller', 'controller.yaml'), *sim_time,
+                    [*_params('acc_controller', 'controller.yaml'),
                      '-p', f'profile:={scenario.controller_profile}',
                      *[a for k, v in scenario.controller_overrides().items()
                        for a in ('-p', f'{k}:={v}')],
                      '-p', f'set_speed_mps:={scenario.set_speed_mps}',
-                     '-p', f'odom_qos:={qos}',
-                     *(['-p', 'command_rate_hz:=0.0'] if lockstep else []),
-                     '-p', f'lockstep_await_s:={deadline_s if lockstep else 0.0}', *remap])
+                     *ros_args(modes['controller_node']), *remap])
         say(f'[acc run] domain {graph.domain_id}: waiting for {", ".join(NODES)} ...')
         graph.wait_for_nodes(list(NODES), startup_timeout_s)
         say('[acc run] all nodes up; starting sim_node')
         graph.start('sim_node', 'acc_sim', 'sim_node',
                     [*_params('acc_sim', 'sim.yaml'),
                      '-p', f'scenario:={scenario_file.resolve()}',
-                     '-p', f'mode:={mode}', '-p', f'deadline_s:={deadline_s}',
+                     *ros_args(modes['sim_node']),
                      '-p', 'wait_for_nodes:=[perception_node, controller_node, recorder_node]',
                      *remap])
         _watch(graph, scenario, say)
@@ -212,7 +209,7 @@ def replay_cli(args: Any) -> int:
                     ['-p', f'output:={(out / "bag").resolve()}', '-p', 'use_sim_time:=true'])
         graph.start('perception_node', 'acc_perception', 'perception_node',
                     [*_params('acc_perception', 'perception.yaml'),
-                     '-p', f'image_qos:={"reliable" if args.mode == "lockstep" else "sensor_data"}',
+                     *ros_args(graph_parameters(args.mode)['perception_node']),
                      *(['-p', f'checkpoint:={Path(args.checkpoint).resolve()}']
                        if args.checkpoint else [])])
         graph.wait_for_nodes(['recorder_node', 'perception_node'], 120.0)

@@ -16,6 +16,8 @@ from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from acc_bringup.modes import graph_parameters
+
 
 def _config(package: str, name: str) -> str:
     return os.path.join(get_package_share_directory(package), 'config', name)
@@ -24,19 +26,20 @@ def _config(package: str, name: str) -> str:
 def generate_launch_description() -> LaunchDescription:
     """The three nodes of the closed loop (add a recorder with ros2 bag record -a)."""
     scenario = LaunchConfiguration('scenario')
-    use_sim_time = {'use_sim_time': True}
+    # the same lockstep settings acc run uses (lossless sensor subscriptions, one command
+    # per control tick, the simulator's clock)
+    modes = graph_parameters('lockstep')
     return LaunchDescription([
         DeclareLaunchArgument('scenario', default_value='step',
                               description='shipped scenario name or scenario YAML path'),
-        # lockstep simulation: lossless sensor subscriptions, one command per control tick
         Node(package='acc_perception', executable='perception_node', name='perception_node',
              parameters=[_config('acc_perception', 'perception.yaml'),
-                         {'image_qos': 'reliable'}], output='screen'),
+                         modes['perception_node']], output='screen'),
         Node(package='acc_controller', executable='controller_node', name='controller_node',
-             parameters=[_config('acc_controller', 'controller.yaml'), use_sim_time,
-                         {'lockstep_await_s': 30.0, 'odom_qos': 'reliable',
-                          'command_rate_hz': 0.0}], output='screen'),
+             parameters=[_config('acc_controller', 'controller.yaml'),
+                         modes['controller_node']], output='screen'),
         Node(package='acc_sim', executable='sim_node', name='sim_node',
-             parameters=[_config('acc_sim', 'sim.yaml'), {'scenario': scenario}],
+             parameters=[_config('acc_sim', 'sim.yaml'),
+                         {'scenario': scenario, **modes['sim_node']}],
              output='screen'),
     ])

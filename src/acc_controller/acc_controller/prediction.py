@@ -13,6 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from acc_controller.errors import InputError
+from acc_msgs_py.validate import gaussian_problem
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -46,10 +47,9 @@ class Prediction(NamedTuple):
 
 def check_estimate(est: Estimate, what: str) -> None:
     """Raise :class:`InputError` unless the estimate is finite with variance >= 0."""
-    if not (math.isfinite(est.mean_m) and math.isfinite(est.var_m2)):
-        raise InputError(f'{what}: non-finite estimate {est}')
-    if est.var_m2 < 0:
-        raise InputError(f'{what}: negative variance {est.var_m2}')
+    problem = gaussian_problem(est.mean_m, est.var_m2)
+    if problem is not None:
+        raise InputError(f'{what}: {problem}')
 
 
 def relative_speed(prev: Estimate, cur: Estimate, accel_prev_mps2: float, gap_s: float

@@ -56,6 +56,7 @@ from acc_controller.mpc import MpcInput, MpcResult, StochasticMpc, fallback_acce
 from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
 from acc_msgs_py import contract
+from acc_msgs_py.validate import gaussian_problem
 
 NS = 1_000_000_000
 MAX_SPEED_MPS = 100.0
@@ -236,9 +237,10 @@ class Supervisor:
                 (given the receiver's clock ``now_ns``) a stamp more than
                 ``max_future_s`` ahead of it, which would otherwise prune the history.
         """
-        if not (math.isfinite(mean_m) and math.isfinite(var_m2)) or var_m2 < 0:
+        problem = gaussian_problem(mean_m, var_m2)
+        if problem is not None:
             self.rejected_inputs += 1
-            raise InputError(f'estimate ({mean_m}, {var_m2}) rejected')
+            raise InputError(f'estimate ({mean_m}, {var_m2}) rejected: {problem}')
         if now_ns is not None and stamp_ns > now_ns + int(self.params.max_future_s * NS):
             self.rejected_inputs += 1
             raise InputError(f'estimate stamped {(stamp_ns - now_ns) / NS:.2f} s in the '

@@ -15,6 +15,7 @@ import numpy.typing as npt
 
 from acc_msgs_py import contract
 from acc_msgs_py.errors import EstimateError, ImageConversionError
+from acc_msgs_py.validate import gaussian_problem
 
 RgbImage = npt.NDArray[np.uint8]
 
@@ -154,12 +155,9 @@ def rgb_to_image(rgb: RgbImage, *, stamp_ns: int, frame_id: str, encoding: str =
 
 
 def _check_gaussian(mean: float, var: float, what: str) -> None:
-    if not math.isfinite(mean):
-        raise EstimateError(f'{what}: mean {mean} is not finite')
-    if not math.isfinite(var):
-        raise EstimateError(f'{what}: variance {var} is not finite')
-    if var < 0.0:
-        raise EstimateError(f'{what}: variance {var} is negative')
+    problem = gaussian_problem(mean, var)
+    if problem is not None:
+        raise EstimateError(f'{what}: {problem}')
 
 
 def headway_to_msg(est: HeadwayEstimate, *, msg_type: Any = None) -> Any:
