@@ -89,11 +89,12 @@ def test_packages_are_ament_python() -> None:
 
 
 def test_packages_type_check(tmp_path: Path) -> None:
-    """mypy finds no type error in the five packages (their own code; third-party
-    libraries without type information are taken as they are)."""
+    """mypy --strict (with mypy.ini) finds no type error in the five packages (their own
+    code; third-party libraries without type information are taken as they are)."""
     paths = [str(ROOT / 'src' / p / p) for p in PACKAGES]
-    proc = subprocess.run([sys.executable, '-m', 'mypy', '--ignore-missing-imports',
-                           '--cache-dir', str(tmp_path / 'cache'), *paths],
+    proc = subprocess.run([sys.executable, '-m', 'mypy', '--strict', '--config-file',
+                           str(ROOT / 'mypy.ini'), '--cache-dir', str(tmp_path / 'cache'),
+                           *paths],
                           capture_output=True, text=True, timeout=600, check=False)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
 

@@ -9,6 +9,6 @@ launch``; :mod:`acc_bringup.engine` is the same closed loop in one process;
 
 from __future__ import annotations
 
-from acc_bringup.errors import RunError
+from acc_bringup.errors import BringupError, RunError
 
-__all__ = ['RunError']
+__all__ = ['BringupError', 'RunError']

@@ -79,6 +79,10 @@ class OraclePerception:
 Perception = EnsemblePerception | OraclePerception
 
 
+def _given(value: float | None, default: float) -> float:
+    return default if value is None else value
+
+
 class _EngineHooks:
     """:class:`~acc_sim.loop.LoopHooks` in one process: perception and the supervisor
     are called directly, and every message goes into the bag (never a missed deadline)."""
@@ -127,7 +131,7 @@ class _EngineHooks:
         self.bag.write_message(contract.DIAGNOSTICS.name, s, tick_diagnostics(
             result, set_speed_mps=sup.set_speed_mps, fallbacks=self.fallbacks,
             rejected=sup.rejected_inputs, ticks=self.ticks, supervisor=sup))
-        return result.accel_mps2
+        return float(result.accel_mps2)
 
     def latest_command(self) -> float | None:
         raise AssertionError('the in-process loop is lockstep only')
@@ -168,8 +172,9 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
     if abs(sup_params.control_period_s - core.params.control_period_s) > 1e-9:
         raise RunError(f'the controller ticks every {sup_params.control_period_s:g} s but the '
                        f'simulator every {core.params.control_period_s:g} s')
-    mpc = replace(mpc_params or profile_params(scenario.controller_profile),
-                  **scenario.controller_overrides())  # type: ignore[arg-type]
+    base = mpc_params or profile_params(scenario.controller_profile)
+    mpc = replace(base, stop_distance_m=_given(scenario.stop_distance_m, base.stop_distance_m),
+                  time_headway_s=_given(scenario.time_headway_s, base.time_headway_s))
     supervisor = Supervisor(mpc, sup_params, filter_params)
     supervisor.set_set_speed(scenario.set_speed_mps)
     commands: list[tuple[int, float]] = []

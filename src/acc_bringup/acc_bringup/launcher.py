@@ -158,9 +158,11 @@ class Graph:
         """
         import rclpy
         from rclpy.context import Context
+        from rclpy.utilities import try_shutdown
 
         ctx = Context()
         rclpy.init(context=ctx, domain_id=self.domain_id)
+        node = None
         try:
             node = rclpy.create_node('acc_run_probe', context=ctx)
             deadline = time.monotonic() + timeout_s
@@ -177,5 +179,6 @@ class Graph:
                                    f'{", ".join(sorted(missing))}')
                 time.sleep(0.1)
         finally:
-            node.destroy_node()
-            rclpy.try_shutdown(context=ctx)
+            if node is not None:
+                node.destroy_node()
+            try_shutdown(context=ctx)

@@ -25,6 +25,7 @@ import numpy as np
 
 from acc_msgs_py import contract, convert
 from acc_msgs_py.bag import BagReader
+from acc_perception.evaluate import gaussian_metrics
 
 
 @dataclass
@@ -281,22 +282,16 @@ def summarize(series: RunSeries, *, stop_distance_m: float | None = None,
                           'max_mps2': float(a.max())}
     if s.est_t and n:
         truth = np.interp(s.est_t, t, d)
-        err = np.array(s.est_mean) - truth
-        sd = np.sqrt(np.maximum(np.array(s.est_var), 1e-12))
-        out['estimation'] = {'count': len(s.est_t), 'rmse_m': float(np.sqrt(np.mean(err ** 2))),
-                             'mean_sigma_m': float(np.mean(sd)),
-                             'coverage_1sigma': float(np.mean(np.abs(err) <= sd)),
-                             'coverage_2sigma': float(np.mean(np.abs(err) <= 2 * sd))}
+        mean, var = np.array(s.est_mean, float), np.array(s.est_var, float)
+        keys = ('count', 'rmse_m', 'mean_sigma_m', 'coverage_1sigma', 'coverage_2sigma')
+        g = gaussian_metrics(truth, mean, var)
+        out['estimation'] = {k: g[k] for k in keys}
         # the model's trained range on its own as well
         lo, hi = rp.trained_range_m
         inside = (truth >= lo) & (truth <= hi)
         if inside.any():
-            out['estimation'].update({
-                'in_range_count': int(inside.sum()),
-                'in_range_rmse_m': float(np.sqrt(np.mean(err[inside] ** 2))),
-                'in_range_mean_sigma_m': float(np.mean(sd[inside])),
-                'in_range_coverage_1sigma': float(np.mean(np.abs(err[inside]) <= sd[inside])),
-                'in_range_coverage_2sigma': float(np.mean(np.abs(err[inside]) <= 2 * sd[inside]))})
+            g = gaussian_metrics(truth[inside], mean[inside], var[inside])
+            out['estimation'].update({f'in_range_{k}': g[k] for k in keys})
     if s.lead_est_t and n and len(s.lead_t) and len(s.ego_t):
         out['lead_state'] = lead_state_metrics(s, fm, rp.trained_range_m[1])
     out['missed_deadlines'] = {

@@ -14,11 +14,11 @@ speed limits, acceleration limits, delta >= 0 (``slack: priority`` changes bound
 rows; see :class:`StochasticMpc`). Bounds are clipped to +-:data:`OSQP_INFTY`; a problem
 whose bounds cross (l > u, only from absurd inputs) is not sent to OSQP but falls back.
 
-Fallback: if OSQP does not report ``solved`` the result carries
-``status = 'fallback:<osqp status>'`` and a constant braking command: the
-``fallback_accel_mps2`` parameter (default -2 m/s^2), or a_min when the current mean
-headway is already inside d_s + T_s v; with ``slack: priority`` and a positive least
-slack S*, the hardest-braking plan instead. It is never NaN and never positive.
+Fallback: if OSQP does not report ``solved`` the result carries ``outcome =
+MpcStatus.FALLBACK`` (``status`` text ``'fallback:<osqp status>'``) and a constant
+braking command: the ``fallback_accel_mps2`` parameter (default -2 m/s^2), or a_min
+when the current mean headway is already inside d_s + T_s v; with ``slack: priority``
+and a positive least slack S*, the hardest-braking plan instead. It is never NaN and never positive.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import NamedTuple
 
 import numpy as np
@@ -63,11 +64,18 @@ class MpcInput(NamedTuple):
     accel_prev_kinematic_mps2: float | None = None   # a_{k-1} in Prop. 2 (default: same)
 
 
+class MpcStatus(StrEnum):
+    """How an MPC step ended."""
+
+    SOLVED = 'solved'        # the QP's solution (or the plan the safety bounds force)
+    FALLBACK = 'fallback'    # the solver failed: a constant braking plan instead
+
+
 @dataclass(frozen=True)
 class MpcResult:
     """Outcome of one MPC step: the plan, its predictions and solver facts."""
 
-    status: str
+    outcome: MpcStatus
     accel_mps2: tuple[float, ...]
     slack_m: tuple[float, ...]
     speed_mps: tuple[float, ...]
@@ -77,11 +85,18 @@ class MpcResult:
     cost: float
     solve_time_us: float
     rel_speed_now_mps: float   # p'_k, the Prop. 2 relative speed the plan starts from
+    solver_status: str = 'solved'   # OSQP's own status text
 
     @property
     def ok(self) -> bool:
         """True when the QP was solved (not a fallback)."""
-        return self.status == 'solved'
+        return self.outcome is MpcStatus.SOLVED
+
+    @property
+    def status(self) -> str:
+        """The status as text: ``solved`` or ``fallback:<OSQP status>`` (what ``acc mpc
+        solve`` prints and the diagnostics carry)."""
+        return 'solved' if self.ok else f'fallback:{self.solver_status}'
 
     @property
     def command_mps2(self) -> float:
@@ -488,7 +503,7 @@ class StochasticMpc:
             self._brake_to_standstill(a, speed_mps)
         if self.priority:     # the cost with the plan's own slack, as in the paper's form
             obj += p.rho * sum(slack)
-        return self._result('solved', a, slack, pred,
+        return self._result(MpcStatus.SOLVED, a, slack, pred,
                             float(obj) + self._constant_cost(accel_prev_mps2, speed_mps,
                                                              set_speed_mps, pred),
                             elapsed_us)
@@ -520,16 +535,18 @@ class StochasticMpc:
         x = np.concatenate([a, slack])
         obj = float(0.5 * x @ self._P_full @ x + q @ x)
         cost = obj + self._constant_cost(accel_prev_mps2, speed_mps, set_speed_mps, pred)
-        return self._result('solved', a, slack, pred, cost, (time.perf_counter() - t0) * 1e6)
+        return self._result(MpcStatus.SOLVED, a, slack, pred, cost,
+                            (time.perf_counter() - t0) * 1e6)
 
-    def _result(self, status: str, a: FloatArray, slack: tuple[float, ...], pred: Prediction,
-                cost: float, elapsed_us: float) -> MpcResult:
+    def _result(self, outcome: MpcStatus, a: FloatArray, slack: tuple[float, ...],
+                pred: Prediction, cost: float, elapsed_us: float,
+                solver_status: str = 'solved') -> MpcResult:
         """The result for plan ``a``, with the predicted means it leads to."""
         n = self._n
         means = (np.concatenate([pred.v0, pred.p0, pred.r0]) + self._F_all @ a).tolist()
-        return MpcResult(status, tuple(a.tolist()), slack, tuple(means[:n]),
+        return MpcResult(outcome, tuple(a.tolist()), slack, tuple(means[:n]),
                          tuple(means[n:2 * n]), tuple(pred.var_p.tolist()),
-                         tuple(means[2 * n:]), cost, elapsed_us, pred.rel_k)
+                         tuple(means[2 * n:]), cost, elapsed_us, pred.rel_k, solver_status)
 
     def _constant_cost(self, accel_prev_mps2: float, speed_mps: float, set_speed_mps: float,
                        pred: Prediction) -> float:
@@ -547,4 +564,5 @@ class StochasticMpc:
             a = self.hardest_braking(speed_mps)    # the least-slack plan: safety first
         else:
             a = np.full(n, fallback_accel(p, prior.gap_m, speed_mps))
-        return self._result(f'fallback:{status}', a, (0.0,) * n, pred, math.nan, elapsed_us)
+        return self._result(MpcStatus.FALLBACK, a, (0.0,) * n, pred, math.nan, elapsed_us,
+                            solver_status=status)

@@ -32,7 +32,7 @@ def declare_dataclass(node: Any, cls: type[T], docs: dict[str, str], *, prefix: 
         elif f.default is not dataclasses.MISSING:
             default = f.default
         else:
-            default = f.default_factory()  # type: ignore[misc,operator]
+            default = f.default_factory()  # type: ignore[operator]
         original = default
         desc = ParameterDescriptor(description=docs.get(f.name, f.name))
         is_str_list = isinstance(default, tuple) and 'str' in str(f.type)
@@ -102,7 +102,8 @@ class MatchReporter:
 
     def __init__(self, node: Any, poll_s: float = 0.1, period_s: float = 1.0) -> None:
         """Start reporting for ``node``."""
-        from rclpy.clock import Clock, ClockType
+        from rclpy.clock import Clock
+        from rclpy.clock_type import ClockType
 
         self._node = node
         self._period = period_s
@@ -143,7 +144,7 @@ def run_node(factory: Callable[[], Any], description: str,
     """The Jazzy main idiom with a ``--help`` that works without starting ROS."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    from rclpy.utilities import remove_ros_args
+    from rclpy.utilities import remove_ros_args, try_shutdown
 
     args = list(sys.argv if argv is None else argv)
     parser = argparse.ArgumentParser(
@@ -164,5 +165,5 @@ def run_node(factory: Callable[[], Any], description: str,
             if close is not None:
                 close()
             node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
     return 0

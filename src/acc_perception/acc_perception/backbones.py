@@ -24,6 +24,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from enum import Enum
 from functools import partial
+from typing import cast
 
 import torch
 from torch import nn
@@ -58,7 +59,7 @@ class Encoder(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Return the (B, 1280) embedding."""
-        return self.project(torch.flatten(self.pool(self.features(x)), 1))
+        return cast(torch.Tensor, self.project(torch.flatten(self.pool(self.features(x)), 1)))
 
 
 def _conv_bn(cin: int, cout: int, k: int, s: int) -> nn.Sequential:

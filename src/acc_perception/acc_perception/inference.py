@@ -23,7 +23,7 @@ import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -76,13 +76,9 @@ class ForkedEnsemble(torch.nn.Module):
 
     def forward(self, left_u8: torch.Tensor, right_u8: torch.Tensor
                 ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Member means and variances (n, B), as :meth:`Ensemble.forward`."""
-        b = left_u8.shape[0]
-        x = self.ensemble.preprocess(torch.cat([left_u8, right_u8], 0))
-        left, right = x[:b], x[b:]
-        futures = [torch.jit.fork(m, left, right) for m in self.ensemble.members]
-        outs = [torch.jit.wait(f) for f in futures]
-        return torch.stack([o[0] for o in outs]), torch.stack([o[1] for o in outs])
+        """Member means and variances (n, B): :meth:`Ensemble.forward` with ``fork``."""
+        return cast(tuple[torch.Tensor, torch.Tensor],
+                    self.ensemble(left_u8, right_u8, fork=True))
 
 
 def freeze_for_shape(ensemble: Ensemble, left_u8: torch.Tensor, right_u8: torch.Tensor
@@ -140,14 +136,14 @@ class HeadwayEstimator:
         the JIT path applies (CPU, fp32, no torch.compile)."""
         if (not self.options.jit or self.options.compile or self.use_bf16
                 or self.device.type != 'cpu' or lt.shape != rt.shape):
-            return self._forward(lt, rt)
+            return cast(tuple[torch.Tensor, torch.Tensor], self._forward(lt, rt))
         key = tuple(lt.shape)
         frozen = self._frozen.get(key)
         if frozen is None:
             if len(self._frozen) >= self._MAX_FROZEN:
                 self._frozen.pop(next(iter(self._frozen)))
             frozen = self._frozen[key] = freeze_for_shape(self.ensemble, lt, rt)
-        return frozen(lt, rt)
+        return cast(tuple[torch.Tensor, torch.Tensor], frozen(lt, rt))
 
     def warm_up(self, height: int, width: int, batch: int = 1) -> float:
         """Prepare the path for (batch, height, width, 3) inputs now (tracing takes about

@@ -153,11 +153,19 @@ class Ensemble(nn.Module):
         self.preprocess = Preprocess(image_size)
         self.members = nn.ModuleList(Member(a) for a in archs)
 
-    def forward(self, left_u8: torch.Tensor, right_u8: torch.Tensor
+    def forward(self, left_u8: torch.Tensor, right_u8: torch.Tensor, *, fork: bool = False
                 ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Return member means and variances, each (n, B), for uint8 (B, H, W, 3) pairs."""
+        """Return member means and variances, each (n, B), for uint8 (B, H, W, 3) pairs.
+
+        ``fork`` starts every member as a ``torch.jit.fork`` task and then waits for all:
+        in a traced graph the members then run side by side (eager fork runs them one
+        after another, with the same results)."""
         b = left_u8.shape[0]
         x = self.preprocess(torch.cat([left_u8, right_u8], 0))
         left, right = x[:b], x[b:]
-        outs = [m(left, right) for m in self.members]
+        if fork:
+            futures = [torch.jit.fork(m, left, right) for m in self.members]
+            outs = [torch.jit.wait(f) for f in futures]
+        else:
+            outs = [m(left, right) for m in self.members]
         return torch.stack([o[0] for o in outs]), torch.stack([o[1] for o in outs])

@@ -346,14 +346,14 @@ class StereoRenderer:
         """Headlight illumination at forward distance [m] (1 by day)."""
         if not self.weather.headlights:
             return np.ones_like(forward)
-        return np.clip((14.0 / np.maximum(forward, 1.0)) ** 1.5, 0.08, 1.25)
+        return cast(np.ndarray, np.clip((14.0 / np.maximum(forward, 1.0)) ** 1.5, 0.08, 1.25))
 
     def _fog(self, colour: np.ndarray, forward: np.ndarray | float) -> np.ndarray:
         vis = self.weather.fog_visibility_m
         if not math.isfinite(vis):
             return colour
         t = np.exp(-np.asarray(forward) / vis)
-        return colour * t + np.array(self.weather.fog_colour) * (1 - t)
+        return cast(np.ndarray, colour * t + np.array(self.weather.fog_colour) * (1 - t))
 
     def _dash_pixels(self, side: Side
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -144,7 +144,7 @@ class ReplayNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the replay node; it exits when the bag has been played."""
-    import rclpy
+    from rclpy.utilities import try_shutdown
 
     def factory() -> ReplayNode:
         node = ReplayNode()
@@ -152,7 +152,7 @@ def main(args: list[str] | None = None) -> int:
         def watch() -> None:
             node.finished.wait()
             time.sleep(0.5)
-            rclpy.try_shutdown()
+            try_shutdown()
         threading.Thread(target=watch, daemon=True).start()
         return node
 

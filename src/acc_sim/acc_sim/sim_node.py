@@ -222,7 +222,7 @@ class _NodeHooks:
 
 def main(args: list[str] | None = None) -> int:
     """Run the simulator node (exits when the scenario ends, if ``exit_on_finish``)."""
-    import rclpy
+    from rclpy.utilities import try_shutdown
 
     holder: list[SimNode] = []
 
@@ -233,7 +233,7 @@ def main(args: list[str] | None = None) -> int:
             def watch() -> None:
                 node.finished.wait()
                 time.sleep(0.5)    # let the last messages leave
-                rclpy.try_shutdown()
+                try_shutdown()
             threading.Thread(target=watch, daemon=True).start()
         return node
 
