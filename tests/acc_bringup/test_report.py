@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -14,6 +15,13 @@ from acc_bringup.report import (
     read_series,
     run_params,
     summarize,
+)
+from acc_bringup.summary import (
+    EstimationMetrics,
+    LeadStateMetrics,
+    RunSummary,
+    read_summary,
+    write_summary,
 )
 from acc_sim.scenario import scenario_from_dict
 
@@ -62,3 +70,30 @@ def test_run_params_fall_back_to_defaults_and_read_perceptions_range() -> None:
     bad = RunSeries(diagnostics={'acc/perception': [{'trained_min_m': '30',
                                                      'trained_max_m': '20'}]})
     assert run_params(bad).trained_range_from == 'default'
+
+
+def _check_keys(value: dict, typed: Any) -> None:
+    keys, required = set(value), set(typed.__required_keys__)
+    known = required | set(typed.__optional_keys__)
+    assert required <= keys, required - keys
+    assert keys <= known, keys - known
+
+
+def test_summaries_match_their_types_and_round_trip(tmp_path: Path) -> None:
+    """What summarize builds key by key has exactly the keys RunSummary declares (for a
+    run with every kind of data and for an empty bag), and write/read round-trips it."""
+    scenario = scenario_from_dict({
+        'name': 'typed', 'duration_s': 3.0, 'set_speed_mps': 12.0,
+        'initial_headway_m': 20.0, 'initial_relative_speed_mps': 0.0,
+        'lead': {'profile': 'constant', 'speed_mps': 10.0}})
+    run_in_process(scenario, tmp_path / 'bag', perception=OraclePerception(),
+                   record_images=False)
+    full = summarize(read_series(tmp_path / 'bag'))
+    _check_keys(dict(full), RunSummary)
+    assert set(full) == (RunSummary.__required_keys__ | RunSummary.__optional_keys__) - {'wall_s'}
+    _check_keys(dict(full['estimation']), EstimationMetrics)
+    _check_keys(dict(full['lead_state']), LeadStateMetrics)
+    empty = summarize(RunSeries())
+    _check_keys(dict(empty), RunSummary)
+    write_summary(tmp_path / 'summary.json', full)
+    assert read_summary(tmp_path / 'summary.json') == full

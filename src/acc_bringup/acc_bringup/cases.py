@@ -46,6 +46,10 @@ from acc_bringup.report import (
     run_params,
     summarize,
 )
+from acc_bringup.summary import (
+    read_summary,
+    write_summary,
+)
 from acc_controller.profiles import profile_params
 from acc_controller.supervisor import SupervisorParams
 from acc_sim.plant import Collision, PlantParams
@@ -231,10 +235,10 @@ def run_case(scenario: Scenario, out: Path, controllers: tuple[str, ...], estima
         case_dir = out / name
         if (case_dir / 'summary.json').exists() and (case_dir / 'bag' / 'metadata.yaml').exists():
             # finished earlier: recompute the metrics from its bag, do not simulate again
-            old = json.loads((case_dir / 'summary.json').read_text())
+            old = read_summary(case_dir / 'summary.json')
             summary = summarize(read_series(case_dir / 'bag'))
             summary['wall_s'] = old.get('wall_s')
-            (case_dir / 'summary.json').write_text(json.dumps(summary, indent=2, sort_keys=True))
+            write_summary(case_dir / 'summary.json', summary)
             result[name] = summary
             continue
         case_dir.mkdir(parents=True, exist_ok=True)
@@ -253,7 +257,7 @@ def run_case(scenario: Scenario, out: Path, controllers: tuple[str, ...], estima
         summary['wall_s'] = time.perf_counter() - t0
         if plot:
             plot_run(series, case_dir / 'run.png', title=f'{scenario.name}: {name}')
-        (case_dir / 'summary.json').write_text(json.dumps(summary, indent=2, sort_keys=True))
+        write_summary(case_dir / 'summary.json', summary)
         result[name] = summary
     return result
 

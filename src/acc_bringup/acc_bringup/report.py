@@ -19,10 +19,16 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
+from acc_bringup.summary import (
+    LeadStateMetrics,
+    RunSummary,
+    Stats,
+    write_summary,
+)
 from acc_msgs_py import contract, convert
 from acc_msgs_py.bag import BagReader
 from acc_perception.evaluate import gaussian_metrics
@@ -105,7 +111,7 @@ def read_series(bag: Path | str) -> RunSeries:
     return s
 
 
-def _stats(values: list[float]) -> dict[str, float]:
+def _stats(values: list[float]) -> Stats:
     arr = np.array([v for v in values if math.isfinite(v)], float)
     if arr.size == 0:
         return {'count': 0}
@@ -219,7 +225,7 @@ def collision(series: RunSeries, fm: FrameMetrics | None = None) -> tuple[bool, 
 
 
 def lead_state_metrics(s: RunSeries, fm: FrameMetrics,
-                       range_max_m: float = DEFAULT_TRAINED_RANGE_M[1]) -> dict[str, Any]:
+                       range_max_m: float = DEFAULT_TRAINED_RANGE_M[1]) -> LeadStateMetrics:
     """The controller's lead state (``/acc/lead``) against the truth: gap and relative
     speed errors over the frames it called in range (its gap within the perception's
     range, and the true gap within ``range_max_m``), and the 2-sigma coverage of the
@@ -231,17 +237,17 @@ def lead_state_metrics(s: RunSeries, fm: FrameMetrics,
     rel_err = np.array(s.lead_est_rel) - rel_true
     rel_sd = np.sqrt(np.maximum(np.array(s.lead_est_rel_var), 0.0))
     inside = np.array(s.lead_est_in_range) & (gap_true <= range_max_m)
-    out: dict[str, Any] = {'count': int(t.size), 'in_range_count': int(inside.sum())}
+    out: LeadStateMetrics = {'count': int(t.size), 'in_range_count': int(inside.sum())}
     if inside.any():
-        out.update(gap_rmse_in_range_m=float(np.sqrt(np.mean(gap_err[inside] ** 2))),
-                   rel_speed_rmse_in_range_mps=float(np.sqrt(np.mean(rel_err[inside] ** 2))),
-                   rel_speed_coverage_2sigma_in_range=float(
-                       np.mean(np.abs(rel_err[inside]) <= 2 * rel_sd[inside])))
+        out['gap_rmse_in_range_m'] = float(np.sqrt(np.mean(gap_err[inside] ** 2)))
+        out['rel_speed_rmse_in_range_mps'] = float(np.sqrt(np.mean(rel_err[inside] ** 2)))
+        out['rel_speed_coverage_2sigma_in_range'] = float(
+            np.mean(np.abs(rel_err[inside]) <= 2 * rel_sd[inside]))
     return out
 
 
 def summarize(series: RunSeries, *, stop_distance_m: float | None = None,
-              time_headway_s: float | None = None) -> dict[str, Any]:
+              time_headway_s: float | None = None) -> RunSummary:
     """Compute the run metrics (see the module docstring) with the run's own d_s, T_s
     and trained range (:func:`run_params`)."""
     s = series
@@ -305,7 +311,8 @@ def summarize(series: RunSeries, *, stop_distance_m: float | None = None,
     out['solve_time_us'] = _stats(_diag_values(s, contract.DIAG_CONTROLLER, 'solve_time_us'))
     statuses = [r.get('status', '') for r in s.diagnostics.get(contract.DIAG_CONTROLLER, [])]
     out['controller_fallback_ticks'] = int(sum(1 for x in statuses if x and x != 'solved'))
-    return out
+    # built key by key above; tests/acc_bringup/test_report.py checks it against the type
+    return cast(RunSummary, out)
 
 
 def plot_run(series: RunSeries, path: Path | str, *, title: str = '',
@@ -386,20 +393,20 @@ def plot_run(series: RunSeries, path: Path | str, *, title: str = '',
 
 def report(bag: Path | str, *, out_dir: Path | str | None = None, title: str = '',
            stop_distance_m: float | None = None, time_headway_s: float | None = None,
-           plot: bool = True) -> dict[str, Any]:
+           plot: bool = True) -> RunSummary:
     """Write ``summary.json`` (and ``run.png``) for ``bag`` into ``out_dir``; return the summary."""
     series = read_series(bag)
     summary = summarize(series, stop_distance_m=stop_distance_m, time_headway_s=time_headway_s)
     out = Path(out_dir) if out_dir is not None else Path(bag).parent
     out.mkdir(parents=True, exist_ok=True)
-    (out / 'summary.json').write_text(json.dumps(summary, indent=2, sort_keys=True))
+    write_summary(out / 'summary.json', summary)
     if plot:
         plot_run(series, out / 'run.png', title=title, stop_distance_m=stop_distance_m,
                  time_headway_s=time_headway_s)
     return summary
 
 
-def human_summary(summary: dict[str, Any]) -> str:
+def human_summary(summary: RunSummary) -> str:
     """A few lines for people."""
     def f(key: str, fmt: str = '{:.2f}') -> str:
         val = summary.get(key)

@@ -24,6 +24,7 @@ from acc_bringup.errors import RunError
 from acc_bringup.launcher import Graph, config_file
 from acc_bringup.modes import graph_parameters, ros_args
 from acc_bringup.report import human_summary, report
+from acc_bringup.summary import RunSummary
 from acc_sim.scenario import Scenario, load_scenario
 
 NODES = ('recorder_node', 'perception_node', 'controller_node')
@@ -56,7 +57,7 @@ def remap_args(remaps: list[str]) -> list[str]:
 
 def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: str | None,
             mode: str, startup_timeout_s: float = 120.0, deadline_s: float = 30.0,
-            echo: bool = True, remaps: list[str] | None = None) -> dict[str, Any]:
+            echo: bool = True, remaps: list[str] | None = None) -> RunSummary:
     """Run the graph over DDS; return the summary. ``scenario_file`` is ``scenario``
     written as YAML (:meth:`Scenario.to_dict`): the simulator node loads it. ``remaps``
     (``FROM:=TO``) rename topics for every node alike, as a vehicle stack with other names
@@ -97,34 +98,42 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
                      *ros_args(modes['sim_node']),
                      '-p', 'wait_for_nodes:=[perception_node, controller_node, recorder_node]',
                      *remap])
-        _watch(graph, scenario, say)
+        def progress(sim: Any, wall_s: float) -> None:
+            lines = [x for x in sim.tail(40).splitlines() if 'progress' in x]
+            state = lines[-1].split('progress', 1)[1].strip() if lines else 'starting'
+            say(f'[acc run] {scenario.name}: {state} ({wall_s:.0f} s wall)')
+
+        _watch(graph, 'sim_node', progress)
     finally:
         graph.stop(['sim_node', 'perception_node', 'controller_node'])
         graph.stop(['recorder_node'])
     return _finish(out, scenario, say)
 
 
-def _watch(graph: Graph, scenario: Scenario, say: Any) -> None:
-    """Wait for the simulator to end; fail fast if another node dies."""
-    sim = next(p for p in graph.procs if p.name == 'sim_node')
+def _watch(graph: Graph, name: str, progress: Any = None) -> None:
+    """Wait for the process ``name`` to end; fail fast if another node dies, and call
+    ``progress(process, wall_s)`` every 5 s.
+
+    Raises:
+        RunError: if another node dies first or ``name`` exits with a non-zero status.
+    """
+    main = next(p for p in graph.procs if p.name == name)
     wall0 = time.monotonic()
     last = 0.0
-    while sim.popen.poll() is None:
-        dead = graph.dead(exclude=('sim_node',))
+    while main.popen.poll() is None:
+        dead = graph.dead(exclude=(name,))
         if dead is not None:
             raise RunError(f'{dead.name} died with exit status {dead.popen.returncode}; '
                            f'stopping the run. Last log lines:\n{dead.tail()}')
-        if time.monotonic() - last > 5.0:
+        if progress is not None and time.monotonic() - last > 5.0:
             last = time.monotonic()
-            lines = [x for x in sim.tail(40).splitlines() if 'progress' in x]
-            state = lines[-1].split('progress', 1)[1].strip() if lines else 'starting'
-            say(f'[acc run] {scenario.name}: {state} ({last - wall0:.0f} s wall)')
+            progress(main, last - wall0)
         time.sleep(0.1)
-    if sim.popen.returncode != 0:
-        raise RunError(f'sim_node exited with status {sim.popen.returncode}:\n{sim.tail()}')
+    if main.popen.returncode != 0:
+        raise RunError(f'{name} exited with status {main.popen.returncode}:\n{main.tail()}')
 
 
-def _finish(out: Path, scenario: Scenario, say: Any) -> dict[str, Any]:
+def _finish(out: Path, scenario: Scenario, say: Any) -> RunSummary:
     summary = report(out / 'bag', out_dir=out, title=f'{scenario.name}')
     say(human_summary(summary))
     say(f'[acc run] wrote {out}/bag, {out}/summary.json, {out}/run.png, {out}/scenario.yaml')
@@ -132,7 +141,7 @@ def _finish(out: Path, scenario: Scenario, say: Any) -> dict[str, Any]:
 
 
 def run_in_process_cli(scenario: Scenario, out: Path, *, checkpoint: str | None,
-                       echo: bool = True) -> dict[str, Any]:
+                       echo: bool = True) -> RunSummary:
     """``acc run --in-process``: the same loop without DDS, the same outputs."""
     from acc_bringup.engine import run_in_process
     from acc_perception.inference import HeadwayEstimator
@@ -217,15 +226,7 @@ def replay_cli(args: Any) -> int:
                     ['-p', f'bag:={Path(args.bag).resolve()}', '-p', f'mode:={args.mode}',
                      '-p', f'rate:={args.rate}',
                      '-p', 'wait_for_nodes:=[perception_node, recorder_node]'])
-        rep = graph.procs[-1]
-        while rep.popen.poll() is None:
-            dead = graph.dead(exclude=('replay_node',))
-            if dead is not None:
-                raise RunError(f'{dead.name} died with status {dead.popen.returncode}:\n'
-                               f'{dead.tail()}')
-            time.sleep(0.1)
-        if rep.popen.returncode != 0:
-            raise RunError(f'replay_node exited with {rep.popen.returncode}:\n{rep.tail()}')
+        _watch(graph, 'replay_node')
     except RunError as exc:
         print(f'[acc replay] FAILED: {exc}')
         return 1

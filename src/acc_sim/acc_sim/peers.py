@@ -143,6 +143,19 @@ def wait_for_peers(node: Any, names: Iterable[str], timeout_s: float, settle_s: 
     time.sleep(settle_s)
 
 
+def shut_down_when(finished: threading.Event, linger_s: float = 0.5) -> None:
+    """Shut rclpy down ``linger_s`` after ``finished`` is set (the time for the last
+    messages to leave), from a daemon thread: how the simulator and the replayer end
+    their process when the run is over."""
+    from rclpy.utilities import try_shutdown
+
+    def watch() -> None:
+        finished.wait()
+        time.sleep(linger_s)
+        try_shutdown()
+    threading.Thread(target=watch, name='shutdown-watch', daemon=True).start()
+
+
 class StampWaiter:
     """A stamp-keyed event: callbacks post stamps, a loop thread waits for one."""
 

@@ -30,7 +30,7 @@ from acc_msgs_py.node_util import (
 )
 from acc_sim import messages
 from acc_sim.errors import SimError
-from acc_sim.peers import MatchReports, StampWaiter, wait_for_peers
+from acc_sim.peers import MatchReports, StampWaiter, shut_down_when, wait_for_peers
 
 
 @dataclass(frozen=True)
@@ -144,16 +144,9 @@ class ReplayNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the replay node; it exits when the bag has been played."""
-    from rclpy.utilities import try_shutdown
-
     def factory() -> ReplayNode:
         node = ReplayNode()
-
-        def watch() -> None:
-            node.finished.wait()
-            time.sleep(0.5)
-            try_shutdown()
-        threading.Thread(target=watch, daemon=True).start()
+        shut_down_when(node.finished)
         return node
 
     return run_node(factory, 'Replay a bag\'s sensor topics (with /clock) for the perception '

@@ -30,7 +30,7 @@ from acc_msgs_py.node_util import Counter, MatchReporter, declare_dataclass, run
 from acc_sim import messages
 from acc_sim.errors import SimError
 from acc_sim.loop import run_loop
-from acc_sim.peers import MatchReports, StampWaiter, wait_for_peers
+from acc_sim.peers import MatchReports, StampWaiter, shut_down_when, wait_for_peers
 from acc_sim.scenario import load_scenario
 from acc_sim.simcore import Frame, SimCore
 
@@ -222,19 +222,13 @@ class _NodeHooks:
 
 def main(args: list[str] | None = None) -> int:
     """Run the simulator node (exits when the scenario ends, if ``exit_on_finish``)."""
-    from rclpy.utilities import try_shutdown
-
     holder: list[SimNode] = []
 
     def factory() -> SimNode:
         node = SimNode()
         holder.append(node)
         if node.params.exit_on_finish:
-            def watch() -> None:
-                node.finished.wait()
-                time.sleep(0.5)    # let the last messages leave
-                try_shutdown()
-            threading.Thread(target=watch, daemon=True).start()
+            shut_down_when(node.finished)
         return node
 
     status = run_node(factory, 'Car-following simulator with stereo cameras (publishes the '

@@ -1,0 +1,115 @@
+"""The types of ``summary.json``, and the one place it is written and read.
+
+This module deliberately has no ``from __future__ import annotations``: on Python 3.11
+a TypedDict with string annotations loses its ``NotRequired`` marks at run time, and a
+test checks the summaries against these types at run time.
+"""
+
+import json
+from pathlib import Path
+from typing import NotRequired, TypedDict, cast
+
+__all__ = ['CommandStats', 'EstimationMetrics', 'LeadStateMetrics', 'MissedDeadlines',
+           'RunSummary', 'Spacing', 'Stats', 'TrainedRange', 'read_summary', 'write_summary']
+
+
+class Stats(TypedDict):
+    """Distribution of a per-message quantity (only ``count`` when there is none)."""
+
+    count: int
+    median: NotRequired[float]
+    p95: NotRequired[float]
+    p99: NotRequired[float]
+    max: NotRequired[float]
+
+
+Spacing = TypedDict('Spacing', {'stop_distance_m': float, 'time_headway_s': float,
+                                'from': str})
+Spacing.__doc__ = 'd_s and T_s the metrics used, and where they came from (RunParams).'
+TrainedRange = TypedDict('TrainedRange', {'min': float, 'max': float, 'from': str})
+TrainedRange.__doc__ = "The model's trained range [m] the metrics used, and its source."
+
+
+class CommandStats(TypedDict):
+    """The acceleration commands of a run."""
+
+    count: int
+    min_mps2: float
+    max_mps2: float
+
+
+class EstimationMetrics(TypedDict):
+    """The headway estimates against the truth: all of them, and those in the trained
+    range (``in_range_*``, present when any estimate's truth lies there)."""
+
+    count: int
+    rmse_m: float
+    mean_sigma_m: float
+    coverage_1sigma: float
+    coverage_2sigma: float
+    in_range_count: NotRequired[int]
+    in_range_rmse_m: NotRequired[float]
+    in_range_mean_sigma_m: NotRequired[float]
+    in_range_coverage_1sigma: NotRequired[float]
+    in_range_coverage_2sigma: NotRequired[float]
+
+
+class LeadStateMetrics(TypedDict):
+    """The controller's ``/acc/lead`` against the truth (see :func:`lead_state_metrics`)."""
+
+    count: int
+    in_range_count: int
+    gap_rmse_in_range_m: NotRequired[float]
+    rel_speed_rmse_in_range_mps: NotRequired[float]
+    rel_speed_coverage_2sigma_in_range: NotRequired[float]
+
+
+class MissedDeadlines(TypedDict):
+    """Lockstep deadlines the simulator reported missed."""
+
+    estimates: int
+    commands: int
+
+
+class RunSummary(TypedDict):
+    """``summary.json``: the metrics of one run (see the module docstring). Keys marked
+    NotRequired are absent when the run has no data for them (no frames, fewer than
+    three frames, no commands, no estimates, no lead states)."""
+
+    duration_s: float
+    samples: int
+    bag_truncated: bool
+    spacing: Spacing
+    trained_range_m: TrainedRange
+    collision: bool
+    collision_time_s: float | None
+    min_headway_m: NotRequired[float]
+    min_ttc_s: NotRequired[float | None]
+    ttc_below_2s_share: NotRequired[float]
+    ttc_below_4s_share: NotRequired[float]
+    time_to_safety_s: NotRequired[float | None]
+    unsafe_share: NotRequired[float]
+    jerk_max_abs_mps3: NotRequired[float]
+    jerk_p95_abs_mps3: NotRequired[float]
+    accel_max_abs_mps2: NotRequired[float]
+    set_speed_mps: NotRequired[float | None]
+    speed_tracking_rmse_mps: NotRequired[float | None]
+    command: NotRequired[CommandStats]
+    estimation: NotRequired[EstimationMetrics]
+    lead_state: NotRequired[LeadStateMetrics]
+    missed_deadlines: MissedDeadlines
+    inference_latency_s: Stats
+    estimates_outside_trained_range: int | None
+    solve_time_us: Stats
+    controller_fallback_ticks: int
+    wall_s: NotRequired[float | None]    # acc cases: wall time of the run [s]
+
+
+def write_summary(path: Path | str, summary: RunSummary) -> None:
+    """Write ``summary`` as JSON (the one place a summary is serialised)."""
+    Path(path).write_text(json.dumps(summary, indent=2, sort_keys=True))
+
+
+def read_summary(path: Path | str) -> RunSummary:
+    """Read a summary written by :func:`write_summary`."""
+    return cast(RunSummary, json.loads(Path(path).read_text()))
