@@ -55,6 +55,9 @@ def test_batch_reports_avoidable_collisions(tmp_path: Path) -> None:
                 if full_braking_collision(sc, SimParams()) is not None]
     assert report['unavoidable_cases'] == expected
     oracle = report['oracle']
+    # the pooled metrics have exactly the keys PooledMetrics declares (less the histograms)
+    from acc_bringup.summary import PooledMetrics
+    assert set(oracle) == set(PooledMetrics.__required_keys__)
     collided = [k for k in range(6)
                 if json.loads((out / 'batch' / f'batch_{k:02d}' / 'oracle' / 'summary.json')
                               .read_text())['collision']]

@@ -28,7 +28,6 @@ count collisions in the avoidable cases separately.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
@@ -47,7 +46,11 @@ from acc_bringup.report import (
     summarize,
 )
 from acc_bringup.summary import (
+    PooledMetrics,
+    RunSummary,
+    read_case_results,
     read_summary,
+    write_case_results,
     write_summary,
 )
 from acc_controller.profiles import profile_params
@@ -160,7 +163,7 @@ def full_braking_collision(scenario: Scenario, sim_params: SimParams | None = No
 
 
 def _pooled(series: list[RunSeries],
-            unavoidable: list[bool] | None = None) -> dict[str, Any]:
+            unavoidable: list[bool] | None = None) -> PooledMetrics:
     ttc, tts, acc, jerk, unsafe, rmse, collisions, min_d = [], [], [], [], [], [], 0, []
     avoidable_collisions: list[int] = []
     for k, s in enumerate(series):
@@ -204,7 +207,7 @@ def _pooled(series: list[RunSeries],
     }
 
 
-def _plot_batch(pooled: dict[str, dict[str, Any]], path: Path) -> None:
+def _plot_batch(pooled: dict[str, PooledMetrics], path: Path) -> None:
     import matplotlib
 
     matplotlib.use('Agg')
@@ -215,7 +218,8 @@ def _plot_batch(pooled: dict[str, dict[str, Any]], path: Path) -> None:
             ('acc', '|acceleration| [m/s$^2$]', None), ('jerk', '|jerk| [m/s$^3$]', (0, 6)))
     for a, (key, label, rng) in zip(ax.ravel(), keys, strict=True):
         for name, p in pooled.items():
-            data = np.array(p['_hist'][key])
+            hist = p.get('_hist')
+            data = np.array(hist[key] if hist is not None else [])  # type: ignore[literal-required]
             if data.size:
                 a.hist(data, bins=40, range=rng, histtype='step', lw=1.3, label=name,
                        density=key != 'tts')
@@ -228,7 +232,7 @@ def _plot_batch(pooled: dict[str, dict[str, Any]], path: Path) -> None:
 
 
 def run_case(scenario: Scenario, out: Path, controllers: tuple[str, ...], estimator: Any,
-             *, plot: bool, sim_params: SimParams | None = None) -> dict[str, Any]:
+             *, plot: bool, sim_params: SimParams | None = None) -> dict[str, RunSummary]:
     """Run one scenario with each controller; return per-controller summaries."""
     result = {}
     for name in controllers:
@@ -318,9 +322,9 @@ def cases_cli(args: Any) -> int:
                                'unavoidable_cases': [k for k, u in enumerate(unavoidable) if u],
                                **{c: {k: v for k, v in p.items() if k != '_hist'}
                                   for c, p in pooled.items()}}
-    prior = json.loads((out / 'cases.json').read_text()) if (out / 'cases.json').exists() else {}
+    prior = read_case_results(out / 'cases.json')
     prior.update(report)
-    (out / 'cases.json').write_text(json.dumps(prior, indent=2, sort_keys=True))
+    write_case_results(out / 'cases.json', prior)
     (out / 'RESULTS.md').write_text(results_markdown(prior))
     print((out / 'RESULTS.md').read_text())
     return 0

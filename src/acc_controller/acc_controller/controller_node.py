@@ -14,7 +14,6 @@ fallback braking. Each estimate the lead-state filter fuses is published on
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,6 +25,7 @@ from rclpy.node import Node
 from acc_controller.diagnostics import command_messages, lead_message, tick_diagnostics
 from acc_controller.errors import ControllerError, ParameterError
 from acc_controller.lead_filter import FILTER_DOCS, LeadFilterParams
+from acc_controller.lockstep import TickGate
 from acc_controller.params import PARAM_DOCS, MpcParams
 from acc_controller.profiles import DEFAULT_PROFILE, PROFILE_DOC, profile_params
 from acc_controller.supervisor import Supervisor, SupervisorParams, TickResult
@@ -104,8 +104,7 @@ class ControllerNode(Node):
                 description='lockstep simulation: when a tick finds no estimate or speed '
                             'with the tick\'s stamp yet, wait up to this long (wall) for '
                             'them before solving (0 = never wait, for real vehicles)')).value)
-        self._pending_tick: int | None = None
-        self._pending_deadline = 0.0
+        self.gate = TickGate(self.await_s)
         self.supervisor = Supervisor(mpc_params, sup_params, filter_params)
         self.get_logger().info(f'controller profile {self.profile}: slack '
                                f'{mpc_params.slack}, prediction {mpc_params.prediction}')
@@ -172,17 +171,10 @@ class ControllerNode(Node):
             except ContractError as exc:
                 self.rejections.reject('lead_state', str(exc))
 
-    def _inputs_ready(self, now_ns: int) -> bool:
-        sup = self.supervisor
-        return (sup.newest_estimate_ns is not None and sup.newest_estimate_ns >= now_ns
-                and sup.speed_stamp_ns is not None and sup.speed_stamp_ns >= now_ns)
-
     def _run_pending(self) -> None:
-        if self._pending_tick is None:
-            return
-        if self._inputs_ready(self._pending_tick) or time.monotonic() > self._pending_deadline:
-            now_ns, self._pending_tick = self._pending_tick, None
-            self._solve_and_publish(now_ns)
+        tick_ns = self.gate.poll(self.supervisor.has_inputs_for)
+        if tick_ns is not None:
+            self._solve_and_publish(tick_ns)
 
     def on_odom(self, msg: Any) -> None:
         """Store the ego speed."""
@@ -210,15 +202,10 @@ class ControllerNode(Node):
     def on_tick(self) -> None:
         """Solve and publish one command (never raises)."""
         now_ns = self.get_clock().now().nanoseconds
-        if self._pending_tick is not None:          # the previous tick never got its inputs
-            self._solve_and_publish(self._pending_tick)
-            self._pending_tick = None
-        if self.await_s > 0 and not self._inputs_ready(now_ns):
-            self._pending_tick = now_ns
-            self._pending_deadline = time.monotonic() + self.await_s
+        for tick_ns in self.gate.tick(now_ns, self.supervisor.has_inputs_for(now_ns)):
+            self._solve_and_publish(tick_ns)
+        if self.gate.pending_ns is not None:
             self._wait_timer.reset()
-            return
-        self._solve_and_publish(now_ns)
 
     def on_wait_timer(self) -> None:
         """Give up waiting for a pending tick's inputs after ``lockstep_await_s``."""

@@ -228,6 +228,12 @@ class Supervisor:
         """Prediction step Dt [s]."""
         return self.mpc.params.step_s
 
+    def has_inputs_for(self, tick_ns: int) -> bool:
+        """Whether an estimate and an odometry reading stamped at or after ``tick_ns``
+        have arrived (what a lockstep tick waits for)."""
+        return (self.newest_estimate_ns is not None and self.newest_estimate_ns >= tick_ns
+                and self.speed_stamp_ns is not None and self.speed_stamp_ns >= tick_ns)
+
     def add_estimate(self, stamp_ns: int, mean_m: float, var_m2: float,
                      now_ns: int | None = None) -> None:
         """Store an estimate (out-of-order ones are inserted in place).

@@ -16,15 +16,18 @@ the deterministic one stops loudly instead of diverging.
 
 Real time: the loop paces each frame to wall time, publishes ``/clock`` first, then the
 frame, and applies whatever command arrived last.
+
+The frames come from a :class:`FrameSource`: the simulator's
+:class:`~acc_sim.simcore.SimCore`, or a recorded bag (:mod:`acc_sim.replay`, whose
+frames have no control ticks and no plant).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol
+from typing import Any, Generic, Protocol, TypeVar
 
 from acc_sim.errors import SimError
-from acc_sim.simcore import Frame, SimCore
 
 STATUS_EVERY_FRAMES = 10
 """Frames between two status calls (1 s at the default 10 Hz camera)."""
@@ -34,34 +37,77 @@ class LoopDeadlineError(SimError):
     """A lockstep estimate or command did not come within its deadline (strict mode)."""
 
 
-class LoopHooks(Protocol):
+class FrameLike(Protocol):
+    """What the loop reads of a frame."""
+
+    @property
+    def index(self) -> int:
+        """Frame number from 0."""
+
+    @property
+    def stamp_ns(self) -> int:
+        """Simulated time of the frame [ns]."""
+
+    @property
+    def is_control_tick(self) -> bool:
+        """Whether the controller ticks at this frame."""
+
+
+F = TypeVar('F', bound=FrameLike)
+F_co = TypeVar('F_co', bound=FrameLike, covariant=True)
+F_contra = TypeVar('F_contra', bound=FrameLike, contravariant=True)
+
+
+class FrameSource(Protocol[F_co]):
+    """Where frames come from: the simulator, or a bag."""
+
+    @property
+    def done(self) -> bool:
+        """No frame left."""
+
+    @property
+    def collision(self) -> Any:
+        """The collision that ended the run, or None."""
+
+    def frame(self) -> F_co:
+        """The current frame."""
+
+    def set_command(self, accel_mps2: float) -> None:
+        """Apply a command (held until the next)."""
+
+    def advance(self) -> None:
+        """Move to the next frame."""
+
+
+class LoopHooks(Protocol, Generic[F_contra]):
     """What a runner plugs into :func:`run_loop`."""
 
-    def frame(self, frame: Frame) -> None:
+    def frame(self, frame: F_contra) -> None:
         """Publish or record the frame's sensor and ground-truth messages."""
 
     def clock(self, stamp_ns: int) -> None:
         """Move simulated time to ``stamp_ns``."""
 
-    def estimate(self, frame: Frame) -> bool:
+    def estimate(self, frame: F_contra) -> bool:
         """Lockstep: get (wait for, or compute) the frame's estimate; False if it missed
         its deadline."""
 
-    def command(self, frame: Frame) -> float | None:
+    def command(self, frame: F_contra) -> float | None:
         """Lockstep control tick: the tick's command [m/s^2]; None if it missed its
         deadline (the plant holds the previous command)."""
 
     def latest_command(self) -> float | None:
         """Real time: the newest command received, None before the first."""
 
-    def status(self, frame: Frame) -> None:
+    def status(self, frame: F_contra) -> None:
         """Periodic status (diagnostics, progress)."""
 
     def finished(self, outcome: str) -> None:
         """The run ended: ``finished`` or ``collision``."""
 
 
-def run_loop(core: SimCore, hooks: LoopHooks, *, lockstep: bool = True, strict: bool = True,
+def run_loop(core: FrameSource[F], hooks: LoopHooks[F], *, lockstep: bool = True,
+             strict: bool = True,
              pace: Callable[[int], None] | None = None,
              should_stop: Callable[[], bool] = lambda: False) -> str | None:
     """Run ``core``'s scenario to its end through ``hooks``.
@@ -105,7 +151,8 @@ def run_loop(core: SimCore, hooks: LoopHooks, *, lockstep: bool = True, strict: 
     return outcome
 
 
-def _missed(strict: bool, should_stop: Callable[[], bool], what: str, frame: Frame) -> None:
+def _missed(strict: bool, should_stop: Callable[[], bool], what: str,
+            frame: FrameLike) -> None:
     if strict and not should_stop():
         raise LoopDeadlineError(f'missed {what} deadline at {frame.stamp_ns} ns (frame '
                                 f'{frame.index}); strict lockstep ends the run')

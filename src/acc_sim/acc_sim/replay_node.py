@@ -19,7 +19,7 @@ from typing import Any
 from rclpy.node import Node
 
 from acc_msgs_py import contract, convert
-from acc_msgs_py.bag import BagReader, stamp_from_cdr
+from acc_msgs_py.bag import BagReader
 from acc_msgs_py.errors import BagError, ContractError
 from acc_msgs_py.node_util import (
     Counter,
@@ -30,7 +30,9 @@ from acc_msgs_py.node_util import (
 )
 from acc_sim import messages
 from acc_sim.errors import SimError
+from acc_sim.loop import run_loop
 from acc_sim.peers import MatchReports, StampWaiter, shut_down_when, wait_for_peers
+from acc_sim.replay import BagFrames, ReplayFrame
 
 
 @dataclass(frozen=True)
@@ -104,31 +106,12 @@ class ReplayNode(Node):
 
     def _play(self) -> None:
         names = {t.name for t in contract.REPLAY_TOPICS}
-        images: dict[int, set[str]] = {}
-        wall0, t0 = time.monotonic(), None
+        source = BagFrames(self.reader.messages(names, raw=True))
         lockstep = self.params.mode == 'lockstep'
-        for topic, log_ns, data in self.reader.messages(names, raw=True):
-            if self._stop.is_set():
-                return
-            if not lockstep:
-                t0 = log_ns if t0 is None else t0
-                target = wall0 + (log_ns - t0) / 1e9 / self.params.rate
-                time.sleep(max(0.0, target - time.monotonic()))
-            self.pubs[topic].publish(bytes(data))
-            if topic not in (contract.LEFT_IMAGE.name, contract.RIGHT_IMAGE.name):
-                continue
-            stamp = stamp_from_cdr(contract.LEFT_IMAGE.msgtype, data)
-            if stamp is None:
-                continue
-            sides = images.setdefault(stamp, set())
-            sides.add(topic)
-            if len(sides) < 2:
-                continue
-            del images[stamp]
-            self.frames += 1
-            if lockstep and self._estimates.wait(stamp, self.params.deadline_s, self._stop) is None:
-                self.missed += 1
-            self.pubs[contract.CLOCK.name].publish(messages.clock(stamp))
+        # a replayed frame perception rejects is counted, not fatal: strict=False
+        if run_loop(source, _ReplayHooks(self, source, lockstep), lockstep=lockstep,
+                    strict=False, should_stop=self._stop.is_set) is None:
+            return
         diag = contract.DIAGNOSTICS.python_type()()
         diag.status = [diagnostic_status(contract.DIAG_REPLAY, 0, 'finished', {
             'frames': self.frames, 'missed_estimate_deadlines': self.missed,
@@ -140,6 +123,52 @@ class ReplayNode(Node):
         """Stop playback."""
         self._stop.set()
         self._thread.join(timeout=5.0)
+
+
+class _ReplayHooks:
+    """:class:`~acc_sim.loop.LoopHooks` for a bag: publish its bytes, wait for estimates."""
+
+    def __init__(self, node: ReplayNode, source: BagFrames, lockstep: bool) -> None:
+        self.node, self.source, self.lockstep = node, source, lockstep
+        self._wall0 = time.monotonic()
+        self._t0: int | None = None
+
+    def frame(self, frame: ReplayFrame) -> None:
+        n = self.node
+        for topic, log_ns, data in frame.messages:
+            if n._stop.is_set():
+                return
+            if not self.lockstep:    # pace by the recorded log times
+                self._t0 = log_ns if self._t0 is None else self._t0
+                target = self._wall0 + (log_ns - self._t0) / 1e9 / n.params.rate
+                time.sleep(max(0.0, target - time.monotonic()))
+            n.pubs[topic].publish(data)
+        n.frames += frame.complete
+
+    def clock(self, stamp_ns: int) -> None:
+        if not self.source.done and self.source.frame().complete:
+            self.node.pubs[contract.CLOCK.name].publish(messages.clock(stamp_ns))
+
+    def estimate(self, frame: ReplayFrame) -> bool:
+        n = self.node
+        if not frame.complete:
+            return True
+        if n._estimates.wait(frame.stamp_ns, n.params.deadline_s, n._stop) is not None:
+            return True
+        n.missed += 1
+        return False
+
+    def command(self, frame: ReplayFrame) -> float | None:
+        return None
+
+    def latest_command(self) -> float | None:
+        return None
+
+    def status(self, frame: ReplayFrame) -> None:
+        pass
+
+    def finished(self, outcome: str) -> None:
+        pass
 
 
 def main(args: list[str] | None = None) -> int:

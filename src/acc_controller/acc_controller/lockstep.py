@@ -1,0 +1,63 @@
+"""Lockstep ticks: hold a control tick until its inputs are in, for a bounded wall time.
+
+In a lockstep simulation the simulator publishes a frame, waits for its estimate, and
+only then moves ``/clock``; the controller's sim-time timer can still fire before the
+estimate and odometry of the tick's own stamp have arrived (they travel on other
+topics). :class:`TickGate` holds such a tick until the supervisor has both, or until
+``await_s`` of wall time have passed, so the command is the one the in-process loop
+computes. With ``await_s = 0`` (a real vehicle) every tick is solved at once.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+from acc_controller.errors import ParameterError
+
+
+class TickGate:
+    """Decides when a control tick is solved (ROS-free; the node feeds it)."""
+
+    def __init__(self, await_s: float, clock: Callable[[], float] = time.monotonic) -> None:
+        """``await_s``: the longest wall-clock wait for a tick's inputs [s]; ``clock``
+        gives wall time [s].
+
+        Raises:
+            ParameterError: if ``await_s`` is negative or not finite.
+        """
+        if not 0.0 <= await_s < float('inf'):
+            raise ParameterError(f'lockstep_await_s must be finite and >= 0, got {await_s}')
+        self.await_s = await_s
+        self._clock = clock
+        self.pending_ns: int | None = None
+        self._deadline = 0.0
+        self.timeouts = 0
+
+    def tick(self, tick_ns: int, ready: bool) -> list[int]:
+        """A timer tick at ``tick_ns``; ``ready``: its inputs are in. Returns the ticks
+        to solve now, in order: a still-pending earlier tick (its inputs never came), and
+        this one unless it has to wait."""
+        out = []
+        if self.pending_ns is not None:
+            out.append(self.pending_ns)
+            self.pending_ns = None
+            self.timeouts += 1
+        if self.await_s > 0 and not ready:
+            self.pending_ns = tick_ns
+            self._deadline = self._clock() + self.await_s
+        else:
+            out.append(tick_ns)
+        return out
+
+    def poll(self, ready: Callable[[int], bool]) -> int | None:
+        """The pending tick, if it can be solved now (``ready(tick_ns)``, or its wait is
+        over); None otherwise."""
+        if self.pending_ns is None:
+            return None
+        timed_out = self._clock() > self._deadline
+        if ready(self.pending_ns) or timed_out:
+            tick_ns, self.pending_ns = self.pending_ns, None
+            self.timeouts += timed_out
+            return tick_ns
+        return None

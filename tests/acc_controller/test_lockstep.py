@@ -1,0 +1,46 @@
+"""TickGate: a lockstep tick waits for its inputs, for at most await_s of wall time."""
+
+from __future__ import annotations
+
+import pytest
+
+from acc_controller.errors import ParameterError
+from acc_controller.lockstep import TickGate
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def test_ready_ticks_pass_and_a_waiting_tick_is_released_by_its_inputs() -> None:
+    clock = Clock()
+    gate = TickGate(2.0, clock)
+    assert gate.tick(10, ready=True) == [10] and gate.pending_ns is None
+    assert gate.tick(20, ready=False) == [] and gate.pending_ns == 20
+    assert gate.poll(lambda t: False) is None          # inputs not in, wait not over
+    clock.t += 1.0
+    assert gate.poll(lambda t: t == 20) == 20 and gate.pending_ns is None
+    assert gate.poll(lambda t: True) is None and gate.timeouts == 0
+
+
+def test_a_tick_whose_inputs_never_come_is_solved_after_the_wait_or_at_the_next_tick() -> None:
+    clock = Clock()
+    gate = TickGate(2.0, clock)
+    gate.tick(20, ready=False)
+    clock.t += 2.5
+    assert gate.poll(lambda t: False) == 20 and gate.timeouts == 1
+    gate.tick(30, ready=False)
+    # the next timer tick comes first: the old one is solved, then the new one (ready)
+    assert gate.tick(40, ready=True) == [30, 40] and gate.timeouts == 2
+
+
+def test_without_a_wait_every_tick_is_solved_at_once() -> None:
+    gate = TickGate(0.0)
+    assert gate.tick(10, ready=False) == [10] and gate.pending_ns is None
+    for bad in (-1.0, float('inf'), float('nan')):
+        with pytest.raises(ParameterError, match='lockstep_await_s'):
+            TickGate(bad)
