@@ -25,5 +25,8 @@ setup(
         'console_scripts': [
             'recorder_node = acc_msgs_py.recorder_node:main',
         ],
+        'acc.commands': [
+            'bag = acc_msgs_py.cli:register',
+        ],
     },
 )

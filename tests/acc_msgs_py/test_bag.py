@@ -119,3 +119,37 @@ def test_killed_writer_keeps_complete_chunks(tmp_path: Path) -> None:
     assert stamps == list(range(len(stamps)))
     with pytest.raises(BagTruncatedError):
         list(bag.BagReader(path).messages(strict=True))
+
+
+def test_repair_makes_a_killed_bag_readable_by_other_tools(tmp_path: Path) -> None:
+    """acc bag repair: the SIGKILLed writer's bag becomes a complete bag that rosbags'
+    AnyReader opens, with every message the project's reader recovered; a complete bag
+    is refused; acc report names the repair command for a truncated bag."""
+    from rosbags.highlevel import AnyReader
+
+    path = tmp_path / 'killed'
+    proc = subprocess.run([sys.executable, '-c', _KILLED_WRITER, str(path), '400', '150'],
+                          check=False)
+    assert proc.returncode == -9
+    with pytest.raises(Exception):   # noqa: B017 - whatever AnyReader raises on it
+        with AnyReader([path]) as r:
+            list(r.messages())
+    recovered = [s for _t, s, _m in bag.BagReader(path).messages()]
+    out = tmp_path / 'fixed'
+    cli = subprocess.run([sys.executable, '-m', 'acc_bringup.cli', 'bag', 'repair', str(path),
+                          '--out', str(out)], capture_output=True, text=True, timeout=120,
+                         check=False)
+    assert cli.returncode == 0, cli.stdout + cli.stderr
+    assert f'{len(recovered)} messages' in cli.stdout
+    with AnyReader([out]) as r:
+        stamps = [s for _c, s, _d in r.messages()]
+        assert [c.msgtype for c in r.connections] == ['sensor_msgs/msg/Image']
+    assert stamps == recovered and not bag.BagReader(out).truncated
+    again = subprocess.run([sys.executable, '-m', 'acc_bringup.cli', 'bag', 'repair', str(out),
+                            '--out', str(tmp_path / 'x')], capture_output=True, text=True,
+                           timeout=120, check=False)
+    assert again.returncode == 2 and 'nothing to repair' in again.stderr
+    rep = subprocess.run([sys.executable, '-m', 'acc_bringup.cli', 'report', str(path),
+                          '--no-plot', '--out', str(tmp_path / 'rep')], capture_output=True,
+                         text=True, timeout=120, check=False)
+    assert rep.returncode == 0 and f'acc bag repair {path}' in rep.stderr

@@ -37,5 +37,5 @@ def test_unpaired_frames_dropped_and_counted() -> None:
     p.add('right', 10, 10)
     assert p.unpaired == 3 + 3
     assert p.take(0.0).stamp_ns == 10  # type: ignore[union-attr]
-    p.add('right', 5, 5)              # older than the pair already processed
-    assert p.unpaired == 7
+    assert p.add('right', 5, 5) is False     # older than the pair already processed
+    assert p.unpaired == 3 + 3 and p.stale == 1

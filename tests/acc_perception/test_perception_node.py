@@ -140,3 +140,59 @@ def test_camera_driver_qos(rclpy_context: Any, tiny_checkpoint: Path) -> None:
     assert _estimates_from(rclpy_context, tiny_checkpoint, 'sensor_data', reliable) >= 1
     assert _estimates_from(rclpy_context, tiny_checkpoint, 'reliable',
                            qos_profile_sensor_data) == 0
+
+
+def test_a_camera_clock_that_restarts_is_reported(rclpy_context: Any,
+                                                  tiny_checkpoint: Path) -> None:
+    """After a pair at t = 5 s, a camera whose clock restarts at 0 sends only stale
+    pairs: each image is counted as a stale drop (with its reason), and although no pair
+    is processed, a WARN status with the drop counts appears on /diagnostics."""
+    node = PerceptionNode(context=rclpy_context, parameter_overrides=[
+        Parameter('checkpoint', value=str(tiny_checkpoint)),
+        Parameter('idle_report_s', value=0.3)])
+    peer = rclpy.create_node('test_cam2', context=rclpy_context)
+    exe = MultiThreadedExecutor(context=rclpy_context)
+    exe.add_node(node)
+    exe.add_node(peer)
+    got: list[Any] = []
+    diags: list[Any] = []
+    peer.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name, got.append,
+                             contract.HEADWAY.qos.to_rclpy())
+    peer.create_subscription(contract.DIAGNOSTICS.python_type(), contract.DIAGNOSTICS.name,
+                             diags.append, contract.DIAGNOSTICS.qos.to_rclpy())
+    left = peer.create_publisher(contract.LEFT_IMAGE.python_type(), contract.LEFT_IMAGE.name,
+                                 contract.LEFT_IMAGE.qos.to_rclpy())
+    right = peer.create_publisher(contract.RIGHT_IMAGE.python_type(), contract.RIGHT_IMAGE.name,
+                                  contract.RIGHT_IMAGE.qos.to_rclpy())
+
+    def spin(seconds: float, until: Any) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not until():
+            exe.spin_once(timeout_sec=0.02)
+
+    def idle() -> list[Any]:
+        return [st for m in diags for st in m.status
+                if st.name == contract.DIAG_PERCEPTION and st.message.startswith('no pair')]
+
+    try:
+        spin(3.0, lambda: left.get_subscription_count() and right.get_subscription_count())
+        img = np.random.default_rng(2).integers(0, 255, (224, 224, 3), dtype=np.uint8)
+        left.publish(convert.rgb_to_image(img, stamp_ns=5_000_000_000, frame_id='l'))
+        right.publish(convert.rgb_to_image(img, stamp_ns=5_000_000_000, frame_id='r'))
+        spin(20.0, lambda: len(got) >= 1)
+        for k in range(3):
+            stamp = k * 100_000_000
+            left.publish(convert.rgb_to_image(img, stamp_ns=stamp, frame_id='l'))
+            right.publish(convert.rgb_to_image(img, stamp_ns=stamp, frame_id='r'))
+        spin(10.0, lambda: node.pairer.stale >= 6 and idle())
+        assert node.pairer.stale == 6 and len(got) == 1
+        assert node.rejections.counts.get('stale_image') == 6
+        status = idle()[-1]
+        values = {kv.key: kv.value for kv in status.values}
+        assert status.level == bytes([1]) and values['stale_frames'] == '6'
+        assert values['processed_pairs'] == '1' and values['images_received'] == '8'
+    finally:
+        node.close()
+        exe.shutdown()
+        node.destroy_node()
+        peer.destroy_node()

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -443,6 +444,10 @@ def human_summary(summary: RunSummary) -> str:
 def _report_cmd(args: argparse.Namespace) -> int:
     summary = report(args.bag, out_dir=args.out, plot=not args.no_plot)
     print(json.dumps(summary, indent=2, sort_keys=True) if args.json else human_summary(summary))
+    if summary['bag_truncated']:
+        print(f'[acc report] {args.bag} was not closed by its recorder (killed?): read up to '
+              f'its last complete chunk. `acc bag repair {args.bag}` rewrites it into a '
+              'complete bag that ros2 bag and rosbags open.', file=sys.stderr)
     return 0
 
 

@@ -280,3 +280,42 @@ def read_messages(path: Path | str, topics: Iterable[str] | None = None, *,
                   raw: bool = False) -> Iterator[BagMessage]:
     """Yield ``(topic, stamp_ns, message)`` from the bag at ``path`` (see :class:`BagReader`)."""
     yield from BagReader(path).messages(topics, raw=raw)
+
+
+@dataclass(frozen=True)
+class RepairReport:
+    """What :func:`repair_bag` kept of a truncated bag."""
+
+    source: Path
+    output: Path
+    messages: int
+    counts: dict[str, int]
+    reason: str                      # why the source was truncated, and where it ended
+
+
+def repair_bag(source: Path | str, output: Path | str) -> RepairReport:
+    """Rewrite a truncated bag (a writer killed before it closed the bag: no
+    ``metadata.yaml``, no MCAP footer) into a complete rosbag2 MCAP bag at ``output``
+    that any reader opens (rosbags' AnyReader, ``ros2 bag``). Everything up to the last
+    complete chunk is kept, with its log times; the topics keep their types and, for
+    contract topics, the contract's QoS (the offered QoS died with the writer).
+
+    Raises:
+        BagError: if ``source`` is no bag, is complete already (nothing to repair), or
+            ``output`` exists.
+    """
+    reader = BagReader(source)
+    if not reader.truncated:
+        raise BagError(f'{source} is a complete bag: nothing to repair')
+    out = Path(output)
+    with BagWriter(out) as writer:
+        for topic, stamp_ns, data in reader.messages(raw=True):
+            if topic not in writer.counts:
+                spec = contract.TOPICS_BY_NAME.get(topic)
+                msgtype = reader.topics[topic].msgtype
+                writer.add_topic(topic, msgtype, spec.qos if spec is not None
+                                 else contract.STATE_QOS)
+            writer.write(topic, stamp_ns, data)
+        counts = dict(writer.counts)
+    return RepairReport(Path(source), out, sum(counts.values()), counts,
+                        reader.truncation_reason)

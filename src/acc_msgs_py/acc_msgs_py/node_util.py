@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
+import traceback
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
@@ -139,9 +141,52 @@ class MatchReporter:
         self._pub.publish(msg)
 
 
+class UnknownParameterError(ValueError):
+    """A parameter was given that the node does not declare (with strict_parameters)."""
+
+
+def unknown_parameters(node: Any) -> list[str]:
+    """Parameters given to ``node`` (``-p``, a params file) that it never declared: rclpy
+    keeps them aside silently, so a typo would otherwise change nothing without a word."""
+    given = set(getattr(node, '_parameter_overrides', {}) or {})
+    return sorted(name for name in given if not node.has_parameter(name))
+
+
+def check_parameters(node: Any) -> list[str]:
+    """Warn about each unknown parameter of ``node`` (see :func:`unknown_parameters`),
+    or refuse them when the node's ``strict_parameters`` parameter is true.
+
+    Call it once the node has declared everything. Returns the unknown names.
+
+    Raises:
+        UnknownParameterError: with ``strict_parameters``, naming them.
+    """
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    strict = bool(node.declare_parameter('strict_parameters', False, ParameterDescriptor(
+        description='refuse parameters this node does not declare (default: warn)')).value)
+    unknown = unknown_parameters(node)
+    if unknown and strict:
+        raise UnknownParameterError(f'unknown parameter(s) for {node.get_name()}: '
+                                    f'{", ".join(unknown)}')
+    for name in unknown:
+        node.get_logger().warning(f'unknown parameter {name!r} ignored (this node does not '
+                                  f'declare it; strict_parameters:=true refuses it)')
+    return unknown
+
+
+DEBUG_ENV = 'ACC_DEBUG'
+"""Set to 1 for a node's full traceback when it fails to start."""
+
+
 def run_node(factory: Callable[[], Any], description: str,
              argv: Sequence[str] | None = None) -> int:
-    """The Jazzy main idiom with a ``--help`` that works without starting ROS."""
+    """The Jazzy main idiom with a ``--help`` that works without starting ROS.
+
+    A node that cannot start (a bad parameter, a missing checkpoint, an unknown
+    parameter with ``strict_parameters``) exits with status 1 after one line naming the
+    error; the traceback follows only with ``ACC_DEBUG=1`` or ``--log-level debug``.
+    Unknown parameters are warned about once the node is built."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.utilities import remove_ros_args, try_shutdown
@@ -154,8 +199,20 @@ def run_node(factory: Callable[[], Any], description: str,
     parser.parse_args(remove_ros_args(args)[1:])
     rclpy.init(args=args)
     node = None
+    name = args[0].rsplit('/', 1)[-1]
     try:
-        node = factory()
+        try:
+            node = factory()
+            check_parameters(node)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            raise
+        except Exception as exc:  # noqa: BLE001 - start-up failures end in one line
+            debug = os.environ.get(DEBUG_ENV) == '1' or _log_level_debug(args)
+            if debug:
+                traceback.print_exc()
+            print(f'{name}: error: {exc} ({type(exc).__name__})'
+                  + ('' if debug else f'; {DEBUG_ENV}=1 for the traceback'), file=sys.stderr)
+            return 1
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -167,3 +224,11 @@ def run_node(factory: Callable[[], Any], description: str,
             node.destroy_node()
         try_shutdown()
     return 0
+
+
+def _log_level_debug(args: Sequence[str]) -> bool:
+    """Whether the ROS arguments ask for ``--log-level debug``."""
+    for i, arg in enumerate(args[:-1]):
+        if arg == '--log-level' and args[i + 1].lower() in ('debug', 'd'):
+            return True
+    return any(a.lower() in ('--log-level=debug',) for a in args)

@@ -33,7 +33,7 @@ def outside_trained_range(mean_m: float, trained_range_m: tuple[float, float] | 
 def pair_diagnostics(stamp_ns: int, est: PairEstimate, *, processed: int, skipped: int,
                      unpaired: int, rejected: int, mean_epistemic_share: float,
                      trained_range_m: tuple[float, float] | None = None,
-                     outside_range: int = 0) -> Any:
+                     outside_range: int = 0, stale: int = 0) -> Any:
     """The DiagnosticArray reporting one processed pair.
 
     The status is WARN when the estimate's mean lies outside ``trained_range_m``: there
@@ -45,7 +45,8 @@ def pair_diagnostics(stamp_ns: int, est: PairEstimate, *, processed: int, skippe
     convert.set_stamp(msg.header, stamp_ns)
     values: dict[str, Any] = {
         'inference_latency_s': est.latency_s, 'processed_pairs': processed,
-        'skipped_pairs': skipped, 'unpaired_frames': unpaired, 'rejected_inputs': rejected,
+        'skipped_pairs': skipped, 'unpaired_frames': unpaired, 'stale_frames': stale,
+        'rejected_inputs': rejected,
         'epistemic_share': epistemic_share(est), 'mean_epistemic_share': mean_epistemic_share,
         'mean_m': est.mean_m, 'var_m2': est.var_m2, 'outside_trained_range_pairs': outside_range}
     level, message = 0, 'ok'
@@ -79,9 +80,10 @@ class PairStats:
         self.outside_range += outside_trained_range(est.mean_m, self.trained_range_m)
 
     def diagnostics(self, stamp_ns: int, est: PairEstimate, *, skipped: int, unpaired: int,
-                    rejected: int) -> Any:
+                    rejected: int, stale: int = 0) -> Any:
         """:func:`pair_diagnostics` for the pair counted last."""
         return pair_diagnostics(
             stamp_ns, est, processed=self.processed, skipped=skipped, unpaired=unpaired,
             rejected=rejected, mean_epistemic_share=self._share_sum / max(self.processed, 1),
-            trained_range_m=self.trained_range_m, outside_range=self.outside_range)
+            trained_range_m=self.trained_range_m, outside_range=self.outside_range,
+            stale=stale)

@@ -24,6 +24,8 @@ class StereoPairer(Generic[T]):
     waiting (counted in ``unpaired``). A completed pair goes into a single slot; if the
     consumer has not taken the previous pair yet, it is replaced (counted in
     ``skipped``), so the consumer always works on the newest pair and never on a backlog.
+    A frame stamped at or before the newest pair already taken is dropped as ``stale``
+    (a camera whose clock restarted sends only such frames).
     """
 
     def __init__(self, capacity: int = 8) -> None:
@@ -35,14 +37,21 @@ class StereoPairer(Generic[T]):
         self.unpaired = 0
         self.skipped = 0
         self.paired = 0
+        self.stale = 0
         self._newest_taken = -1
 
-    def add(self, side: str, stamp_ns: int, frame: T) -> None:
-        """Add a frame from ``side`` ('left' or 'right')."""
+    @property
+    def newest_taken_ns(self) -> int:
+        """Stamp of the newest pair taken so far (-1 before the first)."""
+        return self._newest_taken
+
+    def add(self, side: str, stamp_ns: int, frame: T) -> bool:
+        """Add a frame from ``side`` ('left' or 'right'); False if it was dropped as
+        stale (stamped at or before the newest pair already taken)."""
         with self._cond:
             if stamp_ns <= self._newest_taken:
-                self.unpaired += 1   # older than a pair already processed
-                return
+                self.stale += 1
+                return False
             entry = self._half.setdefault(stamp_ns, {})
             entry[side] = frame
             if 'left' in entry and 'right' in entry:
@@ -56,10 +65,11 @@ class StereoPairer(Generic[T]):
                 self._slot = Pair(stamp_ns, entry['left'], entry['right'])
                 self.paired += 1
                 self._cond.notify_all()
-                return
+                return True
             while len(self._half) > self.capacity:
                 self._half.popitem(last=False)
                 self.unpaired += 1
+            return True
 
     def take(self, timeout_s: float | None = None) -> Pair[T] | None:
         """Wait for and remove the newest complete pair (None on timeout)."""

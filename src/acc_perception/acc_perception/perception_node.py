@@ -10,14 +10,23 @@ from __future__ import annotations
 
 import functools
 import threading
+import time
 from dataclasses import dataclass
 from typing import Any
 
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.node import Node
 
 from acc_msgs_py import contract, convert
 from acc_msgs_py.errors import ContractError
-from acc_msgs_py.node_util import Counter, MatchReporter, declare_dataclass, run_node
+from acc_msgs_py.node_util import (
+    Counter,
+    MatchReporter,
+    declare_dataclass,
+    diagnostic_status,
+    run_node,
+)
 from acc_perception.diagnostics import PairStats, estimate_messages
 from acc_perception.errors import PerceptionError
 from acc_perception.inference import HeadwayEstimator, InferenceOptions, PairEstimate
@@ -36,9 +45,12 @@ class PerceptionParams:
     jit: bool = True
     warmup_image_size: int = 224
     image_qos: str = 'sensor_data'
+    idle_report_s: float = 1.0
 
     def __post_init__(self) -> None:
         """Validate."""
+        if not self.idle_report_s > 0:
+            raise PerceptionError(f'idle_report_s must be > 0, got {self.idle_report_s}')
         if self.threads < 0 or self.pair_buffer < 1 or self.warmup_image_size < 0:
             raise PerceptionError('threads and warmup_image_size must be >= 0 and '
                                   'pair_buffer >= 1')
@@ -56,7 +68,9 @@ DOCS = {'checkpoint': 'checkpoint directory ("" = the shipped compact ensemble)'
         'warmup_image_size': 'prepare the model for square camera images of this size at '
                              'start (0 = on the first frame)',
         'image_qos': 'image subscriptions: sensor_data (best effort, matches any camera '
-                     'driver) or reliable (lossless lockstep simulation and replay)'}
+                     'driver) or reliable (lossless lockstep simulation and replay)',
+        'idle_report_s': 'wall time without a processed pair, while images arrive, after '
+                         'which a status with the drop counts is published anyway [s]'}
 
 
 class PerceptionNode(Node):
@@ -93,6 +107,12 @@ class PerceptionNode(Node):
         self.diag_pub = self.create_publisher(contract.DIAGNOSTICS.python_type(),
                                               contract.DIAGNOSTICS.name,
                                               contract.DIAGNOSTICS.qos.to_rclpy())
+        self._images = self._images_at_report = 0
+        self._newest_image_ns = 0
+        self._last_processed_wall = time.monotonic()
+        self._idle_timer = self.create_timer(
+            self.params.idle_report_s, self.on_idle_timer,
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._matches = MatchReporter(self)
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name='perception-worker', daemon=True)
@@ -107,7 +127,39 @@ class PerceptionNode(Node):
         except ContractError as exc:
             self.rejections.reject(f'{side}_image', str(exc))
             return
-        self.pairer.add(side, convert.stamp_to_ns(msg.header.stamp), rgb)
+        stamp_ns = convert.stamp_to_ns(msg.header.stamp)
+        self._images += 1
+        self._newest_image_ns = max(self._newest_image_ns, stamp_ns)
+        if not self.pairer.add(side, stamp_ns, rgb):
+            self.rejections.reject('stale_image', f'{side} image stamped {stamp_ns} ns, at or '
+                                   f'before the newest processed pair '
+                                   f'({self.pairer.newest_taken_ns} ns): dropped (a camera '
+                                   'clock that restarted?)')
+
+    def _drop_counts(self) -> dict[str, int]:
+        return {'skipped_pairs': self.pairer.skipped, 'unpaired_frames': self.pairer.unpaired,
+                'stale_frames': self.pairer.stale, 'rejected_inputs': self.rejections.total}
+
+    def on_idle_timer(self) -> None:
+        """With images arriving but no pair processed for ``idle_report_s``, publish a
+        WARN status saying why (the counts of every kind of drop), stamped with the
+        newest image's stamp so a recording's time line stays the camera's."""
+        try:
+            quiet = time.monotonic() - self._last_processed_wall
+            if self._images == self._images_at_report or quiet < self.params.idle_report_s:
+                return
+            self._images_at_report = self._images
+            counts = self._drop_counts()
+            msg = contract.DIAGNOSTICS.python_type()()
+            convert.set_stamp(msg.header, self._newest_image_ns)
+            msg.status = [diagnostic_status(
+                contract.DIAG_PERCEPTION, 1,
+                f'no pair processed for {quiet:.1f} s while images arrive', {
+                    'processed_pairs': self.stats.processed, 'images_received': self._images,
+                    **counts})]
+            self.diag_pub.publish(msg)
+        except Exception as exc:  # noqa: BLE001 - a timer callback must never raise
+            self.rejections.reject('idle_report_internal_error', f'{type(exc).__name__}: {exc}')
 
     def _work(self) -> None:
         while not self._stop.is_set():
@@ -133,9 +185,10 @@ class PerceptionNode(Node):
         self.members_pub.publish(members)
         self.last_latency_s = est.latency_s
         self.stats.add(est)
+        self._last_processed_wall = time.monotonic()
         self.diag_pub.publish(self.stats.diagnostics(
             stamp_ns, est, skipped=self.pairer.skipped, unpaired=self.pairer.unpaired,
-            rejected=self.rejections.total))
+            rejected=self.rejections.total, stale=self.pairer.stale))
 
     def close(self) -> None:
         """Stop the worker thread."""
