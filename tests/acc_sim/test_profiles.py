@@ -41,7 +41,12 @@ def test_csv_interpolates_and_holds(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize('text', ['time,speed\n0,1\n', 'time_s,speed_mps\n0,x\n',
-                                  'time_s,speed_mps\n1,1\n0,1\n', 'time_s,speed_mps\n0,-1\n'])
+                                  'time_s,speed_mps\n1,1\n0,1\n', 'time_s,speed_mps\n0,-1\n',
+                                  # NaN or negative times, a speed in the wrong unit
+                                  'time_s,speed_mps\nnan,1\n1,1\n',
+                                  'time_s,speed_mps\n0,1\nnan,1\n',
+                                  'time_s,speed_mps\n-1,1\n0,1\n',
+                                  'time_s,speed_mps\n0,1e9\n'])
 def test_csv_errors(tmp_path: Path, text: str) -> None:
     """Bad CSV files raise ProfileError."""
     path = tmp_path / 'bad.csv'

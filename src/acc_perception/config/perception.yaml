@@ -8,3 +8,4 @@ perception_node:
     jit: true           # frozen TorchScript, members in parallel (CPU, fp32)
     warmup_image_size: 224   # prepare for 224x224 cameras at start (0 = first frame)
     image_qos: sensor_data   # best effort: matches any camera driver (acc run's lockstep sets reliable)
+    idle_report_s: 1.0       # no pair processed this long while images arrive: WARN with the drop counts

@@ -76,6 +76,10 @@ class Sine:
                                                                        / self.period_s))
 
 
+MAX_TRACE_SPEED_MPS = 100.0
+"""The fastest lead speed a trace may hold [m/s] (360 km/h; more is a unit error)."""
+
+
 @dataclass(frozen=True)
 class Trace:
     """A sampled speed trace, linearly interpolated and held at its last value."""
@@ -88,10 +92,14 @@ class Trace:
         """Validate the samples."""
         if self.times_s.size < 1 or self.times_s.shape != self.speeds_mps.shape:
             raise ProfileError('a trace needs at least one (time, speed) sample')
+        if not np.all(np.isfinite(self.times_s)) or np.any(self.times_s < 0):
+            raise ProfileError('trace times must be finite and >= 0')
         if np.any(np.diff(self.times_s) <= 0):
             raise ProfileError('trace times must be strictly increasing')
-        if not np.all(np.isfinite(self.speeds_mps)) or np.any(self.speeds_mps < 0):
-            raise ProfileError('trace speeds must be finite and >= 0')
+        if (not np.all(np.isfinite(self.speeds_mps)) or np.any(self.speeds_mps < 0)
+                or np.any(self.speeds_mps > MAX_TRACE_SPEED_MPS)):
+            raise ProfileError(f'trace speeds must be finite and within [0, '
+                               f'{MAX_TRACE_SPEED_MPS:g}] m/s')
 
     @property
     def duration_s(self) -> float:
