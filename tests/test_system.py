@@ -282,3 +282,41 @@ def test_ctrl_c_leaves_a_complete_bag(tiny_checkpoint: Path, tmp_path: Path) -> 
     counts = {t: s.count for t, s in reader.topics.items()}
     assert counts[contract.LEFT_IMAGE.name] >= 1
     assert not _domain_procs(domain)
+
+
+def _statuses(bag: Path, name: str) -> list[tuple[int, dict[str, str]]]:
+    return [(s, {kv.key: kv.value for kv in st.values})
+            for _t, s, m in read_messages(bag, [contract.DIAGNOSTICS.name])
+            for st in m.status if st.name == name]
+
+
+def test_faults_in_a_realtime_run(tiny_checkpoint: Path, tmp_path: Path) -> None:
+    """acc run --fault, real time: perception frozen for 1.5 s, then the controller
+    killed. The run goes on; the controller's stale-estimate fallback engages during the
+    outage and it solves again on fresh estimates after it; once the controller is dead,
+    the simulated vehicle interface brakes on its command timeout; faults.json says when
+    each fault was applied; lockstep refuses faults."""
+    out = tmp_path / 'faults'
+    proc = subprocess.run([*ACC, 'run', '--scenario', 'short', '--set', 'duration_s=6',
+                           '--mode', 'realtime', '--out', str(out), '--checkpoint',
+                           str(tiny_checkpoint), '--fault', 'perception_node:stop@0.8',
+                           '--fault', 'perception_node:cont@2.3',
+                           '--fault', 'controller_node:kill@3.5'],
+                          env=_env(215), capture_output=True, text=True, timeout=600,
+                          check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    applied = json.loads((out / 'faults.json').read_text())['applied']
+    assert [(a['node'], a['outcome']) for a in applied] == [
+        ('perception_node', 'stopped'), ('perception_node', 'continued'),
+        ('controller_node', 'killed')]
+    ticks = [(s / 1e9, v['status']) for s, v in _statuses(out / 'bag', contract.DIAG_CONTROLLER)]
+    stale = [t for t, st in ticks if st == 'stale_estimate']
+    assert stale, ticks
+    assert any(st == 'solved' and t > max(stale) for t, st in ticks), ticks
+    sim = _statuses(out / 'bag', contract.DIAG_SIM)
+    assert sim[-1][1]['command_timeouts'] == '1'
+    assert not _domain_procs(215)
+    refused = subprocess.run([*ACC, 'run', '--scenario', 'short', '--out', str(tmp_path / 'x'),
+                              '--fault', 'perception_node:kill@1'], env=_env(215),
+                             capture_output=True, text=True, timeout=120, check=False)
+    assert refused.returncode == 1 and '--fault needs --mode realtime' in refused.stdout

@@ -36,7 +36,7 @@ class Recorder:
         self.calls.append(('command', frame.index))
         return self.commands.get(frame.index, -1.0)
 
-    def latest_command(self) -> float | None:
+    def latest_command(self, frame: Frame) -> float | None:
         self.calls.append(('latest', None))
         return self.latest
 

@@ -54,7 +54,7 @@ class Hooks:
     def command(self, frame: ReplayFrame) -> float | None:
         raise AssertionError('a replay has no control ticks')
 
-    def latest_command(self) -> float | None:
+    def latest_command(self, frame: ReplayFrame) -> float | None:
         return None
 
     def status(self, frame: ReplayFrame) -> None:

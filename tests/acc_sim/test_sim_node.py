@@ -45,7 +45,8 @@ def test_short_realtime_run_publishes_the_contract(rclpy_context: Any) -> None:
                 bad = convert.accel_to_msg(convert.AccelCommand(1, 0.0))
                 bad.accel.linear.x = math.nan    # accel_to_msg itself refuses NaN
                 cmd_pub.publish(bad)
-                cmd_pub.publish(convert.accel_to_msg(convert.AccelCommand(2, -1e6)))
+                # stamped after the run's end, so the command timeout never applies
+                cmd_pub.publish(convert.accel_to_msg(convert.AccelCommand(10 ** 10, -1e6)))
                 sent = True
         assert node.finished.is_set()
         # drain what is still in flight: until every frame is in, or 2 s pass
@@ -127,3 +128,36 @@ def test_strict_lockstep_fails_the_run_on_a_missed_deadline(rclpy_context: Any) 
     finally:
         lax.close()
         lax.destroy_node()
+
+
+def test_realtime_command_timeout_brakes(rclpy_context: Any) -> None:
+    """Real time, one command and then silence (a dead controller): once the newest
+    command is command_timeout_s old in simulated time, the simulated vehicle interface
+    brakes at timeout_accel_mps2, counts it once, and says so in its diagnostics."""
+    peer = rclpy.create_node('test_ctrl', context=rclpy_context)
+    cmd_pub = peer.create_publisher(contract.ACCEL_CMD.python_type(), contract.ACCEL_CMD.name,
+                                    contract.ACCEL_CMD.qos.to_rclpy())
+    node = SimNode(context=rclpy_context, parameter_overrides=[
+        Parameter('scenario', value='short'), Parameter('mode', value='realtime'),
+        Parameter('rate', value=4.0), Parameter('wait_for_nodes', value=['test_ctrl']),
+        Parameter('command_timeout_s', value=0.6), Parameter('timeout_accel_mps2', value=-2.5)])
+    exe = SingleThreadedExecutor(context=rclpy_context)
+    exe.add_node(node)
+    exe.add_node(peer)
+    try:
+        end = time.monotonic() + 60
+        sent = False
+        while time.monotonic() < end and not node.finished.is_set():
+            exe.spin_once(timeout_sec=0.02)
+            if not sent and node.core.frame_index >= 1:
+                cmd_pub.publish(convert.accel_to_msg(convert.AccelCommand(
+                    node.core.stamp_ns, 0.5)))
+                sent = True
+        assert node.finished.is_set() and sent
+        assert node.command_timeouts == 1
+        assert node.core.plant.command_mps2 == -2.5
+    finally:
+        node.close()
+        exe.shutdown()
+        node.destroy_node()
+        peer.destroy_node()

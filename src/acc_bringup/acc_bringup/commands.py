@@ -33,6 +33,11 @@ def register_run(sub: Any) -> None:
                    help='rename a topic for every node (repeatable; as a vehicle stack '
                         'would name it, e.g. /vehicle/odom:=/localization/odom); the bag '
                         'keeps the contract names')
+    p.add_argument('--fault', action='append', metavar='NODE:ACTION@SECONDS', default=[],
+                   help='real time only: kill, stop (SIGSTOP), cont or restart '
+                        'perception_node or controller_node that many seconds into the '
+                        'simulation (repeatable); the run goes on and DIR/faults.json '
+                        'records when each was applied')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')
     p.set_defaults(func=run_cli)
 

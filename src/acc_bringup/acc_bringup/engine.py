@@ -133,7 +133,7 @@ class _EngineHooks:
             rejected=sup.rejected_inputs, ticks=self.ticks, supervisor=sup))
         return float(result.accel_mps2)
 
-    def latest_command(self) -> float | None:
+    def latest_command(self, frame: Frame) -> float | None:
         raise AssertionError('the in-process loop is lockstep only')
 
     def status(self, frame: Frame) -> None:

@@ -79,6 +79,7 @@ class Proc:
     popen: subprocess.Popen[bytes]
     log_path: Path
     log: IO[bytes]
+    cmd: tuple[str, ...] = ()
 
     def tail(self, lines: int = 15) -> str:
         """Last lines of the node's log."""
@@ -112,18 +113,33 @@ class Graph:
         """Start ``executable`` with ``--ros-args ...``; output goes to ``<log_dir>/<name>.log``."""
         self.log_dir.mkdir(parents=True, exist_ok=True)
         path = self.log_dir / f'{name}.log'
-        log = path.open('wb')
         cmd = [str(find_executable(package, executable)), '--ros-args', *ros_args]
+        return self._spawn(name, tuple(cmd), path.open('wb'), path)
+
+    def _spawn(self, name: str, cmd: tuple[str, ...], log: IO[bytes], path: Path) -> Proc:
         log.write((' '.join(cmd) + '\n').encode())
         log.flush()
-        popen = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env(),
-                                 start_new_session=True)
-        proc = Proc(name, popen, path, log)
+        popen = subprocess.Popen(list(cmd), stdout=log, stderr=subprocess.STDOUT,
+                                 env=self.env(), start_new_session=True)
+        proc = Proc(name, popen, path, log, cmd)
         self.procs.append(proc)
         return proc
 
+    def restart(self, name: str) -> Proc:
+        """Start the process ``name`` again with its arguments (its log goes on in the
+        same file); the old one must have exited.
+
+        Raises:
+            RunError: if there is no such process or it is still running.
+        """
+        old = next((p for p in reversed(self.procs) if p.name == name), None)
+        if old is None or old.popen.poll() is None:
+            raise RunError(f'cannot restart {name}: not started, or still running')
+        old.log.flush()
+        return self._spawn(name, old.cmd, old.log_path.open('ab'), old.log_path)
+
     def dead(self, exclude: tuple[str, ...] = ()) -> Proc | None:
-        """A process (other than ``exclude``) that exited, if any."""
+        """A process (not named in ``exclude``) that exited, if any."""
         for proc in self.procs:
             if proc.name not in exclude and proc.popen.poll() is not None:
                 return proc
@@ -132,6 +148,12 @@ class Graph:
     def stop(self, names: list[str] | None = None, timeout_s: float = 10.0) -> None:
         """SIGINT the named processes (all by default), then SIGTERM, then SIGKILL."""
         targets = [p for p in self.procs if names is None or p.name in names]
+        for p in targets:     # a stopped (SIGSTOP) process must run to handle SIGINT
+            if p.popen.poll() is None:
+                try:
+                    os.killpg(p.popen.pid, signal.SIGCONT)
+                except ProcessLookupError:
+                    pass
         for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 5.0),
                           (signal.SIGKILL, 5.0)):
             alive = [p for p in targets if p.popen.poll() is None]

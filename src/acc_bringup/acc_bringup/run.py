@@ -21,6 +21,7 @@ from typing import Any
 import yaml
 
 from acc_bringup.errors import RunError
+from acc_bringup.faults import FaultInjector, parse_fault
 from acc_bringup.launcher import Graph, config_file
 from acc_bringup.modes import graph_parameters, ros_args
 from acc_bringup.report import human_summary, report
@@ -57,18 +58,26 @@ def remap_args(remaps: list[str]) -> list[str]:
 
 def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: str | None,
             mode: str, startup_timeout_s: float = 120.0, deadline_s: float = 30.0,
-            echo: bool = True, remaps: list[str] | None = None) -> RunSummary:
+            echo: bool = True, remaps: list[str] | None = None,
+            faults: list[str] | None = None) -> RunSummary:
     """Run the graph over DDS; return the summary. ``scenario_file`` is ``scenario``
     written as YAML (:meth:`Scenario.to_dict`): the simulator node loads it. ``remaps``
     (``FROM:=TO``) rename topics for every node alike, as a vehicle stack with other names
     would; the recorder subscribes under the new names and writes the contract names, so
-    the bag and its report read as usual.
+    the bag and its report read as usual. ``faults`` (``NODE:ACTION@SECONDS``, real time
+    only, see :mod:`acc_bringup.faults`) are applied during the run and written to
+    ``DIR/faults.json``; the faulted nodes may die without ending the run.
 
     Raises:
-        RunError: if a node dies or does not come up (everything is stopped first), or
-            for a malformed remap.
+        RunError: if a node dies or does not come up (everything is stopped first), for a
+            malformed remap or fault, or for faults in lockstep.
     """
     remap = remap_args(remaps or [])
+    scheduled = [parse_fault(f) for f in faults or []]
+    if scheduled and mode == 'lockstep':
+        raise RunError('--fault needs --mode realtime: in lockstep the simulator waits for '
+                       'every estimate and command, so a faulted node ends the run at its '
+                       'deadline (strict_lockstep)')
     out.mkdir(parents=True, exist_ok=True)
     graph = Graph(out / 'logs')
     modes = graph_parameters(mode, deadline_s)
@@ -103,16 +112,31 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
             state = lines[-1].split('progress', 1)[1].strip() if lines else 'starting'
             say(f'[acc run] {scenario.name}: {state} ({wall_s:.0f} s wall)')
 
-        _watch(graph, 'sim_node', progress)
+        injector = FaultInjector(graph, scheduled)
+
+        def poll(sim: Any) -> None:
+            # the fault clock starts with the simulation (after the start-up handshake)
+            if not injector.started and 'progress sim_time_s=' in sim.tail(40):
+                injector.start()
+            injector.poll()
+
+        _watch(graph, 'sim_node', progress, poll if scheduled else None, injector.nodes)
     finally:
         graph.stop(['sim_node', 'perception_node', 'controller_node'])
         graph.stop(['recorder_node'])
+        if scheduled:
+            injector.write(out / 'faults.json')
+            for a in injector.applied:
+                say(f"[acc run] fault {a['node']}:{a['action']} at {a['applied_at_s']} s: "
+                    f"{a['outcome']}")
     return _finish(out, scenario, say)
 
 
-def _watch(graph: Graph, name: str, progress: Any = None) -> None:
-    """Wait for the process ``name`` to end; fail fast if another node dies, and call
-    ``progress(process, wall_s)`` every 5 s.
+def _watch(graph: Graph, name: str, progress: Any = None, poll: Any = None,
+           may_die: tuple[str, ...] = ()) -> None:
+    """Wait for the process ``name`` to end; fail fast if another node (not in
+    ``may_die``) dies, call ``poll(process)`` every 0.1 s and ``progress(process,
+    wall_s)`` every 5 s.
 
     Raises:
         RunError: if another node dies first or ``name`` exits with a non-zero status.
@@ -121,7 +145,9 @@ def _watch(graph: Graph, name: str, progress: Any = None) -> None:
     wall0 = time.monotonic()
     last = 0.0
     while main.popen.poll() is None:
-        dead = graph.dead(exclude=(name,))
+        if poll is not None:
+            poll(main)
+        dead = graph.dead(exclude=(name, *may_die))
         if dead is not None:
             raise RunError(f'{dead.name} died with exit status {dead.popen.returncode}; '
                            f'stopping the run. Last log lines:\n{dead.tail()}')
@@ -184,12 +210,15 @@ def run_cli(args: Any) -> int:
     scenario_file = out / 'scenario.yaml'
     scenario_file.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
     try:
+        if args.in_process and getattr(args, 'fault', None):
+            raise RunError('--fault needs the DDS graph (--mode realtime), not --in-process')
         if args.in_process:
             summary = run_in_process_cli(scenario, out, checkpoint=args.checkpoint)
         else:
             summary = run_dds(scenario, scenario_file, out, checkpoint=args.checkpoint,
                               mode=args.mode, deadline_s=args.deadline,
-                              remaps=list(getattr(args, 'remap', None) or []))
+                              remaps=list(getattr(args, 'remap', None) or []),
+                              faults=list(getattr(args, 'fault', None) or []))
     except RunError as exc:
         print(f'[acc run] FAILED: {exc}')
         (out / 'error.txt').write_text(str(exc))

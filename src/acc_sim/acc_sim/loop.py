@@ -96,8 +96,9 @@ class LoopHooks(Protocol, Generic[F_contra]):
         """Lockstep control tick: the tick's command [m/s^2]; None if it missed its
         deadline (the plant holds the previous command)."""
 
-    def latest_command(self) -> float | None:
-        """Real time: the newest command received, None before the first."""
+    def latest_command(self, frame: F_contra) -> float | None:
+        """Real time: the command to apply at ``frame`` (the newest received, or what
+        the runner's command timeout imposes), None to keep the plant's."""
 
     def status(self, frame: F_contra) -> None:
         """Periodic status (diagnostics, progress)."""
@@ -140,7 +141,7 @@ def run_loop(core: FrameSource[F], hooks: LoopHooks[F], *, lockstep: bool = True
                 pace(frame.stamp_ns)
             hooks.clock(frame.stamp_ns)
             hooks.frame(frame)
-            cmd = hooks.latest_command()
+            cmd = hooks.latest_command(frame)
             if cmd is not None:
                 core.set_command(cmd)
         if frame.index % STATUS_EVERY_FRAMES == 0:

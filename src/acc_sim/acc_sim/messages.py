@@ -100,7 +100,8 @@ def frame_messages(frame: Frame, rig: StereoRig, *, images: bool = True
 
 
 def sim_diagnostics(core: SimCore, stamp_ns: int, message: str, *, missed_estimates: int,
-                    missed_commands: int, rejected: int, level: int = 0) -> Any:
+                    missed_commands: int, rejected: int, level: int = 0,
+                    command_timeouts: int = 0) -> Any:
     """The simulator's DiagnosticArray (progress, deadlines and the outcome)."""
     c = core.collision
     msg = contract.DIAGNOSTICS.python_type()()
@@ -110,5 +111,6 @@ def sim_diagnostics(core: SimCore, stamp_ns: int, message: str, *, missed_estima
         'missed_estimate_deadlines': missed_estimates,
         'missed_command_deadlines': missed_commands, 'collision': c is not None,
         'collision_time_s': c.time_s if c else float('nan'), 'rejected_inputs': rejected,
+        'command_timeouts': command_timeouts,
         'scenario': core.scenario.name})]
     return msg

@@ -161,7 +161,7 @@ class _ReplayHooks:
     def command(self, frame: ReplayFrame) -> float | None:
         return None
 
-    def latest_command(self) -> float | None:
+    def latest_command(self, frame: ReplayFrame) -> float | None:
         return None
 
     def status(self, frame: ReplayFrame) -> None:

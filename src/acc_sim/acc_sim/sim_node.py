@@ -49,6 +49,8 @@ class SimNodeParams:
     settle_s: float = 1.0
     exit_on_finish: bool = True
     strict_lockstep: bool = True
+    command_timeout_s: float = 1.0
+    timeout_accel_mps2: float = -3.0
 
     def __post_init__(self) -> None:
         """Validate."""
@@ -56,6 +58,8 @@ class SimNodeParams:
             raise SimError(f'mode must be lockstep or realtime, got {self.mode!r}')
         if self.rate <= 0 or self.deadline_s <= 0 or self.startup_timeout_s <= 0:
             raise SimError('rate, deadline_s and startup_timeout_s must be > 0')
+        if not self.command_timeout_s > 0 or not -20.0 <= self.timeout_accel_mps2 <= 0.0:
+            raise SimError('command_timeout_s must be > 0 and timeout_accel_mps2 in [-20, 0]')
 
 
 DOCS = {'scenario': 'shipped scenario name or path to a scenario YAML',
@@ -73,7 +77,11 @@ DOCS = {'scenario': 'shipped scenario name or path to a scenario YAML',
         'exit_on_finish': 'shut down when the scenario ends',
         'strict_lockstep': 'lockstep: a missed estimate or command deadline ends the run with '
                            'an error and a non-zero exit (the run would no longer be the '
-                           'in-process one); false: count it and go on'}
+                           'in-process one); false: count it and go on',
+        'command_timeout_s': 'real time: with no new command for this long (simulated time), '
+                             'the simulated vehicle interface brakes, as a real one must when '
+                             'its controller dies [s]',
+        'timeout_accel_mps2': 'the deceleration it brakes with then [m/s^2]'}
 
 
 class SimNode(Node):
@@ -91,6 +99,8 @@ class SimNode(Node):
         self._estimates = StampWaiter()
         self._commands = StampWaiter()
         self._latest_cmd: float | None = None
+        self._latest_cmd_stamp = 0
+        self.command_timeouts = 0
         self.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name,
                                  self.on_headway, contract.HEADWAY.qos.to_rclpy())
         self.create_subscription(contract.ACCEL_CMD.python_type(), contract.ACCEL_CMD.name,
@@ -122,6 +132,7 @@ class SimNode(Node):
             self.rejections.reject('accel_cmd', str(exc))
             return
         self._latest_cmd = cmd.accel_mps2
+        self._latest_cmd_stamp = cmd.stamp_ns
         self._commands.post(cmd.stamp_ns, cmd.accel_mps2)
 
     def _publish(self, topic: contract.Topic, msg: Any) -> None:
@@ -158,7 +169,8 @@ class SimNode(Node):
     def _diagnostics(self, stamp_ns: int, message: str, level: int = 0) -> None:
         self._publish(contract.DIAGNOSTICS, messages.sim_diagnostics(
             self.core, stamp_ns, message, missed_estimates=self.missed_estimates,
-            missed_commands=self.missed_commands, rejected=self.rejections.total, level=level))
+            missed_commands=self.missed_commands, rejected=self.rejections.total, level=level,
+            command_timeouts=self.command_timeouts))
 
     def _final_diagnostics(self, outcome: str) -> None:
         self._diagnostics(self.core.stamp_ns, outcome, 0 if outcome == 'finished' else 1)
@@ -175,6 +187,7 @@ class _NodeHooks:
     def __init__(self, node: SimNode) -> None:
         self.node = node
         self.rig = node.core.params.rig
+        self._timed_out = False
 
     def frame(self, frame: Frame) -> None:
         for topic, msg in messages.frame_messages(frame, self.rig):
@@ -199,8 +212,21 @@ class _NodeHooks:
             self._warn('command', frame.stamp_ns)
         return cmd
 
-    def latest_command(self) -> float | None:
-        return self.node._latest_cmd
+    def latest_command(self, frame: Frame) -> float | None:
+        n = self.node
+        if n._latest_cmd is None:
+            return None
+        if frame.stamp_ns - n._latest_cmd_stamp > n.params.command_timeout_s * 1e9:
+            # the vehicle interface's watchdog: the controller went quiet
+            if not self._timed_out:
+                n.command_timeouts += 1
+                n.get_logger().warning(
+                    f'no command for {n.params.command_timeout_s:g} s at {frame.stamp_ns} ns: '
+                    f'braking at {n.params.timeout_accel_mps2:g} m/s^2 until one comes')
+            self._timed_out = True
+            return n.params.timeout_accel_mps2
+        self._timed_out = False
+        return n._latest_cmd
 
     def status(self, frame: Frame) -> None:
         n = self.node

@@ -10,3 +10,5 @@ sim_node:
     settle_s: 1.0
     exit_on_finish: true
     strict_lockstep: true   # lockstep: a missed deadline fails the run (non-zero exit)
+    command_timeout_s: 1.0  # real time: no new command this long (sim time) -> brake
+    timeout_accel_mps2: -3.0
