@@ -37,6 +37,13 @@ def _rate(fn, seconds: float) -> float:
     return n / (time.perf_counter() - t0)
 
 
+def _cpu_model() -> str:
+    for line in Path('/proc/cpuinfo').read_text().splitlines():
+        if line.startswith('model name'):
+            return line.split(':', 1)[1].strip()
+    return 'unknown'
+
+
 def main() -> int:
     """Benchmark both presets."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -46,7 +53,8 @@ def main() -> int:
     rng = np.random.default_rng(0)
     left = rng.integers(0, 255, (224, 224, 3), dtype=np.uint8)
     right = rng.integers(0, 255, (224, 224, 3), dtype=np.uint8)
-    out: dict[str, object] = {'threads': torch.get_num_threads(), 'cpu_bf16': cpu_has_bf16()}
+    out: dict[str, object] = {'threads': torch.get_num_threads(), 'cpu_bf16': cpu_has_bf16(),
+                              'cpu': _cpu_model()}
     with tempfile.TemporaryDirectory() as tmp:
         for preset in Preset:
             if preset is Preset.COMPACT and (DEFAULT_CHECKPOINT / 'manifest.json').exists():
@@ -73,11 +81,22 @@ def main() -> int:
                      'optimised_pairs_per_s': _rate(lambda: est.estimate(left, right),
                                                     args.seconds)}
             rates['speedup'] = rates['optimised_pairs_per_s'] / rates['fp32_eager_pairs_per_s']
+            if cpu_has_bf16():
+                # bf16 autocast (eager): the path a CPU with AMX / AVX512-BF16 can take
+                bf16 = HeadwayEstimator(ckpt, InferenceOptions(bf16=True, jit=False))
+                rates['bf16_eager_pairs_per_s'] = _rate(lambda: bf16.estimate(left, right),
+                                                        args.seconds)
+                ref, got = est.estimate(left, right), bf16.estimate(left, right)
+                rates['bf16_mean_rel_diff'] = abs(got.mean_m - ref.mean_m) / abs(ref.mean_m)
+                rates['bf16_sigma_rel_diff'] = (abs(got.var_m2 ** 0.5 - ref.var_m2 ** 0.5)
+                                                / ref.var_m2 ** 0.5)
             out[preset.value] = rates
             print(f'{preset.value:8s} eager {rates["fp32_eager_pairs_per_s"]:7.2f} pairs/s  '
                   f'batched {rates["batched_eager_pairs_per_s"]:7.2f} pairs/s  '
                   f'optimised {rates["optimised_pairs_per_s"]:7.2f} pairs/s  '
-                  f'({rates["speedup"]:.2f}x)')
+                  f'({rates["speedup"]:.2f}x)'
+                  + (f'  bf16 {rates["bf16_eager_pairs_per_s"]:7.2f} pairs/s'
+                     if 'bf16_eager_pairs_per_s' in rates else ''))
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(out, f, indent=2)

@@ -70,15 +70,28 @@ def bench_block() -> str:
         out += ['| renderer (one core, 224x224, noise and weather on) | stereo pairs/s |',
                 '|---|---|'] + [f'| {k} | {v:.0f} |' for k, v in r.items()] + ['']
     if (d / 'inference.json').exists():
-        r = json.loads((d / 'inference.json').read_text())
-        out += [f'| ensemble inference ({r["threads"]} threads, CPU bf16: {r["cpu_bf16"]}) '
-                '| fp32 eager [pairs/s] | batched eager [pairs/s] | optimised (frozen, members '
-                'in parallel) [pairs/s] | speed-up |', '|---|---|---|---|---|']
-        for k in ('compact', 'paper'):
-            v = r[k]
-            out.append(f'| {k} | {v["fp32_eager_pairs_per_s"]:.2f} | '
+        for name in ('inference.json', 'inference_avx2.json'):
+            if not (d / name).exists():
+                continue
+            r = json.loads((d / name).read_text())
+            bf16 = all('bf16_eager_pairs_per_s' in r[k] for k in ('compact', 'paper'))
+            out += [f'| ensemble inference ({r.get("cpu", "CPU")}, {r["threads"]} threads, '
+                    f'native bf16: {r["cpu_bf16"]}) | fp32 eager [pairs/s] | batched eager '
+                    '[pairs/s] | optimised (frozen, members in parallel) [pairs/s] | speed-up |'
+                    + (' bf16 autocast, eager [pairs/s] | bf16 vs optimised: mean / sigma |'
+                       if bf16 else ''),
+                    '|---|---|---|---|---|' + ('---|---|' if bf16 else '')]
+            for k in ('compact', 'paper'):
+                v = r[k]
+                row = (f'| {k} | {v["fp32_eager_pairs_per_s"]:.2f} | '
                        f'{v.get("batched_eager_pairs_per_s", float("nan")):.2f} | '
                        f'{v["optimised_pairs_per_s"]:.2f} | {v["speedup"]:.2f}x |')
+                if bf16:
+                    row += (f' {v["bf16_eager_pairs_per_s"]:.2f} | '
+                            f'{100 * v["bf16_mean_rel_diff"]:.2f} % / '
+                            f'{100 * v["bf16_sigma_rel_diff"]:.2f} % |')
+                out.append(row)
+            out.append('')
     return '\n'.join(out)
 
 
