@@ -89,8 +89,10 @@ class _EngineHooks:
 
     def __init__(self, bag: BagWriter, core: SimCore, perception: Perception,
                  supervisor: Supervisor, commands: list[tuple[int, float]], images: bool,
-                 progress: Callable[[float, float], None] | None, wall0: float) -> None:
+                 progress: Callable[[float, float], None] | None, wall0: float,
+                 outage_s: tuple[float, float] | None = None) -> None:
         self.bag, self.core, self.perception, self.supervisor = bag, core, perception, supervisor
+        self.outage_s = outage_s
         self.commands, self.images, self.progress, self.wall0 = commands, images, progress, wall0
         self.stats = PairStats(perception.trained_range_m)
         self.fallbacks = self.ticks = 0
@@ -105,14 +107,16 @@ class _EngineHooks:
 
     def estimate(self, frame: Frame) -> bool:
         s, sup = frame.stamp_ns, self.supervisor
-        est = self.perception(frame)
-        self.stats.add(est)
-        headway, members = estimate_messages(s, est, self.perception.names)
-        self.bag.write_message(contract.HEADWAY.name, s, headway)
-        self.bag.write_message(contract.HEADWAY_MEMBERS.name, s, members)
-        self.bag.write_message(contract.DIAGNOSTICS.name, s, self.stats.diagnostics(
-            s, est, skipped=0, unpaired=0, rejected=0))
-        sup.add_estimate(s, est.mean_m, est.var_m2)
+        t = (s - self.core.stamp_ns_at(0.0)) / 1e9
+        if self.outage_s is None or not self.outage_s[0] <= t < self.outage_s[1]:
+            est = self.perception(frame)
+            self.stats.add(est)
+            headway, members = estimate_messages(s, est, self.perception.names)
+            self.bag.write_message(contract.HEADWAY.name, s, headway)
+            self.bag.write_message(contract.HEADWAY_MEMBERS.name, s, members)
+            self.bag.write_message(contract.DIAGNOSTICS.name, s, self.stats.diagnostics(
+                s, est, skipped=0, unpaired=0, rejected=0))
+            sup.add_estimate(s, est.mean_m, est.var_m2)
         sup.set_speed(s, frame.ego.speed_mps)
         for state in sup.fuse_ready():
             self.bag.write_message(contract.LEAD_STATE.name, state.stamp_ns,
@@ -157,12 +161,15 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
                    filter_params: LeadFilterParams | None = None,
                    sim_params: SimParams | None = None,
                    progress: Callable[[float, float], None] | None = None,
-                   record_images: bool = True) -> EngineResult:
+                   record_images: bool = True,
+                   outage_s: tuple[float, float] | None = None) -> EngineResult:
     """Run ``scenario`` closed loop in this process and record it to ``bag_path``.
 
     The controller is the scenario's profile (``controller.profile``) unless
     ``mpc_params`` is given; the scenario's spacing keys (``controller.stop_distance_m``,
-    ``controller.time_headway_s``) apply to either."""
+    ``controller.time_headway_s``) apply to either. ``outage_s`` = (start, end) in
+    scenario time silences perception for frames in [start, end): no estimate is
+    published, as when perception dies, while odometry goes on."""
     if perception is None:
         if estimator is None:
             raise ValueError('give an estimator or a perception')
@@ -182,7 +189,8 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
     with BagWriter(bag_path) as bag:
         bag.write_message(contract.SET_SPEED.name, 0, messages.set_speed(scenario.set_speed_mps))
         hooks = _EngineHooks(bag, core, perception, supervisor, commands,
-                             record_images and perception.needs_images, progress, wall0)
+                             record_images and perception.needs_images, progress, wall0,
+                             outage_s)
         run_loop(core, hooks, lockstep=True, strict=True)
     return EngineResult(Path(bag_path), commands,
                         core.collision.time_s if core.collision else None,

@@ -92,6 +92,10 @@ class SimCore:
         return (self.plant.steps * int(round(self.params.plant.step_s * NS))
                 + int(round(self.params.time_offset_s * NS)))
 
+    def stamp_ns_at(self, scenario_time_s: float) -> int:
+        """The stamp of scenario time ``scenario_time_s`` [ns]."""
+        return int(round((scenario_time_s + self.params.time_offset_s) * NS))
+
     @property
     def collision(self) -> Collision | None:
         """The collision, if one happened."""
