@@ -170,8 +170,9 @@ def test_a_camera_clock_that_restarts_is_reported(rclpy_context: Any,
         while time.monotonic() < end and not until():
             exe.spin_once(timeout_sec=0.02)
 
-    def idle() -> list[Any]:
-        return [st for m in diags for st in m.status
+    def idle() -> list[dict[str, Any]]:
+        return [{'level': st.level, **{kv.key: kv.value for kv in st.values}}
+                for m in diags for st in m.status
                 if st.name == contract.DIAG_PERCEPTION and st.message.startswith('no pair')]
 
     try:
@@ -184,12 +185,13 @@ def test_a_camera_clock_that_restarts_is_reported(rclpy_context: Any,
             stamp = k * 100_000_000
             left.publish(convert.rgb_to_image(img, stamp_ns=stamp, frame_id='l'))
             right.publish(convert.rgb_to_image(img, stamp_ns=stamp, frame_id='r'))
-        spin(10.0, lambda: node.pairer.stale >= 6 and idle())
+        # the timer may report while the images still arrive: it reports again with the
+        # new counts, so wait for the report that has all six
+        spin(10.0, lambda: any(s['stale_frames'] == '6' for s in idle()))
         assert node.pairer.stale == 6 and len(got) == 1
         assert node.rejections.counts.get('stale_image') == 6
-        status = idle()[-1]
-        values = {kv.key: kv.value for kv in status.values}
-        assert status.level == bytes([1]) and values['stale_frames'] == '6'
+        values = next(s for s in idle() if s['stale_frames'] == '6')
+        assert values['level'] == bytes([1])
         assert values['processed_pairs'] == '1' and values['images_received'] == '8'
     finally:
         node.close()
