@@ -95,6 +95,22 @@ class Counter:
         return sum(self.counts.values())
 
 
+def matched_endpoints(node: Any, topics: set[str]) -> dict[str, int]:
+    """How many endpoints ``node``'s publishers (``readers:<topic>``) and subscriptions
+    (``writers:<topic>``) on ``topics`` (resolved names) have matched, summed per topic:
+    what :class:`MatchReporter` publishes and what a start-up gate checks of itself."""
+    out: dict[str, int] = {}
+    for ends, prefix, count in ((node.publishers, contract.MATCH_READERS,
+                                 'get_subscription_count'),
+                                (node.subscriptions, contract.MATCH_WRITERS,
+                                 'get_publisher_count')):
+        for end in ends:
+            if end.topic_name in topics:
+                key = f'{prefix}{end.topic_name}'
+                out[key] = out.get(key, 0) + getattr(end, count)()
+    return out
+
+
 class MatchReporter:
     """Publish on :data:`contract.MATCHES` how many endpoints each of ``node``'s contract
     publishers and subscriptions has matched: at once when a count changes (checked every
@@ -117,22 +133,9 @@ class MatchReporter:
         self._timer = node.create_timer(poll_s, self.report,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def counts(self) -> dict[str, int]:
-        """``readers:<topic>`` and ``writers:<topic>`` counts of the node's endpoints."""
-        out: dict[str, int] = {}
-        for pub in self._node.publishers:
-            if pub.topic_name in self._topics:
-                key = f'{contract.MATCH_READERS}{pub.topic_name}'
-                out[key] = out.get(key, 0) + pub.get_subscription_count()
-        for sub in self._node.subscriptions:
-            if sub.topic_name in self._topics:
-                key = f'{contract.MATCH_WRITERS}{sub.topic_name}'
-                out[key] = out.get(key, 0) + sub.get_publisher_count()
-        return out
-
     def report(self) -> None:
         """Publish the counts if they changed or ``period_s`` has passed."""
-        counts, now = self.counts(), time.monotonic()
+        counts, now = matched_endpoints(self._node, self._topics), time.monotonic()
         if counts == self._last and now - self._sent < self._period:
             return
         self._last, self._sent = counts, now
@@ -228,7 +231,6 @@ def run_node(factory: Callable[[], Any], description: str,
 
 def _log_level_debug(args: Sequence[str]) -> bool:
     """Whether the ROS arguments ask for ``--log-level debug``."""
-    for i, arg in enumerate(args[:-1]):
-        if arg == '--log-level' and args[i + 1].lower() in ('debug', 'd'):
-            return True
-    return any(a.lower() in ('--log-level=debug',) for a in args)
+    pairs = zip(args, args[1:], strict=False)
+    return (any(a == '--log-level' and b.lower() == 'debug' for a, b in pairs)
+            or '--log-level=debug' in (a.lower() for a in args))

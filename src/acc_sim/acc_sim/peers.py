@@ -8,6 +8,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from acc_msgs_py import contract
+from acc_msgs_py.node_util import matched_endpoints
 from acc_sim.errors import SimError
 
 
@@ -86,14 +87,15 @@ def not_ready(node: Any, names: Iterable[str],
         for name in wanted:
             if name in present and name in contract.NODE_ENDPOINTS:
                 problems += _peer_gaps(node, name, group, resolved, reports)
-    for pub in node.publishers:
-        got, want = pub.get_subscription_count(), need_subs.get(pub.topic_name, 0)
-        if pub.topic_name in ours and got < want:
-            problems.append(f'our {pub.topic_name} publisher matched {got} of {want} readers')
-    for sub in node.subscriptions:
-        got, want = sub.get_publisher_count(), need_pubs.get(sub.topic_name, 0)
-        if sub.topic_name in ours and got < want:
-            problems.append(f'our {sub.topic_name} subscription matched {got} of {want} writers')
+    own = matched_endpoints(node, ours)
+    for prefix, kind, need, other in ((contract.MATCH_READERS, 'publisher', need_subs,
+                                       'readers'),
+                                      (contract.MATCH_WRITERS, 'subscription', need_pubs,
+                                       'writers')):
+        for key, got in own.items():
+            real = key[len(prefix):]
+            if key.startswith(prefix) and got < need.get(real, 0):
+                problems.append(f'our {real} {kind} matched {got} of {need[real]} {other}')
     return problems
 
 
