@@ -201,13 +201,13 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
                       private_osqp: bool = False) -> dict[str, float]:
     """Time ``Supervisor.tick`` of ``profile`` on closed-loop car following
     (``private_osqp``: the baseline with osqp's private compiled object)."""
-    from acc_bringup.cases import batch_scenarios
+    from acc_bringup.batch import generated_scenarios
     from acc_controller.profiles import profile_params
     from acc_controller.supervisor import Supervisor, SupervisorParams
     from acc_sim.simcore import SimCore
 
     rng = np.random.default_rng(seed)
-    scenarios, _ = batch_scenarios(cases, seed=seed, duration_s=30.0)
+    scenarios, _ = generated_scenarios(cases, source='synthetic', seed=seed, duration_s=30.0)
     times, fallbacks = [], 0
     for sc in scenarios:
         core = SimCore(sc, None, render=False)

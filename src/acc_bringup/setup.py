@@ -28,6 +28,7 @@ setup(
         'acc.commands': [
             'run = acc_bringup.commands:register_run',
             'replay = acc_bringup.commands:register_replay',
+            'batch = acc_bringup.commands:register_batch',
             'cases = acc_bringup.commands:register_cases',
             'report = acc_bringup.report:register',
         ],

@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from acc_bringup.cases import full_braking_collision
+from acc_bringup.batch import full_braking_collision
 from acc_bringup.engine import EnsemblePerception, run_in_process
 from acc_controller.profiles import profile_params
 from acc_controller.supervisor import SupervisorParams

@@ -70,7 +70,7 @@ def test_stale_and_missing_inputs_fall_back(rclpy_context: Any) -> None:
         h.close()
 
 
-@pytest.mark.parametrize('profile', ['paper', 'safe'])
+@pytest.mark.parametrize('profile', ['paper', 'safe', 'idm'])
 def test_solves_with_fresh_inputs_and_rejects_bad_ones(rclpy_context: Any, profile: str) -> None:
     """Fresh estimates and odometry give solved commands; NaNs are counted, not fatal."""
     from acc_sim import messages

@@ -110,6 +110,25 @@ def test_synthetic_traces_are_naturalistic_and_seeded() -> None:
     assert len(batch) == 5 and all(np.std(t.speeds_mps) > 4 for t in batch)
 
 
+def test_synthetic_batch_resembles_naturalistic_traffic() -> None:
+    """The batch's 56 traces of 30 s (std > 4 m/s): accelerations concentrated within
+    +-2 m/s^2 (at least 95 % of samples), braking harder than 3 m/s^2 rare (at most 2 %),
+    none beyond +-6 m/s^2; the statistics are those of the samples."""
+    from acc_sim.profiles import trace_accels, trace_statistics
+
+    traces = synthetic_batch(56, seed=1, duration_s=30.0)
+    stats = trace_statistics(traces)
+    acc = np.concatenate([trace_accels(t) for t in traces])
+    assert stats.traces == 56 and stats.duration_s == pytest.approx(56 * 30.0)
+    assert stats.accel_within_2_share == pytest.approx(float(np.mean(np.abs(acc) <= 2)))
+    assert stats.accel_within_2_share >= 0.95
+    assert stats.braking_below_3_share <= 0.02
+    assert -6.0 <= stats.accel_min_mps2 and stats.accel_max_mps2 <= 6.0
+    assert stats.speed_std_mean_mps > 4.0
+    with pytest.raises(ProfileError, match='no traces'):
+        trace_statistics([])
+
+
 @pytest.mark.parametrize(('spec', 'match'), [
     ({'profile': 'warp'}, 'profile'), ({'profile': 'constant'}, 'speed_mps'),
     ({'profile': 'constant', 'speed_mps': 1, 'extra': 2}, 'extra'),

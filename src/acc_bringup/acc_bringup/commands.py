@@ -1,8 +1,9 @@
-"""``acc`` subcommands of the application layer: run, replay, cases (``report`` is
-registered by :mod:`acc_bringup.report`)."""
+"""``acc`` subcommands of the application layer: run, replay, batch, cases (``report``
+is registered by :mod:`acc_bringup.report`)."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,10 @@ def register_run(sub: Any) -> None:
     p.add_argument('--checkpoint', help='ensemble checkpoint (default: the shipped one)')
     p.add_argument('--mode', choices=['lockstep', 'realtime'], default='lockstep')
     p.add_argument('--in-process', action='store_true', help='no DDS: one process')
+    p.add_argument('--threads', type=int, default=0,
+                   help='--in-process: torch intra-op threads (0 = torch\'s default; '
+                        'acc batch runs with 1, and --threads 1 reproduces its cases '
+                        'bit for bit)')
     p.add_argument('--deadline', type=float, default=30.0,
                    help='lockstep wall-clock deadline per estimate/command [s]')
     p.add_argument('--remap', action='append', metavar='FROM:=TO', default=[],
@@ -66,28 +71,94 @@ def register_cases(sub: Any) -> None:
     p = sub.add_parser('cases', help="the paper's case studies with baselines",
                        description='Run the step-change example, the batch of car-following '
                                    'cases and the OOD example in process with the ensemble '
-                                   'controllers and baselines side by side, and write '
-                                   'OUT/cases.json and OUT/RESULTS.md. Finished cases are '
-                                   'skipped on a rerun.')
+                                   'controllers and baselines side by side (each study is an '
+                                   'acc batch into OUT/STUDY), and write OUT/cases.json and '
+                                   'OUT/RESULTS.md. Finished runs are skipped on a rerun.')
     p.add_argument('case', choices=['step', 'batch', 'ood', 'all'])
     p.add_argument('--out', type=Path, default=Path('results'))
     p.add_argument('--checkpoint', help='ensemble checkpoint (default: the shipped one)')
     p.add_argument('--count', type=int, default=56, help='batch size')
     p.add_argument('--duration', type=float, default=30.0, help='batch case length [s]')
+    p.add_argument('--min-std', type=float, default=4.0,
+                   help='least speed std of a batch lead trace [m/s] (the paper: 4)')
     p.add_argument('--seed', type=int, default=1)
     p.add_argument('--highd', help='folder with highD recordings (NN_tracks.csv ...)')
     p.add_argument('--source', choices=['synthetic', 'wltc'], default='synthetic',
                    help='lead traces of the batch when no --highd is given: synthetic (the '
-                        'generator, harsher than real traffic) or wltc (windows of the '
-                        'WLTC class 3b cycle with speed std > 4 m/s)')
+                        'generator, calibrated to naturalistic highway traffic) or wltc '
+                        '(windows of the WLTC class 3b cycle with speed std > 4 m/s)')
     p.add_argument('--controllers', default=','.join(CONTROLLERS),
                    help='comma-separated: safe (ensemble + safe profile), paper (ensemble + '
                         'the paper\'s formulation), certainty_equivalent / paper_mean '
-                        '(variance ignored), oracle / paper_oracle (true headway), any of '
-                        'them + _aeb (the emergency-braking layer, not in the paper)')
+                        '(variance ignored), oracle / paper_oracle (true headway), idm (the '
+                        'Intelligent Driver Model on the ensemble mean), any of them + _aeb '
+                        '(the emergency-braking layer, not in the paper)')
     p.add_argument('--conditions', default='in_distribution,ood',
                    help='batch camera conditions: in_distribution (each case\'s own '
                         'camera), ood (firetruck, HardRainSunset)')
     p.add_argument('--actuator-tau', type=float, default=0.5,
                    help='plant actuator lag [s]; 0 = the paper\'s ideal kinematics (Eq. 1)')
+    p.add_argument('--workers', type=int, default=max(1, os.cpu_count() or 1),
+                   help='batch worker processes (default: one per CPU core)')
+    p.add_argument('--threads', type=int, default=1,
+                   help='torch intra-op threads per worker (as acc batch)')
     p.set_defaults(func=cases_cli)
+
+
+def register_batch(sub: Any) -> None:
+    """Add ``acc batch``."""
+    from acc_bringup.batch import (
+        CONDITIONS,
+        DEFAULT_CONTROLLERS,
+        EXECUTORS,
+        KNOWN_CONTROLLERS,
+        SOURCES,
+        batch_cli,
+    )
+
+    p = sub.add_parser(
+        'batch', help='closed-loop evaluation of many scenarios, controllers side by side',
+        description='Run every (scenario, condition, controller) in process, on local worker '
+                    'processes or a Dask cluster, and write OUT/results.json, '
+                    'OUT/results.md and OUT/fig8_CONTROLLER_CONDITION.png. The same cases '
+                    'and seeds for every controller and condition; finished runs are '
+                    'skipped on a rerun (resumable); deterministic for a seed.')
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument('--scenario-dir', type=Path,
+                     help='a folder of scenario files (*.yaml), run as they are')
+    src.add_argument('--cases', type=int, help='generate this many cases from --source, '
+                     'with the paper\'s start (5 m behind, 5 m/s faster, v_s = the trace\'s '
+                     'mean speed); written to OUT/scenarios')
+    p.add_argument('--source', choices=SOURCES, default='wltc',
+                   help='lead traces of generated cases: wltc (windows of the WLTC class 3b '
+                        'cycle with speed std > 4 m/s), synthetic (the generator), highd '
+                        '(real highD recordings, needs --highd)')
+    p.add_argument('--highd', help='folder with highD recordings (NN_tracks.csv ...)')
+    p.add_argument('--controller', action='append', choices=KNOWN_CONTROLLERS,
+                   help='repeatable; default: ' + ', '.join(DEFAULT_CONTROLLERS))
+    p.add_argument('--condition', action='append', choices=tuple(CONDITIONS),
+                   help='repeatable; in_distribution (each scenario\'s own camera) and/or '
+                        'ood (firetruck, HardRainSunset); default both')
+    p.add_argument('--checkpoint', help='ensemble checkpoint (default: the shipped one)')
+    p.add_argument('--workers', type=int, default=max(1, os.cpu_count() or 1),
+                   help='worker processes (default: one per CPU core)')
+    p.add_argument('--threads', type=int, default=1,
+                   help='torch intra-op threads per worker (default 1; the float32 '
+                        'estimates round differently with another count, so the results '
+                        'are identical for any --workers and executor at a fixed --threads)')
+    p.add_argument('--executor', choices=EXECUTORS, default='local',
+                   help='local worker processes (default) or a Dask cluster')
+    p.add_argument('--scheduler', help='--executor dask: the scheduler address '
+                                       '(tcp://HOST:8786); default a LocalCluster of '
+                                       '--workers processes on this machine')
+    p.add_argument('--seed', type=int, default=1, help='seed of the generated cases')
+    p.add_argument('--duration', type=float, default=30.0, help='generated case length [s]')
+    p.add_argument('--min-std', type=float, default=4.0,
+                   help='generated cases: least speed std of a lead trace [m/s] (the '
+                        'paper\'s selection of highD traces: 4)')
+    p.add_argument('--actuator-tau', type=float, default=0.5,
+                   help='plant actuator lag [s]; 0 = the paper\'s ideal kinematics (Eq. 1)')
+    p.add_argument('--no-bags', action='store_true',
+                   help='do not keep each run\'s bag (metrics only)')
+    p.add_argument('--out', type=Path, required=True)
+    p.set_defaults(func=batch_cli)

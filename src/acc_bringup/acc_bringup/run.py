@@ -167,14 +167,15 @@ def _finish(out: Path, scenario: Scenario, say: Any) -> RunSummary:
 
 
 def run_in_process_cli(scenario: Scenario, out: Path, *, checkpoint: str | None,
-                       echo: bool = True) -> RunSummary:
-    """``acc run --in-process``: the same loop without DDS, the same outputs."""
+                       echo: bool = True, threads: int = 0) -> RunSummary:
+    """``acc run --in-process``: the same loop without DDS, the same outputs
+    (``threads``: torch's intra-op threads, 0 = its default)."""
     from acc_bringup.engine import run_in_process
-    from acc_perception.inference import HeadwayEstimator
+    from acc_perception.inference import HeadwayEstimator, InferenceOptions
 
     out.mkdir(parents=True, exist_ok=True)
     say = print if echo else (lambda *_a, **_k: None)
-    estimator = HeadwayEstimator(checkpoint)
+    estimator = HeadwayEstimator(checkpoint, InferenceOptions(threads=threads))
 
     def progress(sim_s: float, wall_s: float) -> None:
         if int(sim_s * 10) % 50 == 0:
@@ -213,7 +214,8 @@ def run_cli(args: Any) -> int:
         if args.in_process and getattr(args, 'fault', None):
             raise RunError('--fault needs the DDS graph (--mode realtime), not --in-process')
         if args.in_process:
-            summary = run_in_process_cli(scenario, out, checkpoint=args.checkpoint)
+            summary = run_in_process_cli(scenario, out, checkpoint=args.checkpoint,
+                                         threads=getattr(args, 'threads', 0) or 0)
         else:
             summary = run_dds(scenario, scenario_file, out, checkpoint=args.checkpoint,
                               mode=args.mode, deadline_s=args.deadline,

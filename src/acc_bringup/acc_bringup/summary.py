@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import NotRequired, TypedDict, cast
 
 __all__ = ['CommandStats', 'EstimationMetrics', 'LeadStateMetrics', 'MissedDeadlines',
-           'PooledHistograms', 'PooledMetrics', 'RunSummary', 'Spacing', 'Stats',
+           'RunSummary', 'Spacing', 'Stats',
            'TrainedRange', 'read_case_results', 'read_summary', 'write_case_results',
            'write_summary']
 
@@ -118,41 +118,9 @@ def read_summary(path: Path | str) -> RunSummary:
     return cast(RunSummary, json.loads(Path(path).read_text()))
 
 
-class PooledHistograms(TypedDict):
-    """The pooled per-frame samples behind the batch histograms (not written)."""
-
-    ttc: list[float]
-    tts: list[float]
-    acc: list[float]
-    jerk: list[float]
-
-
-class PooledMetrics(TypedDict):
-    """One controller's metrics pooled over a batch of cases (``cases.json``)."""
-
-    cases: int
-    collisions: int
-    min_headway_m: float
-    avoidable_collisions: int
-    avoidable_collision_cases: list[int]
-    frames: int
-    ttc_below_2s_share: float
-    ttc_below_4s_share: float
-    min_ttc_s: float
-    time_to_safety_median_s: float | None
-    time_to_safety_max_s: float | None
-    never_safe_cases: int
-    unsafe_share_mean: float
-    accel_p95_abs_mps2: float
-    jerk_p95_abs_mps3: float
-    jerk_below_2_share: float
-    speed_rmse_mean_mps: float | None
-    _hist: NotRequired[PooledHistograms]
-
-
 def write_case_results(path: Path | str, results: dict[str, object]) -> None:
-    """Write ``cases.json``: per study, the per-controller summaries (step, OOD) or the
-    batch header with per-controller :class:`PooledMetrics`."""
+    """Write ``cases.json``: per study, the ``results.json`` of its batch
+    (:func:`acc_bringup.batch.write_outputs`)."""
     Path(path).write_text(json.dumps(results, indent=2, sort_keys=True))
 
 

@@ -106,8 +106,9 @@ class ControllerNode(Node):
                             'them before solving (0 = never wait, for real vehicles)')).value)
         self.gate = TickGate(self.await_s)
         self.supervisor = Supervisor(mpc_params, sup_params, filter_params)
-        self.get_logger().info(f'controller profile {self.profile}: slack '
-                               f'{mpc_params.slack}, prediction {mpc_params.prediction}')
+        self.get_logger().info(f'controller profile {self.profile}: planner '
+                               f'{mpc_params.planner}, slack {mpc_params.slack}, prediction '
+                               f'{mpc_params.prediction}')
         self.rejections = Counter(self.get_logger())
         self.last: TickResult | None = None
         self.ticks = 0

@@ -32,11 +32,11 @@ def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rej
         values['slack_total_m'] = sum(r.mpc.slack_m)
     if supervisor is not None:
         p = supervisor.mpc.params
-        values.update(slack_mode=p.slack, prediction=p.prediction,
+        values.update(planner=p.planner, slack_mode=p.slack, prediction=p.prediction,
                       stop_distance_m=p.stop_distance_m, time_headway_s=p.time_headway_s,
                       clamped_set_speeds=supervisor.clamped_set_speeds,
                       time_resets=supervisor.time_resets, solver_rebuilds=supervisor.mpc.rebuilds)
-        if p.slack == 'priority':
+        if p.slack == 'priority' and p.planner == 'mpc':
             values['least_slack_m'] = supervisor.mpc.last_minimal_slack_m
         filt = supervisor.filter
         if filt is not None:

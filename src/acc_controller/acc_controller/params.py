@@ -12,6 +12,9 @@ from acc_controller.errors import ParameterError
 SLACK_MODES = ('paper', 'priority')
 """``paper``: the L1 slack rho * delta in the cost (Prop. 3). ``priority``: the total
 slack is minimised first, the cost only among the plans that reach that minimum."""
+PLANNERS = ('mpc', 'idm')
+"""``mpc``: the chance-constrained QP of Prop. 3; ``idm``: the Intelligent Driver Model
+(:mod:`acc_controller.idm`), a baseline that ignores the variance."""
 PREDICTION_MODES = ('paper', 'exact', 'filter')
 """``paper``: Prop. 2 as printed; ``exact``: the two-point estimator with its exact
 variance; ``filter``: the lead-state Kalman filter (:mod:`acc_controller.lead_filter`)."""
@@ -41,6 +44,11 @@ class MpcParams:
     slack: str = 'paper'
     prediction: str = 'paper'
     priority_tolerance_m: float = 1e-3
+    planner: str = 'mpc'
+    idm_accel_mps2: float = 1.5
+    idm_decel_mps2: float = 2.0
+    idm_time_headway_s: float = 1.0
+    idm_exponent: float = 4.0
 
     def __post_init__(self) -> None:
         """Check every parameter; raise :class:`ParameterError` naming the first bad one."""
@@ -81,6 +89,18 @@ class MpcParams:
         if self.prediction not in PREDICTION_MODES:
             raise ParameterError(f'prediction must be one of {", ".join(PREDICTION_MODES)}, '
                                  f'got {self.prediction!r}')
+        if self.planner not in PLANNERS:
+            raise ParameterError(f'planner must be one of {", ".join(PLANNERS)}, got '
+                                 f'{self.planner!r}')
+        if self.planner == 'idm' and self.prediction != 'filter':
+            raise ParameterError('planner: idm needs prediction: filter (it follows the '
+                                 'lead-state filter\'s gap and relative speed)')
+        for name in ('idm_accel_mps2', 'idm_decel_mps2', 'idm_exponent'):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ParameterError(f'{name} must be > 0, got {getattr(self, name)}')
+        if not (math.isfinite(self.idm_time_headway_s) and self.idm_time_headway_s >= 0):
+            raise ParameterError(f'idm_time_headway_s must be >= 0, got '
+                                 f'{self.idm_time_headway_s}')
         if not (math.isfinite(self.priority_tolerance_m) and self.priority_tolerance_m > 0):
             raise ParameterError(f'priority_tolerance_m must be > 0, got '
                                  f'{self.priority_tolerance_m}')
@@ -100,7 +120,7 @@ class MpcParams:
         for k, v in values.items():
             if k == 'epsilon':
                 conv[k] = tuple(float(x) for x in v)
-            elif k in ('slack', 'prediction'):
+            elif k in ('slack', 'prediction', 'planner'):
                 if not isinstance(v, str):
                     raise ParameterError(f'{k} must be a string, got {v!r}')
                 conv[k] = v
@@ -145,4 +165,12 @@ PARAM_DOCS: dict[str, str] = {
                   'the stateless acc mpc solve)',
     'priority_tolerance_m': 'slack: priority: how far above the minimal total slack the '
                             'second solve may go [m]',
+    'planner': 'mpc: the chance-constrained QP (Prop. 3); idm: the Intelligent Driver '
+               'Model on the lead-state filter\'s mean gap and relative speed (a baseline '
+               'that ignores the variance; the profile idm)',
+    'idm_accel_mps2': 'planner: idm: maximum acceleration a [m/s^2]',
+    'idm_decel_mps2': 'planner: idm: comfortable deceleration b [m/s^2]',
+    'idm_time_headway_s': 'planner: idm: desired time gap T [s] (its minimum gap s0 is '
+                          'stop_distance_m)',
+    'idm_exponent': 'planner: idm: free-road exponent delta',
 }

@@ -10,6 +10,9 @@
   ``prediction: filter`` (the lead-state Kalman filter gives the gap and relative speed
   with their covariance from the first frame on, predicts through dropouts and gates
   outliers).
+* ``idm``: a baseline, not uncertainty-aware: the Intelligent Driver Model
+  (:mod:`acc_controller.idm`) on the lead-state filter's mean gap and relative speed,
+  with the same stopping distance and acceleration limits.
 
 A profile only chooses defaults: any parameter set explicitly (a node parameter, a
 ``params`` override) still wins.
@@ -24,14 +27,16 @@ from acc_controller.params import MpcParams
 from acc_msgs_py import contract
 
 PROFILES: dict[str, dict[str, str]] = {
-    'paper': {'slack': 'paper', 'prediction': 'paper'},
-    'safe': {'slack': 'priority', 'prediction': 'filter'},
+    'paper': {'slack': 'paper', 'prediction': 'paper', 'planner': 'mpc'},
+    'safe': {'slack': 'priority', 'prediction': 'filter', 'planner': 'mpc'},
+    'idm': {'slack': 'paper', 'prediction': 'filter', 'planner': 'idm'},
 }
 DEFAULT_PROFILE = contract.DEFAULT_CONTROLLER_PROFILE
 if set(PROFILES) != set(contract.CONTROLLER_PROFILES):  # pragma: no cover - a coding error
     raise ImportError('acc_controller.profiles and contract.CONTROLLER_PROFILES disagree')
 PROFILE_DOC = ('controller profile: safe (safety-priority slack and the lead-state '
-               'filter; the default) or paper (the published formulation, unchanged)')
+               'filter; the default), paper (the published formulation, unchanged) or '
+               'idm (the Intelligent Driver Model on the filter\'s mean, a baseline)')
 
 
 def check_profile(name: str) -> str:
@@ -53,4 +58,5 @@ def profile_params(name: str, base: MpcParams | None = None) -> MpcParams:
         ParameterError: for an unknown profile.
     """
     choice = PROFILES[check_profile(name)]
-    return replace(base or MpcParams(), slack=choice['slack'], prediction=choice['prediction'])
+    return replace(base or MpcParams(), slack=choice['slack'], prediction=choice['prediction'],
+                   planner=choice['planner'])

@@ -51,6 +51,7 @@ from enum import Enum
 from typing import NamedTuple
 
 from acc_controller.errors import InputError, ParameterError
+from acc_controller.idm import IdmPlanner
 from acc_controller.lead_filter import LeadFilter, LeadFilterParams, LeadState
 from acc_controller.mpc import MpcInput, MpcResult, StochasticMpc, fallback_accel
 from acc_controller.params import MpcParams
@@ -193,7 +194,9 @@ class Supervisor:
         """Create the supervisor, its MPC workspace and (``prediction: filter``) its
         lead-state filter."""
         self.params = params or SupervisorParams()
-        self.mpc = StochasticMpc(mpc_params)
+        mpc_params = mpc_params or MpcParams()
+        self.mpc: StochasticMpc | IdmPlanner = (
+            IdmPlanner(mpc_params) if mpc_params.planner == 'idm' else StochasticMpc(mpc_params))
         # one filter: the MPC plans from it with prediction: filter, and with any profile
         # it gives the lead-state output (/acc/lead)
         self.lead_filter = LeadFilter(filter_params)
@@ -397,6 +400,8 @@ class Supervisor:
         gap = (cur[0] - prev[0]) / NS
         a_last = self._commands[-1][1] if self._commands else 0.0
         a_kin = effective_accel(self._commands, prev[0], cur[0])
+        # the two-point predictions are the MPC's (planner: idm needs prediction: filter)
+        assert isinstance(self.mpc, StochasticMpc)
         try:
             res = self.mpc.solve(MpcInput(prev[1], cur[1], a_last, self._speed[1],
                                           self.set_speed_mps, gap_s=gap,

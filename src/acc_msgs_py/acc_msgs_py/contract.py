@@ -206,7 +206,7 @@ over DDS a mismatch shows as missed command deadlines, which end a strict lockst
 
 # Values of controller_node's ``profile`` parameter (and of a scenario's
 # controller.profile): what each one means is acc_controller.profiles' business.
-CONTROLLER_PROFILES: tuple[str, ...] = ('paper', 'safe')
+CONTROLLER_PROFILES: tuple[str, ...] = ('paper', 'safe', 'idm')
 DEFAULT_CONTROLLER_PROFILE = 'safe'
 
 ALL_TOPICS: tuple[Topic, ...] = (

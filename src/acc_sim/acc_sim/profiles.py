@@ -13,7 +13,7 @@ import math
 import numbers
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -187,63 +187,144 @@ def _read_csv(path: Path, needed: tuple[str, ...]) -> list[dict[str, str]]:
         raise ProfileError(f'cannot read {path}: {exc}') from exc
 
 
+SYNTHETIC_MANOEUVRES: dict[str, float] = {
+    'cruise': 0.30, 'change': 0.45, 'slowdown': 0.17, 'firm_brake': 0.06, 'hard_brake': 0.02,
+}
+"""Probabilities of the synthetic generator's manoeuvres (see :func:`synthetic_trace`)."""
+SYNTHETIC_SMOOTHING_S = 1.0
+"""Width of the moving average that turns the generator's acceleration steps into ramps
+[s]: a change of acceleration a is spread over this time, so the jerk stays near a / 1 s."""
+
+
 def synthetic_trace(seed: int, *, duration_s: float = 120.0, rate_hz: float = 25.0,
                     mean_speed_mps: float | None = None) -> Trace:
     """Generate a naturalistic highway lead-speed trace (SYNTHETIC, not highD data).
 
-    The generator strings together manoeuvres drawn from a seeded generator: cruising
-    with Ornstein-Uhlenbeck speed noise, smooth speed changes of 3-10 m/s, hard braking
-    and stop-and-go episodes (slow to 0-6 m/s, wait, pull away). Accelerations are
-    drawn within [-6, 6] m/s^2 (mostly within [-2.5, 2]), speeds stay in [0, 34] m/s.
+    Calibrated to resemble naturalistic highway traffic as the paper describes highD
+    (its Fig. 6a): accelerations concentrated within +-2 m/s^2, hard braking rare. The
+    trace strings together manoeuvres drawn with the probabilities of
+    :data:`SYNTHETIC_MANOEUVRES`:
+
+    * ``cruise``: hold the speed with small Ornstein-Uhlenbeck-like noise, 3-10 s;
+    * ``change``: a speed change of up to +-8 m/s at 0.3-1.5 m/s^2;
+    * ``slowdown``: congestion: down to 3-12 m/s at 0.8-2 m/s^2, hold, back up at
+      0.5-1.5 m/s^2;
+    * ``firm_brake``: 4-10 m/s off at 2-3 m/s^2, then back at 0.8-1.5 m/s^2;
+    * ``hard_brake``: 6-12 m/s off at 3-5 m/s^2, then back.
+
+    The piecewise-constant accelerations are smoothed over
+    :data:`SYNTHETIC_SMOOTHING_S` (real drivers ramp their acceleration); speeds stay in
+    [0, 34] m/s. Same seed, same trace.
     """
     rng = np.random.default_rng(seed)
     dt = 1.0 / rate_hz
     n = int(round(duration_s * rate_hz)) + 1
     v = float(mean_speed_mps if mean_speed_mps is not None else rng.uniform(12, 28))
     cruise = v
-    speeds = np.empty(n)
+    kinds = list(SYNTHETIC_MANOEUVRES)
+    probs = np.array([SYNTHETIC_MANOEUVRES[k] for k in kinds])
+    pad = int(round(SYNTHETIC_SMOOTHING_S * rate_hz))
+    speeds = np.empty(n + pad)
     i = 0
-    while i < n:
-        kind = rng.choice(['cruise', 'change', 'brake', 'stop_and_go'], p=[0.3, 0.4, 0.15, 0.15])
+    while i < n + pad:
+        kind = kinds[int(rng.choice(len(kinds), p=probs / probs.sum()))]
         targets: list[tuple[float, float, float]] = []   # (target speed, accel, hold s)
         if kind == 'cruise':
             targets = [(v, 1.0, rng.uniform(3, 10))]
         elif kind == 'change':
-            tgt = float(np.clip(cruise + rng.uniform(-9, 9), 5, SPEED_MAX_MPS))
-            targets = [(tgt, rng.uniform(0.6, 2.0), rng.uniform(1, 5))]
-        elif kind == 'brake':
-            tgt = max(0.0, v - rng.uniform(5, 12))
-            targets = [(tgt, rng.uniform(3.0, 6.0), rng.uniform(1, 3)),
-                       (cruise, rng.uniform(1.0, 2.0), 1.0)]
+            tgt = float(np.clip(cruise + rng.uniform(-8, 8), 5, SPEED_MAX_MPS))
+            targets = [(tgt, rng.uniform(0.3, 1.5), rng.uniform(1, 5))]
+        elif kind == 'slowdown':
+            low = min(v, rng.uniform(3, 12))
+            targets = [(low, rng.uniform(0.8, 2.0), rng.uniform(1, 6)),
+                       (cruise, rng.uniform(0.5, 1.5), 1.0)]
         else:
-            low = rng.uniform(0, 6)
-            targets = [(low, rng.uniform(1.5, 3.5), rng.uniform(1, 6)),
-                       (rng.uniform(8, 15), rng.uniform(1.0, 2.0), rng.uniform(1, 4)),
-                       (low, rng.uniform(1.5, 3.5), rng.uniform(0.5, 3)),
-                       (cruise, rng.uniform(1.0, 2.0), 1.0)]
+            hard = kind == 'hard_brake'
+            drop = rng.uniform(6, 12) if hard else rng.uniform(4, 10)
+            decel = rng.uniform(3.0, 5.0) if hard else rng.uniform(2.0, 3.0)
+            targets = [(max(0.0, v - drop), decel, rng.uniform(1, 3)),
+                       (cruise, rng.uniform(0.8, 1.5), 1.0)]
         for tgt, acc, hold in targets:
-            while i < n and abs(v - tgt) > 1e-9:
+            while i < n + pad and abs(v - tgt) > 1e-9:
                 step = min(acc * dt, abs(tgt - v))
                 v += step if tgt > v else -step
                 speeds[i] = v
                 i += 1
             for _ in range(int(hold * rate_hz)):
-                if i >= n:
+                if i >= n + pad:
                     break
-                v = float(np.clip(v + rng.normal(0, 0.05), SPEED_MIN_MPS, SPEED_MAX_MPS))
+                v = float(np.clip(v + rng.normal(0, 0.02), SPEED_MIN_MPS, SPEED_MAX_MPS))
                 speeds[i] = v
                 i += 1
+    # moving average of the speeds = the accelerations averaged over the window: ramps
+    kernel = np.ones(pad + 1) / (pad + 1)
+    speeds = np.convolve(speeds, kernel, mode='valid')[:n]
     speeds = np.clip(speeds, SPEED_MIN_MPS, SPEED_MAX_MPS)
     return Trace(np.arange(n, dtype=np.float64) * np.float64(dt), speeds, label=f'synthetic:{seed}')
+
+
+class TraceStatistics(NamedTuple):
+    """Statistics of a set of lead-speed traces (what the evaluation's lead source is)."""
+
+    traces: int
+    duration_s: float
+    speed_mean_mps: float
+    speed_std_mean_mps: float       # the mean over traces of each trace's speed std
+    accel_within_2_share: float     # share of samples with |a| <= 2 m/s^2
+    accel_within_1_share: float
+    braking_below_3_share: float    # share of samples with a < -3 m/s^2
+    accel_p01_mps2: float
+    accel_p99_mps2: float
+    accel_min_mps2: float
+    accel_max_mps2: float
+
+
+def trace_accels(trace: Trace) -> npt.NDArray[np.float64]:
+    """Accelerations of a trace [m/s^2], the speed's central difference at its samples
+    (its resolution: a 1 Hz trace such as WLTC gives 1 s differences)."""
+    if trace.times_s.size < 2:
+        return np.zeros(0)
+    return np.gradient(trace.speeds_mps, trace.times_s)
+
+
+def trace_statistics(traces: list[Trace]) -> TraceStatistics:
+    """Pooled statistics of ``traces``.
+
+    Raises:
+        ProfileError: for an empty list.
+    """
+    if not traces:
+        raise ProfileError('no traces to describe')
+    acc = np.concatenate([trace_accels(t) for t in traces])
+    speeds = np.concatenate([t.speeds_mps for t in traces])
+    return TraceStatistics(
+        len(traces), float(sum(t.duration_s for t in traces)), float(speeds.mean()),
+        float(np.mean([np.std(t.speeds_mps) for t in traces])),
+        float(np.mean(np.abs(acc) <= 2.0)), float(np.mean(np.abs(acc) <= 1.0)),
+        float(np.mean(acc < -3.0)), float(np.percentile(acc, 1)),
+        float(np.percentile(acc, 99)), float(acc.min()), float(acc.max()))
+
+
+SYNTHETIC_MAX_DRAWS_PER_TRACE = 200
+"""How many draws :func:`synthetic_batch` tries per trace asked for before it gives up."""
 
 
 def synthetic_batch(count: int, seed: int, *, duration_s: float = 120.0,
                     min_std_mps: float = HIGHD_MIN_STD_MPS) -> list[Trace]:
     """Draw ``count`` synthetic traces with std > ``min_std_mps``, as the paper selects
-    highD traces."""
+    highD traces.
+
+    Raises:
+        ProfileError: when fewer than ``count`` of ``SYNTHETIC_MAX_DRAWS_PER_TRACE *
+            count`` draws qualify (a short duration rarely varies by that much).
+    """
     out: list[Trace] = []
     k = 0
     while len(out) < count:
+        if k >= SYNTHETIC_MAX_DRAWS_PER_TRACE * count:
+            raise ProfileError(f'only {len(out)} of {k} synthetic traces of {duration_s:g} s '
+                               f'have a speed std above {min_std_mps} m/s; asked for {count} '
+                               '(a lower minimum std or longer traces)')
         trace = synthetic_trace(seed * 100_003 + k, duration_s=duration_s)
         k += 1
         if float(np.std(trace.speeds_mps)) > min_std_mps:
