@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from benchlib import cpu_name
 
 from acc_perception.backbones import Preset, architectures
 from acc_perception.checkpoint import DEFAULT_CHECKPOINT, save_checkpoint
@@ -37,13 +38,6 @@ def _rate(fn, seconds: float) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def _cpu_model() -> str:
-    for line in Path('/proc/cpuinfo').read_text().splitlines():
-        if line.startswith('model name'):
-            return line.split(':', 1)[1].strip()
-    return 'unknown'
-
-
 def main() -> int:
     """Benchmark both presets."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -54,7 +48,7 @@ def main() -> int:
     left = rng.integers(0, 255, (224, 224, 3), dtype=np.uint8)
     right = rng.integers(0, 255, (224, 224, 3), dtype=np.uint8)
     out: dict[str, object] = {'threads': torch.get_num_threads(), 'cpu_bf16': cpu_has_bf16(),
-                              'cpu': _cpu_model()}
+                              'cpu': cpu_name(flags=False)}
     with tempfile.TemporaryDirectory() as tmp:
         for preset in Preset:
             if preset is Preset.COMPACT and (DEFAULT_CHECKPOINT / 'manifest.json').exists():

@@ -24,6 +24,7 @@ import math
 import time
 
 import numpy as np
+from benchlib import cpu_name
 
 from acc_controller.mpc import MpcInput, StochasticMpc
 from acc_controller.params import MpcParams
@@ -41,20 +42,6 @@ def random_states(n: int, seed: int = 0) -> list[MpcInput]:
                             Estimate(d, float(rng.uniform(0.01, 3))), float(rng.uniform(-3, 3)),
                             float(rng.uniform(0, 34)), float(rng.uniform(10, 30))))
     return out
-
-
-def _cpu_name() -> str:
-    """The CPU model and its bf16 units, from /proc/cpuinfo."""
-    try:
-        text = open('/proc/cpuinfo').read()
-    except OSError:
-        return 'unknown'
-    name = next((ln.split(':', 1)[1].strip() for ln in text.splitlines()
-                 if ln.startswith('model name')), 'unknown')
-    flags = next((ln.split(':', 1)[1].split() for ln in text.splitlines()
-                  if ln.startswith('flags')), [])
-    units = [f for f in ('avx2', 'avx512f', 'avx512_bf16', 'amx_bf16') if f in flags]
-    return f'{name} ({", ".join(units)})'
 
 
 def stats(us: list[float]) -> dict[str, float]:
@@ -265,7 +252,7 @@ def main() -> int:
         agree[name] = float(np.max(np.abs(np.array(firsts) - reference)))
     results['max_first_action_error_vs_tight_clarabel_mps2'] = agree
     import platform
-    results['cpu'] = _cpu_name()
+    results['cpu'] = cpu_name()
     results['python'] = platform.python_version()
     print(f'CPU: {results["cpu"]}')
     print(f'{"method":22s} {"median [us]":>12s} {"p99 [us]":>10s} {"vs OSQP (median)":>18s}')

@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from benchlib import cpu_name
 
 from acc_msgs_py import contract
 from acc_msgs_py.bag import read_messages
@@ -103,23 +104,13 @@ def main() -> int:
           and max(float(r.get('max_command_diff_mps2', 1)), float(r.get('max_gap_diff_m', 1)),
                   float(r.get('max_speed_diff_mps', 1))) <= a.tolerance]
     summary = {'scenario': a.scenario, 'runs': a.runs, 'load_processes': a.load,
-               'identical_runs': len(ok), 'tolerance': a.tolerance, 'cpu': _cpu(),
+               'identical_runs': len(ok), 'tolerance': a.tolerance, 'cpu': cpu_name(flags=False),
                'rows': rows}
     print(json.dumps({k: v for k, v in summary.items() if k != 'rows'}))
     if a.json:
         a.json.parent.mkdir(parents=True, exist_ok=True)
         a.json.write_text(json.dumps(summary, indent=2))
     return 0 if len(ok) == a.runs else 1
-
-
-def _cpu() -> str:
-    try:
-        for line in Path('/proc/cpuinfo').read_text().splitlines():
-            if line.startswith('model name'):
-                return line.split(':', 1)[1].strip()
-    except OSError:
-        pass
-    return 'unknown'
 
 
 if __name__ == '__main__':

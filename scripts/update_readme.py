@@ -3,7 +3,8 @@
     .venv/bin/python scripts/update_readme.py
 
 Blocks: <!-- perception:start/end --> from results/perception/metrics.json,
-<!-- cases:start/end --> from results/RESULTS.md, <!-- bench:start/end --> from
+<!-- cases:start/end --> from results/RESULTS.md, <!-- batch:start/end --> from
+results/batch_*/results.json and results.md, <!-- bench:start/end --> from
 results/bench/*.json.
 """
 
@@ -96,28 +97,36 @@ def bench_block() -> str:
 
 
 def cases_block() -> str:
-    text = (ROOT / 'results/RESULTS.md').read_text().strip()
-    wltc = ROOT / 'results/wltc/RESULTS.md'
-    if wltc.exists():
-        body = wltc.read_text().strip().split('\n', 2)[-1].strip()   # legend printed once
-        text += ('\n\nThe same batch protocol on windows of the WLTC class 3b driving cycle '
-                 '(built from real-world driving data; `acc cases batch --source wltc '
-                 '--controllers safe,paper,oracle,paper_oracle,safe_aeb --out '
-                 'results/wltc`):\n\n' + body)
-    extra = ROOT / 'results/ideal_actuator/RESULTS.md'
-    if extra.exists():
-        body = extra.read_text().strip().split('\n', 2)[-1].strip()
-        text += ('\n\nThe synthetic batch with the paper\'s ideal kinematics (no actuator '
-                 'lag, `acc cases batch --actuator-tau 0 --count 28 --conditions '
-                 'in_distribution --controllers safe,paper,oracle,paper_oracle --out '
-                 'results/ideal_actuator`):\n\n' + body)
-    return text
+    return (ROOT / 'results/RESULTS.md').read_text().strip()
+
+
+BATCHES = (('wltc', 'WLTC class 3b windows (real-world driving data)'),
+           ('synthetic', 'synthetic traces (the recalibrated generator)'))
+
+
+def batch_block() -> str:
+    out = []
+    for source, title in BATCHES:
+        folder = ROOT / f'results/batch_{source}'
+        if not (folder / 'results.json').exists():
+            continue
+        r = json.loads((folder / 'results.json').read_text())
+        b = r['batch']
+        cpu = b.get('cpu', 'this 2-core machine')
+        out += [f'**{title}**: `acc batch --cases {b["cases"]} --source {source} --seed '
+                f'{b.get("seed", 1)} --workers {b["workers"]} --out results/batch_{source}` '
+                f'({len(r["cases"])} closed-loop runs of {b.get("duration_s", 30):g} s, '
+                f'{b["wall_s_all_invocations"] / 60:.0f} min wall time on {cpu}, '
+                f'{b["workers"]} workers of {b["threads_per_worker"]} thread; '
+                f'`results/batch_{source}/`: results.json, results.md, fig8_*.png)', '',
+                (folder / 'results.md').read_text().strip(), '']
+    return '\n'.join(out).strip()
 
 
 def main() -> int:
     text = (ROOT / 'README.md').read_text()
     blocks = {'perception': perception_block, 'bench': bench_block,
-              'cases': cases_block}
+              'cases': cases_block, 'batch': batch_block}
     for name, fn in blocks.items():
         try:
             body = fn()

@@ -312,3 +312,30 @@ def test_a_case_has_the_metrics_of_acc_run_in_process(tmp_path: Path) -> None:
             assert math.isclose(a, b, rel_tol=0, abs_tol=1e-12), (ours, a, b)
         else:
             assert a == b, (ours, a, b)
+
+
+def test_scenario_dir_and_a_failing_job(tmp_path: Path) -> None:
+    """``--scenario-dir`` runs a folder's files as they are (here the cases another batch
+    wrote); an empty folder and a job that fails are named errors, the failing job by
+    its case, condition and controller."""
+    files, label = generate_cases(tmp_path / 'gen', count=2, source='synthetic', seed=4,
+                                  duration_s=3.0, min_std_mps=0.0)
+    proc = subprocess.run([sys.executable, '-m', 'acc_bringup.cli', 'batch', '--scenario-dir',
+                           str(tmp_path / 'gen' / 'scenarios'), '--controller', 'oracle',
+                           '--condition', 'in_distribution', '--workers', '1', '--no-bags',
+                           '--out', str(tmp_path / 'dir')], capture_output=True, text=True,
+                          timeout=600, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    results = json.loads((tmp_path / 'dir' / 'results.json').read_text())
+    assert [r['scenario'] for r in results['cases']] == ['batch_00', 'batch_01']
+    assert 'scenario files in' in results['batch']['source']
+    assert not list((tmp_path / 'dir' / 'runs').rglob('bag'))      # --no-bags
+    (tmp_path / 'empty').mkdir()
+    proc = subprocess.run([sys.executable, '-m', 'acc_bringup.cli', 'batch', '--scenario-dir',
+                           str(tmp_path / 'empty'), '--out', str(tmp_path / 'x')],
+                          capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 2 and 'no scenario files' in proc.stderr
+    spec = BatchSpec(tuple(files[:1]), ('safe',), ('in_distribution',),
+                     checkpoint=str(tmp_path / 'missing.pt'), source=label)
+    with pytest.raises(BatchError, match='job batch_00 / in_distribution / safe failed'):
+        run_batch(spec, tmp_path / 'fail', workers=1)

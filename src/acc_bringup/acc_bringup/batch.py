@@ -254,8 +254,11 @@ def full_braking_collision(scenario: Scenario, sim_params: SimParams | None = No
 
 
 class Job(NamedTuple):
-    """One closed-loop run of a batch (plain values: it travels to worker processes)."""
+    """One closed-loop run of a batch. It travels to worker processes by pickle and
+    carries the loaded scenario (lead trace included), so a worker on another host
+    needs no access to the scenario files."""
 
+    scenario: Scenario
     scenario_file: str
     name: str
     controller: str
@@ -300,16 +303,16 @@ def _estimator(checkpoint: str | None, threads: int) -> Any:
 def run_job(job: Job) -> dict[str, Any]:
     """Run one job and return its record (:func:`case_record`), with ``frames``.
 
-    A module-level function of plain arguments, so local worker processes and Dask
-    workers can both run it; it writes only below ``job.run_dir`` (a temporary folder
-    for the bag when ``keep_bag`` is off)."""
+    A module-level function of a picklable job, so local worker processes and Dask
+    workers can both run it; it writes only below ``job.run_dir`` (the bag and, with
+    ``plot``, ``run.png``), or into a temporary folder when ``keep_bag`` is off."""
     from acc_bringup.engine import EnsemblePerception, OraclePerception, run_in_process
     from acc_bringup.report import plot_run, read_series
     from acc_controller.profiles import profile_params
     from acc_controller.supervisor import SupervisorParams
 
     t0 = time.perf_counter()
-    scenario = with_condition(load_scenario(job.scenario_file), job.condition)
+    scenario = with_condition(job.scenario, job.condition)
     profile, kind, aeb = controller_spec(job.controller)
     perception: EnsemblePerception | OraclePerception
     if kind == 'truth':
@@ -318,7 +321,8 @@ def run_job(job: Job) -> dict[str, Any]:
         perception = EnsemblePerception(_estimator(job.checkpoint, job.threads),
                                         variance_scale=0.0 if kind == 'mean' else 1.0)
     run_dir = Path(job.run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    if job.keep_bag or job.plot:          # else the worker writes nothing outside /tmp
+        run_dir.mkdir(parents=True, exist_ok=True)
     scratch = None if job.keep_bag else Path(tempfile.mkdtemp(prefix='acc-batch-'))
     bag = (run_dir if scratch is None else scratch) / 'bag'
     if bag.exists():
@@ -617,8 +621,10 @@ def plan_jobs(spec: BatchSpec, out: Path, *, threads: int) -> list[Job]:
         avoidable = full_braking_collision(scenario, sim_params) is None
         for condition in spec.conditions:
             for controller in spec.controllers:
-                run_dir = out / 'runs' / condition / scenario.name / controller
-                jobs.append(Job(str(path), scenario.name, controller, condition, str(run_dir),
+                # named by the file: two files of a folder may carry the same name
+                run_dir = out / 'runs' / condition / path.stem / controller
+                jobs.append(Job(scenario, str(path), path.stem, controller, condition,
+                                str(run_dir),
                                 spec.checkpoint, spec.actuator_tau_s, avoidable, threads,
                                 spec.keep_bags,
                                 job_key(path, controller, condition, spec.checkpoint,
@@ -699,17 +705,21 @@ def execute(jobs: Sequence[Job], *, executor: str = 'local', workers: int = 1,
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         ctx = multiprocessing.get_context('spawn')   # no fork of a process with torch threads
-        with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx) as pool:
+        pool = ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx)
+        try:
             futures = {pool.submit(run_job, jobs[k]): k for k in todo}
             for fut in as_completed(futures):
                 k = futures[fut]
                 try:
                     rec = fut.result()
                 except Exception as exc:
-                    for other in futures:
-                        other.cancel()
                     raise failed(k, exc) from exc
                 finish(k, rec)
+        except BaseException:
+            # a failed job or Ctrl-C: drop the queued jobs instead of running them all
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
     elif todo:
         _execute_dask([jobs[k] for k in todo], todo, workers, scheduler, finish, failed)
     return [r for r in records if r is not None]
@@ -790,11 +800,26 @@ def run_batch(spec: BatchSpec, out: Path, *, executor: str = 'local', workers: i
         raise BatchError(f'threads must be >= 1, got {threads}')
     out.mkdir(parents=True, exist_ok=True)
     jobs = plan_jobs(spec, out, threads=threads)
+    resumed = sum(_done(j) is not None for j in jobs)
     t0 = time.perf_counter()
     records = execute(jobs, executor=executor, workers=workers, scheduler=scheduler,
                       progress=progress)
+    from acc_perception.inference import cpu_description
+
+    # every invocation into OUT, so a resumed batch still reports its whole wall time
+    log = out / 'runs' / 'invocations.json'
+    invocations = json.loads(log.read_text()) if log.exists() else []
+    invocations.append({'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
+                        'wall_s': time.perf_counter() - t0, 'jobs_run': len(jobs) - resumed,
+                        'jobs_resumed': resumed, 'executor': executor, 'workers': workers,
+                        'cpu': cpu_description()})
+    log.parent.mkdir(parents=True, exist_ok=True)
+    log.write_text(json.dumps(invocations, indent=1))
     info = {'executor': executor, 'workers': workers, 'threads_per_worker': threads,
-            'wall_s_this_invocation': time.perf_counter() - t0, **(extra or {})}
+            'cpu': cpu_description(), 'cores': os.cpu_count(),
+            'wall_s_this_invocation': invocations[-1]['wall_s'],
+            'wall_s_all_invocations': sum(i['wall_s'] for i in invocations),
+            'invocations': invocations, **(extra or {})}
     return write_outputs(out, spec, records, info)
 
 

@@ -45,6 +45,27 @@ class PairEstimate(NamedTuple):
     latency_s: float
 
 
+CPU_ISA_FLAGS = ('avx2', 'avx512f', 'avx512_bf16', 'amx_bf16')
+"""The /proc/cpuinfo flags torch's fast CPU paths depend on."""
+
+
+def cpu_description(*, flags: bool = True) -> str:
+    """The CPU model from /proc/cpuinfo, with the units of :data:`CPU_ISA_FLAGS` it has
+    (what every measured figure names)."""
+    try:
+        text = Path('/proc/cpuinfo').read_text()
+    except OSError:
+        return 'unknown CPU'
+    name = next((ln.split(':', 1)[1].strip() for ln in text.splitlines()
+                 if ln.startswith('model name')), 'unknown CPU')
+    if not flags:
+        return name
+    have = next((ln.split(':', 1)[1].split() for ln in text.splitlines()
+                 if ln.startswith('flags')), [])
+    units = [f for f in CPU_ISA_FLAGS if f in have]
+    return f'{name} ({", ".join(units) or "no AVX2"})'
+
+
 def cpu_has_bf16() -> bool:
     """True when this CPU runs bf16 matrix math natively."""
     try:
