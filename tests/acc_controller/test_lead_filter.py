@@ -161,7 +161,8 @@ def test_horizon_variances_are_the_exact_propagation() -> None:
 @pytest.mark.parametrize('kwargs', [{'lead_accel_std_mps2': 0.0}, {'gate_nis': -1.0},
                                     {'reinit_after_rejections': 0},
                                     {'measurement_correlation_s': math.inf},
-                                    {'delay_compensation_s': -0.1}])
+                                    {'delay_compensation_s': -0.1},
+                                    {'rel_speed_floor_window_s': -1.0}])
 def test_parameters_validated(kwargs: dict[str, float]) -> None:
     """Each bad setting is a ParameterError naming it."""
     with pytest.raises(ParameterError, match=next(iter(kwargs))):
@@ -210,3 +211,33 @@ def test_closer_restart_keeps_the_closing_speed() -> None:
     assert after is not None and f.reinits == 1
     assert after.rel_speed_mps == pytest.approx(before.rel_speed_mps, abs=1e-9)
     assert after.p_rr > before.p_rr + 50
+
+
+@pytest.mark.parametrize('sigma', [0.3, 11.0])
+def test_planning_state_floors_on_an_uninformative_reading(sigma: float) -> None:
+    """20 s of a reading that never changes (15 m, the firetruck in rain does this at
+    sigma 11 m): the filter's own state grows confident of the gap and of a relative
+    speed of about 0, but the state the controller plans from keeps the gap variance at
+    sigma^2 and the relative-speed variance at sigma^2 / W^2 (W = 2 s); with the floors
+    off it is the filter's prediction."""
+    filt = LeadFilter()
+    for k in range(200):
+        filt.update(k * NS // 10, 15.0, sigma * sigma, 0.0)
+    own = filt.state
+    assert own is not None
+    at = 200 * NS // 10
+    plan = filt.state_at(at, 0.0)
+    pred = filt.predicted(at, 0.0)
+    w = filt.params.rel_speed_floor_window_s
+    assert w == 2.0
+    assert plan.p_dd == pytest.approx(max(pred.p_dd, sigma ** 2))
+    assert plan.p_rr == pytest.approx(max(pred.p_rr, sigma ** 2 / w ** 2))
+    if sigma > 1:
+        assert own.p_rr < sigma ** 2 / w ** 2 and plan.p_rr == pytest.approx(sigma ** 2 / 4)
+        assert own.p_dd < sigma ** 2 and plan.p_dd == pytest.approx(sigma ** 2)
+    assert (plan.gap_m, plan.rel_speed_mps, plan.p_dr) == (pred.gap_m, pred.rel_speed_mps,
+                                                             pred.p_dr)
+    off = LeadFilter(LeadFilterParams(gap_variance_floor=False, rel_speed_floor_window_s=0.0))
+    for k in range(200):
+        off.update(k * NS // 10, 15.0, sigma * sigma, 0.0)
+    assert off.state_at(at, 0.0) == off.predicted(at, 0.0)

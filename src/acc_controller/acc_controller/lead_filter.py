@@ -30,7 +30,12 @@ filter would average it down. So the state the controller plans from
 estimate says: its gap variance is at least that estimate's sigma^2
 (``gap_variance_floor``). In distribution the floor hardly binds (sigma about 0.3 m);
 out of distribution it keeps the chance constraint as wide as the ensemble's own doubt.
-The published ``/acc/lead`` is the filter's own state.
+The same argument bounds the relative speed: an error of sigma_k that drifts over a
+window W fakes a relative speed of sigma_k / W, so the planning state's relative-speed
+variance is at least sigma_k^2 / W^2 (``rel_speed_floor_window_s`` = 2 s: 0.15 m/s for an
+in-distribution sigma of 0.3 m, 5.5 m/s for the 11 m of a firetruck in rain, whose
+readings stay near 15 m while the truth closes at 7 m/s). The published ``/acc/lead``
+is the filter's own state.
 
 The filter starts from the first estimate (gap z_0, the error b with variance
 sigma_0^2; relative speed 0 with the wide ``initial_rel_speed_std_mps`` prior), predicts
@@ -73,6 +78,7 @@ class LeadFilterParams:
     reinit_after_rejections: int = 3
     delay_compensation_s: float = 0.5
     gap_variance_floor: bool = True
+    rel_speed_floor_window_s: float = 2.0
 
     def __post_init__(self) -> None:
         """Validate; raise :class:`ParameterError` naming the first bad value."""
@@ -89,6 +95,9 @@ class LeadFilterParams:
         d = self.delay_compensation_s
         if not (isinstance(d, (int, float)) and math.isfinite(d) and 0 <= d <= 2.0):
             raise ParameterError(f'delay_compensation_s must be in [0, 2], got {d}')
+        w = self.rel_speed_floor_window_s
+        if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
+            raise ParameterError(f'rel_speed_floor_window_s must be >= 0, got {w}')
 
 
 FILTER_DOCS: dict[str, str] = {
@@ -107,6 +116,9 @@ FILTER_DOCS: dict[str, str] = {
                             'command starts to act (the actuator lag; 0 = off) [s]',
     'gap_variance_floor': 'the controller never takes the gap as better known than the '
                           'newest estimate says (its variance at least sigma_k^2)',
+    'rel_speed_floor_window_s': 'the controller never takes the relative speed as better '
+                                'known than sigma_k / this window: the speed an error of '
+                                'sigma_k can fake by drifting over it (0 = off) [s]',
     'gate_nis': 'an estimate whose normalised innovation squared exceeds this is rejected '
                 'as an outlier (25 = 5 sigma)',
     'reinit_after_rejections': 'restart the filter from the newest estimate after this '
@@ -322,10 +334,11 @@ class LeadFilter:
         return LeadState(s.stamp_ns + int(round(dt_s * NS)), d, r, p_dd, p_dr, p_rr)
 
     def state_at(self, stamp_ns: int, ego_accel_mps2: float) -> LeadState:
-        """The state the controller uses at ``stamp_ns``: predicted there, and with
+        """The state the controller uses at ``stamp_ns``: predicted there, with
         ``gap_variance_floor`` its gap variance raised to the newest estimate's sigma^2
-        where it is smaller (adding to the gap's own variance keeps P positive
-        semi-definite).
+        where it is smaller, and its relative-speed variance raised to sigma^2 / W^2
+        (W = ``rel_speed_floor_window_s``) where that is larger (raising a diagonal entry
+        keeps P positive semi-definite).
 
         Raises:
             InputError: before the first estimate, or for a stamp before the state's.
@@ -334,4 +347,7 @@ class LeadFilter:
         f = self.full
         if self.params.gap_variance_floor and f is not None and s.p_dd < f.var_b:
             s = s._replace(p_dd=f.var_b)
+        window = self.params.rel_speed_floor_window_s
+        if window > 0 and f is not None and s.p_rr < f.var_b / (window * window):
+            s = s._replace(p_rr=f.var_b / (window * window))
         return s
