@@ -339,3 +339,44 @@ def test_scenario_dir_and_a_failing_job(tmp_path: Path) -> None:
                      checkpoint=str(tmp_path / 'missing.pt'), source=label)
     with pytest.raises(BatchError, match='job batch_00 / in_distribution / safe failed'):
         run_batch(spec, tmp_path / 'fail', workers=1)
+
+
+def test_dask_cluster_started_as_the_readme_says(tmp_path: Path) -> None:
+    """``dask scheduler`` and ``dask worker`` as separate processes (the README's cluster
+    commands, on this machine), ``--executor dask --scheduler ADDRESS``: the records of
+    the local path; both processes are stopped afterwards."""
+    import os
+    import signal
+    import time
+
+    files, label = generate_cases(tmp_path / 'cases', count=1, source='wltc', seed=3,
+                                  duration_s=3.0, min_std_mps=0.0)
+    spec = BatchSpec(tuple(files), ('oracle', 'idm'), ('in_distribution',), source=label,
+                     keep_bags=False)
+    local = run_batch(spec, tmp_path / 'local', workers=1)
+    dask_bin = Path(sys.executable).parent / 'dask'
+    info = tmp_path / 'scheduler.json'
+    procs = [subprocess.Popen([str(dask_bin), 'scheduler', '--scheduler-file', str(info),
+                               '--port', '0', '--no-dashboard'], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL, start_new_session=True)]
+    try:
+        deadline = time.monotonic() + 60
+        while not info.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert info.exists(), 'the scheduler did not start'
+        procs.append(subprocess.Popen([str(dask_bin), 'worker', '--scheduler-file', str(info),
+                                       '--nthreads', '1', '--no-dashboard'],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                      start_new_session=True))
+        address = json.loads(info.read_text())['address']
+        remote = run_batch(spec, tmp_path / 'remote', executor='dask', scheduler=address)
+        assert _public(remote) == _public(local)
+    finally:
+        for p in procs:
+            os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
