@@ -144,6 +144,23 @@ def test_full_braking_bound_by_hand(headway: float, collides: bool) -> None:
     assert (full_braking_collision(sc, params) is not None) is collides
 
 
+def test_time_to_safety_bound_by_hand() -> None:
+    """No lag, a lead at 10 m/s, the ego at 10 m/s 5 m behind: braking at 6 m/s^2 opens
+    the gap by 3 t^2 until the ego stops (t = 5/3 s, gap 13.33 m), then at 10 m/s: d_s =
+    15 m is reached at 5/3 + 1/6 = 1.83 s, so at the frame of 1.9 s (the bound, like the
+    time to safety, is read at the 10 Hz frames). Behind a standing lead that is too
+    close it is never reached; a safe start is safe at 0."""
+    from acc_bringup.batch import safety_time_bound
+
+    params = SimParams(plant=PlantParams(actuator_tau_s=0.0))
+    sc = _scenario(5.0, 0.0, {'profile': 'constant', 'speed_mps': 10.0})
+    assert safety_time_bound(sc, params) == pytest.approx(1.9)
+    standing = _scenario(10.0, -5.0, {'profile': 'constant', 'speed_mps': 0.0})
+    assert safety_time_bound(standing, params) is None
+    assert safety_time_bound(_scenario(20.0, 0.0, {'profile': 'constant', 'speed_mps': 10.0}),
+                             params) == 0.0
+
+
 @pytest.mark.parametrize('tau', [0.0, 0.5])
 def test_full_braking_bound_beats_weaker_braking(tau: float) -> None:
     """A start that full braking loses is lost by any weaker constant braking too, and
@@ -252,6 +269,7 @@ def test_two_case_batch_end_to_end_with_every_controller(tmp_path: Path) -> None
               'jerk_p95_abs_mps3', 'speed_rmse_mps', 'mean_speed_mps'}
     assert all(fields <= set(r) for r in results['cases'])
     assert all('samples' not in r for r in results['cases'])
+    assert all('time_to_safety_bound_s' in r for r in results['cases'])
     table = (out / 'results.md').read_text()
     for c in EVERY_CONTROLLER:
         for cond in ('in_distribution', 'ood'):

@@ -250,6 +250,32 @@ def full_braking_collision(scenario: Scenario, sim_params: SimParams | None = No
     return open_loop_collision(scenario, params.plant.accel_min_mps2, params)
 
 
+def safety_time_bound(scenario: Scenario, sim_params: SimParams | None = None
+                      ) -> float | None:
+    """The earliest time any controller can bring the headway to d_s + T_s v [s] (the
+    scenario's spacing, else the controller's defaults), or None if it never can: the
+    full-braking run's first such frame (10 Hz, as the time to safety is measured).
+    Braking harder never shortens a later headway and never raises a later speed, so no
+    command sequence gets there sooner."""
+    from acc_controller.params import MpcParams
+
+    base = MpcParams()
+    ds = scenario.stop_distance_m if scenario.stop_distance_m is not None \
+        else base.stop_distance_m
+    ts = scenario.time_headway_s if scenario.time_headway_s is not None \
+        else base.time_headway_s
+    params = sim_params or SimParams()
+    core = SimCore(scenario, params, render=False)
+    core.set_command(params.plant.accel_min_mps2)
+    t0 = core.stamp_ns
+    while True:
+        if core.plant.headway_m >= ds + ts * core.plant.ego.speed_mps:
+            return (core.stamp_ns - t0) / 1e9
+        if core.done:
+            return None
+        core.advance()
+
+
 # ------------------------------------------------------------------------- the jobs
 
 
@@ -446,6 +472,16 @@ def aggregate(records: Iterable[dict[str, Any]]) -> dict[str, dict[str, Any]]:
                 sum(r['ttc_finite_frames'] for r in rs)),
             'time_to_safety_within_4s_share': _share(
                 sum(x <= 4.0 for x in reached), len(rs)),
+            # the cases where any controller can be safe within 4 s (the bound)
+            'time_to_safety_4s_possible_cases': sum(
+                1 for r in rs if r.get('time_to_safety_bound_s') is not None
+                and r['time_to_safety_bound_s'] <= 4.0),
+            'time_to_safety_within_4s_of_possible_share': _share(
+                sum(1 for r in rs if r.get('time_to_safety_bound_s') is not None
+                    and r['time_to_safety_bound_s'] <= 4.0
+                    and r['time_to_safety_s'] is not None and r['time_to_safety_s'] <= 4.0),
+                sum(1 for r in rs if r.get('time_to_safety_bound_s') is not None
+                    and r['time_to_safety_bound_s'] <= 4.0)),
             'time_to_safety_median_s': float(np.median(reached)) if reached else None,
             'time_to_safety_max_s': float(max(reached)) if reached else None,
             'never_safe_cases': sum(x is None for x in tts),
@@ -484,12 +520,15 @@ def results_markdown(results: dict[str, Any]) -> str:
              + '.', '',
              f'{meta["unavoidable_cases"]} of the {meta["cases"]} cases collide even when '
              'braking at a_min from t = 0 (the full-braking bound: unavoidable with this '
-             'plant and start); "in avoidable" counts collisions in the others.', '',
+             'plant and start); "in avoidable" counts collisions in the others. Time to '
+             'safety within 4 s is physically possible (braking at a_min from t = 0 gets '
+             'there in time) in the number of cases in brackets.', '',
              '| controller | condition | collisions | in avoidable cases | min headway [m] '
              '| ToC > 4 s (finite ToC frames) | frames ToC < 2 s | time to safety <= 4 s '
-             '(cases) | time to safety median / max [s] | \\|jerk\\| <= 2 after safety '
-             '| mean speed [m/s] | speed RMSE, lead > v_s [m/s] |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|']
+             '(cases) | of the cases where 4 s is possible | time to safety median / max '
+             '[s] | \\|jerk\\| <= 2 after safety | mean speed [m/s] '
+             '| speed RMSE, lead > v_s [m/s] |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for c in meta['controllers']:
         for cond in meta['conditions']:
             a = agg.get(f'{c}/{cond}')
@@ -504,6 +543,8 @@ def results_markdown(results: dict[str, Any]) -> str:
                 f'{fmt_value(a["ttc_above_4s_share_of_finite"], "{:.1%}")} | '
                 f'{fmt_value(a["ttc_below_2s_share"], "{:.1%}")} | '
                 f'{fmt_value(a["time_to_safety_within_4s_share"], "{:.1%}")} | '
+                f'{fmt_value(a["time_to_safety_within_4s_of_possible_share"], "{:.1%}")} '
+                f'({a["time_to_safety_4s_possible_cases"]}) | '
                 f'{fmt_value(a["time_to_safety_median_s"])} / '
                 f'{fmt_value(a["time_to_safety_max_s"])} | '
                 f'{fmt_value(a["jerk_ok_after_safety_share"], "{:.1%}")} | '
@@ -764,7 +805,14 @@ def public(record: dict[str, Any]) -> dict[str, Any]:
 
 def write_outputs(out: Path, spec: BatchSpec, records: Sequence[dict[str, Any]],
                   extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Write ``results.json``, ``results.md`` and the Fig. 8 plots; return the results."""
+    """Write ``results.json``, ``results.md`` and the Fig. 8 plots; return the results.
+
+    Each record gets its case's ``time_to_safety_bound_s`` (:func:`safety_time_bound`),
+    the physical limit its time to safety is judged against."""
+    sim_params = SimParams(plant=PlantParams(actuator_tau_s=spec.actuator_tau_s))
+    bounds = {p.stem: safety_time_bound(load_scenario(p), sim_params)
+              for p in spec.scenario_files}
+    records = [{**r, 'time_to_safety_bound_s': bounds.get(r['scenario'])} for r in records]
     unavoidable = sorted({r['scenario'] for r in records if not r['avoidable']})
     results: dict[str, Any] = {
         'batch': {'source': spec.source, 'cases': len(spec.scenario_files),
