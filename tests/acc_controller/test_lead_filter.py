@@ -89,11 +89,11 @@ def test_dropout_is_predicted_with_growing_covariance() -> None:
         f.update(int(round(k * T * NS)), 30.0 - 2.0 * k * T, 0.09, 0.0)   # closing at 2 m/s
     s = f.state
     assert s is not None and s.rel_speed_mps == pytest.approx(-2.0, abs=0.3)
-    later = [f.state_at(s.stamp_ns + int(dt * NS), 0.0) for dt in (0.2, 0.5, 1.0)]
+    later = [f.predicted(s.stamp_ns + int(dt * NS), 0.0) for dt in (0.2, 0.5, 1.0)]
     assert later[-1].gap_m == pytest.approx(s.gap_m + s.rel_speed_mps * 1.0, abs=1e-9)
     assert s.p_dd < later[0].p_dd < later[1].p_dd < later[2].p_dd
     assert s.p_rr < later[0].p_rr < later[1].p_rr < later[2].p_rr
-    braking = f.state_at(s.stamp_ns + NS, -2.0)        # the ego brakes: the gap grows
+    braking = f.predicted(s.stamp_ns + NS, -2.0)       # the ego brakes: the gap grows
     assert braking.gap_m == pytest.approx(later[-1].gap_m + 1.0, abs=1e-9)
     assert braking.rel_speed_mps == pytest.approx(s.rel_speed_mps + 2.0, abs=1e-9)
 
@@ -235,9 +235,28 @@ def test_planning_state_floors_on_an_uninformative_reading(sigma: float) -> None
     if sigma > 1:
         assert own.p_rr < sigma ** 2 / w ** 2 and plan.p_rr == pytest.approx(sigma ** 2 / 4)
         assert own.p_dd < sigma ** 2 and plan.p_dd == pytest.approx(sigma ** 2)
-    assert (plan.gap_m, plan.rel_speed_mps, plan.p_dr) == (pred.gap_m, pred.rel_speed_mps,
-                                                             pred.p_dr)
-    off = LeadFilter(LeadFilterParams(gap_variance_floor=False, rel_speed_floor_window_s=0.0))
+    assert (plan.rel_speed_mps, plan.p_dr) == (pred.rel_speed_mps, pred.p_dr)
+    assert plan.gap_m <= pred.gap_m
+    off = LeadFilter(LeadFilterParams(gap_variance_floor=False, rel_speed_floor_window_s=0.0,
+                                      gap_not_above_reading=False))
     for k in range(200):
         off.update(k * NS // 10, 15.0, sigma * sigma, 0.0)
     assert off.state_at(at, 0.0) == off.predicted(at, 0.0)
+
+
+def test_planning_gap_never_above_the_newest_reading() -> None:
+    """Readings swinging by +-8 m with sigma 11 m: at each fused reading the planning gap
+    is the lower of the filter's gap and the reading (both cases occur), and the filter's
+    own state is left alone."""
+    filt = LeadFilter()
+    above = below = 0
+    for k in range(80):
+        z = 20.0 + 8.0 * math.sin(k / 5.0)
+        assert filt.update(k * NS // 10, z, 121.0, 0.0)
+        own = filt.state
+        assert own is not None
+        plan = filt.state_at(own.stamp_ns, 0.0)
+        assert plan.gap_m == pytest.approx(min(own.gap_m, z), abs=1e-9)
+        above += own.gap_m > z
+        below += own.gap_m < z
+    assert above > 5 and below > 5

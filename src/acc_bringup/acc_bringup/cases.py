@@ -103,7 +103,8 @@ def cases_cli(args: Any) -> int:
             spec = BatchSpec((SCENARIO_DIR / f'{SINGLE_STUDIES[study][0]}.yaml',), controllers,
                              ('in_distribution',), args.checkpoint, args.actuator_tau,
                              f'the {SINGLE_STUDIES[study][0]} scenario', plot_runs=True)
-            report[study] = run_batch(spec, out / study, workers=1, threads=args.threads)
+            report[study] = run_batch(spec, out / study, workers=args.workers,
+                                      threads=args.threads)
             print(f'[acc cases] {study}: ' + ', '.join(
                 f'{r["controller"]}: min d {r["min_headway_m"]:.1f} m, collision '
                 f'{r["collision"]}' for r in report[study]['cases']))

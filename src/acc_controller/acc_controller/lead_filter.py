@@ -34,8 +34,14 @@ The same argument bounds the relative speed: an error of sigma_k that drifts ove
 window W fakes a relative speed of sigma_k / W, so the planning state's relative-speed
 variance is at least sigma_k^2 / W^2 (``rel_speed_floor_window_s`` = 2 s: 0.15 m/s for an
 in-distribution sigma of 0.3 m, 5.5 m/s for the 11 m of a firetruck in rain, whose
-readings stay near 15 m while the truth closes at 7 m/s). The published ``/acc/lead``
-is the filter's own state.
+readings stay near 15 m while the truth closes at 7 m/s). And where the filter's gap
+lies above the newest estimate it fused, the filter explains the difference as an error
+that makes the camera read short; planning on that would trust the error in the unsafe
+direction, so the planning gap is lowered by the difference (``gap_not_above_reading``,
+one-sided as the outlier gate is: a reading closer than the filter believes is never
+explained away). Out of distribution the filter's gap drifted to 23-24 m over readings
+of 15 m; in distribution the difference is the readings' noise, centimetres. The
+published ``/acc/lead`` is the filter's own state.
 
 The filter starts from the first estimate (gap z_0, the error b with variance
 sigma_0^2; relative speed 0 with the wide ``initial_rel_speed_std_mps`` prior), predicts
@@ -79,6 +85,7 @@ class LeadFilterParams:
     delay_compensation_s: float = 0.5
     gap_variance_floor: bool = True
     rel_speed_floor_window_s: float = 2.0
+    gap_not_above_reading: bool = True
 
     def __post_init__(self) -> None:
         """Validate; raise :class:`ParameterError` naming the first bad value."""
@@ -116,6 +123,9 @@ FILTER_DOCS: dict[str, str] = {
                             'command starts to act (the actuator lag; 0 = off) [s]',
     'gap_variance_floor': 'the controller never takes the gap as better known than the '
                           'newest estimate says (its variance at least sigma_k^2)',
+    'gap_not_above_reading': 'the controller never plans from a gap larger than the newest '
+                             'fused estimate: where the filter\'s gap lies above it, the '
+                             'planning gap is lowered by the difference',
     'rel_speed_floor_window_s': 'the controller never takes the relative speed as better '
                                 'known than sigma_k / this window: the speed an error of '
                                 'sigma_k can fake by drifting over it (0 = off) [s]',
@@ -215,6 +225,7 @@ class LeadFilter:
         self.reinits = 0
         self.late = 0
         self._consecutive_outliers = 0
+        self._excess_m = 0.0     # how far the filter's gap lies above the newest reading
 
     @property
     def state(self) -> LeadState | None:
@@ -234,6 +245,7 @@ class LeadFilter:
         self.full = _Full(stamp_ns, mean_m, 0.0, 0.0, var_m2 + w, 0.0, -var_m2, sr * sr, 0.0,
                           var_m2, var_m2)
         self._consecutive_outliers = 0
+        self._excess_m = 0.0
 
     def _predict(self, f: _Full, stamp_ns: int, ego_accel_mps2: float, var_b_new: float
                  ) -> _Full:
@@ -315,6 +327,7 @@ class LeadFilter:
             return False
         self._consecutive_outliers = 0
         self.full = _joseph(f, stamp_ns, innov, (h_d / s_var, h_r / s_var, h_b / s_var), w)
+        self._excess_m = max(0.0, self.full.d - mean_m)
         self.updates += 1
         return True
 
@@ -325,6 +338,7 @@ class LeadFilter:
         self.full = _Full(stamp_ns, mean_m, f.r, 0.0, var_m2 + w, 0.0, -var_m2, f.rr + sr2,
                           0.0, var_m2, var_m2)
         self._consecutive_outliers = 0
+        self._excess_m = 0.0
 
     def predict_state(self, s: LeadState, dt_s: float, ego_accel_mps2: float) -> LeadState:
         """A (gap, relative speed) state ``s`` predicted ``dt_s`` ahead with the ego at
@@ -338,7 +352,8 @@ class LeadFilter:
         ``gap_variance_floor`` its gap variance raised to the newest estimate's sigma^2
         where it is smaller, and its relative-speed variance raised to sigma^2 / W^2
         (W = ``rel_speed_floor_window_s``) where that is larger (raising a diagonal entry
-        keeps P positive semi-definite).
+        keeps P positive semi-definite), and with ``gap_not_above_reading`` its gap
+        lowered by how far the filter's gap lay above the newest fused estimate.
 
         Raises:
             InputError: before the first estimate, or for a stamp before the state's.
@@ -350,4 +365,6 @@ class LeadFilter:
         window = self.params.rel_speed_floor_window_s
         if window > 0 and f is not None and s.p_rr < f.var_b / (window * window):
             s = s._replace(p_rr=f.var_b / (window * window))
+        if self.params.gap_not_above_reading and self._excess_m > 0:
+            s = s._replace(gap_m=s.gap_m - self._excess_m)
         return s
