@@ -30,6 +30,7 @@ bench: setup
 	$(PY) bench/bench_mpc.py --json results/bench/mpc.json
 	$(PY) bench/bench_render.py --json results/bench/render.json
 	$(PY) bench/bench_inference.py --json results/bench/inference.json
+	$(PY) bench/bench_batch.py --json results/bench/batch.json
 	$(PY) scripts/update_readme.py
 
 clean-venv:

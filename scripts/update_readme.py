@@ -113,11 +113,13 @@ def batch_block() -> str:
         r = json.loads((folder / 'results.json').read_text())
         b = r['batch']
         cpu = b.get('cpu', 'this 2-core machine')
+        worker_s = sum(a['wall_s_total'] for a in r['aggregate'].values())
         out += [f'**{title}**: `acc batch --cases {b["cases"]} --source {source} --seed '
                 f'{b.get("seed", 1)} --workers {b["workers"]} --out results/batch_{source}` '
-                f'({len(r["cases"])} closed-loop runs of {b.get("duration_s", 30):g} s, '
-                f'{b["wall_s_all_invocations"] / 60:.0f} min wall time on {cpu}, '
-                f'{b["workers"]} workers of {b["threads_per_worker"]} thread; '
+                f'({len(r["cases"])} closed-loop runs of {b.get("duration_s", 30):g} s: '
+                f'{worker_s / 60:.0f} min of worker time, about '
+                f'{worker_s / b["workers"] / 60:.0f} min of wall time with {b["workers"]} '
+                f'workers of {b["threads_per_worker"]} thread on {cpu}; '
                 f'`results/batch_{source}/`: results.json, results.md, fig8_*.png)', '',
                 (folder / 'results.md').read_text().strip(), '']
     return '\n'.join(out).strip()

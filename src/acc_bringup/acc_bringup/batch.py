@@ -582,7 +582,7 @@ def plot_fig8(records: Sequence[dict[str, Any]], path: Path, title: str) -> None
             a.hist(np.clip(data, *rng), bins=40, range=rng, color='tab:blue', alpha=0.8)
         if mark is not None:
             a.axvline(mark, color='tab:red', ls='--', lw=1)
-        a.set_xlabel(label)
+        a.set_xlabel(f'{label} (last bin: {rng[1]:g} and more)')
         a.set_ylabel('cases' if key == 'tts' else 'frames')
     ax[0, 0].set_yscale('log')
     fig.suptitle(title, fontsize=10)
@@ -639,7 +639,8 @@ class BatchSpec:
     actuator_tau_s: float = 0.5
     source: str = 'scenario files'
     keep_bags: bool = True
-    plot_runs: bool = False
+    plot_runs: bool = False        # a Fig. 5-style run.png per run (one-case studies)
+    histograms: bool = True        # the Fig. 8 plots per controller and condition
 
     def __post_init__(self) -> None:
         """Check the names (raises :class:`BatchError`)."""
@@ -826,7 +827,7 @@ def write_outputs(out: Path, spec: BatchSpec, records: Sequence[dict[str, Any]],
     }
     (out / 'results.json').write_text(json.dumps(results, indent=1, sort_keys=True))
     (out / 'results.md').write_text(results_markdown(results))
-    for c in spec.controllers:
+    for c in spec.controllers if spec.histograms else ():
         for cond in spec.conditions:
             rows = [r for r in records if r['controller'] == c and r['condition'] == cond]
             if rows:

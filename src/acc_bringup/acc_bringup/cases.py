@@ -102,7 +102,8 @@ def cases_cli(args: Any) -> int:
         if study in SINGLE_STUDIES:
             spec = BatchSpec((SCENARIO_DIR / f'{SINGLE_STUDIES[study][0]}.yaml',), controllers,
                              ('in_distribution',), args.checkpoint, args.actuator_tau,
-                             f'the {SINGLE_STUDIES[study][0]} scenario', plot_runs=True)
+                             f'the {SINGLE_STUDIES[study][0]} scenario', plot_runs=True,
+                             histograms=False)
             report[study] = run_batch(spec, out / study, workers=args.workers,
                                       threads=args.threads)
             print(f'[acc cases] {study}: ' + ', '.join(

@@ -1,0 +1,15 @@
+# lead trace: WLTC class 3b, 4-34 s
+name: batch_00
+duration_s: 30.0
+set_speed_mps: 5.596774193548386
+initial_headway_m: 5.0
+initial_relative_speed_mps: -5.0
+lead:
+  profile: csv
+  csv: batch_00.lead.csv
+camera:
+  vehicle: sedan
+  weather: ClearNoon
+seed: 1000
+controller:
+  profile: safe

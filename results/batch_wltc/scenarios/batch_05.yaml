@@ -1,0 +1,15 @@
+# lead trace: WLTC class 3b, 83-113 s
+name: batch_05
+duration_s: 30.0
+set_speed_mps: 3.2150537634408605
+initial_headway_m: 5.0
+initial_relative_speed_mps: -5.0
+lead:
+  profile: csv
+  csv: batch_05.lead.csv
+camera:
+  vehicle: sedan
+  weather: ClearNoon
+seed: 1005
+controller:
+  profile: safe

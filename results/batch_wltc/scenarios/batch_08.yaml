@@ -1,0 +1,15 @@
+# lead trace: WLTC class 3b, 198-228 s
+name: batch_08
+duration_s: 30.0
+set_speed_mps: 10.298387096774194
+initial_headway_m: 5.0
+initial_relative_speed_mps: -5.0
+lead:
+  profile: csv
+  csv: batch_08.lead.csv
+camera:
+  vehicle: sedan
+  weather: ClearNoon
+seed: 1008
+controller:
+  profile: safe

@@ -1,0 +1,15 @@
+# lead trace: WLTC class 3b, 598-628 s
+name: batch_12
+duration_s: 30.0
+set_speed_mps: 9.082437275985663
+initial_headway_m: 5.0
+initial_relative_speed_mps: -5.0
+lead:
+  profile: csv
+  csv: batch_12.lead.csv
+camera:
+  vehicle: sedan
+  weather: ClearNoon
+seed: 1012
+controller:
+  profile: safe

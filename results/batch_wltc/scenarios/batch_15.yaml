@@ -1,0 +1,15 @@
+# lead trace: WLTC class 3b, 642-672 s
+name: batch_15
+duration_s: 30.0
+set_speed_mps: 10.70250896057348
+initial_headway_m: 5.0
+initial_relative_speed_mps: -5.0
+lead:
+  profile: csv
+  csv: batch_15.lead.csv
+camera:
+  vehicle: sedan
+  weather: ClearNoon
+seed: 1015
+controller:
+  profile: safe

@@ -1,0 +1,15 @@
+# lead trace: WLTC class 3b, 644-674 s
+name: batch_17
+duration_s: 30.0
+set_speed_mps: 10.403225806451612
+initial_headway_m: 5.0
+initial_relative_speed_mps: -5.0
+lead:
+  profile: csv
+  csv: batch_17.lead.csv
+camera:
+  vehicle: sedan
+  weather: ClearNoon
+seed: 1017
+controller:
+  profile: safe

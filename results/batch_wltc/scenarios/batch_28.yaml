@@ -1,0 +1,15 @@
+# lead trace: WLTC class 3b, 1017-1047 s
+name: batch_28
+duration_s: 30.0
+set_speed_mps: 6.6084229390681
+initial_headway_m: 5.0
+initial_relative_speed_mps: -5.0
+lead:
+  profile: csv
+  csv: batch_28.lead.csv
+camera:
+  vehicle: sedan
+  weather: ClearNoon
+seed: 1028
+controller:
+  profile: safe

@@ -1,0 +1,15 @@
+# lead trace: WLTC class 3b, 1110-1140 s
+name: batch_32
+duration_s: 30.0
+set_speed_mps: 13.240143369175629
+initial_headway_m: 5.0
+initial_relative_speed_mps: -5.0
+lead:
+  profile: csv
+  csv: batch_32.lead.csv
+camera:
+  vehicle: sedan
+  weather: ClearNoon
+seed: 1032
+controller:
+  profile: safe

@@ -1,0 +1,15 @@
+# lead trace: WLTC class 3b, 1119-1149 s
+name: batch_34
+duration_s: 30.0
+set_speed_mps: 9.543010752688172
+initial_headway_m: 5.0
+initial_relative_speed_mps: -5.0
+lead:
+  profile: csv
+  csv: batch_34.lead.csv
+camera:
+  vehicle: sedan
+  weather: ClearNoon
+seed: 1034
+controller:
+  profile: safe

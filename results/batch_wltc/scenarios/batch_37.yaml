@@ -1,0 +1,15 @@
+# lead trace: WLTC class 3b, 1137-1167 s
+name: batch_37
+duration_s: 30.0
+set_speed_mps: 7.758064516129032
+initial_headway_m: 5.0
+initial_relative_speed_mps: -5.0
+lead:
+  profile: csv
+  csv: batch_37.lead.csv
+camera:
+  vehicle: sedan
+  weather: ClearNoon
+seed: 1037
+controller:
+  profile: safe

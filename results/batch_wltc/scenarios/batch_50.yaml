@@ -1,0 +1,15 @@
+# lead trace: WLTC class 3b, 1755-1785 s
+name: batch_50
+duration_s: 30.0
+set_speed_mps: 18.292114695340498
+initial_headway_m: 5.0
+initial_relative_speed_mps: -5.0
+lead:
+  profile: csv
+  csv: batch_50.lead.csv
+camera:
+  vehicle: sedan
+  weather: ClearNoon
+seed: 1050
+controller:
+  profile: safe

@@ -1,0 +1,15 @@
+# lead trace: WLTC class 3b, 1760-1790 s
+name: batch_52
+duration_s: 30.0
+set_speed_mps: 15.439068100358423
+initial_headway_m: 5.0
+initial_relative_speed_mps: -5.0
+lead:
+  profile: csv
+  csv: batch_52.lead.csv
+camera:
+  vehicle: sedan
+  weather: ClearNoon
+seed: 1052
+controller:
+  profile: safe

@@ -1,0 +1,15 @@
+# lead trace: WLTC class 3b, 1767-1797 s
+name: batch_55
+duration_s: 30.0
+set_speed_mps: 10.63620071684588
+initial_headway_m: 5.0
+initial_relative_speed_mps: -5.0
+lead:
+  profile: csv
+  csv: batch_55.lead.csv
+camera:
+  vehicle: sedan
+  weather: ClearNoon
+seed: 1055
+controller:
+  profile: safe
