@@ -92,7 +92,8 @@ def test_watchdog_stale_estimate_and_missing_odometry() -> None:
 
 
 def test_bad_inputs_are_counted() -> None:
-    """NaN estimates and negative speeds raise InputError and are counted."""
+    """NaN estimates, headways outside [0, 1000] m and negative speeds raise InputError
+    and are counted."""
     sup = Supervisor()
     with pytest.raises(InputError):
         sup.add_estimate(0, math.nan, 1.0)
@@ -101,6 +102,12 @@ def test_bad_inputs_are_counted() -> None:
     with pytest.raises(InputError):
         sup.set_set_speed(math.inf)
     assert sup.rejected_inputs == 3
+    for mean in (-5.0, 2000.0):                 # a headway outside [0, 1000] m
+        with pytest.raises(InputError, match='outside'):
+            sup.add_estimate(0, mean, 1.0)
+    assert sup.rejected_inputs == 5 and sup.newest_estimate_ns is None
+    sup.add_estimate(0, 0.0, 1.0)               # the edges are headways
+    sup.add_estimate(1, 1000.0, 1.0)
 
 
 def test_out_of_order_estimates_are_sorted() -> None:

@@ -56,7 +56,8 @@ def test_member_splits_are_independent() -> None:
 
 
 def test_checkpoint_round_trip_and_refusals(tiny_checkpoint: Path, tmp_path: Path) -> None:
-    """Loading checks the hash, the manifest and the architectures."""
+    """Loading checks the hash, the manifest (an edited image_size included) and the
+    architectures."""
     ens, manifest = load_checkpoint(tiny_checkpoint)
     assert manifest['dataset']['count'] == 48 and 'code_version' in manifest
     bad = tmp_path / 'bad'
@@ -73,6 +74,15 @@ def test_checkpoint_round_trip_and_refusals(tiny_checkpoint: Path, tmp_path: Pat
     (swapped / 'manifest.json').write_text(json.dumps(m))
     with pytest.raises(CheckpointError, match='do not fit'):
         load_checkpoint(swapped)
+    resized = tmp_path / 'resized'
+    shutil.copytree(tiny_checkpoint, resized, ignore=shutil.ignore_patterns('work'))
+    m = read_manifest(resized)
+    assert m['train_config']['image_size'] == m['image_size']
+    for size, match in ((m['image_size'] * 2, 'trained at'), (0, 'integer in'),
+                        ('128', 'integer in')):
+        (resized / 'manifest.json').write_text(json.dumps({**m, 'image_size': size}))
+        with pytest.raises(CheckpointError, match=match):
+            load_checkpoint(resized)
     (swapped / 'manifest.json').write_text('[]')
     with pytest.raises(CheckpointError):
         load_checkpoint(swapped)

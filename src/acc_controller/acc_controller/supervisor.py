@@ -57,7 +57,7 @@ from acc_controller.mpc import MpcInput, MpcResult, StochasticMpc, fallback_acce
 from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
 from acc_msgs_py import contract
-from acc_msgs_py.validate import gaussian_problem
+from acc_msgs_py.validate import headway_problem
 
 NS = 1_000_000_000
 MAX_SPEED_MPS = 100.0
@@ -242,11 +242,12 @@ class Supervisor:
         """Store an estimate (out-of-order ones are inserted in place).
 
         Raises:
-            InputError: for a non-finite mean or a non-finite or negative variance, or
-                (given the receiver's clock ``now_ns``) a stamp more than
-                ``max_future_s`` ahead of it, which would otherwise prune the history.
+            InputError: for a non-finite mean, a mean outside [0, HEADWAY_MAX_M], a
+                non-finite or negative variance, or (given the receiver's clock
+                ``now_ns``) a stamp more than ``max_future_s`` ahead of it, which would
+                otherwise prune the history.
         """
-        problem = gaussian_problem(mean_m, var_m2)
+        problem = headway_problem(mean_m, var_m2)
         if problem is not None:
             self.rejected_inputs += 1
             raise InputError(f'estimate ({mean_m}, {var_m2}) rejected: {problem}')

@@ -19,3 +19,19 @@ def gaussian_problem(mean: float, var: float) -> str | None:
     if var < 0.0:
         return f'variance {var} is negative'
     return None
+
+
+HEADWAY_MAX_M = 1000.0
+"""The farthest headway estimate a consumer accepts [m]; farther is a unit or sensor
+error (no camera ranges a car at a kilometre)."""
+
+
+def headway_problem(mean_m: float, var_m2: float) -> str | None:
+    """Why (mean, var) is not a headway estimate, or None: a Gaussian (see
+    :func:`gaussian_problem`) with its mean in [0, :data:`HEADWAY_MAX_M`] m."""
+    problem = gaussian_problem(mean_m, var_m2)
+    if problem is not None:
+        return problem
+    if not 0.0 <= mean_m <= HEADWAY_MAX_M:
+        return f'headway mean {mean_m} m outside [0, {HEADWAY_MAX_M:g}] m'
+    return None

@@ -82,6 +82,18 @@ def read_manifest(path: Path | str) -> dict[str, Any]:
     for key in ('archs', 'image_size', 'sha256', 'tensors'):
         if key not in manifest:
             raise CheckpointError(f'{mpath}: manifest lacks {key!r}')
+    size = manifest['image_size']
+    if isinstance(size, bool) or not isinstance(size, int) or not 16 <= size <= 1024:
+        raise CheckpointError(f'{mpath}: image_size must be an integer in [16, 1024] px, '
+                              f'got {size!r}')
+    # the weights do not record the input size they were trained at, but the training
+    # configuration does: an edited image_size runs, and misreads every distance
+    trained = manifest.get('train_config', {}).get('image_size') \
+        if isinstance(manifest.get('train_config'), dict) else None
+    if trained is not None and trained != size:
+        raise CheckpointError(f'{mpath}: image_size {size} px differs from the '
+                              f'{trained} px the ensemble was trained at '
+                              '(train_config.image_size): an edited manifest')
     return manifest
 
 
