@@ -2,7 +2,8 @@
 # profile picks the formulation (acc_controller/profiles.py):
 #   safe  (default): slack priority + prediction filter, safety before speed tracking
 #   paper          : the published formulation unchanged (Prop. 2 + L1 slack)
-# Setting slack or prediction here as well would override the profile's choice.
+#   idm            : a baseline, the Intelligent Driver Model on the filter's mean
+# Setting slack, prediction or planner here as well would override the profile's choice.
 controller_node:
   ros__parameters:
     profile: safe
@@ -42,3 +43,10 @@ controller_node:
     reinit_after_rejections: 3
     delay_compensation_s: 0.5   # plan from where the command starts to act (actuator lag)
     gap_variance_floor: true    # planned gap variance never below the newest estimate's
+    rel_speed_floor_window_s: 2.0   # planned relative-speed variance >= sigma^2 / (2 s)^2
+    gap_not_above_reading: true # never plan from a gap above the newest fused estimate
+    # profile idm (the Intelligent Driver Model baseline; s0 is stop_distance_m)
+    idm_accel_mps2: 1.5
+    idm_decel_mps2: 2.0
+    idm_time_headway_s: 1.0
+    idm_exponent: 4.0
