@@ -18,9 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchlib import cpu_name
-
 from acc_bringup.batch import BatchSpec, generate_cases, run_batch
+from acc_perception.inference import cpu_description
 
 
 def main() -> int:
@@ -43,7 +42,7 @@ def main() -> int:
         results = run_batch(spec, out, workers=a.workers)
         wall = time.perf_counter() - t0
     sim_s = sum(r['frames'] for r in results['cases']) * 0.1
-    report = {'cpu': cpu_name(), 'cores': os.cpu_count(), 'workers': a.workers,
+    report = {'cpu': cpu_description(), 'cores': os.cpu_count(), 'workers': a.workers,
               'threads_per_worker': 1, 'cases': a.cases, 'source': label,
               'controller': a.controller, 'condition': a.condition,
               'wall_s': wall, 'target_s': 600.0, 'simulated_s': sim_s,

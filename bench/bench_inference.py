@@ -21,11 +21,15 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from benchlib import cpu_name
 
 from acc_perception.backbones import Preset, architectures
 from acc_perception.checkpoint import DEFAULT_CHECKPOINT, save_checkpoint
-from acc_perception.inference import HeadwayEstimator, InferenceOptions, cpu_has_bf16
+from acc_perception.inference import (
+    HeadwayEstimator,
+    InferenceOptions,
+    cpu_description,
+    cpu_has_bf16,
+)
 from acc_perception.model import Ensemble
 
 
@@ -48,7 +52,7 @@ def main() -> int:
     left = rng.integers(0, 255, (224, 224, 3), dtype=np.uint8)
     right = rng.integers(0, 255, (224, 224, 3), dtype=np.uint8)
     out: dict[str, object] = {'threads': torch.get_num_threads(), 'cpu_bf16': cpu_has_bf16(),
-                              'cpu': cpu_name(flags=False)}
+                              'cpu': cpu_description(flags=False)}
     with tempfile.TemporaryDirectory() as tmp:
         for preset in Preset:
             if preset is Preset.COMPACT and (DEFAULT_CHECKPOINT / 'manifest.json').exists():

@@ -24,11 +24,11 @@ import math
 import time
 
 import numpy as np
-from benchlib import cpu_name
 
 from acc_controller.mpc import MpcInput, StochasticMpc
 from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
+from acc_perception.inference import cpu_description
 
 
 def random_states(n: int, seed: int = 0) -> list[MpcInput]:
@@ -252,7 +252,7 @@ def main() -> int:
         agree[name] = float(np.max(np.abs(np.array(firsts) - reference)))
     results['max_first_action_error_vs_tight_clarabel_mps2'] = agree
     import platform
-    results['cpu'] = cpu_name()
+    results['cpu'] = cpu_description()
     results['python'] = platform.python_version()
     print(f'CPU: {results["cpu"]}')
     print(f'{"method":22s} {"median [us]":>12s} {"p99 [us]":>10s} {"vs OSQP (median)":>18s}')

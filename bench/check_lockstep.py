@@ -22,10 +22,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from benchlib import cpu_name
 
 from acc_msgs_py import contract
 from acc_msgs_py.bag import read_messages
+from acc_perception.inference import cpu_description
 
 ACC = [sys.executable, '-m', 'acc_bringup.cli']
 
@@ -104,8 +104,8 @@ def main() -> int:
           and max(float(r.get('max_command_diff_mps2', 1)), float(r.get('max_gap_diff_m', 1)),
                   float(r.get('max_speed_diff_mps', 1))) <= a.tolerance]
     summary = {'scenario': a.scenario, 'runs': a.runs, 'load_processes': a.load,
-               'identical_runs': len(ok), 'tolerance': a.tolerance, 'cpu': cpu_name(flags=False),
-               'rows': rows}
+               'identical_runs': len(ok), 'tolerance': a.tolerance,
+               'cpu': cpu_description(flags=False), 'rows': rows}
     print(json.dumps({k: v for k, v in summary.items() if k != 'rows'}))
     if a.json:
         a.json.parent.mkdir(parents=True, exist_ok=True)

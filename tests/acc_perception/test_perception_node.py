@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import rclpy
@@ -15,31 +15,53 @@ from acc_msgs_py import contract, convert
 from acc_perception.perception_node import PerceptionNode
 
 
-def test_pairs_skips_and_rejects(rclpy_context: Any, tiny_checkpoint: Path) -> None:
-    """Pairs by stamp, processes the newest pair, rejects malformed images, keeps running."""
-    node = PerceptionNode(context=rclpy_context, parameter_overrides=[
-        Parameter('checkpoint', value=str(tiny_checkpoint))])
-    peer = rclpy.create_node('test_cam', context=rclpy_context)
-    exe = MultiThreadedExecutor(context=rclpy_context)
+class _Rig(NamedTuple):
+    """perception_node and a peer that publishes both images and collects estimates."""
+
+    node: PerceptionNode
+    peer: Any
+    exe: MultiThreadedExecutor
+    left: Any
+    right: Any
+    got: list[Any]
+
+    def spin(self, seconds: float, until: Any = None) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not (until and until()):
+            self.exe.spin_once(timeout_sec=0.02)
+
+    def close(self) -> None:
+        self.node.close()
+        self.exe.shutdown()
+        self.node.destroy_node()
+        self.peer.destroy_node()
+
+
+def _rig(ctx: Any, checkpoint: Path, peer_name: str, *params: Parameter) -> _Rig:
+    node = PerceptionNode(context=ctx, parameter_overrides=[
+        Parameter('checkpoint', value=str(checkpoint)), *params])
+    peer = rclpy.create_node(peer_name, context=ctx)
+    exe = MultiThreadedExecutor(context=ctx)
     exe.add_node(node)
     exe.add_node(peer)
     got: list[Any] = []
-    members: list[Any] = []
     peer.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name, got.append,
                              contract.HEADWAY.qos.to_rclpy())
-    peer.create_subscription(contract.HEADWAY_MEMBERS.python_type(),
-                             contract.HEADWAY_MEMBERS.name, members.append,
-                             contract.HEADWAY_MEMBERS.qos.to_rclpy())
     left = peer.create_publisher(contract.LEFT_IMAGE.python_type(), contract.LEFT_IMAGE.name,
                                  contract.LEFT_IMAGE.qos.to_rclpy())
     right = peer.create_publisher(contract.RIGHT_IMAGE.python_type(), contract.RIGHT_IMAGE.name,
                                   contract.RIGHT_IMAGE.qos.to_rclpy())
+    return _Rig(node, peer, exe, left, right, got)
 
-    def spin(seconds: float, until: Any = None) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end and not (until and until()):
-            exe.spin_once(timeout_sec=0.02)
 
+def test_pairs_skips_and_rejects(rclpy_context: Any, tiny_checkpoint: Path) -> None:
+    """Pairs by stamp, processes the newest pair, rejects malformed images, keeps running."""
+    rig = _rig(rclpy_context, tiny_checkpoint, 'test_cam')
+    node, left, right, got, spin = rig.node, rig.left, rig.right, rig.got, rig.spin
+    members: list[Any] = []
+    rig.peer.create_subscription(contract.HEADWAY_MEMBERS.python_type(),
+                                 contract.HEADWAY_MEMBERS.name, members.append,
+                                 contract.HEADWAY_MEMBERS.qos.to_rclpy())
     try:
         spin(1.0, lambda: left.get_subscription_count() and right.get_subscription_count())
         img = np.random.default_rng(0).integers(0, 255, (180, 240, 3), dtype=np.uint8)
@@ -83,10 +105,7 @@ def test_pairs_skips_and_rejects(rclpy_context: Any, tiny_checkpoint: Path) -> N
         assert node.pairer.skipped - skipped_before == 5 - len(burst)
         assert node.pairer.unpaired >= 1
     finally:
-        node.close()
-        exe.shutdown()
-        node.destroy_node()
-        peer.destroy_node()
+        rig.close()
 
 
 def _estimates_from(ctx: Any, checkpoint: Path, image_qos: str, publisher_qos: Any) -> int:
@@ -147,28 +166,11 @@ def test_a_camera_clock_that_restarts_is_reported(rclpy_context: Any,
     """After a pair at t = 5 s, a camera whose clock restarts at 0 sends only stale
     pairs: each image is counted as a stale drop (with its reason), and although no pair
     is processed, a WARN status with the drop counts appears on /diagnostics."""
-    node = PerceptionNode(context=rclpy_context, parameter_overrides=[
-        Parameter('checkpoint', value=str(tiny_checkpoint)),
-        Parameter('idle_report_s', value=0.3)])
-    peer = rclpy.create_node('test_cam2', context=rclpy_context)
-    exe = MultiThreadedExecutor(context=rclpy_context)
-    exe.add_node(node)
-    exe.add_node(peer)
-    got: list[Any] = []
+    rig = _rig(rclpy_context, tiny_checkpoint, 'test_cam2', Parameter('idle_report_s', value=0.3))
+    node, left, right, got, spin = rig.node, rig.left, rig.right, rig.got, rig.spin
     diags: list[Any] = []
-    peer.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name, got.append,
-                             contract.HEADWAY.qos.to_rclpy())
-    peer.create_subscription(contract.DIAGNOSTICS.python_type(), contract.DIAGNOSTICS.name,
-                             diags.append, contract.DIAGNOSTICS.qos.to_rclpy())
-    left = peer.create_publisher(contract.LEFT_IMAGE.python_type(), contract.LEFT_IMAGE.name,
-                                 contract.LEFT_IMAGE.qos.to_rclpy())
-    right = peer.create_publisher(contract.RIGHT_IMAGE.python_type(), contract.RIGHT_IMAGE.name,
-                                  contract.RIGHT_IMAGE.qos.to_rclpy())
-
-    def spin(seconds: float, until: Any) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end and not until():
-            exe.spin_once(timeout_sec=0.02)
+    rig.peer.create_subscription(contract.DIAGNOSTICS.python_type(), contract.DIAGNOSTICS.name,
+                                 diags.append, contract.DIAGNOSTICS.qos.to_rclpy())
 
     def idle() -> list[dict[str, Any]]:
         return [{'level': st.level, **{kv.key: kv.value for kv in st.values}}
@@ -194,7 +196,4 @@ def test_a_camera_clock_that_restarts_is_reported(rclpy_context: Any,
         assert values['level'] == bytes([1])
         assert values['processed_pairs'] == '1' and values['images_received'] == '8'
     finally:
-        node.close()
-        exe.shutdown()
-        node.destroy_node()
-        peer.destroy_node()
+        rig.close()

@@ -227,36 +227,19 @@ def scenario_files(folder: Path) -> list[Path]:
     return paths
 
 
-def open_loop_collision(scenario: Scenario, accel_mps2: float,
-                        sim_params: SimParams | None = None) -> Collision | None:
+class OpenLoop(NamedTuple):
+    """What a run with a constant command gives: its collision, if any, and its first
+    frame with d >= d_s + T_s v after t = 0 [s] (None if never)."""
+
+    collision: Collision | None
+    safe_after_s: float | None
+
+
+def open_loop(scenario: Scenario, accel_mps2: float,
+              sim_params: SimParams | None = None) -> OpenLoop:
     """Run ``scenario`` with the command held at ``accel_mps2`` from t = 0 (no
-    perception, no controller); return its collision, if any."""
-    core = SimCore(scenario, sim_params, render=False)
-    core.set_command(accel_mps2)
-    while not core.done:
-        core.advance()
-    return core.collision
-
-
-def full_braking_collision(scenario: Scenario, sim_params: SimParams | None = None
-                           ) -> Collision | None:
-    """:func:`open_loop_collision` at the plant's a_min.
-
-    With a first-order actuator lag the ego's acceleration is a monotone function of the
-    command history and its speed stops at 0, so this ego is at every instant at or
-    behind the ego of any admissible command sequence: if it collides, so does every
-    controller."""
-    params = sim_params or SimParams()
-    return open_loop_collision(scenario, params.plant.accel_min_mps2, params)
-
-
-def safety_time_bound(scenario: Scenario, sim_params: SimParams | None = None
-                      ) -> float | None:
-    """The earliest time any controller can bring the headway to d_s + T_s v [s] (the
-    scenario's spacing, else the controller's defaults), or None if it never can: the
-    full-braking run's first such frame (10 Hz, as the time to safety is measured).
-    Braking harder never shortens a later headway and never raises a later speed, so no
-    command sequence gets there sooner."""
+    perception, no controller). d_s and T_s are the scenario's, else the controller's
+    defaults; the safe frame is read at the 10 Hz frames, as the time to safety is."""
     from acc_controller.params import MpcParams
 
     base = MpcParams()
@@ -264,16 +247,48 @@ def safety_time_bound(scenario: Scenario, sim_params: SimParams | None = None
         else base.stop_distance_m
     ts = scenario.time_headway_s if scenario.time_headway_s is not None \
         else base.time_headway_s
-    params = sim_params or SimParams()
-    core = SimCore(scenario, params, render=False)
-    core.set_command(params.plant.accel_min_mps2)
+    core = SimCore(scenario, sim_params, render=False)
+    core.set_command(accel_mps2)
     t0 = core.stamp_ns
+    safe_after: float | None = None
     while True:
-        if core.plant.headway_m >= ds + ts * core.plant.ego.speed_mps:
-            return (core.stamp_ns - t0) / 1e9
+        if safe_after is None and core.plant.headway_m >= ds + ts * core.plant.ego.speed_mps:
+            safe_after = (core.stamp_ns - t0) / 1e9
         if core.done:
-            return None
+            return OpenLoop(core.collision, safe_after)
         core.advance()
+
+
+def open_loop_collision(scenario: Scenario, accel_mps2: float,
+                        sim_params: SimParams | None = None) -> Collision | None:
+    """The collision of :func:`open_loop`, if any."""
+    return open_loop(scenario, accel_mps2, sim_params).collision
+
+
+def full_braking(scenario: Scenario, sim_params: SimParams | None = None) -> OpenLoop:
+    """:func:`open_loop` at the plant's a_min: the bounds every controller is judged by.
+
+    With a first-order actuator lag the ego's acceleration is a monotone function of the
+    command history and its speed stops at 0, so this ego is at every instant at or
+    behind the ego of any admissible command sequence: if it collides, so does every
+    controller, and no controller gets the headway to d_s + T_s v sooner (braking harder
+    never shortens a later headway and never raises a later speed)."""
+    params = sim_params or SimParams()
+    return open_loop(scenario, params.plant.accel_min_mps2, params)
+
+
+def full_braking_collision(scenario: Scenario, sim_params: SimParams | None = None
+                           ) -> Collision | None:
+    """The collision of :func:`full_braking`: a case where it is not None is
+    physically unavoidable."""
+    return full_braking(scenario, sim_params).collision
+
+
+def safety_time_bound(scenario: Scenario, sim_params: SimParams | None = None
+                      ) -> float | None:
+    """The earliest time any controller can be safe [s] (:func:`full_braking`), or None
+    if it never can."""
+    return full_braking(scenario, sim_params).safe_after_s
 
 
 # ------------------------------------------------------------------------- the jobs
@@ -293,25 +308,33 @@ class Job(NamedTuple):
     checkpoint: str | None
     actuator_tau_s: float
     avoidable: bool
+    time_to_safety_bound_s: float | None
     threads: int
     keep_bag: bool
     key: str
     plot: bool = False
 
 
-def job_key(scenario_file: Path, controller: str, condition: str, checkpoint: str | None,
-            actuator_tau_s: float) -> str:
-    """What a job's result depends on, hashed: the scenario file and its lead CSV, the
-    controller, the condition, the checkpoint and the plant lag."""
+def scenario_digest(scenario_file: Path, scenario: Scenario) -> Any:
+    """The hash of a scenario file and its lead CSV, the part of a job's key its
+    scenario gives (a ``hashlib`` object to copy per job)."""
     h = hashlib.sha256()
     h.update(scenario_file.read_bytes())
-    sc = load_scenario(scenario_file)
-    lead_csv = sc.lead.get('csv')
+    lead_csv = scenario.lead.get('csv')
     if lead_csv is not None:
         path = Path(str(lead_csv))
         h.update((path if path.is_absolute() else scenario_file.parent / path).read_bytes())
+    return h
+
+
+def job_key(scenario_hash: Any, controller: str, condition: str, checkpoint: str | None,
+            actuator_tau_s: float) -> str:
+    """What a job's result depends on, hashed: the scenario file and its lead CSV
+    (:func:`scenario_digest`), the controller, the condition, the checkpoint and the
+    plant lag."""
+    h = scenario_hash.copy()
     h.update(json.dumps([controller, condition, checkpoint, actuator_tau_s]).encode())
-    return h.hexdigest()[:16]
+    return str(h.hexdigest()[:16])
 
 
 _ESTIMATORS: dict[tuple[str | None, int], Any] = {}
@@ -448,6 +471,8 @@ def aggregate(records: Iterable[dict[str, Any]]) -> dict[str, dict[str, Any]]:
         reached = [x for x in tts if x is not None]
         frames = sum(r['frames'] for r in rs)
         avoidable = [r for r in rs if r['avoidable']]
+        possible = [r for r in rs if r.get('time_to_safety_bound_s') is not None
+                    and r['time_to_safety_bound_s'] <= 4.0]
 
         def pooled(name: str, rows: list[dict[str, Any]] = rs) -> float | None:
             vals = [(r[name], r['frames']) for r in rows if r[name] is not None]
@@ -473,15 +498,10 @@ def aggregate(records: Iterable[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             'time_to_safety_within_4s_share': _share(
                 sum(x <= 4.0 for x in reached), len(rs)),
             # the cases where any controller can be safe within 4 s (the bound)
-            'time_to_safety_4s_possible_cases': sum(
-                1 for r in rs if r.get('time_to_safety_bound_s') is not None
-                and r['time_to_safety_bound_s'] <= 4.0),
+            'time_to_safety_4s_possible_cases': len(possible),
             'time_to_safety_within_4s_of_possible_share': _share(
-                sum(1 for r in rs if r.get('time_to_safety_bound_s') is not None
-                    and r['time_to_safety_bound_s'] <= 4.0
-                    and r['time_to_safety_s'] is not None and r['time_to_safety_s'] <= 4.0),
-                sum(1 for r in rs if r.get('time_to_safety_bound_s') is not None
-                    and r['time_to_safety_bound_s'] <= 4.0)),
+                sum(1 for r in possible if r['time_to_safety_s'] is not None
+                    and r['time_to_safety_s'] <= 4.0), len(possible)),
             'time_to_safety_median_s': float(np.median(reached)) if reached else None,
             'time_to_safety_max_s': float(max(reached)) if reached else None,
             'never_safe_cases': sum(x is None for x in tts),
@@ -654,22 +674,24 @@ class BatchSpec:
 
 
 def plan_jobs(spec: BatchSpec, out: Path, *, threads: int) -> list[Job]:
-    """The batch's jobs (scenario-major), each with its full-braking bound and key."""
+    """The batch's jobs (scenario-major), each with its case's full-braking bounds and
+    its key."""
     sim_params = SimParams(plant=PlantParams(actuator_tau_s=spec.actuator_tau_s))
     jobs = []
     for path in spec.scenario_files:
         scenario = load_scenario(path)
-        # the camera does not change the physics: one bound per scenario
-        avoidable = full_braking_collision(scenario, sim_params) is None
+        # the camera does not change the physics: one full-braking run per scenario
+        bound = full_braking(scenario, sim_params)
+        digest = scenario_digest(path, scenario)
         for condition in spec.conditions:
             for controller in spec.controllers:
                 # named by the file: two files of a folder may carry the same name
                 run_dir = out / 'runs' / condition / path.stem / controller
                 jobs.append(Job(scenario, str(path), path.stem, controller, condition,
-                                str(run_dir),
-                                spec.checkpoint, spec.actuator_tau_s, avoidable, threads,
+                                str(run_dir), spec.checkpoint, spec.actuator_tau_s,
+                                bound.collision is None, bound.safe_after_s, threads,
                                 spec.keep_bags,
-                                job_key(path, controller, condition, spec.checkpoint,
+                                job_key(digest, controller, condition, spec.checkpoint,
                                         spec.actuator_tau_s), spec.plot_runs))
     return jobs
 
@@ -712,8 +734,9 @@ def _store(job: Job, record: dict[str, Any]) -> None:
 def execute(jobs: Sequence[Job], *, executor: str = 'local', workers: int = 1,
             scheduler: str | None = None,
             progress: Callable[[dict[str, Any]], None] | None = None
-            ) -> list[dict[str, Any]]:
-    """Run the jobs not finished yet and return every job's record, in job order.
+            ) -> tuple[list[dict[str, Any]], int]:
+    """Run the jobs not finished yet; return every job's record, in job order, and how
+    many of them were finished before (resumed).
 
     ``local`` runs them in ``workers`` worker processes (one at least: a job never runs
     in the calling process, whose torch may already be set up otherwise, so every job
@@ -727,6 +750,7 @@ def execute(jobs: Sequence[Job], *, executor: str = 'local', workers: int = 1,
         raise BatchError(f'unknown executor {executor!r}; known: {", ".join(EXECUTORS)}')
     records: list[dict[str, Any] | None] = [_done(j) for j in jobs]
     todo = [k for k, r in enumerate(records) if r is None]
+    resumed = len(jobs) - len(todo)
     for r in records:
         if r is not None and progress:
             progress(r)
@@ -764,7 +788,7 @@ def execute(jobs: Sequence[Job], *, executor: str = 'local', workers: int = 1,
         pool.shutdown(wait=True)
     elif todo:
         _execute_dask([jobs[k] for k in todo], todo, workers, scheduler, finish, failed)
-    return [r for r in records if r is not None]
+    return [r for r in records if r is not None], resumed
 
 
 def _execute_dask(jobs: list[Job], index: list[int], workers: int, scheduler: str | None,
@@ -805,14 +829,13 @@ def public(record: dict[str, Any]) -> dict[str, Any]:
 
 
 def write_outputs(out: Path, spec: BatchSpec, records: Sequence[dict[str, Any]],
-                  extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                  bounds: dict[str, float | None], extra: dict[str, Any] | None = None
+                  ) -> dict[str, Any]:
     """Write ``results.json``, ``results.md`` and the Fig. 8 plots; return the results.
 
-    Each record gets its case's ``time_to_safety_bound_s`` (:func:`safety_time_bound`),
-    the physical limit its time to safety is judged against."""
-    sim_params = SimParams(plant=PlantParams(actuator_tau_s=spec.actuator_tau_s))
-    bounds = {p.stem: safety_time_bound(load_scenario(p), sim_params)
-              for p in spec.scenario_files}
+    Each record gets its case's ``time_to_safety_bound_s`` from ``bounds`` (case name to
+    :func:`safety_time_bound`), the physical limit its time to safety is judged
+    against."""
     records = [{**r, 'time_to_safety_bound_s': bounds.get(r['scenario'])} for r in records]
     unavoidable = sorted({r['scenario'] for r in records if not r['avoidable']})
     results: dict[str, Any] = {
@@ -849,10 +872,9 @@ def run_batch(spec: BatchSpec, out: Path, *, executor: str = 'local', workers: i
         raise BatchError(f'threads must be >= 1, got {threads}')
     out.mkdir(parents=True, exist_ok=True)
     jobs = plan_jobs(spec, out, threads=threads)
-    resumed = sum(_done(j) is not None for j in jobs)
     t0 = time.perf_counter()
-    records = execute(jobs, executor=executor, workers=workers, scheduler=scheduler,
-                      progress=progress)
+    records, resumed = execute(jobs, executor=executor, workers=workers, scheduler=scheduler,
+                               progress=progress)
     from acc_perception.inference import cpu_description
 
     # every invocation into OUT, so a resumed batch still reports its whole wall time
@@ -869,7 +891,8 @@ def run_batch(spec: BatchSpec, out: Path, *, executor: str = 'local', workers: i
             'wall_s_this_invocation': invocations[-1]['wall_s'],
             'wall_s_all_invocations': sum(i['wall_s'] for i in invocations),
             'invocations': invocations, **(extra or {})}
-    return write_outputs(out, spec, records, info)
+    bounds = {j.name: j.time_to_safety_bound_s for j in jobs}
+    return write_outputs(out, spec, records, bounds, info)
 
 
 def generate_cases(out: Path, *, count: int, source: str, seed: int, duration_s: float,

@@ -64,6 +64,26 @@ def register_replay(sub: Any) -> None:
     p.set_defaults(func=replay_cli)
 
 
+def _add_batch_options(p: Any) -> None:
+    """The options ``acc batch`` and ``acc cases`` share: the model, the generated
+    cases, the plant and the workers."""
+    p.add_argument('--checkpoint', help='ensemble checkpoint (default: the shipped one)')
+    p.add_argument('--highd', help='folder with highD recordings (NN_tracks.csv ...)')
+    p.add_argument('--seed', type=int, default=1, help='seed of the generated cases')
+    p.add_argument('--duration', type=float, default=30.0, help='generated case length [s]')
+    p.add_argument('--min-std', type=float, default=4.0,
+                   help='generated cases: least speed std of a lead trace [m/s] (the '
+                        'paper\'s selection of highD traces: 4)')
+    p.add_argument('--actuator-tau', type=float, default=0.5,
+                   help='plant actuator lag [s]; 0 = the paper\'s ideal kinematics (Eq. 1)')
+    p.add_argument('--workers', type=int, default=max(1, os.cpu_count() or 1),
+                   help='worker processes (default: one per CPU core)')
+    p.add_argument('--threads', type=int, default=1,
+                   help='torch intra-op threads per worker (default 1; the float32 '
+                        'estimates round differently with another count, so the results '
+                        'are identical for any --workers and executor at a fixed --threads)')
+
+
 def register_cases(sub: Any) -> None:
     """Add ``acc cases``."""
     from acc_bringup.cases import CONTROLLERS, cases_cli
@@ -76,13 +96,8 @@ def register_cases(sub: Any) -> None:
                                    'OUT/RESULTS.md. Finished runs are skipped on a rerun.')
     p.add_argument('case', choices=['step', 'batch', 'ood', 'all'])
     p.add_argument('--out', type=Path, default=Path('results'))
-    p.add_argument('--checkpoint', help='ensemble checkpoint (default: the shipped one)')
     p.add_argument('--count', type=int, default=56, help='batch size')
-    p.add_argument('--duration', type=float, default=30.0, help='batch case length [s]')
-    p.add_argument('--min-std', type=float, default=4.0,
-                   help='least speed std of a batch lead trace [m/s] (the paper: 4)')
-    p.add_argument('--seed', type=int, default=1)
-    p.add_argument('--highd', help='folder with highD recordings (NN_tracks.csv ...)')
+    _add_batch_options(p)
     p.add_argument('--source', choices=['synthetic', 'wltc'], default='synthetic',
                    help='lead traces of the batch when no --highd is given: synthetic (the '
                         'generator, calibrated to naturalistic highway traffic) or wltc '
@@ -96,12 +111,6 @@ def register_cases(sub: Any) -> None:
     p.add_argument('--conditions', default='in_distribution,ood',
                    help='batch camera conditions: in_distribution (each case\'s own '
                         'camera), ood (firetruck, HardRainSunset)')
-    p.add_argument('--actuator-tau', type=float, default=0.5,
-                   help='plant actuator lag [s]; 0 = the paper\'s ideal kinematics (Eq. 1)')
-    p.add_argument('--workers', type=int, default=max(1, os.cpu_count() or 1),
-                   help='batch worker processes (default: one per CPU core)')
-    p.add_argument('--threads', type=int, default=1,
-                   help='torch intra-op threads per worker (as acc batch)')
     p.set_defaults(func=cases_cli)
 
 
@@ -133,31 +142,17 @@ def register_batch(sub: Any) -> None:
                    help='lead traces of generated cases: wltc (windows of the WLTC class 3b '
                         'cycle with speed std > 4 m/s), synthetic (the generator), highd '
                         '(real highD recordings, needs --highd)')
-    p.add_argument('--highd', help='folder with highD recordings (NN_tracks.csv ...)')
     p.add_argument('--controller', action='append', choices=KNOWN_CONTROLLERS,
                    help='repeatable; default: ' + ', '.join(DEFAULT_CONTROLLERS))
     p.add_argument('--condition', action='append', choices=tuple(CONDITIONS),
                    help='repeatable; in_distribution (each scenario\'s own camera) and/or '
                         'ood (firetruck, HardRainSunset); default both')
-    p.add_argument('--checkpoint', help='ensemble checkpoint (default: the shipped one)')
-    p.add_argument('--workers', type=int, default=max(1, os.cpu_count() or 1),
-                   help='worker processes (default: one per CPU core)')
-    p.add_argument('--threads', type=int, default=1,
-                   help='torch intra-op threads per worker (default 1; the float32 '
-                        'estimates round differently with another count, so the results '
-                        'are identical for any --workers and executor at a fixed --threads)')
+    _add_batch_options(p)
     p.add_argument('--executor', choices=EXECUTORS, default='local',
                    help='local worker processes (default) or a Dask cluster')
     p.add_argument('--scheduler', help='--executor dask: the scheduler address '
                                        '(tcp://HOST:8786); default a LocalCluster of '
                                        '--workers processes on this machine')
-    p.add_argument('--seed', type=int, default=1, help='seed of the generated cases')
-    p.add_argument('--duration', type=float, default=30.0, help='generated case length [s]')
-    p.add_argument('--min-std', type=float, default=4.0,
-                   help='generated cases: least speed std of a lead trace [m/s] (the '
-                        'paper\'s selection of highD traces: 4)')
-    p.add_argument('--actuator-tau', type=float, default=0.5,
-                   help='plant actuator lag [s]; 0 = the paper\'s ideal kinematics (Eq. 1)')
     p.add_argument('--no-bags', action='store_true',
                    help='do not keep each run\'s bag (metrics only)')
     p.add_argument('--out', type=Path, required=True)
