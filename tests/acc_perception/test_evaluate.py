@@ -65,7 +65,7 @@ def test_evaluate_cli(tiny_checkpoint: Path, tiny_dataset: Path, tmp_path: Path)
 
 def test_variance_scale_fit_recovers_a_known_factor() -> None:
     """Members whose variances are 4x too large get s = 1/4 back."""
-    from acc_perception.calibrate import fit_variance_scale
+    from acc_perception.calibration import fit_variance_scale
 
     rng = np.random.default_rng(3)
     n = 50_000

@@ -10,7 +10,8 @@ import torch
 
 from acc_perception.backbones import EMBED_DIM, Preset, architectures, build_encoder
 from acc_perception.errors import ModelConfigError
-from acc_perception.model import VAR_FLOOR_M2, Ensemble, Member, gaussian_nll, mixture
+from acc_perception.model import (VAR_FLOOR_M2, Ensemble, Member, Preprocess, censored_nll,
+                                  gaussian_nll, headway_nll, mixture)
 
 
 @pytest.mark.parametrize('arch', architectures(Preset.COMPACT))
@@ -105,3 +106,50 @@ def test_unknown_architecture() -> None:
     """Unknown names raise ModelConfigError listing the known ones."""
     with pytest.raises(ModelConfigError, match='resnet50'):
         build_encoder('lenet')
+
+
+def test_censored_loss_matches_hand_computation_and_gradient_sign() -> None:
+    """-2 log(1 - Phi((R - p) / sigma)) by hand (math.erfc); its gradient pushes the
+    mean up, past R, and for a mean already past R it shrinks sigma."""
+    mean = torch.tensor([20.0, 30.0], requires_grad=True)
+    var = torch.tensor([4.0, 9.0], requires_grad=True)
+    loss = censored_nll(mean, var, torch.tensor(25.0))
+    for k, (p, v) in enumerate(((20.0, 4.0), (30.0, 9.0))):
+        survival = 0.5 * math.erfc((25.0 - p) / math.sqrt(2 * v))
+        assert float(loss[k]) == pytest.approx(-2 * math.log(survival), rel=1e-5)
+    loss.sum().backward()
+    assert mean.grad is not None and var.grad is not None
+    assert torch.all(mean.grad < 0)          # descent raises the mean
+    assert var.grad[1] > 0                   # p > R: descent narrows sigma
+    assert var.grad[0] < 0                   # p < R: descent widens sigma
+    # far past R the loss vanishes; far below it stays finite (log_ndtr)
+    far = censored_nll(torch.tensor([1000.0, -1000.0]), torch.tensor([1.0, 1.0]),
+                       torch.tensor(25.0))
+    assert float(far[0]) == pytest.approx(0.0, abs=1e-9) and torch.isfinite(far[1])
+
+
+def test_headway_nll_mixes_exact_and_censored_labels() -> None:
+    """Exact labels get Prop. 1's NLL, censored ones the censored term, averaged over
+    the batch; without censored labels it is gaussian_nll; an infinite target on a
+    censored (no-lead) label has no effect and no NaN gradient."""
+    mean = torch.tensor([10.0, 30.0, 80.0], requires_grad=True)
+    var = torch.tensor([1.0, 16.0, 25.0])
+    target = torch.tensor([11.0, 28.0, math.inf])
+    censor = torch.tensor([math.nan, 25.0, 75.0])
+    loss = headway_nll(mean, var, target, censor)
+    expected = (gaussian_nll(mean[:1], var[:1], target[:1])
+                + censored_nll(mean[1:2], var[1:2], torch.tensor(25.0)).sum()
+                + censored_nll(mean[2:], var[2:], torch.tensor(75.0)).sum()) / 3
+    assert float(loss) == pytest.approx(float(expected), rel=1e-6)
+    loss.backward()
+    assert mean.grad is not None and torch.all(torch.isfinite(mean.grad))
+    none = torch.full((3,), math.nan)
+    assert float(headway_nll(mean, var, torch.tensor([11.0, 28.0, 70.0]), none)) == \
+        pytest.approx(float(gaussian_nll(mean, var, torch.tensor([11.0, 28.0, 70.0]))))
+
+
+def test_preprocess_takes_a_non_square_size() -> None:
+    """(h, w) input sizes resize to h x w; a square int stays as before."""
+    x = torch.zeros((2, 224, 448, 3), dtype=torch.uint8)
+    assert Preprocess((128, 256))(x).shape == (2, 3, 128, 256)
+    assert Preprocess(128)(x).shape == (2, 3, 128, 128)

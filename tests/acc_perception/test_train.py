@@ -89,3 +89,56 @@ def test_checkpoint_round_trip_and_refusals(tiny_checkpoint: Path, tmp_path: Pat
     with pytest.raises(CheckpointError, match='not a checkpoint'):
         load_checkpoint(tmp_path / 'nothing')
     assert len(ens.members) == 6
+
+
+def test_censored_dataset_trains_and_scales_from_exact_labels(tmp_path: Path) -> None:
+    """A dataset with far and empty frames trains (finite loss, no inf/NaN from the
+    +inf no-lead headways), the censoring distances are R and 3 R, and each member's
+    output scale comes from the exact labels only."""
+    import numpy as np
+
+    from acc_msgs_py.dataset import load_dataset
+    from acc_perception.train import censoring
+    from acc_sim.datagen import DatasetSpec, generate
+
+    generate(tmp_path / 'd', DatasetSpec(count=40, seed=8, beyond_range_fraction=0.3,
+                                         no_lead_fraction=0.2), workers=1)
+    ds = load_dataset(tmp_path / 'd')
+    cens = censoring(ds).numpy()
+    kind = ds.label_kind
+    assert np.all(np.isnan(cens[kind == 0])) and np.all(cens[kind == 1] == 25.0)
+    assert np.all(cens[kind == 2] == 75.0)
+    out = train_ensemble(tmp_path / 'd', tmp_path / 'ck',
+                         config_for('compact', epochs=1, max_steps_per_epoch=2),
+                         members=('alexnet_compact',))
+    ens, manifest = load_checkpoint(out)
+    log = manifest['training_logs'][0]['epochs'][0]
+    assert np.isfinite(log['train_nll']) and np.isfinite(log['val_nll'])
+    assert 1.0 <= float(ens.members[0].target_mean_m) <= 25.0
+
+
+def test_long_range_preset_is_non_square_with_four_members(tiny_dataset: Path,
+                                                           tmp_path: Path) -> None:
+    """The long_range recipe trains at (h, w) = (128, 256) with its four members, and
+    the manifest's [h, w] loads back."""
+    out = train_ensemble(tiny_dataset, tmp_path / 'lr',
+                         config_for('long_range', epochs=1, max_steps_per_epoch=1))
+    ens, manifest = load_checkpoint(out)
+    assert manifest['image_size'] == [128, 256] and ens.image_size == (128, 256)
+    assert manifest['archs'] == ['resnet_compact', 'efficientnet_compact', 'vgg_compact',
+                                 'mobilenet_v2_compact']
+
+
+def test_named_checkpoints_resolve(tmp_path: Path) -> None:
+    """compact and long_range name the shipped models, a path stays a path, a bare
+    unknown name is an error listing the names."""
+    from acc_perception.checkpoint import (DEFAULT_CHECKPOINT, SHIPPED_CHECKPOINTS,
+                                           resolve_checkpoint)
+
+    assert resolve_checkpoint('compact') == SHIPPED_CHECKPOINTS['compact'] == DEFAULT_CHECKPOINT
+    assert resolve_checkpoint('long_range').name == 'long_range'
+    assert resolve_checkpoint(None) == resolve_checkpoint('') == DEFAULT_CHECKPOINT
+    assert resolve_checkpoint(str(tmp_path)) == tmp_path
+    assert resolve_checkpoint('./nowhere') == Path('./nowhere')
+    with pytest.raises(CheckpointError, match='compact, long_range'):
+        resolve_checkpoint('huge')

@@ -22,7 +22,7 @@ def test_write_and_read(tmp_path: Path) -> None:
     assert len(ds) == 40 and ds.left.shape == (40, 224, 224, 3) and ds.left.dtype == np.uint8
     assert np.all((ds.headway_m >= 1.0) & (ds.headway_m <= 25.0))
     assert ds.manifest['settings']['seed'] == 3 and 'code_version' in ds.manifest['settings']
-    state, _speed, _rng = datagen.sample_scene(spec, 7)
+    state, _speed, _rng, _kind = datagen.sample_scene(spec, 7)
     assert ds.headway_m[7] == pytest.approx(state.headway_m)
 
 
@@ -78,3 +78,76 @@ def test_trajectory_mode_sweeps_the_range(tmp_path: Path) -> None:
     d = load_dataset(tmp_path / 't').headway_m
     assert d[0] == pytest.approx(1.0) and d[100] == pytest.approx(25.0)
     assert np.all(np.abs(np.diff(d)) < 0.5)
+
+
+def test_far_and_empty_frames_carry_censored_labels(tmp_path: Path) -> None:
+    """With beyond-range and no-lead fractions, far leads lie in (R, 3R] with kind
+    "beyond range", empty frames have headway +inf and kind "no lead" and show no lead,
+    and every in-range sample is the one the same seed draws without them."""
+    from acc_msgs_py.dataset import LABEL_BEYOND_RANGE, LABEL_IN_RANGE, LABEL_NO_LEAD
+    from acc_sim.render import StereoRenderer
+
+    spec = DatasetSpec(count=60, seed=5, beyond_range_fraction=0.3, no_lead_fraction=0.2)
+    generate(tmp_path / 'c', spec, workers=1)
+    generate(tmp_path / 'plain', DatasetSpec(count=60, seed=5), workers=1)
+    ds, plain = load_dataset(tmp_path / 'c'), load_dataset(tmp_path / 'plain')
+    kind = ds.label_kind
+    counts = np.bincount(kind, minlength=3)
+    assert counts[LABEL_BEYOND_RANGE] >= 8 and counts[LABEL_NO_LEAD] >= 5
+    far = ds.headway_m[kind == LABEL_BEYOND_RANGE]
+    assert np.all((far > 25.0) & (far <= 75.0))
+    assert np.all(np.isposinf(ds.headway_m[kind == LABEL_NO_LEAD]))
+    inr = kind == LABEL_IN_RANGE
+    np.testing.assert_array_equal(ds.headway_m[inr], plain.headway_m[inr])
+    np.testing.assert_array_equal(ds.left[inr], plain.left[inr])
+    assert ds.range_m == 25.0 and ds.no_lead_threshold_m == 75.0
+    i = int(np.flatnonzero(kind == LABEL_NO_LEAD)[0])
+    state, _speed, rng, _kind = datagen.sample_scene(spec, i)
+    empty, _ = StereoRenderer().render(state._replace(lead_present=False), rng)
+    np.testing.assert_array_equal(ds.left[i], empty)
+
+
+def test_format_1_datasets_still_load(tmp_path: Path) -> None:
+    """A dataset written before label kinds existed (four label columns) loads with
+    every frame in range."""
+    generate(tmp_path / 'd', DatasetSpec(count=6, seed=2), workers=1)
+    labels = np.fromfile(tmp_path / 'd' / 'labels.f32', np.float32).reshape(6, 5)
+    labels[:, :4].copy().tofile(tmp_path / 'd' / 'labels.f32')
+    manifest = json.loads((tmp_path / 'd' / 'manifest.json').read_text())
+    manifest['format_version'] = 1
+    (tmp_path / 'd' / 'manifest.json').write_text(json.dumps(manifest))
+    ds = load_dataset(tmp_path / 'd')
+    assert ds.labels.shape == (6, 4) and not ds.label_kind.any()
+
+
+def test_non_finite_headway_only_on_empty_frames(tmp_path: Path) -> None:
+    """An infinite headway on a frame labelled in range is corruption, named."""
+    generate(tmp_path / 'd', DatasetSpec(count=4, seed=2), workers=1)
+    labels = np.fromfile(tmp_path / 'd' / 'labels.f32', np.float32).reshape(4, 5)
+    labels[1, 0] = np.inf
+    labels.tofile(tmp_path / 'd' / 'labels.f32')
+    with pytest.raises(DatasetError, match='non-finite'):
+        load_dataset(tmp_path / 'd')
+
+
+def test_long_range_rig_dataset(tmp_path: Path) -> None:
+    """``--rig long_range`` writes 448 x 224 images and records the rig."""
+    from acc_sim.camera import RIGS
+
+    generate(tmp_path / 'lr', DatasetSpec(count=3, seed=4, max_distance_m=100.0),
+             rig=RIGS['long_range'], workers=1)
+    ds = load_dataset(tmp_path / 'lr')
+    assert ds.left.shape == (3, 224, 448, 3)
+    assert ds.manifest['settings']['rig']['hfov_deg'] == 60.0
+
+
+def test_bad_fractions_are_refused() -> None:
+    """Fractions outside [0, 1], summing above 1, or with a trajectory are errors."""
+    from acc_sim.errors import SimError
+
+    for kwargs in ({'no_lead_fraction': -0.1}, {'beyond_range_fraction': 0.7,
+                                                'no_lead_fraction': 0.5},
+                   {'trajectory': True, 'no_lead_fraction': 0.1},
+                   {'beyond_max_distance_m': 20.0}):
+        with pytest.raises(SimError):
+            DatasetSpec(count=5, seed=0, **kwargs)  # type: ignore[arg-type]

@@ -5,31 +5,57 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from acc_sim.camera import Side, StereoRig
+from acc_sim.camera import RIGS, Side, StereoRig, rig_by_name
 from acc_sim.errors import RenderError
 from acc_sim.render import SHAPES, SceneState, StereoRenderer, VehicleModel, WeatherName
 
 RIG = StereoRig()
 
 
-@pytest.mark.parametrize('vehicle', list(VehicleModel))
-@pytest.mark.parametrize('headway', [1.0, 2.0, 5.0, 10.0, 20.0, 35.0, 50.0])
-def test_rear_face_width_and_disparity(vehicle: VehicleModel, headway: float) -> None:
+GEOMETRY_CASES = [
+    *[('default', v, d) for v in VehicleModel for d in (1.0, 2.0, 5.0, 10.0, 20.0, 35.0, 50.0)],
+    # the long-range rig: the sedan from 1 m (it fits the width) to 100 m; the wider
+    # firetruck from 2 m
+    *[('long_range', VehicleModel.SEDAN, d) for d in (1.0, 5.0, 25.0, 60.0, 100.0)],
+    *[('long_range', VehicleModel.FIRETRUCK, d) for d in (3.0, 30.0, 100.0)],
+]
+
+
+@pytest.mark.parametrize(('rig_name', 'vehicle', 'headway'), GEOMETRY_CASES)
+def test_rear_face_width_and_disparity(rig_name: str, vehicle: VehicleModel,
+                                       headway: float) -> None:
     """Rear-face width is f W / Z within 1 px in both cameras; disparity is f B / Z."""
-    renderer = StereoRenderer(RIG, vehicle=vehicle, noise=False)
+    rig = rig_by_name(rig_name)
+    renderer = StereoRenderer(rig, vehicle=vehicle, noise=False)
     state = SceneState(headway)
-    z = headway + RIG.camera_to_front_bumper_m
+    z = headway + rig.camera_to_front_bumper_m
     width = SHAPES[vehicle].width_m
     centres = {}
     for side in Side:
         mask = renderer.lead_mask(side, state, ('rear face',))
         row = int(np.argmax(mask.sum(axis=1)))
         coverage = mask[row]
-        assert coverage.sum() == pytest.approx(RIG.fx * width / z, abs=1.0)
+        assert coverage.sum() == pytest.approx(rig.fx * width / z, abs=1.0)
         cols = np.arange(coverage.size) + 0.5
         centres[side] = float((coverage * cols).sum() / coverage.sum())
     disparity = centres[Side.LEFT] - centres[Side.RIGHT]
-    assert disparity == pytest.approx(RIG.fx * RIG.baseline_m / z, abs=0.25)
+    assert disparity == pytest.approx(rig.fx * rig.baseline_m / z, abs=0.25)
+
+
+def test_long_range_rig_geometry() -> None:
+    """448 x 224 px at 60 deg: f = 224 / tan(30 deg); the sedan at 1 m lies whole inside
+    both images, and at 100 m it is still 7 px wide with a 3 px disparity."""
+    rig = RIGS['long_range']
+    assert (rig.width_px, rig.height_px) == (448, 224)
+    assert rig.fx == pytest.approx(224 / np.tan(np.radians(30.0)))
+    renderer = StereoRenderer(rig, noise=False)
+    for side in Side:
+        u0, _v0, u1, _v1 = renderer.lead_bbox(side, SceneState(1.0))
+        assert 0 < u0 < u1 < rig.width_px
+    assert rig.fx * SHAPES[VehicleModel.SEDAN].width_m / 101.5 > 7.0
+    assert rig.fx * rig.baseline_m / 101.5 > 3.0
+    with pytest.raises(RenderError, match='unknown rig'):
+        rig_by_name('fisheye')
 
 
 def test_lead_changes_only_pixels_it_covers() -> None:

@@ -28,6 +28,14 @@ from acc_bringup.report import human_summary, report
 from acc_bringup.summary import RunSummary
 from acc_sim.scenario import Scenario, load_scenario
 
+
+def resolve_checkpoint(name_or_path: str) -> Path:
+    """acc_perception's checkpoint-name resolution, imported only when a run names a
+    checkpoint (it brings torch along)."""
+    from acc_perception.checkpoint import resolve_checkpoint as resolve
+
+    return resolve(name_or_path)
+
 NODES = ('recorder_node', 'perception_node', 'controller_node')
 
 
@@ -89,7 +97,8 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
         graph.start('perception_node', 'acc_perception', 'perception_node',
                     [*_params('acc_perception', 'perception.yaml'),
                      *ros_args(modes['perception_node']),
-                     *(['-p', f'checkpoint:={Path(checkpoint).resolve()}'] if checkpoint else []),
+                     *(['-p', f'checkpoint:={resolve_checkpoint(checkpoint).resolve()}']
+                       if checkpoint else []),
                      *remap])
         graph.start('controller_node', 'acc_controller', 'controller_node',
                     [*_params('acc_controller', 'controller.yaml'),
@@ -250,7 +259,7 @@ def replay_cli(args: Any) -> int:
         graph.start('perception_node', 'acc_perception', 'perception_node',
                     [*_params('acc_perception', 'perception.yaml'),
                      *ros_args(graph_parameters(args.mode)['perception_node']),
-                     *(['-p', f'checkpoint:={Path(args.checkpoint).resolve()}']
+                     *(['-p', f'checkpoint:={resolve_checkpoint(args.checkpoint).resolve()}']
                        if args.checkpoint else [])])
         graph.wait_for_nodes(['recorder_node', 'perception_node'], 120.0)
         graph.start('replay_node', 'acc_sim', 'replay_node',

@@ -4,8 +4,12 @@ A dataset directory holds:
 
 * ``left.u8`` and ``right.u8``: raw uint8 arrays of shape (capacity, H, W, 3), memory
   mapped, written in place;
-* ``labels.f32``: float32 array (capacity, 4) = headway d [m], ego speed [m/s],
-  lateral offset [m], frame time [s];
+* ``labels.f32``: float32 array (capacity, 5) = headway d [m], ego speed [m/s],
+  lateral offset [m], frame time [s], label kind (:data:`LABEL_IN_RANGE`,
+  :data:`LABEL_BEYOND_RANGE` or :data:`LABEL_NO_LEAD`). A beyond-range frame keeps its
+  true headway in column 0 (for evaluation; training sees only "d > R"), a no-lead
+  frame has headway +inf. Format 1 datasets (four columns, every frame in range) still
+  load;
 * ``progress.json``: how many samples are complete (updated after every block, so an
   interrupted generation resumes where it stopped);
 * ``manifest.json``: format version, count, image size, every generator setting, the
@@ -29,8 +33,19 @@ import numpy.typing as npt
 
 from acc_msgs_py.errors import DatasetError
 
-FORMAT_VERSION = 1
-LABEL_COLUMNS = ('headway_m', 'ego_speed_mps', 'lateral_offset_m', 'time_s')
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+LABEL_COLUMNS = ('headway_m', 'ego_speed_mps', 'lateral_offset_m', 'time_s', 'label_kind')
+_V1_COLUMNS = 4
+
+LABEL_IN_RANGE = 0
+"""The lead lies inside the camera's trained range [min, R]: an exact headway label."""
+LABEL_BEYOND_RANGE = 1
+"""The lead lies beyond R: a right-censored label "d > R"."""
+LABEL_NO_LEAD = 2
+"""No lead in the frame: right-censored at the dataset's farthest lead distance."""
+LABEL_KINDS = {LABEL_IN_RANGE: 'in_range', LABEL_BEYOND_RANGE: 'beyond_range',
+               LABEL_NO_LEAD: 'no_lead'}
 
 
 @dataclass(frozen=True)
@@ -49,8 +64,27 @@ class Dataset:
 
     @property
     def headway_m(self) -> npt.NDArray[np.float32]:
-        """True headways d_k [m]."""
+        """True headways d_k [m] (+inf where there is no lead)."""
         return self.labels[:, 0]
+
+    @property
+    def label_kind(self) -> npt.NDArray[np.int64]:
+        """Per-sample label kind (:data:`LABEL_KINDS`)."""
+        if self.labels.shape[1] == _V1_COLUMNS:
+            return np.zeros(len(self), np.int64)
+        return self.labels[:, 4].astype(np.int64)
+
+    @property
+    def range_m(self) -> float:
+        """R: the upper end of the exact labels; farther leads are labelled "d > R"."""
+        return float(self.manifest['settings']['max_distance_m'])
+
+    @property
+    def no_lead_threshold_m(self) -> float:
+        """The distance an empty frame's label says the lead is beyond [m]: the farthest
+        lead the dataset can hold (3 R unless set)."""
+        settings = self.manifest['settings']
+        return float(settings.get('beyond_max_distance_m') or 3.0 * self.range_m)
 
 
 def _write_json(path: Path, obj: Any) -> None:
@@ -113,6 +147,22 @@ class DatasetWriter:
         _write_json(self.path / 'manifest.json', self.manifest)
 
 
+def _check_labels(path: Path, labels: npt.NDArray[np.float32]) -> None:
+    """Raise :class:`DatasetError` unless every label is finite and of a known kind, the
+    headway alone being +inf on no-lead frames."""
+    if labels.shape[1] == _V1_COLUMNS:
+        kinds = np.zeros(len(labels))
+    else:
+        kinds = np.asarray(labels[:, 4], np.float64)
+        if not np.all(np.isin(kinds, list(LABEL_KINDS))):
+            raise DatasetError(f'{path}: unknown label kinds (corrupted)')
+    finite = np.isfinite(labels)
+    no_lead = kinds == LABEL_NO_LEAD
+    if not (np.all(finite[:, 1:]) and np.all(finite[~no_lead, 0])
+            and np.all(np.isposinf(labels[no_lead, 0]))):
+        raise DatasetError(f'{path}: labels contain non-finite values (corrupted)')
+
+
 def load_dataset(path: Path | str) -> Dataset:
     """Open a dataset read-only after checking it is complete and consistent.
 
@@ -130,16 +180,18 @@ def load_dataset(path: Path | str) -> Dataset:
         height, width = int(manifest['height']), int(manifest['width'])
     except (ValueError, KeyError, TypeError) as exc:
         raise DatasetError(f'{mpath}: unreadable manifest ({exc})') from exc
-    if manifest.get('format_version') != FORMAT_VERSION:
-        raise DatasetError(f'{path}: format version {manifest.get("format_version")} '
-                           f'is not {FORMAT_VERSION}')
+    version = manifest.get('format_version')
+    if version not in READABLE_VERSIONS:
+        raise DatasetError(f'{path}: format version {version} is not one of '
+                           f'{READABLE_VERSIONS}')
+    columns = _V1_COLUMNS if version == 1 else len(LABEL_COLUMNS)
     if not manifest.get('complete'):
         done = json.loads((path / 'progress.json').read_text()).get('done', 0) \
             if (path / 'progress.json').exists() else 0
         raise DatasetError(f'{path}: partial dataset ({done} of {count} samples); '
                            'rerun the same `acc dataset` command to resume it')
     expect = {'left.u8': count * height * width * 3, 'right.u8': count * height * width * 3,
-              'labels.f32': count * len(LABEL_COLUMNS) * 4}
+              'labels.f32': count * columns * 4}
     for name, size in expect.items():
         fpath = path / name
         if not fpath.exists():
@@ -148,9 +200,8 @@ def load_dataset(path: Path | str) -> Dataset:
             raise DatasetError(f'{path}: {name} has {fpath.stat().st_size} bytes, '
                                f'the manifest implies {size} (corrupted or truncated)')
     shape = (count, height, width, 3)
-    labels = np.memmap(path / 'labels.f32', np.float32, 'r', shape=(count, len(LABEL_COLUMNS)))
-    if not np.all(np.isfinite(labels)):
-        raise DatasetError(f'{path}: labels contain non-finite values (corrupted)')
+    labels = np.memmap(path / 'labels.f32', np.float32, 'r', shape=(count, columns))
+    _check_labels(path, labels)
     return Dataset(path, manifest,
                    np.memmap(path / 'left.u8', np.uint8, 'r', shape=shape),
                    np.memmap(path / 'right.u8', np.uint8, 'r', shape=shape), labels)

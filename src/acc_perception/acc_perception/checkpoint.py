@@ -21,12 +21,44 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from acc_perception.errors import CheckpointError
-from acc_perception.model import IMAGENET_MEAN, IMAGENET_STD, Ensemble
+from acc_perception.model import IMAGENET_MEAN, IMAGENET_STD, Ensemble, ImageSize
 
 FORMAT = 'acc-ensemble/1'
 WEIGHTS = 'weights.safetensors'
 MANIFEST = 'manifest.json'
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / 'models' / 'compact'
+MODELS_DIR = Path(__file__).resolve().parent / 'models'
+SHIPPED_CHECKPOINTS: dict[str, Path] = {
+    # the default rig's ensemble (compact preset, trained with censored far/no-lead labels)
+    'compact': MODELS_DIR / 'compact',
+    # the long-range rig's ensemble (acc_sim.camera.RIGS['long_range'])
+    'long_range': MODELS_DIR / 'long_range',
+}
+"""The shipped models by name: every ``--checkpoint`` option and ``checkpoint`` node
+parameter takes one of these names or a checkpoint directory."""
+DEFAULT_CHECKPOINT = SHIPPED_CHECKPOINTS['compact']
+
+
+def resolve_checkpoint(name_or_path: str | Path | None) -> Path:
+    """The checkpoint directory a ``--checkpoint`` value names: a shipped model's name
+    (:data:`SHIPPED_CHECKPOINTS`), a path, or None/'' for the default.
+
+    A path that does not exist is returned as it is (loading then says what is
+    missing); a bare word that is neither a shipped name nor an existing path is an
+    error that lists the names.
+
+    Raises:
+        CheckpointError: for an unknown bare name.
+    """
+    if name_or_path is None or str(name_or_path) == '':
+        return DEFAULT_CHECKPOINT
+    text = str(name_or_path)
+    if text in SHIPPED_CHECKPOINTS:
+        return SHIPPED_CHECKPOINTS[text]
+    path = Path(text)
+    if not path.exists() and '/' not in text and not text.startswith('.'):
+        raise CheckpointError(f'unknown checkpoint {text!r}: neither a shipped model '
+                              f'({", ".join(SHIPPED_CHECKPOINTS)}) nor an existing directory')
+    return path
 
 
 def _sha256(path: Path) -> str:
@@ -54,7 +86,9 @@ def save_checkpoint(ensemble: Ensemble, path: Path | str, *, info: dict[str, Any
              for k, v in ensemble.state_dict().items()}
     save_file(state, str(path / WEIGHTS))
     manifest = {
-        'format': FORMAT, 'archs': list(ensemble.archs), 'image_size': ensemble.image_size,
+        'format': FORMAT, 'archs': list(ensemble.archs), 'image_size': (
+            ensemble.image_size if isinstance(ensemble.image_size, int)
+            else list(ensemble.image_size)),
         'normalisation': {'mean': list(IMAGENET_MEAN), 'std': list(IMAGENET_STD)},
         'storage_dtype': str(dtype).replace('torch.', ''),
         'tensors': {k: list(v.shape) for k, v in state.items()},
@@ -83,9 +117,7 @@ def read_manifest(path: Path | str) -> dict[str, Any]:
         if key not in manifest:
             raise CheckpointError(f'{mpath}: manifest lacks {key!r}')
     size = manifest['image_size']
-    if isinstance(size, bool) or not isinstance(size, int) or not 16 <= size <= 1024:
-        raise CheckpointError(f'{mpath}: image_size must be an integer in [16, 1024] px, '
-                              f'got {size!r}')
+    parse_image_size(size, mpath)
     # the weights do not record the input size they were trained at, but the training
     # configuration does: an edited image_size runs, and misreads every distance
     trained = manifest.get('train_config', {}).get('image_size') \
@@ -97,6 +129,23 @@ def read_manifest(path: Path | str) -> dict[str, Any]:
     return manifest
 
 
+def parse_image_size(size: Any, where: Path) -> ImageSize:
+    """A manifest's ``image_size``: S (square) or [height, width], each an integer in
+    [16, 1024] px.
+
+    Raises:
+        CheckpointError: for anything else.
+    """
+    def ok(v: Any) -> bool:
+        return not isinstance(v, bool) and isinstance(v, int) and 16 <= v <= 1024
+    if ok(size):
+        return int(size)
+    if isinstance(size, list) and len(size) == 2 and all(ok(v) for v in size):
+        return int(size[0]), int(size[1])
+    raise CheckpointError(f'{where}: image_size must be an integer in [16, 1024] px or '
+                          f'[height, width] of two such integers, got {size!r}')
+
+
 def load_checkpoint(path: Path | str | None = None, *, map_location: str = 'cpu'
                     ) -> tuple[Ensemble, dict[str, Any]]:
     """Load a checkpoint (default: the shipped compact ensemble).
@@ -105,7 +154,7 @@ def load_checkpoint(path: Path | str | None = None, *, map_location: str = 'cpu'
         CheckpointError: if the manifest is bad, the weights' hash differs, or the
             tensors do not match the architectures the manifest names.
     """
-    path = Path(path) if path is not None else DEFAULT_CHECKPOINT
+    path = resolve_checkpoint(path)
     manifest = read_manifest(path)
     wpath = path / WEIGHTS
     if not wpath.exists():
@@ -123,7 +172,7 @@ def load_checkpoint(path: Path | str | None = None, *, map_location: str = 'cpu'
     if shapes != manifest['tensors']:
         raise CheckpointError(f'{wpath}: tensors differ from the manifest')
     try:
-        ensemble = Ensemble(manifest['archs'], int(manifest['image_size']))
+        ensemble = Ensemble(manifest['archs'], parse_image_size(manifest['image_size'], path))
         ensemble.load_state_dict({k: v.float() if v.is_floating_point() else v
                                   for k, v in state.items()}, strict=True)
     except (RuntimeError, ValueError) as exc:

@@ -45,7 +45,8 @@ def register_train(sub: Any) -> None:
                                    'the same command to resume after an interruption.')
     p.add_argument('--data', type=Path, required=True, help='dataset directory')
     p.add_argument('--out', type=Path, required=True, help='checkpoint directory')
-    p.add_argument('--preset', choices=['compact', 'paper'], default='compact')
+    p.add_argument('--preset', choices=['compact', 'paper', 'long_range'], default='compact',
+                   help='training recipe (long_range: for the long-range rig\'s datasets)')
     p.add_argument('--epochs', type=int, help='override the preset\'s epochs')
     p.add_argument('--lr', type=float, help='override the preset\'s learning rate')
     p.add_argument('--seed', type=int, default=0)
@@ -69,7 +70,8 @@ def register_evaluate(sub: Any) -> None:
     p = sub.add_parser('evaluate', help='evaluate an ensemble on a dataset',
                        description='RMSE, MAE, NLL and 1/2/3-sigma coverage of the ensemble and '
                                    'each member, overall and per distance bin.')
-    p.add_argument('--checkpoint', type=Path, help='checkpoint (default: the shipped one)')
+    p.add_argument('--checkpoint', help='shipped model name (compact, long_range) or '
+                   'checkpoint directory (default: compact)')
     p.add_argument('--data', type=Path, required=True)
     p.add_argument('--json', type=Path, required=True, help='metrics output')
     p.add_argument('--predictions', type=Path, help='per-sample CSV output')
@@ -94,7 +96,8 @@ def register_calibrate(sub: Any) -> None:
                        description='Fit one scale of the members\' variances by maximum '
                                    'likelihood on a calibration dataset (not the test set) and '
                                    'store it in the checkpoint manifest.')
-    p.add_argument('--checkpoint', type=Path, help='checkpoint (default: the shipped one)')
+    p.add_argument('--checkpoint', help='shipped model name (compact, long_range) or '
+                   'checkpoint directory (default: compact)')
     p.add_argument('--data', type=Path, required=True, help='calibration dataset')
     p.add_argument('--threads', type=int)
     p.set_defaults(func=_calibrate)

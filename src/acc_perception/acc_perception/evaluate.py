@@ -1,11 +1,18 @@
 """Evaluation of an ensemble on a dataset: accuracy, likelihood and calibration.
 
-Metrics, for the ensemble and every member, overall and per distance bin
-(1-5, 5-10, 10-15, 15-20, 20-25 m): RMSE, MAE, relative RMSE (RMSE / mean true distance
-of the bin), the Gaussian negative log-likelihood per sample
+Metrics, for the ensemble and every member, over the frames whose lead lies inside
+the dataset's range, overall and per distance bin (:func:`distance_bins`: 1-5, ...,
+20-25 m for the default camera, 10 m bins for a 100 m one): RMSE, MAE, relative RMSE
+(RMSE / mean true distance of the bin), the Gaussian negative log-likelihood per sample
 0.5 log(2 pi sigma^2) + (d - p)^2 / (2 sigma^2), mean predicted sigma, and the share of
 truths inside p +- k sigma for k = 1, 2, 3 (a calibrated Gaussian gives 0.683, 0.954,
 0.997).
+
+Frames with the lead beyond the range and frames without a lead get rows of their
+own (:func:`censored_rows`): the share whose estimate puts P(d > R) at or above 0.9,
+how the estimates read (:func:`acc_msgs_py.lead_status.lead_status`), their mean
+sigma against the last in-range bin's, and for far leads the share of truths inside
+p +- k sigma (the simulator knows their distance; training saw only "d > R").
 """
 
 from __future__ import annotations
@@ -20,12 +27,18 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
-from acc_msgs_py.dataset import Dataset, load_dataset
+from acc_msgs_py.dataset import (LABEL_BEYOND_RANGE, LABEL_IN_RANGE, LABEL_KINDS, LABEL_NO_LEAD,
+                                 Dataset, load_dataset)
+from acc_msgs_py.lead_status import LeadStatus, lead_status, prob_beyond
+from acc_perception.calibration import distance_bins
 from acc_perception.inference import HeadwayEstimator
 from acc_perception.model import mixture
 
-BINS_M: tuple[tuple[float, float], ...] = ((1, 5), (5, 10), (10, 15), (15, 20), (20, 25))
+BINS_M: tuple[tuple[float, float], ...] = distance_bins(1.0, 25.0)
+"""The default camera's bins."""
 Array = npt.NDArray[np.float64]
+CONFIDENT_BEYOND = 0.9
+"""P(d > R) a beyond-range or empty frame's estimate should reach."""
 
 
 def gaussian_metrics(truth: Array, mean: Array, var: Array) -> dict[str, float]:
@@ -46,12 +59,45 @@ def gaussian_metrics(truth: Array, mean: Array, var: Array) -> dict[str, float]:
     }
 
 
-def binned(truth: Array, mean: Array, var: Array) -> dict[str, Any]:
-    """Overall metrics plus one entry per distance bin."""
+def binned(truth: Array, mean: Array, var: Array,
+           bins: tuple[tuple[float, float], ...] = BINS_M) -> dict[str, Any]:
+    """Overall metrics plus one entry per distance bin (the last bin closed above)."""
     out: dict[str, Any] = {'overall': gaussian_metrics(truth, mean, var)}
-    for lo, hi in BINS_M:
-        sel = (truth >= lo) & (truth < hi if hi < BINS_M[-1][1] else truth <= hi)
+    for lo, hi in bins:
+        sel = (truth >= lo) & (truth < hi if hi < bins[-1][1] else truth <= hi)
         out[f'{lo:g}-{hi:g}m'] = gaussian_metrics(truth[sel], mean[sel], var[sel])
+    return out
+
+
+def censored_rows(truth: Array, mean: Array, var: Array, kind: npt.NDArray[np.int64],
+                  range_m: float, no_lead_m: float, last_bin_sigma_m: float
+                  ) -> dict[str, Any]:
+    """The beyond-range and no-lead rows (module docstring); R = ``range_m`` is the
+    model's range, ``no_lead_m`` its no-lead distance."""
+    out: dict[str, Any] = {}
+    for name, code in (('beyond_range', LABEL_BEYOND_RANGE), ('no_lead', LABEL_NO_LEAD)):
+        sel = kind == code
+        n = int(sel.sum())
+        if not n:
+            out[name] = {'count': 0}
+            continue
+        m, v = mean[sel], var[sel]
+        p_beyond = np.array([prob_beyond(a, b, range_m) for a, b in zip(m, v, strict=True)])
+        status = [lead_status(a, b, range_m, no_lead_m) for a, b in zip(m, v, strict=True)]
+        sd = np.sqrt(np.maximum(v, 1e-12))
+        row: dict[str, Any] = {
+            'count': n, 'share_p_beyond_ge_0.9': float(np.mean(p_beyond >= CONFIDENT_BEYOND)),
+            'mean_p_beyond': float(np.mean(p_beyond)), 'mean_m': float(np.mean(m)),
+            'mean_sigma_m': float(np.mean(sd)),
+            'sigma_ratio_to_last_bin': float(np.mean(sd)) / last_bin_sigma_m
+            if last_bin_sigma_m > 0 else math.nan,
+            'read_as': {s.value: float(np.mean([x is s for x in status])) for s in LeadStatus},
+        }
+        if code == LABEL_BEYOND_RANGE:
+            z = np.abs(m - truth[sel]) / sd
+            row.update({f'coverage_{k}sigma': float(np.mean(z <= k)) for k in (1, 2, 3)})
+            row['true_range_m'] = [float(truth[sel].min()), float(truth[sel].max())]
+        out[name] = row
     return out
 
 
@@ -74,35 +120,49 @@ def evaluate(estimator: HeadwayEstimator,
     means, variances = predict_dataset(estimator, ds)
     mix = mixture(torch.from_numpy(means), torch.from_numpy(variances))
     truth = np.asarray(ds.headway_m, np.float64)
+    kind = ds.label_kind
     preds = {'truth': truth, 'mean': mix.mean_m.numpy(), 'var': mix.var_m2.numpy(),
              'aleatoric': mix.aleatoric_m2.numpy(), 'epistemic': mix.epistemic_m2.numpy(),
-             'member_means': means, 'member_vars': variances}
+             'member_means': means, 'member_vars': variances, 'kind': kind}
+    settings = ds.manifest.get('settings', {})
+    bins = distance_bins(float(settings.get('min_distance_m', 1.0)), ds.range_m)
+    inr = kind == LABEL_IN_RANGE
+    ensemble = binned(truth[inr], preds['mean'][inr], preds['var'][inr], bins)
+    lo, hi = bins[-1]
+    last = ensemble[f'{lo:g}-{hi:g}m'].get('mean_sigma_m', math.nan)
+    model_range = estimator.trained_range_m[1] if estimator.trained_range_m else ds.range_m
+    no_lead_m = estimator.no_lead_m or 3.0 * model_range
     metrics: dict[str, Any] = {
-        'dataset': str(ds.path), 'dataset_settings': ds.manifest.get('settings', {}),
-        'ensemble': binned(truth, preds['mean'], preds['var']),
-        'members': {name: binned(truth, means[i], variances[i])
+        'dataset': str(ds.path), 'dataset_settings': settings,
+        'ensemble': ensemble,
+        'members': {name: binned(truth[inr], means[i][inr], variances[i][inr], bins)
                     for i, name in enumerate(estimator.names)},
-        'mean_aleatoric_m2': float(np.mean(preds['aleatoric'])),
-        'mean_epistemic_m2': float(np.mean(preds['epistemic'])),
+        **censored_rows(truth, preds['mean'], preds['var'], kind, model_range, no_lead_m,
+                        last),
+        'model_range_m': model_range, 'model_no_lead_m': no_lead_m,
+        'mean_aleatoric_m2': float(np.mean(preds['aleatoric'][inr])),
+        'mean_epistemic_m2': float(np.mean(preds['epistemic'][inr])),
     }
     return metrics, preds
 
 
 def write_predictions(path: Path, preds: dict[str, np.ndarray], names: tuple[str, ...]) -> None:
-    """One CSV row per sample: truth, ensemble mean/var, then each member's mean/var."""
+    """One CSV row per sample: truth (``inf`` where there is no lead), label kind
+    (in_range, beyond_range, no_lead), ensemble mean/var, then each member's mean/var."""
     with path.open('w', newline='') as f:
         w = csv.writer(f)
-        w.writerow(['d_true_m', 'mean_m', 'var_m2',
+        w.writerow(['d_true_m', 'label', 'mean_m', 'var_m2',
                     *[c for n in names for c in (f'{n}_mean_m', f'{n}_var_m2')]])
         mm, mv = preds['member_means'], preds['member_vars']
         for k in range(preds['truth'].size):
-            w.writerow([f'{preds["truth"][k]:.6f}', f'{preds["mean"][k]:.6f}',
-                        f'{preds["var"][k]:.6f}',
+            w.writerow([f'{preds["truth"][k]:.6f}', LABEL_KINDS[int(preds['kind'][k])],
+                        f'{preds["mean"][k]:.6f}', f'{preds["var"][k]:.6f}',
                         *[f'{x:.6f}' for i in range(len(names)) for x in (mm[i, k], mv[i, k])]])
 
 
 def plot_evaluation(path: Path, traj: dict[str, np.ndarray] | None, names: tuple[str, ...],
-                    preds: dict[str, np.ndarray], ood: dict[str, np.ndarray] | None) -> None:
+                    preds: dict[str, np.ndarray], ood: dict[str, np.ndarray] | None,
+                    bins: tuple[tuple[float, float], ...] = BINS_M) -> None:
     """Fig. 3 of the paper (members overlaid, then the ensemble, along a test trajectory)
     and, with OOD predictions, predicted sigma in and out of distribution per bin."""
     import matplotlib
@@ -138,7 +198,7 @@ def plot_evaluation(path: Path, traj: dict[str, np.ndarray] | None, names: tuple
         a.set_ylabel('headway [m]')
     if ood is not None:
         centers, ind, out = [], [], []
-        for lo, hi in BINS_M:
+        for lo, hi in bins:
             si = (preds['truth'] >= lo) & (preds['truth'] < hi)
             so = (ood['truth'] >= lo) & (ood['truth'] < hi)
             centers.append((lo + hi) / 2)
@@ -147,7 +207,7 @@ def plot_evaluation(path: Path, traj: dict[str, np.ndarray] | None, names: tuple
         x = np.arange(len(centers))
         ax[2].bar(x - 0.2, ind, 0.4, label='in distribution (sedan, ClearNoon)')
         ax[2].bar(x + 0.2, out, 0.4, label='OOD (firetruck, HardRainSunset)')
-        ax[2].set_xticks(x, [f'{lo:g}-{hi:g} m' for lo, hi in BINS_M])
+        ax[2].set_xticks(x, [f'{lo:g}-{hi:g} m' for lo, hi in bins], fontsize=7)
         ax[2].set_ylabel('mean predicted $\\sigma$ [m]')
         ax[2].set_title('(c) predicted uncertainty in and out of distribution', fontsize=10)
         ax[2].legend(fontsize=8)
@@ -161,6 +221,8 @@ def evaluate_cli(args: Any) -> int:
     estimator = HeadwayEstimator(args.checkpoint)
     ds = load_dataset(args.data)
     metrics, preds = evaluate(estimator, ds)
+    settings = ds.manifest.get('settings', {})
+    bins = distance_bins(float(settings.get('min_distance_m', 1.0)), ds.range_m)
     metrics['checkpoint'] = str(args.checkpoint or 'shipped default')
     ood_preds = None
     if args.ood_data:
@@ -179,16 +241,25 @@ def evaluate_cli(args: Any) -> int:
     if args.predictions:
         write_predictions(args.predictions, preds, estimator.names)
     if args.plot:
-        plot_evaluation(args.plot, traj, estimator.names, preds, ood_preds)
+        plot_evaluation(args.plot, traj, estimator.names, preds, ood_preds, bins)
     e = metrics['ensemble']
     print(f'ensemble: RMSE {e["overall"]["rmse_m"]:.3f} m, NLL {e["overall"]["nll"]:.3f}, '
           f'coverage 1/2/3 sigma {e["overall"]["coverage_1sigma"]:.3f}/'
           f'{e["overall"]["coverage_2sigma"]:.3f}/{e["overall"]["coverage_3sigma"]:.3f}')
-    for lo, hi in BINS_M:
+    for lo, hi in bins:
         b = e[f'{lo:g}-{hi:g}m']
         if b.get('count'):
             print(f'  {lo:>4g}-{hi:<4g} m: RMSE {b["rmse_m"]:.3f} m ({b["rel_rmse"]:.1%}), '
-                  f'sigma {b["mean_sigma_m"]:.3f} m, 1-sigma coverage {b["coverage_1sigma"]:.2f}')
+                  f'sigma {b["mean_sigma_m"]:.3f} m, 1/2-sigma coverage '
+                  f'{b["coverage_1sigma"]:.2f}/{b["coverage_2sigma"]:.2f}')
+    for name in ('beyond_range', 'no_lead'):
+        r = metrics[name]
+        if r.get('count'):
+            cover = f', 3-sigma coverage {r["coverage_3sigma"]:.2f}' \
+                if 'coverage_3sigma' in r else ''
+            print(f'  {name} ({r["count"]}): P(d > R) >= 0.9 in {r["share_p_beyond_ge_0.9"]:.1%}, '
+                  f'sigma {r["mean_sigma_m"]:.2f} m ({r["sigma_ratio_to_last_bin"]:.1f}x the '
+                  f'last bin){cover}, read as {r["read_as"]}')
     if 'ood_sigma_ratio' in metrics:
         print(f'OOD / in-distribution mean sigma: {metrics["ood_sigma_ratio"]:.2f}x')
     return 0

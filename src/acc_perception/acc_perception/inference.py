@@ -29,6 +29,7 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
+from acc_perception.calibration import VarianceCalibration
 from acc_perception.checkpoint import load_checkpoint
 from acc_perception.model import Ensemble, mixture
 
@@ -118,15 +119,25 @@ def freeze_for_shape(ensemble: Ensemble, left_u8: torch.Tensor, right_u8: torch.
 
 
 def trained_range(manifest: dict[str, Any]) -> tuple[float, float] | None:
-    """The headway range [m] the checkpoint's training set covered, from its manifest
-    (None when the manifest does not say). Outside it the members' variances are not
-    calibrated: on the shipped model a lead 40-50 m ahead reads about 27 m with a sigma
-    below 1 m."""
+    """The range [m] of exact headway labels in the checkpoint's training set, from its
+    manifest (None when the manifest does not say). Farther leads were labelled only
+    "d > R" (or not shown at all, by models trained before censored labels existed)."""
     settings = manifest.get('dataset', {}).get('settings', {})
     lo, hi = settings.get('min_distance_m'), settings.get('max_distance_m')
     if lo is None or hi is None:
         return None
     return float(lo), float(hi)
+
+
+def no_lead_distance(manifest: dict[str, Any]) -> float | None:
+    """The distance [m] an empty frame's training label said the lead is beyond: the
+    farthest lead of the training set (3 R unless set); None when the manifest does
+    not give the range."""
+    rng = trained_range(manifest)
+    if rng is None:
+        return None
+    settings = manifest.get('dataset', {}).get('settings', {})
+    return float(settings.get('beyond_max_distance_m') or 3.0 * rng[1])
 
 
 class HeadwayEstimator:
@@ -143,9 +154,9 @@ class HeadwayEstimator:
         self.ensemble = ensemble.to(self.device).to(memory_format=torch.channels_last).eval()
         self.names: tuple[str, ...] = tuple(self.manifest['archs'])
         self.trained_range_m = trained_range(self.manifest)
-        # post-hoc calibration of the members' variances (see acc_perception.calibrate)
-        self.variance_scale = float(self.manifest.get('calibration', {}).get('variance_scale',
-                                                                             1.0))
+        self.no_lead_m = no_lead_distance(self.manifest)
+        # post-hoc calibration of the members' variances (acc_perception.calibration)
+        self.calibration = VarianceCalibration.from_manifest(self.manifest.get('calibration'))
         self.use_bf16 = opts.bf16 and (self.device.type == 'cuda' or cpu_has_bf16())
         self._forward: Any = torch.compile(self.ensemble) if opts.compile else self.ensemble
         self._frozen: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
@@ -182,7 +193,9 @@ class HeadwayEstimator:
         with torch.inference_mode(), torch.autocast(self.device.type, dtype=torch.bfloat16,
                                                     enabled=self.use_bf16):
             means, variances = self._run(lt, rt)
-        return means.float().cpu(), variances.float().cpu() * self.variance_scale
+        means, variances = means.float().cpu(), variances.float().cpu()
+        scale = torch.from_numpy(self.calibration.scale(means.mean(0).double().numpy()))
+        return means, variances * scale.float()[None, :]
 
     def estimate(self, left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8]) -> PairEstimate:
         """Estimate the headway from one (H, W, 3) uint8 RGB pair."""

@@ -38,30 +38,42 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
+ImageSize = int | tuple[int, int]
+"""A model's input size: S for S x S, or (height, width) in pixels."""
+
+
+def image_hw(size: ImageSize) -> tuple[int, int]:
+    """(height, width) of an input size."""
+    if isinstance(size, int):
+        return size, size
+    return int(size[0]), int(size[1])
+
+
 class Preprocess(nn.Module):
-    """uint8 RGB (B, H, W, 3) -> normalised float (B, 3, S, S), channels_last.
+    """uint8 RGB (B, H, W, 3) -> normalised float (B, 3, h, w), channels_last.
 
     Resizing uses area averaging (``F.interpolate(mode='area')``) whenever the input is
-    not already S x S; training pre-resizes its data with this same module, so training
+    not already h x w; training pre-resizes its data with this same module, so training
     and inference see identical pixels.
     """
 
     mean: torch.Tensor   # buffers, registered in __init__
     std: torch.Tensor
 
-    def __init__(self, image_size: int) -> None:
-        """Set the model's input size S."""
+    def __init__(self, image_size: ImageSize) -> None:
+        """Set the model's input size (S, or (h, w))."""
         super().__init__()
         self.image_size = image_size
+        self.hw = image_hw(image_size)
         self.register_buffer('mean', torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1) * 255.0)
         self.register_buffer('std', torch.tensor(IMAGENET_STD).view(1, 3, 1, 1) * 255.0)
 
     def resize_u8(self, images: torch.Tensor) -> torch.Tensor:
-        """Resize uint8 (B, H, W, 3) images to (B, S, S, 3) uint8 (rounded)."""
-        if images.shape[1] == self.image_size and images.shape[2] == self.image_size:
+        """Resize uint8 (B, H, W, 3) images to (B, h, w, 3) uint8 (rounded)."""
+        if images.shape[1] == self.hw[0] and images.shape[2] == self.hw[1]:
             return images
         x = images.permute(0, 3, 1, 2).float()
-        x = F.interpolate(x, size=(self.image_size, self.image_size), mode='area')
+        x = F.interpolate(x, size=self.hw, mode='area')
         return x.round().clamp(0, 255).to(torch.uint8).permute(0, 2, 3, 1)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
@@ -136,10 +148,37 @@ def gaussian_nll(mean: torch.Tensor, var: torch.Tensor, target: torch.Tensor) ->
     return (torch.log(var) + (target - mean).square() / var).mean()
 
 
+def censored_nll(mean: torch.Tensor, var: torch.Tensor, threshold: torch.Tensor) -> torch.Tensor:
+    """Per-sample loss of a right-censored label "d > threshold" under N(p, sigma^2):
+    -2 log(1 - Phi((threshold - p) / sigma)) = -2 log Phi((p - threshold) / sigma).
+
+    The factor 2 puts it on Prop. 1's scale (log sigma^2 + z^2 is -2 log N(d; p,
+    sigma^2) up to a constant), so an in-range and a censored frame weigh as two
+    observations of one likelihood. ``log_ndtr`` keeps it finite for any z.
+    """
+    return -2.0 * torch.special.log_ndtr((mean - threshold) / var.sqrt())
+
+
+def headway_nll(mean: torch.Tensor, var: torch.Tensor, target: torch.Tensor,
+                censor_at: torch.Tensor) -> torch.Tensor:
+    """The mini-batch mean of Prop. 1's NLL on exact labels and :func:`censored_nll` on
+    censored ones.
+
+    ``censor_at`` is NaN where ``target`` is an exact headway and the censoring
+    distance [m] where the label only says "d > censor_at" (a far lead: R; no lead: the
+    dataset's farthest lead). Without censored labels this is :func:`gaussian_nll`.
+    """
+    censored = ~torch.isnan(censor_at)
+    exact_target = torch.where(censored, mean.detach(), target)
+    exact = torch.log(var) + (exact_target - mean).square() / var
+    cens = censored_nll(mean, var, torch.where(censored, censor_at, mean.detach()))
+    return torch.where(censored, cens, exact).mean()
+
+
 class Ensemble(nn.Module):
     """A deep ensemble of heterogeneous members sharing one preprocessing."""
 
-    def __init__(self, archs: Sequence[str], image_size: int) -> None:
+    def __init__(self, archs: Sequence[str], image_size: ImageSize) -> None:
         """Build members (randomly initialised) for ``archs`` at input ``image_size``.
 
         Raises:

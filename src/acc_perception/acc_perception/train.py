@@ -3,7 +3,9 @@
 Per member, as the paper: SGD with momentum 0.9, an independent random 80/20
 train/validation split and an independent random initialisation (both from
 ``seed`` and the member index), ImageNet normalisation, the Gaussian NLL of Prop. 1,
-and the weights with the best validation NLL kept.
+and the weights with the best validation NLL kept. A dataset with far-lead and
+no-lead frames (``acc dataset --beyond-range-fraction/--no-lead-fraction``) adds their
+censored labels to the same likelihood (:func:`~acc_perception.model.headway_nll`).
 
 Work state lives in ``<out>/work/member_<i>/``: the best and the last weights, the
 optimizer's momentum buffers (safetensors) and ``state.json`` with the epoch reached
@@ -27,12 +29,12 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 
-from acc_msgs_py.dataset import Dataset, load_dataset
+from acc_msgs_py.dataset import LABEL_BEYOND_RANGE, LABEL_NO_LEAD, Dataset, load_dataset
 from acc_msgs_py.version import code_version
 from acc_perception.backbones import PAPER_BATCH_SIZES, Preset, architectures
 from acc_perception.checkpoint import save_checkpoint
 from acc_perception.errors import TrainingError
-from acc_perception.model import Ensemble, Member, Preprocess, gaussian_nll
+from acc_perception.model import Ensemble, ImageSize, Member, Preprocess, headway_nll
 
 
 @dataclass(frozen=True)
@@ -40,7 +42,7 @@ class TrainConfig:
     """Training recipe of one preset."""
 
     preset: str
-    image_size: int
+    image_size: ImageSize
     epochs: int
     lr: float
     batch_sizes: dict[str, int]
@@ -52,6 +54,7 @@ class TrainConfig:
     max_steps_per_epoch: int = 0         # 0 = full epochs (tests use a few steps)
     seed: int = 0
     device: str = ''                     # '' = CUDA when present, else the CPU
+    archs: tuple[str, ...] = ()          # () = every member of Preset(preset)
 
     def __post_init__(self) -> None:
         """Validate the recipe."""
@@ -59,7 +62,13 @@ class TrainConfig:
             raise TrainingError('need epochs >= 1, lr > 0, 0 < val_fraction < 1')
         if self.lr_schedule not in ('constant', 'cosine'):
             raise TrainingError(f'unknown lr_schedule {self.lr_schedule!r}')
-        Preset(self.preset)
+        if not self.archs:
+            Preset(self.preset)
+
+    @property
+    def members(self) -> tuple[str, ...]:
+        """The member architectures, in order."""
+        return self.archs or architectures(Preset(self.preset))
 
 
 PRESETS: dict[str, TrainConfig] = {
@@ -70,6 +79,15 @@ PRESETS: dict[str, TrainConfig] = {
     'compact': TrainConfig(preset='compact', image_size=128, epochs=6, lr=1e-3,
                            batch_sizes={a: 64 for a in architectures(Preset.COMPACT)},
                            lr_schedule='cosine', weight_storage='float16'),
+    # The long-range rig's 448 x 224 images at 256 x 128 (h, w = 128, 256), the compact
+    # recipe, four of its members (the four best in validation NLL on the default rig,
+    # which keeps the ensemble above 20 pairs/s on two cores and its training within
+    # the CPU budget of docs/long_range_rig.md).
+    'long_range': TrainConfig(preset='long_range', image_size=(128, 256), epochs=6, lr=1e-3,
+                              batch_sizes={a: 64 for a in architectures(Preset.COMPACT)},
+                              lr_schedule='cosine', weight_storage='float16',
+                              archs=('resnet_compact', 'efficientnet_compact', 'vgg_compact',
+                                     'mobilenet_v2_compact')),
 }
 
 
@@ -84,18 +102,28 @@ class MemberLog:
     done: bool = False
 
 
-def resize_dataset(ds: Dataset, size: int, *,
+def resize_dataset(ds: Dataset, size: ImageSize, *,
                    chunk: int = 512) -> tuple[torch.Tensor, torch.Tensor]:
     """Load both image stacks into memory at the model's input size (uint8)."""
     pre = Preprocess(size)
     n = len(ds)
-    left = torch.empty((n, size, size, 3), dtype=torch.uint8)
+    left = torch.empty((n, *pre.hw, 3), dtype=torch.uint8)
     right = torch.empty_like(left)
     for s in range(0, n, chunk):
         e = min(s + chunk, n)
         left[s:e] = pre.resize_u8(torch.from_numpy(np.array(ds.left[s:e])))
         right[s:e] = pre.resize_u8(torch.from_numpy(np.array(ds.right[s:e])))
     return left, right
+
+
+def censoring(ds: Dataset) -> torch.Tensor:
+    """Per-sample censoring distance [m]: NaN for an exact label, R for a far lead
+    ("d > R"), the dataset's farthest lead distance for an empty frame."""
+    kind = ds.label_kind
+    out = np.full(len(ds), np.nan, np.float32)
+    out[kind == LABEL_BEYOND_RANGE] = ds.range_m
+    out[kind == LABEL_NO_LEAD] = ds.no_lead_threshold_m
+    return torch.from_numpy(out)
 
 
 def member_split(n: int, seed: int, index: int,
@@ -107,7 +135,8 @@ def member_split(n: int, seed: int, index: int,
 
 
 def _evaluate(member: Member, pre: Preprocess, left: torch.Tensor, right: torch.Tensor,
-              target: torch.Tensor, idx: np.ndarray, batch: int) -> float:
+              target: torch.Tensor, censor: torch.Tensor, idx: np.ndarray,
+              batch: int) -> float:
     member.eval()
     total, count = 0.0, 0
     with torch.inference_mode():
@@ -115,26 +144,36 @@ def _evaluate(member: Member, pre: Preprocess, left: torch.Tensor, right: torch.
             b = torch.from_numpy(idx[s:s + batch * 4])
             dev = target.device
             mean, var = member(pre(left[b].to(dev)), pre(right[b].to(dev)))
-            total += float(gaussian_nll(mean, var, target[b.to(dev)])) * len(b)
+            bd = b.to(dev)
+            total += float(headway_nll(mean, var, target[bd], censor[bd])) * len(b)
             count += len(b)
     return total / max(count, 1)
 
 
 def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
                  right: torch.Tensor, target: torch.Tensor, work: Path, *,
+                 censor: torch.Tensor | None = None,
                  progress: Callable[[str], None] | None = None) -> Member:
-    """Train (or resume) member ``index`` and return it with its best weights."""
+    """Train (or resume) member ``index`` and return it with its best weights.
+
+    ``censor`` (:func:`censoring`; None: every label exact) marks censored labels."""
+    if censor is None:
+        censor = torch.full_like(target, float('nan'))
     work.mkdir(parents=True, exist_ok=True)
     state_path = work / 'state.json'
     torch.manual_seed(cfg.seed * 1000 + index)
     device = torch.device(cfg.device or ('cuda' if torch.cuda.is_available() else 'cpu'))
     member = Member(arch).to(memory_format=torch.channels_last)
     train_idx, val_idx = member_split(len(target), cfg.seed, index, cfg.val_fraction)
-    tr = target[torch.from_numpy(train_idx)]
+    # output scale from the exact labels only (a censored label's value is no headway)
+    tr_idx = torch.from_numpy(train_idx)
+    tr = target[tr_idx][torch.isnan(censor[tr_idx])]
+    if len(tr) < 2:
+        raise TrainingError(f'member {index}: fewer than two exact headway labels to train on')
     member.set_target_scale(float(tr.mean()), float(tr.std()))
     member.to(device)
     pre = Preprocess(cfg.image_size).to(device)
-    target = target.to(device)
+    target, censor = target.to(device), censor.to(device)
     batch = cfg.batch_sizes.get(arch, 64)
     opt = torch.optim.SGD(member.parameters(), lr=cfg.lr, momentum=cfg.momentum)
     log = MemberLog(arch)
@@ -168,7 +207,8 @@ def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
                     g['lr'] = 0.5 * cfg.lr * (1 + math.cos(math.pi * k / total_steps))
             b = torch.from_numpy(order[step * batch:(step + 1) * batch])
             mean, var = member(pre(left[b].to(device)), pre(right[b].to(device)))
-            loss = gaussian_nll(mean, var, target[b.to(device)])
+            bd = b.to(device)
+            loss = headway_nll(mean, var, target[bd], censor[bd])
             if not torch.isfinite(loss):
                 raise TrainingError(f'member {index} ({arch}): loss became {float(loss)} '
                                     f'at epoch {epoch} step {step}')
@@ -180,7 +220,7 @@ def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
             if progress and step % 20 == 0:
                 progress(f'member {index} {arch} epoch {epoch + 1}/{cfg.epochs} '
                          f'step {step + 1}/{steps_per_epoch} loss {float(loss):.3f}')
-        val_nll = _evaluate(member, pre, left, right, target, val_idx, batch)
+        val_nll = _evaluate(member, pre, left, right, target, censor, val_idx, batch)
         log.epochs.append({'epoch': epoch + 1, 'train_nll': loss_sum / steps_per_epoch,
                            'val_nll': val_nll, 'seconds': time.perf_counter() - t0})
         if val_nll < log.best_val_nll:
@@ -210,14 +250,15 @@ def train_ensemble(data_dir: Path | str, out: Path | str, cfg: TrainConfig, *,
     """Train every member of ``cfg.preset`` on ``data_dir`` and write the checkpoint."""
     out = Path(out)
     ds = load_dataset(data_dir)
-    archs = members or architectures(Preset(cfg.preset))
+    archs = members or cfg.members
     left, right = resize_dataset(ds, cfg.image_size)
     target = torch.from_numpy(np.ascontiguousarray(ds.headway_m)).float()
+    censor = censoring(ds)
     ensemble = Ensemble(archs, cfg.image_size)
     logs = []
     for i, arch in enumerate(archs):
         trained = train_member(i, arch, cfg, left, right, target, out / 'work' / f'member_{i}',
-                               progress=progress)
+                               censor=censor, progress=progress)
         ensemble.members[i].load_state_dict(trained.state_dict())
         logs.append(json.loads((out / 'work' / f'member_{i}' / 'state.json').read_text()))
     info: dict[str, Any] = {

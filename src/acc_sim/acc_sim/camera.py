@@ -127,3 +127,31 @@ def _check_in_front(z: np.ndarray) -> None:
     """Raise :class:`RenderError` unless every depth is in front of the camera."""
     if np.any(z <= 1e-3):
         raise RenderError('a point lies behind the camera')
+
+
+RIGS: dict[str, StereoRig] = {
+    # The paper's camera: 224 x 224 px, 90 deg HFOV (f = 112 px).
+    'default': StereoRig(),
+    # A narrower, wider-than-tall camera for highway headways (docs/perception_range.md):
+    # f = 224 / tan(30 deg) = 388 px, 3.46x the default rig's, so a lead at 100 m has
+    # the pixel footprint a lead at 28 m has on the default rig. 60 deg is about the
+    # narrowest field of view that keeps a centred sedan at d = 1 m (Z = 2.5 m) whole
+    # in both cameras: each camera sits B/2 = 0.4 m off the centre line, so the far
+    # side lies 0.93 + 0.4 m off its axis, at column 224 + 388 * 1.33 / 2.5 = 430 of 448
+    # (50 deg would put it at 479).
+    'long_range': StereoRig(width_px=448, height_px=224, hfov_deg=60.0),
+}
+"""The simulator's named stereo rigs (``acc dataset --rig``, a scenario's
+``camera.rig``)."""
+
+
+def rig_by_name(name: str) -> StereoRig:
+    """The named rig of :data:`RIGS`.
+
+    Raises:
+        RenderError: for an unknown name.
+    """
+    try:
+        return RIGS[name]
+    except KeyError:
+        raise RenderError(f'unknown rig {name!r}; known: {", ".join(RIGS)}') from None

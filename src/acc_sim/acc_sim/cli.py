@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from acc_sim.camera import Side, StereoRig
+from acc_sim.camera import RIGS, Side, rig_by_name
 from acc_sim.errors import SimError
 from acc_sim.render import SceneState, StereoRenderer, VehicleModel, WeatherName
 
@@ -20,7 +20,7 @@ _WEATHERS = [w.value for w in WeatherName]
 def _render(args: argparse.Namespace) -> int:
     import cv2
 
-    rig = StereoRig()
+    rig = rig_by_name(args.rig)
     renderer = StereoRenderer(rig, vehicle=VehicleModel(args.vehicle),
                               weather=WeatherName(args.weather), noise=not args.no_noise)
     state = SceneState(args.distance, args.lateral_offset, 0.0, 0.0, not args.no_lead)
@@ -58,6 +58,7 @@ def register_render(sub: Any) -> None:
                    help='lead centre right of the ego centre line [m]')
     p.add_argument('--no-lead', action='store_true', help='render the empty road')
     p.add_argument('--no-noise', action='store_true', help='no sensor noise or lens effects')
+    p.add_argument('--rig', choices=list(RIGS), default='default', help='named stereo rig')
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--out', required=True, help='output prefix: writes PREFIX_left/right.png')
     p.set_defaults(func=_render)
@@ -70,9 +71,13 @@ def _dataset(args: argparse.Namespace) -> int:
 
     spec = DatasetSpec(count=args.count, seed=args.seed, vehicle=args.vehicle,
                        weather=args.weather, min_distance_m=args.min_distance,
-                       max_distance_m=args.max_distance, trajectory=args.trajectory)
+                       max_distance_m=args.max_distance, trajectory=args.trajectory,
+                       no_lead_fraction=args.no_lead_fraction,
+                       beyond_range_fraction=args.beyond_range_fraction,
+                       beyond_max_distance_m=args.beyond_max_distance)
     bar = tqdm(total=args.count, unit='pair', desc='rendering', disable=args.quiet)
-    generate(args.out, spec, workers=args.workers, progress=lambda n, _t: bar.update(n))
+    generate(args.out, spec, rig=rig_by_name(args.rig), workers=args.workers,
+             progress=lambda n, _t: bar.update(n))
     bar.close()
     if not args.quiet:
         print(json.dumps({'out': str(args.out), 'count': args.count}))
@@ -92,6 +97,15 @@ def register_dataset(sub: Any) -> None:
     p.add_argument('--weather', choices=_WEATHERS, default='ClearNoon')
     p.add_argument('--min-distance', type=float, default=1.0)
     p.add_argument('--max-distance', type=float, default=25.0)
+    p.add_argument('--rig', choices=list(RIGS), default='default',
+                   help='named stereo rig (default: the paper\'s 224 x 224 px, 90 deg camera)')
+    p.add_argument('--no-lead-fraction', type=float, default=0.0,
+                   help='share of frames showing the empty road (label: no lead)')
+    p.add_argument('--beyond-range-fraction', type=float, default=0.0,
+                   help='share of frames with the lead beyond --max-distance R, up to '
+                        '--beyond-max-distance (label: d > R)')
+    p.add_argument('--beyond-max-distance', type=float, default=0.0,
+                   help='farthest beyond-range lead [m] (0: 3 R)')
     p.add_argument('--trajectory', action='store_true',
                    help='a 10 Hz drive sweeping the headway range every 20 s (test trajectory)')
     p.add_argument('--workers', type=int, default=2)

@@ -1,0 +1,169 @@
+"""Post-hoc variance calibration of the ensemble, as a function of the predicted distance.
+
+The members' variances are not equally wrong at every distance: measured on the
+shipped default model before this calibration existed, the 1 sigma coverage was 0.94
+at 1-5 m (too wide) and 0.59 at 15-25 m (too narrow), so one global scale cannot fix
+both. The calibration therefore multiplies every member's sigma_i^2 by s(p), a scale
+that depends on the ensemble's predicted distance p (the mixture mean, which the scale
+does not change), before the mixture of Eq. (8); the members' disagreement (the
+epistemic part) is left as it is.
+
+s(p) is fitted on a calibration set of its own (neither training nor test data):
+
+1. the samples are binned by predicted distance (:func:`calibration_edges`: the
+   evaluation bins inside the range R, then R-1.5R, 1.5R-2R, 2R-3R and beyond), using
+   every sample with a known true distance (far leads included: the simulator knows
+   their distance even though training only saw "d > R"; empty frames have none);
+2. in each bin holding at least ``min_count`` samples, the scale that maximises the
+   Gaussian likelihood of N(p, s * mean_i sigma_i^2 + var_i p_i) (the global fit of
+   earlier versions, per bin);
+3. log s is smoothed across neighbouring bins (weights 0.2, 0.6, 0.2) and interpolated
+   linearly in p between the bins' median predictions, held flat beyond the first and
+   the last.
+
+The result is stored in the checkpoint manifest's ``calibration`` entry and applied by
+:class:`~acc_perception.inference.HeadwayEstimator`. A manifest holding only the former
+``variance_scale`` still loads, as a constant scale.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from acc_perception.errors import CheckpointError
+
+Array = npt.NDArray[np.float64]
+SCALE_GRID = np.exp(np.linspace(math.log(0.02), math.log(50.0), 1201))
+"""Candidate scales of the likelihood fit (log-spaced)."""
+SMOOTHING = (0.2, 0.6, 0.2)
+"""Weights of (previous, own, next) bin in the smoothing of log s."""
+
+
+def distance_bins(min_m: float, range_m: float) -> tuple[tuple[float, float], ...]:
+    """Evaluation bins inside a camera's range: 5 m wide up to 50 m ranges, else 10 m;
+    the first starts at ``min_m`` (the default rig: 1-5, 5-10, ..., 20-25 m)."""
+    step = 5.0 if range_m <= 50.0 else 10.0
+    edges = [float(min_m), *np.arange(step, range_m, step).tolist(), float(range_m)]
+    return tuple((lo, hi) for lo, hi in zip(edges[:-1], edges[1:], strict=True) if hi > lo)
+
+
+def calibration_edges(min_m: float, range_m: float) -> tuple[float, ...]:
+    """Bin edges in predicted distance [m]: the range's evaluation bins (the first one
+    open below), then R, 1.5 R, 2 R, 3 R and an open last bin."""
+    inner = [hi for _lo, hi in distance_bins(min_m, range_m)]
+    return (-math.inf, *inner[:-1], float(range_m), 1.5 * range_m, 2.0 * range_m,
+            3.0 * range_m, math.inf)
+
+
+def fit_variance_scale(truth: Array, means: Array, variances: Array) -> float:
+    """The s maximising the likelihood of N(p, s * aleatoric + epistemic): means and
+    variances are the members' (n, N), truth the N true distances."""
+    p = means.mean(0)
+    alea = variances.mean(0)
+    epi = ((means - p) ** 2).mean(0)
+    err2 = (truth - p) ** 2
+    total = SCALE_GRID[:, None] * alea[None, :] + epi[None, :]
+    nll = np.mean(np.log(total) + err2[None, :] / total, axis=1)
+    return float(SCALE_GRID[int(np.argmin(nll))])
+
+
+@dataclass(frozen=True)
+class VarianceCalibration:
+    """s(p): member-variance scale as a function of the predicted distance p [m]."""
+
+    nodes_m: tuple[float, ...]
+    scales: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        """Validate: as many nodes as scales, nodes increasing, scales finite and > 0.
+
+        Raises:
+            CheckpointError: otherwise (it comes from a manifest).
+        """
+        nodes, scales = np.asarray(self.nodes_m, float), np.asarray(self.scales, float)
+        if (nodes.size == 0 or nodes.shape != scales.shape or not np.all(np.isfinite(nodes))
+                or not np.all(np.diff(nodes) > 0) or not np.all(np.isfinite(scales))
+                or not np.all(scales > 0)):
+            raise CheckpointError(f'calibration: need increasing finite nodes and finite '
+                                  f'positive scales of equal length, got {self.nodes_m} '
+                                  f'and {self.scales}')
+
+    def scale(self, mean_m: npt.ArrayLike) -> Array:
+        """s at predicted distances ``mean_m`` (log-linear between nodes, flat outside)."""
+        log_s = np.interp(np.asarray(mean_m, float), self.nodes_m, np.log(self.scales))
+        return np.asarray(np.exp(log_s), np.float64)
+
+    @classmethod
+    def constant(cls, scale: float) -> VarianceCalibration:
+        """One scale at every distance."""
+        return cls((0.0,), (float(scale),))
+
+    @classmethod
+    def from_manifest(cls, entry: dict[str, Any] | None) -> VarianceCalibration:
+        """The manifest's ``calibration`` entry (none: scale 1; only ``variance_scale``:
+        that constant).
+
+        Raises:
+            CheckpointError: for a malformed entry.
+        """
+        if not entry:
+            return cls.constant(1.0)
+        if not isinstance(entry, dict):
+            raise CheckpointError(f'calibration entry must be a mapping, got {entry!r}')
+        try:
+            if 'nodes_m' in entry:
+                return cls(tuple(float(v) for v in entry['nodes_m']),
+                           tuple(float(v) for v in entry['scales']))
+            return cls.constant(float(entry['variance_scale']))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CheckpointError(f'calibration entry is malformed ({exc})') from exc
+
+    def to_manifest(self) -> dict[str, Any]:
+        """The fields the manifest stores."""
+        return {'nodes_m': list(self.nodes_m), 'scales': list(self.scales)}
+
+
+def fit_per_distance(truth: Array, means: Array, variances: Array,
+                     edges: tuple[float, ...], *, min_count: int = 40
+                     ) -> tuple[VarianceCalibration, list[dict[str, float]]]:
+    """Fit s(p) (module docstring) and return it with one record per fitted bin
+    (edges, count, median p, raw and smoothed scale).
+
+    ``truth`` may hold +inf (no lead): such samples carry no distance and are left out.
+
+    Raises:
+        ValueError: when no bin holds ``min_count`` samples with a known distance.
+    """
+    known = np.isfinite(truth)
+    truth, means, variances = truth[known], means[:, known], variances[:, known]
+    p = means.mean(0)
+    rows: list[dict[str, float]] = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        sel = (p >= lo) & (p < hi)
+        if int(sel.sum()) < min_count:
+            continue
+        rows.append({'lo_m': lo, 'hi_m': hi, 'count': int(sel.sum()),
+                     'node_m': float(np.median(p[sel])),
+                     'raw_scale': fit_variance_scale(truth[sel], means[:, sel],
+                                                     variances[:, sel])})
+    if not rows:
+        raise ValueError(f'no distance bin holds {min_count} calibration samples')
+    log_s = np.log([r['raw_scale'] for r in rows])
+    smooth = np.empty_like(log_s)
+    w_prev, w_own, w_next = SMOOTHING
+    for i in range(len(log_s)):
+        num, den = w_own * log_s[i], w_own
+        if i > 0:
+            num, den = num + w_prev * log_s[i - 1], den + w_prev
+        if i + 1 < len(log_s):
+            num, den = num + w_next * log_s[i + 1], den + w_next
+        smooth[i] = num / den
+    for r, s in zip(rows, smooth, strict=True):
+        r['scale'] = float(math.exp(s))
+    cal = VarianceCalibration(tuple(r['node_m'] for r in rows), tuple(r['scale'] for r in rows))
+    return cal, rows
