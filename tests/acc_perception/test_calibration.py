@@ -8,8 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from acc_perception.calibration import (VarianceCalibration, calibration_edges,
-                                        distance_bins, fit_per_distance)
+from acc_perception.calibration import (
+    VarianceCalibration,
+    calibration_edges,
+    distance_bins,
+    fit_per_distance,
+)
 from acc_perception.errors import CheckpointError
 
 

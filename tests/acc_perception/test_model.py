@@ -10,8 +10,16 @@ import torch
 
 from acc_perception.backbones import EMBED_DIM, Preset, architectures, build_encoder
 from acc_perception.errors import ModelConfigError
-from acc_perception.model import (VAR_FLOOR_M2, Ensemble, Member, Preprocess, censored_nll,
-                                  gaussian_nll, headway_nll, mixture)
+from acc_perception.model import (
+    VAR_FLOOR_M2,
+    Ensemble,
+    Member,
+    Preprocess,
+    censored_nll,
+    gaussian_nll,
+    headway_nll,
+    mixture,
+)
 
 
 @pytest.mark.parametrize('arch', architectures(Preset.COMPACT))

@@ -132,8 +132,11 @@ def test_long_range_preset_is_non_square_with_four_members(tiny_dataset: Path,
 def test_named_checkpoints_resolve(tmp_path: Path) -> None:
     """compact and long_range name the shipped models, a path stays a path, a bare
     unknown name is an error listing the names."""
-    from acc_perception.checkpoint import (DEFAULT_CHECKPOINT, SHIPPED_CHECKPOINTS,
-                                           resolve_checkpoint)
+    from acc_perception.checkpoint import (
+        DEFAULT_CHECKPOINT,
+        SHIPPED_CHECKPOINTS,
+        resolve_checkpoint,
+    )
 
     assert resolve_checkpoint('compact') == SHIPPED_CHECKPOINTS['compact'] == DEFAULT_CHECKPOINT
     assert resolve_checkpoint('long_range').name == 'long_range'

@@ -27,8 +27,14 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
-from acc_msgs_py.dataset import (LABEL_BEYOND_RANGE, LABEL_IN_RANGE, LABEL_KINDS, LABEL_NO_LEAD,
-                                 Dataset, load_dataset)
+from acc_msgs_py.dataset import (
+    LABEL_BEYOND_RANGE,
+    LABEL_IN_RANGE,
+    LABEL_KINDS,
+    LABEL_NO_LEAD,
+    Dataset,
+    load_dataset,
+)
 from acc_msgs_py.lead_status import LeadStatus, lead_status, prob_beyond
 from acc_perception.calibration import distance_bins
 from acc_perception.inference import HeadwayEstimator

@@ -26,8 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from acc_msgs_py.dataset import (LABEL_BEYOND_RANGE, LABEL_IN_RANGE, LABEL_NO_LEAD,
-                                 DatasetWriter)
+from acc_msgs_py.dataset import LABEL_BEYOND_RANGE, LABEL_IN_RANGE, LABEL_NO_LEAD, DatasetWriter
 from acc_msgs_py.version import code_version
 from acc_sim.camera import StereoRig
 from acc_sim.errors import SimError
