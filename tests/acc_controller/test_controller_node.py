@@ -76,7 +76,9 @@ def test_solves_with_fresh_inputs_and_rejects_bad_ones(rclpy_context: Any, profi
     from acc_sim import messages
     from acc_sim.plant import VehicleState
 
-    h = _Harness(rclpy_context, control_period_s=0.1, profile=profile, command_rate_hz=0.0)
+    # a perception range of 50 m: the 40 m lead is tracked as a distance
+    h = _Harness(rclpy_context, control_period_s=0.1, profile=profile, command_rate_hz=0.0,
+                 lead_range_max_m=50.0, no_lead_min_m=150.0)
     try:
         t0 = h.node.get_clock().now().nanoseconds
         for k in range(15):
@@ -174,7 +176,9 @@ def test_command_stream_holds_the_plan_and_publishes_the_lead(rclpy_context: Any
         lead = convert.lead_from_msg(h.leads[-1])
         assert lead.in_range is False                           # 40 m: beyond range
         assert h.leads[-1].child_frame_id == contract.LEAD_BEYOND_RANGE
-        assert abs(lead.gap_m - 40.0) < 1.0 and lead.gap_var_m2 > 0
+        # "gap > 25 m", no track: the range edge as a lower bound, relative speed unknown
+        assert lead.gap_m == 25.0 and lead.gap_var_m2 == pytest.approx(0.3)
+        assert lead.rel_speed_var_m2s2 == pytest.approx(100.0)
     finally:
         h.close()
     h = _Harness(rclpy_context, control_period_s=5.0, command_rate_hz=20.0,

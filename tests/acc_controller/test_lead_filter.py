@@ -260,3 +260,61 @@ def test_planning_gap_never_above_the_newest_reading() -> None:
         above += own.gap_m > z
         below += own.gap_m < z
     assert above > 5 and below > 5
+
+
+@pytest.mark.parametrize(('mean', 'var', 'bound'), [(20.0, 1.0, 25.0), (25.0, 4.0, 25.0),
+                                                    (30.0, 9.0, 25.0), (10.0, 4.0, 25.0)])
+def test_truncation_matches_scipy(mean: float, var: float, bound: float) -> None:
+    """The moments of N(mean, var) given x > bound, against scipy's truncnorm; far in the
+    tail the limit sits just above the bound."""
+    from scipy.stats import truncnorm
+
+    from acc_controller.lead_filter import truncate_below
+
+    sd = math.sqrt(var)
+    ref = truncnorm((bound - mean) / sd, math.inf, loc=mean, scale=sd)
+    m, v = truncate_below(mean, var, bound)
+    if (bound - mean) / sd <= 30:
+        assert m == pytest.approx(float(ref.mean()), rel=1e-6)
+        assert v == pytest.approx(float(ref.var()), rel=1e-4, abs=1e-9)
+    assert m > bound and v < var
+
+
+def test_beyond_range_reading_truncates_the_track_and_then_drops_it() -> None:
+    """A track at 20 m closing at 2 m/s meets readings that say only "gap > 25 m": the
+    gap moves above 25 m with a smaller variance, the relative speed follows through the
+    covariance, nothing is fused as a distance; after beyond_range_drop_s of such
+    readings the track is dropped. Without a track a reading starts none."""
+    from acc_controller.lead_filter import LeadFilter, LeadFilterParams
+
+    filt = LeadFilter(LeadFilterParams(beyond_range_drop_s=2.0))
+    for k in range(20):
+        filt.update(k * NS // 10, 20.0 - 0.2 * k, 0.3, 0.0)
+    before = filt.predicted(20 * NS // 10, 0.0)
+    assert filt.update_beyond(20 * NS // 10, 25.0, 0.0)
+    after = filt.state
+    assert after is not None and after.gap_m > 25.0 > before.gap_m
+    assert after.p_dd < before.p_dd
+    assert after.rel_speed_mps != pytest.approx(before.rel_speed_mps)  # moved with the gap
+    assert filt.beyond_updates == 1 and filt.updates == 20
+    # a track already well beyond the range is hardly changed
+    far = LeadFilter()
+    far.update(0, 60.0, 0.3, 0.0)
+    pred = far.predicted(NS // 10, 0.0)
+    assert far.update_beyond(NS // 10, 25.0, 0.0)
+    assert far.state is not None and far.state.gap_m == pytest.approx(pred.gap_m, abs=1e-9)
+    # readings that say only "beyond" for 2 s: the track is dropped
+    for k in range(21, 45):
+        filt.update_beyond(k * NS // 10, 25.0, 0.0)
+    assert filt.full is None and filt.drops == 1
+    empty = LeadFilter()
+    assert not empty.update_beyond(0, 25.0, 0.0) and empty.full is None
+    # an in-range reading in between restarts the drop window
+    f2 = LeadFilter(LeadFilterParams(beyond_range_drop_s=1.0))
+    f2.update(0, 24.0, 0.3, 0.0)
+    for k in range(1, 30):
+        if k % 5 == 0:
+            f2.update(k * NS // 10, 24.0, 0.3, 0.0)
+        else:
+            f2.update_beyond(k * NS // 10, 25.0, 0.0)
+    assert f2.full is not None and f2.drops == 0

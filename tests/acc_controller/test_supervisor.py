@@ -188,16 +188,19 @@ def test_hole_in_history_is_reported_not_filled_with_the_oldest() -> None:
     assert ok.tick(3 * NS).status is TickStatus.SOLVED
 
 
-def _safe() -> Supervisor:
+def _safe(range_m: float = 50.0) -> Supervisor:
+    """The safe profile with a perception range of ``range_m`` (50 m: the 30 m leads of
+    these tests are in range; the range's own behaviour is tested separately)."""
     from acc_controller.profiles import profile_params
-    return Supervisor(profile_params('safe'))
+    return Supervisor(profile_params('safe'),
+                      SupervisorParams(lead_range_max_m=range_m, no_lead_min_m=3 * range_m))
 
 
 def test_filter_solves_from_the_first_frame() -> None:
     """prediction: filter needs no history: one estimate and one speed give a solved
     tick, planned from the filter's state with its wide relative-speed prior."""
     sup = _safe()
-    sup.add_estimate(0, 40.0, 0.2)
+    sup.add_estimate(0, 20.0, 0.2)
     sup.set_speed(0, 15.0)
     r = sup.tick(0)
     assert r.status is TickStatus.SOLVED and r.lead is not None
@@ -282,3 +285,97 @@ def test_future_stamps_and_a_clock_that_jumps_back() -> None:
         jump.set_speed(k * NS // 10, 15.0)
     r = jump.tick(NS)
     assert jump.time_resets == 1 and r.status is TickStatus.SOLVED
+
+
+def _drive(sup: Supervisor, readings: list[tuple[float, float]], speed: float,
+           t0_s: float = 0.0) -> list[object]:
+    """Feed 10 Hz (mean, var) readings with a constant ego speed, ticking every 0.5 s;
+    return the tick results."""
+    out = []
+    for k, (mean, var) in enumerate(readings):
+        t = int((t0_s + k / 10) * NS)
+        sup.add_estimate(t, mean, var)
+        sup.set_speed(t, speed)
+        if k % 5 == 0:
+            out.append(sup.tick(t))
+    return out
+
+
+def test_beyond_range_readings_are_not_distances() -> None:
+    """Without a track, readings beyond the 25 m range (or of no lead) start none: the
+    tick plans against a virtual lead at the range's edge (at the ego's speed by
+    default, standing with range_edge_lead: standing, which then brakes), the reports
+    say what the readings read as, and /acc/lead's state is the edge as a lower bound
+    with an unknown relative speed."""
+    from acc_msgs_py.lead_status import LeadStatus
+
+    sup = _safe(25.0)
+    results = _drive(sup, [(45.0, 150.0)] * 11, 20.0)
+    r = results[-1]
+    assert r.status is TickStatus.SOLVED and 'beyond the range' in r.detail
+    assert r.lead is not None and r.lead.gap_m == 25.0 and r.lead.rel_speed_mps == 0.0
+    assert sup.filter is not None and sup.filter.full is None and sup.filter.updates == 0
+    assert sup.lead_status is LeadStatus.BEYOND_RANGE and sup.beyond_range_estimates == 11
+    assert r.accel_mps2 >= 0.0                       # nothing seen closing: cruise
+    report = sup.fuse_ready()
+    assert report == []                              # every reading already processed
+    standing = Supervisor(_safe().mpc.params, SupervisorParams(range_edge_lead='standing'))
+    r2 = _drive(standing, [(45.0, 150.0)] * 11, 20.0)[-1]
+    assert r2.accel_mps2 < -1.0 and r2.lead is not None and r2.lead.rel_speed_mps == -20.0
+    empty = _safe(25.0)
+    r3 = _drive(empty, [(120.0, 900.0)] * 6, 15.0)[-1]
+    assert empty.lead_status is LeadStatus.NO_LEAD and r3.detail.startswith('no lead')
+    with pytest.raises(ParameterError, match='range_edge_lead'):
+        SupervisorParams(range_edge_lead='fast')
+    with pytest.raises(ParameterError, match='no_lead_min_m'):
+        SupervisorParams(lead_range_max_m=25.0, no_lead_min_m=20.0)
+
+
+def test_fuse_ready_reports_status_and_edge_state() -> None:
+    """Each processed reading is reported with its status; a beyond-range reading
+    without a track reports the range edge with the reading's variance and the prior's
+    relative-speed variance."""
+    from acc_msgs_py.lead_status import LeadStatus
+
+    sup = _safe(25.0)
+    sup.add_estimate(0, 12.0, 0.2)
+    sup.add_estimate(NS // 10, 50.0, 200.0)
+    sup.set_speed(NS // 10, 10.0)
+    reports = sup.fuse_ready()
+    assert [r.status for r in reports] == [LeadStatus.IN_RANGE, LeadStatus.BEYOND_RANGE]
+    assert reports[1].state.gap_m > 25.0        # the track, truncated at the range
+    fresh = _safe(25.0)
+    fresh.add_estimate(0, 50.0, 200.0)
+    fresh.set_speed(0, 10.0)
+    (rep,) = fresh.fuse_ready()
+    sr = fresh.lead_filter.params.initial_rel_speed_std_mps
+    assert rep.state == (0, 25.0, 0.0, 200.0, 0.0, sr * sr)
+
+
+def test_a_lead_leaving_the_range_is_tracked_then_dropped() -> None:
+    """A lead pulling away from 20 m at 3 m/s leaves the 25 m range: the track coasts
+    on the censored readings (gap above 25 m, still pulling away), and 2 s later it is
+    dropped and the tick plans to the range's edge; a lead coming back into range
+    starts a new track at once."""
+    sup = _safe(25.0)
+    ego = 15.0
+    readings = [(20.0 + 0.3 * k, 0.2) for k in range(17)] + [(40.0, 150.0)] * 10
+    results = _drive(sup, readings, ego)
+    coasting = results[-1]
+    assert coasting.lead is not None and coasting.lead.gap_m > 25.0
+    assert coasting.lead.rel_speed_mps > 1.0 and 'range edge' not in coasting.detail
+    assert sup.filter is not None and sup.filter.beyond_updates == 9   # k = 17..25 by the tick
+    later = _drive(sup, [(40.0, 150.0)] * 21, ego, t0_s=2.7)
+    assert sup.filter.full is None and sup.filter.drops == 1
+    assert 'range edge' in later[-1].detail
+    back = _drive(sup, [(22.0, 0.3)] * 3, ego, t0_s=4.8)
+    assert sup.filter.full is not None and back[-1].lead is not None
+    assert back[-1].lead.gap_m == pytest.approx(22.0, abs=1.0)
+
+
+def test_paper_profile_takes_every_reading_as_given() -> None:
+    """The paper's formulation is unchanged by the range logic: its MPC uses a far,
+    uncertain reading as the Gaussian it is."""
+    paper = Supervisor()
+    results = _drive(paper, [(45.0, 150.0)] * 21, 15.0)
+    assert results[-1].status is TickStatus.SOLVED and results[-1].lead is None

@@ -115,20 +115,28 @@ def test_accel_round_trip_and_nan() -> None:
 
 def test_lead_state_round_trip_and_bad_values() -> None:
     """/acc/lead carries gap, relative speed and their variances in the standard slots,
-    in the front-bumper frame, with the range flag in child_frame_id; NaN or a negative
-    variance is refused both ways."""
+    in the front-bumper frame, with the lead status in child_frame_id; NaN, a negative
+    variance or an unknown status is refused both ways."""
     from acc_msgs_py import contract
 
-    lead = convert.LeadEstimate(123_000_000, 18.5, 0.2, -1.5, 0.3, True)
+    lead = convert.LeadEstimate(123_000_000, 18.5, 0.2, -1.5, 0.3, 'in_range')
     msg = convert.lead_to_msg(lead)
     assert msg.header.frame_id == contract.FRAME_EGO_FRONT_BUMPER
     assert (msg.pose.pose.position.x, msg.pose.covariance[0]) == (18.5, 0.2)
     assert (msg.twist.twist.linear.x, msg.twist.covariance[0]) == (-1.5, 0.3)
     assert msg.child_frame_id == contract.LEAD_IN_RANGE
     assert convert.lead_from_msg(msg) == lead
-    far = convert.lead_to_msg(lead._replace(in_range=False))
+    far = convert.lead_to_msg(lead._replace(status='beyond_range'))
     assert far.child_frame_id == contract.LEAD_BEYOND_RANGE
     assert convert.lead_from_msg(far).in_range is False
+    empty = convert.lead_to_msg(lead._replace(status='no_lead'))
+    assert empty.child_frame_id == contract.LEAD_NONE == 'no_lead'
+    assert convert.lead_from_msg(empty).status == 'no_lead'
+    with pytest.raises(EstimateError, match='lead status'):
+        convert.lead_to_msg(lead._replace(status='maybe'))
+    far.child_frame_id = 'elsewhere'
+    with pytest.raises(EstimateError, match='lead status'):
+        convert.lead_from_msg(far)
     with pytest.raises(EstimateError):
         convert.lead_to_msg(lead._replace(gap_m=math.nan))
     with pytest.raises(EstimateError):

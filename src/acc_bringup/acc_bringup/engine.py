@@ -23,7 +23,7 @@ from acc_controller.supervisor import Supervisor, SupervisorParams
 from acc_msgs_py import contract
 from acc_msgs_py.bag import BagWriter
 from acc_perception.diagnostics import PairStats, estimate_messages
-from acc_perception.inference import HeadwayEstimator, PairEstimate
+from acc_perception.inference import HeadwayEstimator, ModelRange, PairEstimate
 from acc_sim import messages
 from acc_sim.loop import run_loop
 from acc_sim.scenario import Scenario
@@ -50,6 +50,7 @@ class EnsemblePerception:
         self.estimator = estimator
         self.names = estimator.names
         self.trained_range_m = estimator.trained_range_m
+        self.range = estimator.range
         self.variance_scale = variance_scale
         self.needs_images = True
 
@@ -70,6 +71,7 @@ class OraclePerception:
     names = ('ground_truth',)
     needs_images = False
     trained_range_m: tuple[float, float] | None = None
+    range: ModelRange | None = None
 
     def __call__(self, frame: Frame) -> PairEstimate:
         """Return the truth."""
@@ -94,7 +96,7 @@ class _EngineHooks:
         self.bag, self.core, self.perception, self.supervisor = bag, core, perception, supervisor
         self.outage_s = outage_s
         self.commands, self.images, self.progress, self.wall0 = commands, images, progress, wall0
-        self.stats = PairStats(perception.trained_range_m)
+        self.stats = PairStats(perception.range)
         self.fallbacks = self.ticks = 0
 
     def frame(self, frame: Frame) -> None:
@@ -118,9 +120,9 @@ class _EngineHooks:
                 s, est, skipped=0, unpaired=0, rejected=0))
             sup.add_estimate(s, est.mean_m, est.var_m2)
         sup.set_speed(s, frame.ego.speed_mps)
-        for state in sup.fuse_ready():
-            self.bag.write_message(contract.LEAD_STATE.name, state.stamp_ns,
-                                   lead_message(sup, state))
+        for report in sup.fuse_ready():
+            self.bag.write_message(contract.LEAD_STATE.name, report.state.stamp_ns,
+                                   lead_message(report))
         return True
 
     def command(self, frame: Frame) -> float | None:

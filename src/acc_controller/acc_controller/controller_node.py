@@ -48,8 +48,14 @@ SUPERVISOR_DOCS = {
                             '(control period + actuator lag)',
     'max_future_s': 'estimates stamped more than this ahead of the node\'s clock are '
                     'rejected (they would prune the history) [s]',
-    'lead_range_max_m': 'upper end of the perception\'s range (the shipped model: 25 m); '
-                        '/acc/lead says lead_beyond_range above it [m]',
+    'lead_range_max_m': 'the perception\'s range R (the checkpoint\'s, acc run sets it: '
+                        'compact 25 m, long_range 100 m): an estimate with P(d > R) >= 0.5 '
+                        'is taken as "gap > R", never as a distance [m]',
+    'range_edge_lead': 'without a track, a beyond-range or no-lead estimate is planned as '
+                       'a lead at the range edge: ego_speed (driving at the ego\'s speed) '
+                       'or standing (the sight-distance rule, much slower)',
+    'no_lead_min_m': 'an estimate whose mean lies beyond this reads as no lead (the '
+                     'checkpoint\'s farthest training lead, 3 R) [m]',
 }
 
 
@@ -165,10 +171,10 @@ class ControllerNode(Node):
 
     def _publish_leads(self) -> None:
         """Publish the lead state at each estimate the filter can fuse now."""
-        for state in self.supervisor.fuse_ready(self.get_clock().now().nanoseconds
-                                                + int(self.supervisor.params.max_future_s * 1e9)):
+        for report in self.supervisor.fuse_ready(self.get_clock().now().nanoseconds
+                                                 + int(self.supervisor.params.max_future_s * 1e9)):
             try:
-                self.lead_pub.publish(lead_message(self.supervisor, state))
+                self.lead_pub.publish(lead_message(report))
             except ContractError as exc:
                 self.rejections.reject('lead_state', str(exc))
 

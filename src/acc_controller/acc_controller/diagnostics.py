@@ -6,8 +6,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from acc_controller.lead_filter import LeadState
-from acc_controller.supervisor import Supervisor, TickResult, TickStatus
+from acc_controller.supervisor import LeadReport, Supervisor, TickResult, TickStatus
 from acc_msgs_py import contract, convert
 from acc_msgs_py.node_util import diagnostic_status
 
@@ -41,7 +40,12 @@ def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rej
         filt = supervisor.filter
         if filt is not None:
             values.update(filter_updates=filt.updates, filter_outliers=filt.outliers,
-                          filter_reinits=filt.reinits, late_estimates=filt.late)
+                          filter_reinits=filt.reinits, late_estimates=filt.late,
+                          filter_beyond_range_updates=filt.beyond_updates,
+                          filter_track_drops=filt.drops)
+        values.update(lead_status=supervisor.lead_status.value,
+                      beyond_range_estimates=supervisor.beyond_range_estimates,
+                      lead_range_max_m=supervisor.params.lead_range_max_m)
     if r.lead is not None:
         values.update(lead_gap_m=r.lead.gap_m, lead_gap_std_m=math.sqrt(r.lead.p_dd),
                       lead_rel_speed_mps=r.lead.rel_speed_mps,
@@ -52,15 +56,16 @@ def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rej
     return msg
 
 
-def lead_message(supervisor: Supervisor, state: LeadState) -> Any:
-    """The ``/acc/lead`` message of a filter state.
+def lead_message(report: LeadReport) -> Any:
+    """The ``/acc/lead`` message of a processed estimate's lead state.
 
     Raises:
         ContractError: for a non-finite state.
     """
+    state = report.state
     return convert.lead_to_msg(convert.LeadEstimate(
         state.stamp_ns, state.gap_m, state.p_dd, state.rel_speed_mps, state.p_rr,
-        supervisor.in_range(state)))
+        report.status.value))
 
 
 def command_messages(stamp_ns: int, accel_mps2: float, target_speed_mps: float

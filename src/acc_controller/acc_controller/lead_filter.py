@@ -56,6 +56,16 @@ variance added, since dismissing it would delay the braking it calls for. Both a
 counted. Variances above ``max_measurement_var_m2`` are taken as that bound: no
 information, without the rounding trouble of a 1e16 m^2 input.
 
+An estimate that reads as beyond the camera's range (or as no lead,
+:mod:`acc_msgs_py.lead_status`) is no distance measurement: all it says is d > R. It is
+fused as that censored observation (:meth:`LeadFilter.update_beyond`): the track is
+predicted to its stamp, and where the prediction puts mass below R, the gap's marginal
+is replaced by the moments of the prediction truncated at R (the truncated-Gaussian
+update of constrained Kalman filtering), the other states following through their
+covariance with the gap. A track that sees only such readings for
+``beyond_range_drop_s`` is dropped: the lead has left the range. Without a track a
+beyond-range reading starts none.
+
 Everything is scalar Python: the 3 x 3 symmetric algebra is written out, which is
 several times faster than NumPy for matrices this small.
 """
@@ -86,6 +96,7 @@ class LeadFilterParams:
     gap_variance_floor: bool = True
     rel_speed_floor_window_s: float = 2.0
     gap_not_above_reading: bool = True
+    beyond_range_drop_s: float = 2.0
 
     def __post_init__(self) -> None:
         """Validate; raise :class:`ParameterError` naming the first bad value."""
@@ -102,9 +113,10 @@ class LeadFilterParams:
         d = self.delay_compensation_s
         if not (isinstance(d, (int, float)) and math.isfinite(d) and 0 <= d <= 2.0):
             raise ParameterError(f'delay_compensation_s must be in [0, 2], got {d}')
-        w = self.rel_speed_floor_window_s
-        if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
-            raise ParameterError(f'rel_speed_floor_window_s must be >= 0, got {w}')
+        for name in ('rel_speed_floor_window_s', 'beyond_range_drop_s'):
+            w = getattr(self, name)
+            if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
+                raise ParameterError(f'{name} must be >= 0, got {w}')
 
 
 FILTER_DOCS: dict[str, str] = {
@@ -133,7 +145,26 @@ FILTER_DOCS: dict[str, str] = {
                 'as an outlier (25 = 5 sigma)',
     'reinit_after_rejections': 'restart the filter from the newest estimate after this '
                                'many consecutive outliers',
+    'beyond_range_drop_s': 'drop the track after this long with only beyond-range or '
+                           'no-lead estimates (the lead has left the range) [s]',
 }
+
+
+def truncate_below(mean: float, var: float, bound: float) -> tuple[float, float]:
+    """Mean and variance of N(mean, var) conditioned on x > ``bound``.
+
+    With a = (bound - mean) / sigma and the inverse Mills ratio l = phi(a) / (1 - Phi(a)):
+    mean + sigma l and var (1 + a l - l^2). Far in the tail (a > 30) the limit is used:
+    the mass sits just above the bound (mean bound, variance (sigma / a)^2)."""
+    if var <= 0.0:
+        return max(mean, bound), 0.0
+    sd = math.sqrt(var)
+    a = (bound - mean) / sd
+    if a > 30.0:
+        return bound + sd / a, (sd / a) ** 2
+    tail = 0.5 * math.erfc(a / math.sqrt(2.0))
+    lam = math.exp(-0.5 * a * a) / math.sqrt(2.0 * math.pi) / tail
+    return mean + sd * lam, var * max(1.0 + a * lam - lam * lam, 0.0)
 
 
 class LeadState(NamedTuple):
@@ -226,6 +257,9 @@ class LeadFilter:
         self.late = 0
         self._consecutive_outliers = 0
         self._excess_m = 0.0     # how far the filter's gap lies above the newest reading
+        self.beyond_updates = 0
+        self.drops = 0
+        self._beyond_since_ns: int | None = None
 
     @property
     def state(self) -> LeadState | None:
@@ -237,6 +271,7 @@ class LeadFilter:
         """Forget the state (counters are kept)."""
         self.full = None
         self._consecutive_outliers = 0
+        self._beyond_since_ns = None
 
     def _start(self, stamp_ns: int, mean_m: float, var_m2: float) -> None:
         sr = self.params.initial_rel_speed_std_mps
@@ -328,7 +363,50 @@ class LeadFilter:
         self._consecutive_outliers = 0
         self.full = _joseph(f, stamp_ns, innov, (h_d / s_var, h_r / s_var, h_b / s_var), w)
         self._excess_m = max(0.0, self.full.d - mean_m)
+        self._beyond_since_ns = None
         self.updates += 1
+        return True
+
+    def update_beyond(self, stamp_ns: int, range_m: float, ego_accel_mps2: float) -> bool:
+        """Fuse a reading that says only "gap > ``range_m``" (module docstring): predict
+        the track to ``stamp_ns`` and truncate its gap at the range. Returns True when a
+        track took it; False without a track, for a late reading, or when the track was
+        dropped because it saw only such readings for ``beyond_range_drop_s``.
+
+        Raises:
+            InputError: for a non-finite range or ego acceleration.
+        """
+        if not (math.isfinite(range_m) and math.isfinite(ego_accel_mps2)):
+            raise InputError(f'lead filter: bad beyond-range input ({range_m}, '
+                             f'{ego_accel_mps2})')
+        f = self.full
+        if f is None:
+            return False
+        if stamp_ns <= f.stamp_ns:
+            self.late += 1
+            return False
+        if self._beyond_since_ns is None:
+            self._beyond_since_ns = stamp_ns
+        elif stamp_ns - self._beyond_since_ns >= self.params.beyond_range_drop_s * NS:
+            self.drops += 1
+            self.reset()
+            return False
+        g = self._predict(f, stamp_ns, ego_accel_mps2, f.var_b)
+        mean, var = truncate_below(g.d, g.dd, range_m)
+        if g.dd > 0.0:
+            # the other states move with the gap through their covariance: x += K dd with
+            # K = P[:, d] / P_dd, and P -= K K^T (P_dd - P_dd+)
+            kr, kb = g.dr / g.dd, g.db / g.dd
+            shift, shrink = mean - g.d, g.dd - var
+            g = g._replace(d=mean, r=g.r + kr * shift, b=g.b + kb * shift, dd=var,
+                           dr=g.dr - kr * shrink, db=g.db - kb * shrink,
+                           rr=g.rr - kr * kr * shrink, rb=g.rb - kr * kb * shrink,
+                           bb=g.bb - kb * kb * shrink)
+        else:
+            g = g._replace(d=mean)
+        self.full = g
+        self._excess_m = 0.0
+        self.beyond_updates += 1
         return True
 
     def _restart_keeping_speed(self, stamp_ns: int, mean_m: float, var_m2: float,

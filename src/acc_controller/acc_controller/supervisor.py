@@ -31,6 +31,25 @@ ego speed newer than ``odom_timeout_s`` -> fallback braking (``fallback_accel_mp
 or a_min when the last known mean headway is inside d_s + T_s v), flagged in the status.
 It never acts on stale data silently.
 
+Estimates that read as beyond the perception's range (``lead_range_max_m``) or as no
+lead (``no_lead_min_m``; :mod:`acc_msgs_py.lead_status`) say only that the gap exceeds
+the range. The lead filter takes them as that censored observation
+(:meth:`~acc_controller.lead_filter.LeadFilter.update_beyond`), never as a distance.
+With ``prediction: filter``, a tick without a track whose newest estimate reads so
+plans against a virtual lead at the range's edge, the closest lead the reading allows
+(deterministic; ``range_edge_lead``):
+
+* ``ego_speed`` (default): driving at the ego's speed, a lead that has not been seen
+  to close. The plan then accelerates no faster than keeps d_s to such a lead over the
+  horizon, and otherwise cruises, as an ACC does without a target;
+* ``standing``: standing still, the worst lead the reading allows (the sight-distance
+  rule: never faster than a stop within R - d_s). Measured with the safe profile's
+  d_s = 15 m, the ego settles at 1.3 m/s on the default camera's 25 m, unusable, and at
+  25 m/s on the long-range camera's 100 m.
+
+Neither sees a standing obstacle beyond the range in time at speed: that is the
+camera's range, and the reason for the long-range rig.
+
 Emergency braking (not in the paper; off by default, ``emergency_brake``): the paper's
 MPC treats the safety constraint as soft with a linear penalty rho delta. Once the
 constraint cannot be met, braking harder only buys rho per metre of slack, which the
@@ -57,11 +76,14 @@ from acc_controller.mpc import MpcInput, MpcResult, StochasticMpc, fallback_acce
 from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
 from acc_msgs_py import contract
+from acc_msgs_py.lead_status import LeadStatus, lead_status
 from acc_msgs_py.validate import headway_problem
 
 NS = 1_000_000_000
 MAX_SPEED_MPS = 100.0
 """Odometry speeds above this are rejected [m/s]."""
+RANGE_EDGE_LEADS = ('ego_speed', 'standing')
+"""Values of ``range_edge_lead`` (module docstring)."""
 
 
 class TickStatus(Enum):
@@ -99,6 +121,8 @@ class SupervisorParams:
     emergency_sigma: float = 2.0
     emergency_reaction_s: float = 1.0
     lead_range_max_m: float = 25.0
+    no_lead_min_m: float = 75.0
+    range_edge_lead: str = 'ego_speed'
     max_future_s: float = 1.0
 
     def __post_init__(self) -> None:
@@ -114,10 +138,25 @@ class SupervisorParams:
             raise ParameterError(f'set_speed_mps must be >= 0, got {self.set_speed_mps}')
         if not (math.isfinite(self.lead_range_max_m) and self.lead_range_max_m > 0):
             raise ParameterError(f'lead_range_max_m must be > 0, got {self.lead_range_max_m}')
+        if not (math.isfinite(self.no_lead_min_m) and self.no_lead_min_m > self.lead_range_max_m):
+            raise ParameterError(f'no_lead_min_m must be finite and > lead_range_max_m, got '
+                                 f'{self.no_lead_min_m}')
+        if self.range_edge_lead not in RANGE_EDGE_LEADS:
+            raise ParameterError(f'range_edge_lead must be one of {", ".join(RANGE_EDGE_LEADS)}'
+                                 f', got {self.range_edge_lead!r}')
         for name in ('emergency_sigma', 'emergency_reaction_s'):
             val = getattr(self, name)
             if not (math.isfinite(val) and val >= 0):
                 raise ParameterError(f'{name} must be >= 0, got {val}')
+
+
+class LeadReport(NamedTuple):
+    """The lead state at one processed estimate and what the estimate read as; for a
+    beyond-range or no-lead reading without a track, the state is the range's edge as
+    a lower bound (relative speed 0 with the filter's prior variance: unknown)."""
+
+    state: LeadState
+    status: LeadStatus
 
 
 class TickResult(NamedTuple):
@@ -210,6 +249,9 @@ class Supervisor:
         self.clamped_set_speeds = 0
         self.time_resets = 0
         self._last_tick_ns: int | None = None
+        self._censored_ns: int | None = None    # newest beyond-range reading processed
+        self.lead_status = LeadStatus.NO_LEAD   # what the newest processed estimate read
+        self.beyond_range_estimates = 0
 
     @property
     def newest_estimate_ns(self) -> int | None:
@@ -352,6 +394,7 @@ class Supervisor:
         self.lead_filter.reset()
         self.mpc.reset()
         self._last_tick_ns = None
+        self._censored_ns = None
 
     def _jumped_back(self) -> None:
         self.reset()
@@ -467,11 +510,28 @@ class Supervisor:
             return (v1 - v0) / ((t1_ns - t0_ns) / NS)
         return _mean_command(self._commands, t0_ns, t1_ns)
 
-    def _fuse(self, now_ns: int) -> list[LeadState]:
-        """Fuse the stored estimates newer than the filter's time, up to ``now_ns``;
-        return the state at each one fused."""
+    def read(self, est: Estimate) -> LeadStatus:
+        """What an estimate says about the lead, against the perception's range
+        (``lead_range_max_m``) and no-lead distance (``no_lead_min_m``)."""
+        return lead_status(est.mean_m, est.var_m2, self.params.lead_range_max_m,
+                           self.params.no_lead_min_m)
+
+    def edge_state(self, stamp_ns: int, var_m2: float) -> LeadState:
+        """The published state of a beyond-range reading without a track: the range's
+        edge as the gap (a lower bound, with the reading's variance) and an unknown
+        relative speed (0 with the filter's prior variance)."""
+        sr = self.lead_filter.params.initial_rel_speed_std_mps
+        return LeadState(stamp_ns, self.params.lead_range_max_m, 0.0, var_m2, 0.0, sr * sr)
+
+    def _fuse(self, now_ns: int) -> list[LeadReport]:
+        """Process the stored estimates newer than the filter's time (and the newest
+        beyond-range reading), up to ``now_ns``, in stamp order: an in-range one is
+        fused, a beyond-range or no-lead one taken as "gap > range"
+        (:meth:`LeadFilter.update_beyond`). Return a report for each one processed."""
         filt = self.lead_filter
         last = filt.full.stamp_ns if filt.full is not None else None
+        if self._censored_ns is not None and (last is None or self._censored_ns > last):
+            last = self._censored_ns
         pending = []
         for stamp, est in reversed(self._estimates):     # newest first, stop at the fused
             if last is not None and stamp <= last:
@@ -480,18 +540,28 @@ class Supervisor:
                 pending.append((stamp, est))
         out = []
         for stamp, est in reversed(pending):
-            accel = self.ego_accel(last, stamp) if last is not None else 0.0
+            t0 = filt.full.stamp_ns if filt.full is not None else None
+            accel = self.ego_accel(t0, stamp) if t0 is not None else 0.0
+            status = self.read(est)
             try:
-                if filt.update(stamp, est.mean_m, est.var_m2, accel):
-                    state = filt.state
+                if status is LeadStatus.IN_RANGE:
+                    if filt.update(stamp, est.mean_m, est.var_m2, accel):
+                        state = filt.state
+                        assert state is not None
+                        out.append(LeadReport(state, status))
+                else:
+                    self.beyond_range_estimates += 1
+                    self._censored_ns = stamp
+                    tracked = filt.update_beyond(stamp, self.params.lead_range_max_m, accel)
+                    state = filt.state if tracked else self.edge_state(stamp, est.var_m2)
                     assert state is not None
-                    out.append(state)
+                    out.append(LeadReport(state, status))
+                self.lead_status = status
             except InputError:
                 self.rejected_inputs += 1
-            last = filt.full.stamp_ns if filt.full is not None else None
         return out
 
-    def fuse_ready(self, now_ns: int | None = None) -> list[LeadState]:
+    def fuse_ready(self, now_ns: int | None = None) -> list[LeadReport]:
         """Fuse every stored estimate the odometry already covers (stamp at or before
         the newest ego speed, and not after ``now_ns``), so the filter's ego input comes
         from odometry; return the state at each one fused. The node calls this on each
@@ -509,6 +579,28 @@ class Supervisor:
             return max(result.mpc.speed_mps[0], 0.0)
         return max(self.speed_mps + result.accel_mps2 * self.dt_s, 0.0)
 
+    def _plan_to_range_edge(self, now_ns: int, status: LeadStatus, a_last: float,
+                            est_age: float, odom_age: float) -> TickResult:
+        """A tick without a track whose newest estimate reads beyond the range or as no
+        lead: plan against the virtual lead of ``range_edge_lead`` at the range's edge,
+        deterministic."""
+        assert self._speed is not None
+        rel = -self._speed[1] if self.params.range_edge_lead == 'standing' else 0.0
+        edge = LeadState(now_ns, self.params.lead_range_max_m, rel, 0.0, 0.0, 0.0)
+        try:
+            res = self.mpc.solve_state(edge, 0.0, a_last, self._speed[1], self.set_speed_mps)
+        except InputError as exc:
+            self.rejected_inputs += 1
+            return self._fallback(now_ns, TickStatus.BAD_INPUT, est_age, odom_age, str(exc))
+        tick = TickStatus.SOLVED if res.ok else TickStatus.SOLVER_FALLBACK
+        what = 'no lead' if status is LeadStatus.NO_LEAD else 'lead beyond the range'
+        kind = 'a standing lead' if rel else 'a lead at the ego\'s speed'
+        detail = (f'{what}: planning against {kind} at the '
+                  f'{self.params.lead_range_max_m:g} m range edge') if res.ok else res.status
+        accel, tick, detail = self._emergency(res, Estimate(edge.gap_m, 0.0), tick, detail)
+        return TickResult(now_ns, accel, tick, res, est_age, odom_age, math.nan, math.nan,
+                          detail, edge)
+
     def in_range(self, state: LeadState) -> bool:
         """Whether a lead state's gap lies inside the perception's range."""
         return state.gap_m <= self.params.lead_range_max_m
@@ -519,12 +611,14 @@ class Supervisor:
         filt = self.filter
         assert filt is not None and self._speed is not None
         self._fuse(now_ns)
-        if filt.full is None:
-            return self._fallback(now_ns, TickStatus.NO_ESTIMATE, est_age, odom_age,
-                                  'no estimate could be fused')
         a_last = self._commands[-1][1] if self._commands else 0.0
+        if filt.full is None:
+            status = self.read(cur[1])
+            if status is LeadStatus.IN_RANGE:
+                return self._fallback(now_ns, TickStatus.NO_ESTIMATE, est_age, odom_age,
+                                      'no estimate could be fused')
+            return self._plan_to_range_edge(now_ns, status, a_last, est_age, odom_age)
         try:
-            assert filt.full is not None
             at = max(now_ns, filt.full.stamp_ns)      # never predict backwards
             state = filt.state_at(at, self.ego_accel(filt.full.stamp_ns, at))
             speed = self._speed[1]

@@ -29,7 +29,9 @@ controller_node:
     emergency_brake: false      # not in the paper: a_min when p - z sigma cannot absorb the closing speed
     emergency_sigma: 2.0
     emergency_reaction_s: 1.0   # control period + actuator lag [s]
-    lead_range_max_m: 25.0      # perception's range: /acc/lead says lead_beyond_range above it
+    lead_range_max_m: 25.0      # perception's range R: P(d > R) >= 0.5 reads as "gap > R" (long_range: 100)
+    no_lead_min_m: 75.0         # a mean beyond this reads as no lead (3 R; long_range: 300)
+    range_edge_lead: ego_speed  # without a track: a lead at the range edge at ego speed (or standing)
     # the command stream to the vehicle interface
     command_rate_hz: 20.0       # plan held between solves (acc run's lockstep sets 0: tick only)
     plan_timeout_s: 1.0         # never republish a plan older than this: fallback braking
@@ -45,6 +47,7 @@ controller_node:
     gap_variance_floor: true    # planned gap variance never below the newest estimate's
     rel_speed_floor_window_s: 2.0   # planned relative-speed variance >= sigma^2 / (2 s)^2
     gap_not_above_reading: true # never plan from a gap above the newest fused estimate
+    beyond_range_drop_s: 2.0    # drop a track after this long with only beyond-range readings
     # profile idm (the Intelligent Driver Model baseline; s0 is stop_distance_m)
     idm_accel_mps2: 1.5
     idm_decel_mps2: 2.0

@@ -181,7 +181,7 @@ SPEED_CMD = Topic('/control/speed_cmd', 'geometry_msgs/msg/TwistStamped', STATE_
 LEAD_STATE = Topic('/acc/lead', 'nav_msgs/msg/Odometry', STATE_QOS, 'controller',
                    'lead-state estimate at each fused estimate: pose.position.x = gap [m], '
                    'twist.linear.x = relative speed (lead minus ego) [m/s], covariances '
-                   'in [0] of each; child_frame_id lead | lead_beyond_range')
+                   'in [0] of each; child_frame_id lead | lead_beyond_range | no_lead')
 DIAGNOSTICS = Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', STATE_QOS,
                     'every node', 'health: latencies, solve status, rejections, fallback')
 CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', CLOCK_QOS, 'sim', 'simulated time')
@@ -271,10 +271,19 @@ FRAME_LEFT_CAMERA = 'camera_left_optical'
 FRAME_RIGHT_CAMERA = 'camera_right_optical'
 FRAME_LEAD = 'lead_base_link'
 LEAD_IN_RANGE = 'lead'
-"""``child_frame_id`` of ``/acc/lead`` while the gap lies inside the perception's range."""
+"""``child_frame_id`` of ``/acc/lead`` when the newest estimate puts the lead inside the
+perception's range (acc_msgs_py.lead_status)."""
 LEAD_BEYOND_RANGE = 'lead_beyond_range'
-"""``child_frame_id`` of ``/acc/lead`` when the gap lies beyond it (the estimate there is
-a lower bound at best: the shipped ensemble reads far leads as about 26 m)."""
+"""``child_frame_id`` of ``/acc/lead`` when the newest estimate says only "farther than
+the range": the gap is then the tracked lead's (truncated at the range) or, without a
+track, the range itself as a lower bound, with the relative speed unknown (0 with the
+filter's prior variance)."""
+LEAD_NONE = 'no_lead'
+"""``child_frame_id`` of ``/acc/lead`` when the newest estimate reads as no lead (same
+state semantics as :data:`LEAD_BEYOND_RANGE`)."""
+LEAD_FRAMES = {'in_range': LEAD_IN_RANGE, 'beyond_range': LEAD_BEYOND_RANGE,
+               'no_lead': LEAD_NONE}
+"""``child_frame_id`` of ``/acc/lead`` by lead status (acc_msgs_py.lead_status values)."""
 
 # Layout labels of the members array.
 MEMBERS_DIM_LABELS = ('member', 'mean_var')

@@ -285,18 +285,28 @@ def accel_from_msg(msg: Any) -> AccelCommand:
 
 class LeadEstimate(NamedTuple):
     """The controller's lead state: gap and relative speed (lead minus ego) with their
-    variances, and whether the gap lies inside the perception's range."""
+    variances, and what the newest estimate read as (``status``: in_range,
+    beyond_range or no_lead, the keys of contract.LEAD_FRAMES)."""
 
     stamp_ns: int
     gap_m: float
     gap_var_m2: float
     rel_speed_mps: float
     rel_speed_var_m2s2: float
-    in_range: bool = True
+    status: str = 'in_range'
+
+    @property
+    def in_range(self) -> bool:
+        """Whether the newest estimate put the lead inside the perception's range."""
+        return self.status == 'in_range'
 
 
 def _check_lead(lead: LeadEstimate) -> None:
-    """Raise EstimateError unless every value is finite and both variances are >= 0."""
+    """Raise EstimateError unless every value is finite, both variances are >= 0 and
+    the status is known."""
+    if lead.status not in contract.LEAD_FRAMES:
+        raise EstimateError(f'lead status {lead.status!r} is not one of '
+                            f'{", ".join(contract.LEAD_FRAMES)}')
     vals = (lead.gap_m, lead.gap_var_m2, lead.rel_speed_mps, lead.rel_speed_var_m2s2)
     if not all(math.isfinite(v) for v in vals) or min(lead.gap_var_m2,
                                                         lead.rel_speed_var_m2s2) < 0:
@@ -306,7 +316,7 @@ def _check_lead(lead: LeadEstimate) -> None:
 def lead_to_msg(lead: LeadEstimate, *, msg_type: Any = None) -> Any:
     """Build the ``/acc/lead`` message (``nav_msgs/Odometry`` in ``ego_front_bumper``:
     position.x = gap, twist.linear.x = relative speed, their variances in [0] of the
-    pose and twist covariances; child_frame_id says in range or beyond).
+    pose and twist covariances; child_frame_id says in range, beyond it or no lead).
 
     Raises:
         EstimateError: on a non-finite value or a negative variance.
@@ -318,7 +328,7 @@ def lead_to_msg(lead: LeadEstimate, *, msg_type: Any = None) -> Any:
     msg = msg_type()
     set_stamp(msg.header, lead.stamp_ns)
     msg.header.frame_id = contract.FRAME_EGO_FRONT_BUMPER
-    msg.child_frame_id = contract.LEAD_IN_RANGE if lead.in_range else contract.LEAD_BEYOND_RANGE
+    msg.child_frame_id = contract.LEAD_FRAMES[lead.status]
     msg.pose.pose.position.x = float(lead.gap_m)
     msg.pose.pose.orientation.w = 1.0
     msg.pose.covariance[0] = float(lead.gap_var_m2)
@@ -331,12 +341,14 @@ def lead_from_msg(msg: Any) -> LeadEstimate:
     """Read an ``/acc/lead`` message.
 
     Raises:
-        EstimateError: on a non-finite value or a negative variance.
+        EstimateError: on a non-finite value, a negative variance or an unknown
+            child_frame_id.
     """
+    status = {frame: key for key, frame in contract.LEAD_FRAMES.items()}.get(
+        msg.child_frame_id, str(msg.child_frame_id))
     lead = LeadEstimate(stamp_to_ns(msg.header.stamp), float(msg.pose.pose.position.x),
                         float(msg.pose.covariance[0]), float(msg.twist.twist.linear.x),
-                        float(msg.twist.covariance[0]),
-                        msg.child_frame_id != contract.LEAD_BEYOND_RANGE)
+                        float(msg.twist.covariance[0]), status)
     _check_lead(lead)
     return lead
 

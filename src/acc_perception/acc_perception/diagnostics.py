@@ -6,8 +6,9 @@ from collections.abc import Sequence
 from typing import Any
 
 from acc_msgs_py import contract, convert
+from acc_msgs_py.lead_status import LeadStatus, lead_status, prob_beyond
 from acc_msgs_py.node_util import diagnostic_status
-from acc_perception.inference import PairEstimate
+from acc_perception.inference import ModelRange, PairEstimate
 
 
 def epistemic_share(est: PairEstimate) -> float:
@@ -30,16 +31,28 @@ def outside_trained_range(mean_m: float, trained_range_m: tuple[float, float] | 
     return not lo <= mean_m <= hi
 
 
+def read_estimate(est: PairEstimate, rng: ModelRange | None) -> LeadStatus | None:
+    """What the estimate says about the lead (:func:`acc_msgs_py.lead_status.lead_status`
+    against the model's range); None when the checkpoint does not give its range."""
+    if rng is None:
+        return None
+    return lead_status(est.mean_m, est.var_m2, rng.range_m, rng.no_lead_m)
+
+
 def pair_diagnostics(stamp_ns: int, est: PairEstimate, *, processed: int, skipped: int,
                      unpaired: int, rejected: int, mean_epistemic_share: float,
-                     trained_range_m: tuple[float, float] | None = None,
+                     rng: ModelRange | None = None, status_counts: dict[str, int] | None = None,
                      outside_range: int = 0, stale: int = 0) -> Any:
     """The DiagnosticArray reporting one processed pair.
 
-    The status is WARN when the estimate's mean lies outside ``trained_range_m``: there
-    the ensemble's variance is not evidence of anything (it stays small while the mean
-    saturates near the range's end), so a consumer should not read a small sigma as
-    confidence. ``outside_range`` counts such pairs so far.
+    ``lead_status`` says what the estimate reads as: in_range, beyond_range (P(d > R)
+    >= 0.5: "farther than the camera's range, distance unknown") or no_lead, with
+    P(d > R) and per-status counts so far. A model trained with censored labels says
+    this with its variance, so those are normal readings (level OK). A model trained
+    without them (no far or empty frames) gets WARN whenever its mean lies outside its
+    trained range: its variance is not evidence of anything there (it stays small while
+    the mean saturates near the range's end). ``outside_trained_range_pairs`` counts
+    those estimates.
     """
     msg = contract.DIAGNOSTICS.python_type()()
     convert.set_stamp(msg.header, stamp_ns)
@@ -50,34 +63,49 @@ def pair_diagnostics(stamp_ns: int, est: PairEstimate, *, processed: int, skippe
         'epistemic_share': epistemic_share(est), 'mean_epistemic_share': mean_epistemic_share,
         'mean_m': est.mean_m, 'var_m2': est.var_m2, 'outside_trained_range_pairs': outside_range}
     level, message = 0, 'ok'
-    if trained_range_m is not None:
-        lo, hi = trained_range_m
-        values.update(trained_min_m=lo, trained_max_m=hi)
-        if outside_trained_range(est.mean_m, trained_range_m):
+    status = read_estimate(est, rng)
+    if rng is not None and status is not None:
+        values.update(trained_min_m=rng.min_m, trained_max_m=rng.range_m,
+                      no_lead_m=rng.no_lead_m, censored_training=rng.censored,
+                      lead_status=status.value,
+                      p_beyond_range=prob_beyond(est.mean_m, est.var_m2, rng.range_m))
+        for name, count in (status_counts or {}).items():
+            values[f'{name}_pairs'] = count
+        if not rng.censored and outside_trained_range(est.mean_m, (rng.min_m, rng.range_m)):
             level = 1
-            message = (f'estimate {est.mean_m:.1f} m outside the trained {lo:g}-{hi:g} m '
-                       'range: its variance is not calibrated there')
+            message = (f'estimate {est.mean_m:.1f} m outside the trained {rng.min_m:g}-'
+                       f'{rng.range_m:g} m range: its variance is not calibrated there')
+        elif status is LeadStatus.BEYOND_RANGE:
+            message = f'lead beyond the {rng.range_m:g} m range, distance unknown'
+        elif status is LeadStatus.NO_LEAD:
+            message = 'no lead'
     msg.status = [diagnostic_status(contract.DIAG_PERCEPTION, level, message, values)]
     return msg
 
 
 class PairStats:
     """The running counts behind perception's diagnostics, shared by the node and the
-    in-process engine: pairs processed, their mean epistemic share, and how many
-    estimates fell outside ``trained_range_m``."""
+    in-process engine: pairs processed, their mean epistemic share, how each estimate
+    read (:func:`read_estimate`) and how many fell outside the trained range."""
 
-    def __init__(self, trained_range_m: tuple[float, float] | None) -> None:
-        """Start counting for a model trained on ``trained_range_m`` (None: unknown)."""
-        self.trained_range_m = trained_range_m
+    def __init__(self, rng: ModelRange | None) -> None:
+        """Start counting for a model of range ``rng`` (None: unknown)."""
+        self.rng = rng
         self.processed = 0
         self.outside_range = 0
+        self.status_counts = {s.value: 0 for s in LeadStatus}
         self._share_sum = 0.0
 
     def add(self, est: PairEstimate) -> None:
         """Count one processed pair."""
         self.processed += 1
         self._share_sum += epistemic_share(est)
-        self.outside_range += outside_trained_range(est.mean_m, self.trained_range_m)
+        if self.rng is not None:
+            self.outside_range += outside_trained_range(est.mean_m,
+                                                        (self.rng.min_m, self.rng.range_m))
+        status = read_estimate(est, self.rng)
+        if status is not None:
+            self.status_counts[status.value] += 1
 
     def diagnostics(self, stamp_ns: int, est: PairEstimate, *, skipped: int, unpaired: int,
                     rejected: int, stale: int = 0) -> Any:
@@ -85,5 +113,5 @@ class PairStats:
         return pair_diagnostics(
             stamp_ns, est, processed=self.processed, skipped=skipped, unpaired=unpaired,
             rejected=rejected, mean_epistemic_share=self._share_sum / max(self.processed, 1),
-            trained_range_m=self.trained_range_m, outside_range=self.outside_range,
+            rng=self.rng, status_counts=self.status_counts, outside_range=self.outside_range,
             stale=stale)

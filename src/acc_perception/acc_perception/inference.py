@@ -140,6 +140,27 @@ def no_lead_distance(manifest: dict[str, Any]) -> float | None:
     return float(settings.get('beyond_max_distance_m') or 3.0 * rng[1])
 
 
+class ModelRange(NamedTuple):
+    """What a checkpoint knows about distances [m]: exact labels in [min_m, range_m],
+    empty frames labelled "beyond no_lead_m", and whether its training set held
+    censored (far or empty) frames at all."""
+
+    min_m: float
+    range_m: float
+    no_lead_m: float
+    censored: bool
+
+
+def model_range(manifest: dict[str, Any]) -> ModelRange | None:
+    """The checkpoint's :class:`ModelRange` (None when its manifest has no range)."""
+    rng, no_lead = trained_range(manifest), no_lead_distance(manifest)
+    if rng is None or no_lead is None:
+        return None
+    settings = manifest.get('dataset', {}).get('settings', {})
+    censored = bool(settings.get('beyond_range_fraction') or settings.get('no_lead_fraction'))
+    return ModelRange(rng[0], rng[1], no_lead, censored)
+
+
 class HeadwayEstimator:
     """Load a checkpoint once and estimate headways from uint8 RGB pairs of any size."""
 
@@ -155,6 +176,7 @@ class HeadwayEstimator:
         self.names: tuple[str, ...] = tuple(self.manifest['archs'])
         self.trained_range_m = trained_range(self.manifest)
         self.no_lead_m = no_lead_distance(self.manifest)
+        self.range = model_range(self.manifest)
         # post-hoc calibration of the members' variances (acc_perception.calibration)
         self.calibration = VarianceCalibration.from_manifest(self.manifest.get('calibration'))
         self.use_bf16 = opts.bf16 and (self.device.type == 'cuda' or cpu_has_bf16())

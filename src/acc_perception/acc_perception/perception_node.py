@@ -91,7 +91,7 @@ class PerceptionNode(Node):
             self.get_logger().info(f'model prepared for {size}x{size} images in {took:.1f} s')
         self.pairer: StereoPairer[Any] = StereoPairer(self.params.pair_buffer)
         self.rejections = Counter(self.get_logger())
-        self.stats = PairStats(self.estimator.trained_range_m)
+        self.stats = PairStats(self.estimator.range)
         self.last_latency_s = float('nan')
         for topic, side in ((contract.LEFT_IMAGE, 'left'), (contract.RIGHT_IMAGE, 'right')):
             self.create_subscription(topic.python_type(), topic.name,
