@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from acc_perception.evaluate import binned, gaussian_metrics
+from acc_perception.evaluate import binned, censored_rows, gaussian_metrics
 
 
 def test_calibrated_predictions_have_gaussian_coverage() -> None:
@@ -59,7 +59,9 @@ def test_evaluate_cli(tiny_checkpoint: Path, tiny_dataset: Path, tmp_path: Path)
                                        'vgg_compact'}
     assert metrics['ood_sigma_ratio'] == pytest.approx(1.0)
     rows = (tmp_path / 'p.csv').read_text().splitlines()
-    assert len(rows) == 49 and rows[0].startswith('d_true_m,mean_m,var_m2,resnet_compact_mean_m')
+    assert len(rows) == 49
+    assert rows[0].startswith('d_true_m,label,mean_m,var_m2,resnet_compact_mean_m')
+    assert rows[1].split(',')[1] == 'in_range'
     assert (tmp_path / 'p.png').stat().st_size > 10_000
 
 
@@ -74,3 +76,28 @@ def test_variance_scale_fit_recovers_a_known_factor() -> None:
     truth = rng.normal(centre, 0.5)
     variances = np.full((2, n), 4 * 0.25)
     assert fit_variance_scale(truth, means, variances) == pytest.approx(0.25, rel=0.03)
+
+
+def test_censored_rows_by_hand() -> None:
+    """Far-lead and no-lead rows: the share with P(d > 25) >= 0.9, what they read as,
+    their sigma against the last in-range bin, and for far leads the k-sigma coverage
+    of their true distance; in-range frames do not enter them."""
+    truth = np.array([10.0, 30.0, 60.0, 40.0, np.inf, np.inf])
+    mean = np.array([10.0, 40.0, 45.0, 26.0, 90.0, 50.0])
+    var = np.array([0.25, 100.0, 100.0, 1.0, 400.0, 100.0])
+    kind = np.array([0, 1, 1, 1, 2, 2])
+    rows = censored_rows(truth, mean, var, kind, 25.0, 75.0, last_bin_sigma_m=2.0)
+    far, empty = rows['beyond_range'], rows['no_lead']
+    assert far['count'] == 3 and empty['count'] == 2
+    # P(d > 25): 40 +- 10 -> 0.933, 45 +- 10 -> 0.977, 26 +- 1 -> 0.841
+    assert far['share_p_beyond_ge_0.9'] == pytest.approx(2 / 3)
+    assert far['coverage_1sigma'] == pytest.approx(1 / 3)       # |30-40|/10 = 1 only
+    assert far['coverage_2sigma'] == pytest.approx(2 / 3)       # |60-45|/10 = 1.5 too
+    assert far['coverage_3sigma'] == pytest.approx(2 / 3)       # |40-26|/1 = 14: never
+    assert far['mean_sigma_m'] == pytest.approx(7.0)
+    assert far['sigma_ratio_to_last_bin'] == pytest.approx(3.5)
+    assert far['read_as'] == {'in_range': 0.0, 'beyond_range': 1.0, 'no_lead': 0.0}
+    assert empty['read_as']['no_lead'] == 0.5 and empty['share_p_beyond_ge_0.9'] == 1.0
+    assert 'coverage_1sigma' not in empty
+    assert censored_rows(truth[:1], mean[:1], var[:1], kind[:1], 25, 75, 2.0)[
+        'no_lead'] == {'count': 0}

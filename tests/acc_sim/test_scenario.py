@@ -34,6 +34,7 @@ def test_step_scenario_is_the_papers_example() -> None:
     ({'seed': 1.5}, 'seed'), ({'camera': {'vehicle': 'bus'}}, 'vehicle'),
     ({'camera': {'weather': 'Snow'}}, 'weather'), ({'lead': {'profile': 'nope'}}, 'profile'),
     ({'initial_relative_speed_mps': 30.0}, 'negative'), ({'duration_s': 'long'}, 'duration_s'),
+    ({'camera': {'rig': 'fisheye'}}, 'camera.rig'), ({'checkpoint': ''}, 'checkpoint'),
 ])
 def test_invalid_values_are_named(change: dict[str, object], match: str) -> None:
     """Unknown keys and out-of-range values raise ScenarioError naming the key."""
@@ -156,3 +157,24 @@ def test_controller_spacing_keys() -> None:
                 'controller.stop_distance_m=fast', 'controller.stop_distance_m=true'):
         with pytest.raises(ScenarioError, match='controller.(time_headway_s|stop_distance_m)'):
             load_scenario('step', [bad])
+
+
+def test_rig_and_checkpoint_keys(tmp_path: Path) -> None:
+    """camera.rig picks the simulator's rig (the long-range one renders 448 x 224); a
+    relative checkpoint path resolves against the scenario's folder, a shipped name
+    stays a name, and both survive to_dict."""
+    from acc_sim.simcore import SimCore
+
+    hw = load_scenario('highway_approach')
+    assert hw.rig == 'long_range' and hw.checkpoint == 'long_range'
+    assert hw.resolved_checkpoint == 'long_range'
+    core = SimCore(hw)
+    assert (core.rig.width_px, core.rig.height_px) == (448, 224)
+    assert SimCore(load_scenario('short')).rig.width_px == 224
+    (tmp_path / 'ckpt').mkdir()
+    path = tmp_path / 's.yaml'
+    path.write_text(yaml.safe_dump({**BASE, 'checkpoint': 'ckpt'}))
+    s = load_scenario(path)
+    assert s.resolved_checkpoint == str(tmp_path / 'ckpt')
+    again = scenario_from_dict(s.to_dict())
+    assert again.checkpoint == str(tmp_path / 'ckpt') and again.rig == 'default'

@@ -683,17 +683,28 @@ def plan_jobs(spec: BatchSpec, out: Path, *, threads: int) -> list[Job]:
         # the camera does not change the physics: one full-braking run per scenario
         bound = full_braking(scenario, sim_params)
         digest = scenario_digest(path, scenario)
+        checkpoint = spec.checkpoint or scenario.resolved_checkpoint
+        # keyed by the weights' hash, not the name: a retrained shipped model is another
+        model = checkpoint_identity(checkpoint)
         for condition in spec.conditions:
             for controller in spec.controllers:
                 # named by the file: two files of a folder may carry the same name
                 run_dir = out / 'runs' / condition / path.stem / controller
                 jobs.append(Job(scenario, str(path), path.stem, controller, condition,
-                                str(run_dir), spec.checkpoint, spec.actuator_tau_s,
+                                str(run_dir), checkpoint, spec.actuator_tau_s,
                                 bound.collision is None, bound.safe_after_s, threads,
                                 spec.keep_bags,
-                                job_key(digest, controller, condition, spec.checkpoint,
+                                job_key(digest, controller, condition, model,
                                         spec.actuator_tau_s), spec.plot_runs))
     return jobs
+
+
+def checkpoint_identity(checkpoint: str | None) -> str:
+    """What names a checkpoint's model in a job key: its weights' SHA-256 (from the
+    manifest, which loading checks against the file)."""
+    from acc_perception.checkpoint import read_manifest, resolve_checkpoint
+
+    return str(read_manifest(resolve_checkpoint(checkpoint))['sha256'])
 
 
 def _done(job: Job) -> dict[str, Any] | None:

@@ -22,6 +22,7 @@ from acc_controller.profiles import profile_params
 from acc_controller.supervisor import Supervisor, SupervisorParams
 from acc_msgs_py import contract
 from acc_msgs_py.bag import BagWriter
+from acc_msgs_py.validate import HEADWAY_MAX_M
 from acc_perception.diagnostics import PairStats, estimate_messages
 from acc_perception.inference import HeadwayEstimator, ModelRange, PairEstimate
 from acc_sim import messages
@@ -71,7 +72,8 @@ class OraclePerception:
     names = ('ground_truth',)
     needs_images = False
     trained_range_m: tuple[float, float] | None = None
-    range: ModelRange | None = None
+    # the truth has no range: a lead is in range at any distance a consumer accepts
+    range: ModelRange | None = ModelRange(0.0, HEADWAY_MAX_M, 3.0 * HEADWAY_MAX_M, False)
 
     def __call__(self, frame: Frame) -> PairEstimate:
         """Return the truth."""
@@ -100,7 +102,7 @@ class _EngineHooks:
         self.fallbacks = self.ticks = 0
 
     def frame(self, frame: Frame) -> None:
-        for topic, msg in messages.frame_messages(frame, self.core.params.rig,
+        for topic, msg in messages.frame_messages(frame, self.core.rig,
                                                   images=self.images):
             self.bag.write_message(topic.name, frame.stamp_ns, msg)
 
@@ -168,7 +170,8 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
     """Run ``scenario`` closed loop in this process and record it to ``bag_path``.
 
     The controller is the scenario's profile (``controller.profile``) unless
-    ``mpc_params`` is given; the scenario's spacing keys (``controller.stop_distance_m``,
+    ``mpc_params`` is given, and reads the estimates against the perception's range
+    (``lead_range_max_m``, ``no_lead_min_m`` from the checkpoint; the oracle has none); the scenario's spacing keys (``controller.stop_distance_m``,
     ``controller.time_headway_s``) apply to either. ``outage_s`` = (start, end) in
     scenario time silences perception for frames in [start, end): no estimate is
     published, as when perception dies, while odometry goes on."""
@@ -177,6 +180,10 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
             raise ValueError('give an estimator or a perception')
         perception = EnsemblePerception(estimator)
     sup_params = sup_params or SupervisorParams(set_speed_mps=scenario.set_speed_mps)
+    if perception.range is not None:
+        # the controller reads estimates against the range of the perception it gets
+        sup_params = replace(sup_params, lead_range_max_m=perception.range.range_m,
+                             no_lead_min_m=perception.range.no_lead_m)
     core = SimCore(scenario, sim_params, render=perception.needs_images)
     if abs(sup_params.control_period_s - core.params.control_period_s) > 1e-9:
         raise RunError(f'the controller ticks every {sup_params.control_period_s:g} s but the '

@@ -26,6 +26,7 @@ from acc_bringup.launcher import Graph, config_file
 from acc_bringup.modes import graph_parameters, ros_args
 from acc_bringup.report import human_summary, report
 from acc_bringup.summary import RunSummary
+from acc_sim.camera import rig_by_name
 from acc_sim.scenario import Scenario, load_scenario
 
 
@@ -35,6 +36,27 @@ def resolve_checkpoint(name_or_path: str) -> Path:
     from acc_perception.checkpoint import resolve_checkpoint as resolve
 
     return resolve(name_or_path)
+
+
+def controller_range_args(checkpoint: str | None) -> list[str]:
+    """The controller parameters that make it read estimates against the checkpoint's
+    range (``lead_range_max_m``, ``no_lead_min_m``), as ``-p`` arguments; none when the
+    manifest does not give its range.
+
+    Raises:
+        RunError: for a checkpoint that cannot be read.
+    """
+    from acc_perception.checkpoint import read_manifest
+    from acc_perception.errors import CheckpointError
+    from acc_perception.inference import model_range
+
+    try:
+        rng = model_range(read_manifest(resolve_checkpoint(checkpoint or '')))
+    except CheckpointError as exc:
+        raise RunError(str(exc)) from exc
+    if rng is None:
+        return []
+    return ['-p', f'lead_range_max_m:={rng.range_m}', '-p', f'no_lead_min_m:={rng.no_lead_m}']
 
 NODES = ('recorder_node', 'perception_node', 'controller_node')
 
@@ -81,6 +103,7 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
             malformed remap or fault, or for faults in lockstep.
     """
     remap = remap_args(remaps or [])
+    ranges = controller_range_args(checkpoint)
     scheduled = [parse_fault(f) for f in faults or []]
     if scheduled and mode == 'lockstep':
         raise RunError('--fault needs --mode realtime: in lockstep the simulator waits for '
@@ -94,8 +117,11 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
         graph.start('recorder_node', 'acc_msgs_py', 'recorder_node',
                     ['-p', f'output:={(out / "bag").resolve()}',
                      *ros_args(modes['recorder_node']), *remap])
+        rig = rig_by_name(scenario.rig)
         graph.start('perception_node', 'acc_perception', 'perception_node',
                     [*_params('acc_perception', 'perception.yaml'),
+                     '-p', f'warmup_image_size:={rig.height_px}',
+                     '-p', f'warmup_image_width:={rig.width_px}',
                      *ros_args(modes['perception_node']),
                      *(['-p', f'checkpoint:={resolve_checkpoint(checkpoint).resolve()}']
                        if checkpoint else []),
@@ -105,7 +131,7 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
                      '-p', f'profile:={scenario.controller_profile}',
                      *[a for k, v in scenario.controller_overrides().items()
                        for a in ('-p', f'{k}:={v}')],
-                     '-p', f'set_speed_mps:={scenario.set_speed_mps}',
+                     '-p', f'set_speed_mps:={scenario.set_speed_mps}', *ranges,
                      *ros_args(modes['controller_node']), *remap])
         say(f'[acc run] domain {graph.domain_id}: waiting for {", ".join(NODES)} ...')
         graph.wait_for_nodes(list(NODES), startup_timeout_s)
@@ -219,14 +245,15 @@ def run_cli(args: Any) -> int:
     out.mkdir(parents=True, exist_ok=True)
     scenario_file = out / 'scenario.yaml'
     scenario_file.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
+    checkpoint = args.checkpoint or scenario.resolved_checkpoint
     try:
         if args.in_process and getattr(args, 'fault', None):
             raise RunError('--fault needs the DDS graph (--mode realtime), not --in-process')
         if args.in_process:
-            summary = run_in_process_cli(scenario, out, checkpoint=args.checkpoint,
+            summary = run_in_process_cli(scenario, out, checkpoint=checkpoint,
                                          threads=getattr(args, 'threads', 0) or 0)
         else:
-            summary = run_dds(scenario, scenario_file, out, checkpoint=args.checkpoint,
+            summary = run_dds(scenario, scenario_file, out, checkpoint=checkpoint,
                               mode=args.mode, deadline_s=args.deadline,
                               remaps=list(getattr(args, 'remap', None) or []),
                               faults=list(getattr(args, 'fault', None) or []))

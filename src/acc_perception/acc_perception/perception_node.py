@@ -37,13 +37,14 @@ from acc_perception.pairing import StereoPairer
 class PerceptionParams:
     """Node parameters."""
 
-    checkpoint: str = ''          # '' = the shipped compact ensemble
+    checkpoint: str = ''          # '' = the shipped compact ensemble; or a shipped name
     device: str = 'cpu'
     threads: int = 0
     bf16: bool = False
     pair_buffer: int = 8
     jit: bool = True
     warmup_image_size: int = 224
+    warmup_image_width: int = 0
     image_qos: str = 'sensor_data'
     idle_report_s: float = 1.0
 
@@ -51,22 +52,25 @@ class PerceptionParams:
         """Validate."""
         if not self.idle_report_s > 0:
             raise PerceptionError(f'idle_report_s must be > 0, got {self.idle_report_s}')
-        if self.threads < 0 or self.pair_buffer < 1 or self.warmup_image_size < 0:
-            raise PerceptionError('threads and warmup_image_size must be >= 0 and '
-                                  'pair_buffer >= 1')
+        if (self.threads < 0 or self.pair_buffer < 1 or self.warmup_image_size < 0
+                or self.warmup_image_width < 0):
+            raise PerceptionError('threads, warmup_image_size and warmup_image_width must be '
+                                  '>= 0 and pair_buffer >= 1')
         if self.image_qos not in contract.SUB_QOS_CHOICES:
             raise PerceptionError(f'image_qos must be one of '
                                   f'{", ".join(contract.SUB_QOS_CHOICES)}, got '
                                   f'{self.image_qos!r}')
 
 
-DOCS = {'checkpoint': 'checkpoint directory ("" = the shipped compact ensemble)',
+DOCS = {'checkpoint': 'shipped model name (compact, long_range) or checkpoint directory '
+                      '("" = compact)',
         'device': 'torch device (cpu or cuda)', 'threads': 'torch CPU threads (0 = default)',
         'bf16': 'bf16 autocast where the CPU supports it natively',
         'pair_buffer': 'half pairs kept while waiting for the other image',
         'jit': 'frozen TorchScript graph with the members run in parallel (CPU, fp32)',
-        'warmup_image_size': 'prepare the model for square camera images of this size at '
+        'warmup_image_size': 'prepare the model for camera images this many pixels high at '
                              'start (0 = on the first frame)',
+        'warmup_image_width': 'their width in pixels (0 = square; the long-range rig: 448)',
         'image_qos': 'image subscriptions: sensor_data (best effort, matches any camera '
                      'driver) or reliable (lossless lockstep simulation and replay)',
         'idle_report_s': 'wall time without a processed pair, while images arrive, after '
@@ -86,9 +90,10 @@ class PerceptionNode(Node):
                                                            self.params.bf16,
                                                            jit=self.params.jit))
         if self.params.warmup_image_size:
-            size = self.params.warmup_image_size
-            took = self.estimator.warm_up(size, size)
-            self.get_logger().info(f'model prepared for {size}x{size} images in {took:.1f} s')
+            height = self.params.warmup_image_size
+            width = self.params.warmup_image_width or height
+            took = self.estimator.warm_up(height, width)
+            self.get_logger().info(f'model prepared for {width}x{height} images in {took:.1f} s')
         self.pairer: StereoPairer[Any] = StereoPairer(self.params.pair_buffer)
         self.rejections = Counter(self.get_logger())
         self.stats = PairStats(self.estimator.range)

@@ -6,6 +6,7 @@ perception_node:
     bf16: false         # only takes effect on CPUs with native bf16
     pair_buffer: 8
     jit: true           # frozen TorchScript, members in parallel (CPU, fp32)
-    warmup_image_size: 224   # prepare for 224x224 cameras at start (0 = first frame)
+    warmup_image_size: 224   # prepare for camera images this high at start (0 = first frame)
+    warmup_image_width: 0    # and this wide (0 = square; acc run sets the scenario rig's size)
     image_qos: sensor_data   # best effort: matches any camera driver (acc run's lockstep sets reliable)
     idle_report_s: 1.0       # no pair processed this long while images arrive: WARN with the drop counts

@@ -6,7 +6,10 @@ A scenario is a YAML mapping with these keys (all SI units):
 ``initial_headway_m`` (> 0), ``initial_relative_speed_mps`` (lead minus ego),
 ``lead`` (a profile mapping, see :func:`acc_sim.profiles.build_profile`),
 ``camera`` (``vehicle``: sedan|firetruck, ``weather``: ClearNoon|HardRainSunset|Fog|
-ClearNight), ``seed`` (int) and ``controller`` (``profile``: safe|paper, the controller
+ClearNight, ``rig``: a named stereo rig of :data:`acc_sim.camera.RIGS`, default
+``default``), ``checkpoint`` (the perception model the scenario is meant for: a shipped
+name such as ``long_range`` or a path; commands use it unless given another; default
+none: the shipped default), ``seed`` (int) and ``controller`` (``profile``: safe|paper, the controller
 profile the run uses, default safe, see :mod:`acc_controller.profiles`; optionally
 ``stop_distance_m`` d_s and ``time_headway_s`` T_s of the safe spacing d_s + T_s v, which
 the run's metrics then use too). Unknown keys and out-of-range values are rejected with
@@ -34,13 +37,15 @@ from typing import Any
 import yaml
 
 from acc_msgs_py.contract import CONTROLLER_PROFILES, DEFAULT_CONTROLLER_PROFILE
+from acc_sim.camera import RIGS
 from acc_sim.errors import ProfileError, ScenarioError
 from acc_sim.profiles import SpeedProfile, build_profile
 from acc_sim.render import VehicleModel, WeatherName
 
 SCENARIO_DIR = Path(__file__).resolve().parent / 'scenarios'
 _KEYS = {'name', 'duration_s', 'set_speed_mps', 'initial_headway_m',
-         'initial_relative_speed_mps', 'lead', 'camera', 'seed', 'controller'}
+         'initial_relative_speed_mps', 'lead', 'camera', 'seed', 'controller', 'checkpoint'}
+_CAMERA_KEYS = {'vehicle', 'weather', 'rig'}
 _CONTROLLER_KEYS = {'profile', 'stop_distance_m', 'time_headway_s'}
 _PATH_KEYS = ('csv', 'directory')    # lead keys that name files
 
@@ -63,6 +68,8 @@ class Scenario:
     stop_distance_m: float | None = None
     time_headway_s: float | None = None
     profile: SpeedProfile = field(default=None, compare=False, repr=False)  # type: ignore[assignment]
+    rig: str = 'default'
+    checkpoint: str | None = None
 
     def __post_init__(self) -> None:
         """Validate ranges and build the lead profile."""
@@ -78,6 +85,11 @@ class Scenario:
         if not math.isfinite(self.initial_relative_speed_mps) \
                 or abs(self.initial_relative_speed_mps) > 40:
             raise bad('initial_relative_speed_mps', 'must be within [-40, 40]')
+        if self.rig not in RIGS:
+            raise bad('camera.rig', f'must be one of {", ".join(RIGS)}, got {self.rig!r}')
+        if self.checkpoint is not None and (not isinstance(self.checkpoint, str)
+                                            or not self.checkpoint):
+            raise bad('checkpoint', f'must be a non-empty string, got {self.checkpoint!r}')
         if self.controller_profile not in CONTROLLER_PROFILES:
             raise bad('controller.profile', f'must be one of '
                       f'{", ".join(sorted(CONTROLLER_PROFILES))}, '
@@ -120,10 +132,24 @@ class Scenario:
                 'initial_headway_m': self.initial_headway_m,
                 'initial_relative_speed_mps': self.initial_relative_speed_mps,
                 'lead': lead,
-                'camera': {'vehicle': self.vehicle.value, 'weather': self.weather.value},
+                'camera': {'vehicle': self.vehicle.value, 'weather': self.weather.value,
+                           'rig': self.rig},
                 'seed': self.seed,
                 'controller': {'profile': self.controller_profile,
-                               **self.controller_overrides()}}
+                               **self.controller_overrides()},
+                **({'checkpoint': self.resolved_checkpoint} if self.checkpoint else {})}
+
+    @property
+    def resolved_checkpoint(self) -> str | None:
+        """``checkpoint`` with a relative path made absolute against the scenario's
+        folder (a shipped model's name stays a name)."""
+        if self.checkpoint is None:
+            return None
+        path = Path(self.checkpoint)
+        if self.base_dir is not None and not path.is_absolute() and \
+                (self.base_dir / path).exists():
+            return str(self.base_dir / path)
+        return self.checkpoint
 
 
 def scenario_from_dict(data: Any, *, base_dir: Path | None = None,
@@ -142,8 +168,8 @@ def scenario_from_dict(data: Any, *, base_dir: Path | None = None,
         if key not in data:
             raise ScenarioError(f'missing scenario key: {key}')
     camera = data.get('camera', {}) or {}
-    if not isinstance(camera, dict) or set(camera) - {'vehicle', 'weather'}:
-        raise ScenarioError('camera must be a mapping with keys vehicle and weather only')
+    if not isinstance(camera, dict) or set(camera) - _CAMERA_KEYS:
+        raise ScenarioError('camera must be a mapping with keys vehicle, weather and rig only')
     if not isinstance(data['lead'], dict):
         raise ScenarioError('lead must be a mapping with a profile key')
     controller = data.get('controller', {}) or {}
@@ -183,7 +209,8 @@ def scenario_from_dict(data: Any, *, base_dir: Path | None = None,
                     num('initial_headway_m'), num('initial_relative_speed_mps', 0.0),
                     dict(data['lead']), vehicle, weather, seed, base_dir,
                     controller_profile, spacing['stop_distance_m'], spacing['time_headway_s'],
-                    profile)  # type: ignore[arg-type]
+                    profile, str(camera.get('rig', 'default')),  # type: ignore[arg-type]
+                    None if data.get('checkpoint') is None else str(data['checkpoint']))
 
 
 def parse_overrides(items: Sequence[str]) -> list[tuple[tuple[str, ...], Any]]:

@@ -186,7 +186,7 @@ class _NodeHooks:
 
     def __init__(self, node: SimNode) -> None:
         self.node = node
-        self.rig = node.core.params.rig
+        self.rig = node.core.rig
         self._timed_out = False
 
     def frame(self, frame: Frame) -> None:

@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from acc_msgs_py import contract
-from acc_sim.camera import StereoRig
+from acc_sim.camera import StereoRig, rig_by_name
 from acc_sim.errors import SimError
 from acc_sim.plant import CarFollowingPlant, Collision, PlantParams, VehicleState
 from acc_sim.render import SceneState, StereoRenderer
@@ -33,7 +33,7 @@ class SimParams:
     control_period_s: float = contract.CONTROL_PERIOD_S
     time_offset_s: float = 0.5        # stamp of scenario time 0 (= one control period)
     plant: PlantParams = PlantParams()
-    rig: StereoRig = StereoRig()
+    rig: StereoRig | None = None      # None: the scenario's camera.rig
 
     def __post_init__(self) -> None:
         """Check that frames and ticks fall on plant steps."""
@@ -80,7 +80,8 @@ class SimCore:
         self.plant = CarFollowingPlant(self.params.plant, headway_m=scenario.initial_headway_m,
                                        ego_speed_mps=scenario.initial_ego_speed_mps,
                                        lead_speed_mps=scenario.initial_lead_speed_mps)
-        self.renderer = StereoRenderer(self.params.rig, vehicle=scenario.vehicle,
+        self.rig = self.params.rig or rig_by_name(scenario.rig)
+        self.renderer = StereoRenderer(self.rig, vehicle=scenario.vehicle,
                                        weather=scenario.weather)
         self.rng = np.random.default_rng(scenario.seed)
         self.frame_index = 0
