@@ -171,7 +171,8 @@ def run_in_process(scenario: Scenario, bag_path: Path | str, *,
 
     The controller is the scenario's profile (``controller.profile``) unless
     ``mpc_params`` is given, and reads the estimates against the perception's range
-    (``lead_range_max_m``, ``no_lead_min_m`` from the checkpoint; the oracle has none); the scenario's spacing keys (``controller.stop_distance_m``,
+    (``lead_range_max_m``, ``no_lead_min_m`` from the checkpoint; the oracle has none);
+    the scenario's spacing keys (``controller.stop_distance_m``,
     ``controller.time_headway_s``) apply to either. ``outage_s`` = (start, end) in
     scenario time silences perception for frames in [start, end): no estimate is
     published, as when perception dies, while odometry goes on."""

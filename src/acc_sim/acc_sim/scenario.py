@@ -9,8 +9,9 @@ A scenario is a YAML mapping with these keys (all SI units):
 ClearNight, ``rig``: a named stereo rig of :data:`acc_sim.camera.RIGS`, default
 ``default``), ``checkpoint`` (the perception model the scenario is meant for: a shipped
 name such as ``long_range`` or a path; commands use it unless given another; default
-none: the shipped default), ``seed`` (int) and ``controller`` (``profile``: safe|paper, the controller
-profile the run uses, default safe, see :mod:`acc_controller.profiles`; optionally
+none: the shipped default), ``seed`` (int) and ``controller`` (``profile``:
+safe|paper|idm, the controller profile the run uses, default safe, see
+:mod:`acc_controller.profiles`; optionally
 ``stop_distance_m`` d_s and ``time_headway_s`` T_s of the safe spacing d_s + T_s v, which
 the run's metrics then use too). Unknown keys and out-of-range values are rejected with
 :class:`~acc_sim.errors.ScenarioError` naming the key. Relative paths (``lead.csv``,
