@@ -1,8 +1,10 @@
-"""Ensemble inference throughput: stereo pairs per second, all members, both presets.
+"""Ensemble inference throughput: stereo pairs per second, all members, every preset.
 
     .venv/bin/python bench/bench_inference.py [--seconds 10] [--json out.json]
 
-For each preset, in the same run: a plain fp32 eager loop (each member called on the
+For each model (the paper preset on 224 x 224 images, the shipped compact ensemble on
+the same, the shipped long-range ensemble on its rig's 448 x 224), in the same run: a
+plain fp32 eager loop (each member called on the
 left and on the right image separately, under ``torch.no_grad``, default memory format);
 the batched eager path (both images in one batch per member, ``torch.inference_mode``,
 channels_last; ``InferenceOptions(jit=False)``); and the default path the nodes use (the
@@ -23,7 +25,7 @@ import numpy as np
 import torch
 
 from acc_perception.backbones import Preset, architectures
-from acc_perception.checkpoint import DEFAULT_CHECKPOINT, save_checkpoint
+from acc_perception.checkpoint import SHIPPED_CHECKPOINTS, save_checkpoint
 from acc_perception.inference import (
     HeadwayEstimator,
     InferenceOptions,
@@ -43,26 +45,28 @@ def _rate(fn, seconds: float) -> float:
 
 
 def main() -> int:
-    """Benchmark both presets."""
+    """Benchmark every model."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--seconds', type=float, default=10.0)
     ap.add_argument('--json')
     args = ap.parse_args()
     rng = np.random.default_rng(0)
-    left = rng.integers(0, 255, (224, 224, 3), dtype=np.uint8)
-    right = rng.integers(0, 255, (224, 224, 3), dtype=np.uint8)
     out: dict[str, object] = {'threads': torch.get_num_threads(), 'cpu_bf16': cpu_has_bf16(),
                               'cpu': cpu_description(flags=False)}
     with tempfile.TemporaryDirectory() as tmp:
-        for preset in Preset:
-            if preset is Preset.COMPACT and (DEFAULT_CHECKPOINT / 'manifest.json').exists():
-                ckpt = DEFAULT_CHECKPOINT
-            else:
-                size = 224 if preset is Preset.PAPER else 128
-                ckpt = save_checkpoint(Ensemble(architectures(preset), size).eval(),
-                                       Path(tmp) / preset.value, info={'preset': preset.value})
+        paper = save_checkpoint(Ensemble(architectures(Preset.PAPER), 224).eval(),
+                                Path(tmp) / 'paper', info={'preset': 'paper'})
+        models = (('paper', paper, (224, 224)),
+                  ('compact', SHIPPED_CHECKPOINTS['compact'], (224, 224)),
+                  ('long_range', SHIPPED_CHECKPOINTS['long_range'], (224, 448)))
+        for name, ckpt, (h, w) in models:
+            if not (ckpt / 'manifest.json').exists():
+                print(f'{name}: no checkpoint at {ckpt}, skipped')
+                continue
+            left = rng.integers(0, 255, (h, w, 3), dtype=np.uint8)
+            right = rng.integers(0, 255, (h, w, 3), dtype=np.uint8)
             est = HeadwayEstimator(ckpt, InferenceOptions())
-            est.warm_up(224, 224)
+            est.warm_up(h, w)
             batched = HeadwayEstimator(ckpt, InferenceOptions(jit=False))
             ens = est.ensemble
 
@@ -88,8 +92,8 @@ def main() -> int:
                 rates['bf16_mean_rel_diff'] = abs(got.mean_m - ref.mean_m) / abs(ref.mean_m)
                 rates['bf16_sigma_rel_diff'] = (abs(got.var_m2 ** 0.5 - ref.var_m2 ** 0.5)
                                                 / ref.var_m2 ** 0.5)
-            out[preset.value] = rates
-            print(f'{preset.value:8s} eager {rates["fp32_eager_pairs_per_s"]:7.2f} pairs/s  '
+            out[name] = rates
+            print(f'{name:10s} eager {rates["fp32_eager_pairs_per_s"]:7.2f} pairs/s  '
                   f'batched {rates["batched_eager_pairs_per_s"]:7.2f} pairs/s  '
                   f'optimised {rates["optimised_pairs_per_s"]:7.2f} pairs/s  '
                   f'({rates["speedup"]:.2f}x)'

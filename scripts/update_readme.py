@@ -75,14 +75,15 @@ def bench_block() -> str:
             if not (d / name).exists():
                 continue
             r = json.loads((d / name).read_text())
-            bf16 = all('bf16_eager_pairs_per_s' in r[k] for k in ('compact', 'paper'))
+            models = [k for k in ('compact', 'long_range', 'paper') if k in r]
+            bf16 = all('bf16_eager_pairs_per_s' in r[k] for k in models)
             out += [f'| ensemble inference ({r.get("cpu", "CPU")}, {r["threads"]} threads, '
                     f'native bf16: {r["cpu_bf16"]}) | fp32 eager [pairs/s] | batched eager '
                     '[pairs/s] | optimised (frozen, members in parallel) [pairs/s] | speed-up |'
                     + (' bf16 autocast, eager [pairs/s] | bf16 vs optimised: mean / sigma |'
                        if bf16 else ''),
                     '|---|---|---|---|---|' + ('---|---|' if bf16 else '')]
-            for k in ('compact', 'paper'):
+            for k in models:
                 v = r[k]
                 row = (f'| {k} | {v["fp32_eager_pairs_per_s"]:.2f} | '
                        f'{v.get("batched_eager_pairs_per_s", float("nan")):.2f} | '

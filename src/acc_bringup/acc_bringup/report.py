@@ -32,6 +32,7 @@ from acc_bringup.summary import (
 )
 from acc_msgs_py import contract, convert
 from acc_msgs_py.bag import BagReader
+from acc_msgs_py.lead_status import prob_beyond
 from acc_perception.evaluate import gaussian_metrics
 
 
@@ -299,6 +300,16 @@ def summarize(series: RunSeries, *, stop_distance_m: float | None = None,
         if inside.any():
             g = gaussian_metrics(truth[inside], mean[inside], var[inside])
             out['estimation'].update({f'in_range_{k}': g[k] for k in keys})
+        beyond = truth > hi
+        if beyond.any():
+            g = gaussian_metrics(truth[beyond], mean[beyond], var[beyond])
+            p_beyond = np.array([prob_beyond(m, v, hi) for m, v in
+                                 zip(mean[beyond], var[beyond], strict=True)])
+            out['estimation'].update(
+                beyond_range_count=int(beyond.sum()),
+                beyond_range_p_beyond_ge_0_9=float(np.mean(p_beyond >= 0.9)),
+                beyond_range_coverage_3sigma=g['coverage_3sigma'],
+                beyond_range_mean_sigma_m=g['mean_sigma_m'])
     if s.lead_est_t and n and len(s.lead_t) and len(s.ego_t):
         out['lead_state'] = lead_state_metrics(s, fm, rp.trained_range_m[1])
     out['missed_deadlines'] = {
@@ -426,14 +437,22 @@ def human_summary(summary: RunSummary) -> str:
         lines.append(f"estimate RMSE {est['rmse_m']:.2f} m, "
                      f"mean sigma {est['mean_sigma_m']:.2f} m, 1/2-sigma coverage "
                      f"{est['coverage_1sigma']:.0%}/{est['coverage_2sigma']:.0%}")
+        lo, hi = summary['trained_range_m']['min'], summary['trained_range_m']['max']
         if 'in_range_rmse_m' in est:
-            lines.append(f"  within the trained 1-25 m: RMSE {est['in_range_rmse_m']:.2f} m, mean "
+            lines.append(f"  within the trained {lo:g}-{hi:g} m: RMSE "
+                         f"{est['in_range_rmse_m']:.2f} m, mean "
                          f"sigma {est['in_range_mean_sigma_m']:.2f} m, 1/2-sigma coverage "
                          f"{est['in_range_coverage_1sigma']:.0%}/"
                          f"{est['in_range_coverage_2sigma']:.0%}")
+        if 'beyond_range_count' in est:
+            lines.append(f"  beyond {hi:g} m ({est['beyond_range_count']} estimates): "
+                         f"P(d > {hi:g} m) >= 0.9 in "
+                         f"{est['beyond_range_p_beyond_ge_0_9']:.0%}, truth within 3 sigma "
+                         f"in {est['beyond_range_coverage_3sigma']:.0%}, mean sigma "
+                         f"{est['beyond_range_mean_sigma_m']:.1f} m")
     if summary.get('estimates_outside_trained_range'):
         lines.append(f"  estimates outside the model's trained range: "
-                     f"{summary['estimates_outside_trained_range']} (perception WARN)")
+                     f"{summary['estimates_outside_trained_range']}")
     md = summary.get('missed_deadlines', {})
     lines.append(f"missed deadlines: {md.get('estimates', 0)} estimates, "
                  f"{md.get('commands', 0)} commands; fallback ticks "

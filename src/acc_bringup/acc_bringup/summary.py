@@ -42,8 +42,10 @@ class CommandStats(TypedDict):
 
 
 class EstimationMetrics(TypedDict):
-    """The headway estimates against the truth: all of them, and those in the trained
-    range (``in_range_*``, present when any estimate's truth lies there)."""
+    """The headway estimates against the truth: all of them, those in the trained
+    range (``in_range_*``, present when any estimate's truth lies there), and those
+    beyond it (``beyond_range_*``: the share whose estimate put P(d > R) at or above
+    0.9, and the share of truths inside p +- 3 sigma)."""
 
     count: int
     rmse_m: float
@@ -55,6 +57,10 @@ class EstimationMetrics(TypedDict):
     in_range_mean_sigma_m: NotRequired[float]
     in_range_coverage_1sigma: NotRequired[float]
     in_range_coverage_2sigma: NotRequired[float]
+    beyond_range_count: NotRequired[int]
+    beyond_range_p_beyond_ge_0_9: NotRequired[float]
+    beyond_range_coverage_3sigma: NotRequired[float]
+    beyond_range_mean_sigma_m: NotRequired[float]
 
 
 class LeadStateMetrics(TypedDict):

@@ -613,11 +613,11 @@ class Supervisor:
         self._fuse(now_ns)
         a_last = self._commands[-1][1] if self._commands else 0.0
         if filt.full is None:
-            status = self.read(cur[1])
-            if status is LeadStatus.IN_RANGE:
+            reading = self.read(cur[1])
+            if reading is LeadStatus.IN_RANGE:
                 return self._fallback(now_ns, TickStatus.NO_ESTIMATE, est_age, odom_age,
                                       'no estimate could be fused')
-            return self._plan_to_range_edge(now_ns, status, a_last, est_age, odom_age)
+            return self._plan_to_range_edge(now_ns, reading, a_last, est_age, odom_age)
         try:
             at = max(now_ns, filt.full.stamp_ns)      # never predict backwards
             state = filt.state_at(at, self.ego_accel(filt.full.stamp_ns, at))

@@ -32,6 +32,8 @@ SHIPPED_CHECKPOINTS: dict[str, Path] = {
     'compact': MODELS_DIR / 'compact',
     # the long-range rig's ensemble (acc_sim.camera.RIGS['long_range'])
     'long_range': MODELS_DIR / 'long_range',
+    # the former default: 1-25 m labels only (the paper's), one global variance scale
+    'compact_inrange': MODELS_DIR / 'compact_inrange',
 }
 """The shipped models by name: every ``--checkpoint`` option and ``checkpoint`` node
 parameter takes one of these names or a checkpoint directory."""

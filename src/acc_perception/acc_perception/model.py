@@ -156,7 +156,8 @@ def censored_nll(mean: torch.Tensor, var: torch.Tensor, threshold: torch.Tensor)
     sigma^2) up to a constant), so an in-range and a censored frame weigh as two
     observations of one likelihood. ``log_ndtr`` keeps it finite for any z.
     """
-    return -2.0 * torch.special.log_ndtr((mean - threshold) / var.sqrt())
+    out: torch.Tensor = -2.0 * torch.special.log_ndtr((mean - threshold) / var.sqrt())
+    return out
 
 
 def headway_nll(mean: torch.Tensor, var: torch.Tensor, target: torch.Tensor,
