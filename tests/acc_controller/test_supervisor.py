@@ -359,13 +359,13 @@ def test_a_lead_leaving_the_range_is_tracked_then_dropped() -> None:
     starts a new track at once."""
     sup = _safe(25.0)
     ego = 15.0
-    readings = [(20.0 + 0.3 * k, 0.2) for k in range(17)] + [(40.0, 150.0)] * 10
+    readings = [(20.0 + 0.3 * k, 0.2) for k in range(17)] + [(40.0, 100.0)] * 10
     results = _drive(sup, readings, ego)
     coasting = results[-1]
     assert coasting.lead is not None and coasting.lead.gap_m > 25.0
     assert coasting.lead.rel_speed_mps > 1.0 and 'range edge' not in coasting.detail
     assert sup.filter is not None and sup.filter.beyond_updates == 9   # k = 17..25 by the tick
-    later = _drive(sup, [(40.0, 150.0)] * 21, ego, t0_s=2.7)
+    later = _drive(sup, [(40.0, 100.0)] * 21, ego, t0_s=2.7)
     assert sup.filter.full is None and sup.filter.drops == 1
     assert 'range edge' in later[-1].detail
     back = _drive(sup, [(22.0, 0.3)] * 3, ego, t0_s=4.8)

@@ -23,13 +23,16 @@ def test_zero_variance_is_a_step() -> None:
 
 
 def test_status_boundaries() -> None:
-    """In range below R with a small sigma; beyond once P(d > R) reaches one half; no
-    lead from the no-lead distance on, whatever the variance."""
+    """In range below R with a small sigma and wherever P(d > R) < 0.9 (the cautious
+    side); beyond from P(d > R) = 0.9 on; no lead from the no-lead distance on,
+    whatever the variance."""
     assert lead_status(20.0, 1.0, 25.0, 75.0) is LeadStatus.IN_RANGE
-    assert lead_status(24.9, 1.0, 25.0, 75.0) is LeadStatus.IN_RANGE
-    assert lead_status(25.0, 1.0, 25.0, 75.0) is LeadStatus.BEYOND_RANGE   # P = 0.5
-    assert lead_status(40.0, 400.0, 25.0, 75.0) is LeadStatus.BEYOND_RANGE
+    assert lead_status(25.0, 1.0, 25.0, 75.0) is LeadStatus.IN_RANGE      # P = 0.5
+    z90 = float(norm.ppf(0.9))
+    assert lead_status(25.0 + z90 * 2.0 + 1e-6, 4.0, 25.0, 75.0) is LeadStatus.BEYOND_RANGE
+    assert lead_status(25.0 + z90 * 2.0 - 1e-3, 4.0, 25.0, 75.0) is LeadStatus.IN_RANGE
+    assert lead_status(40.0, 100.0, 25.0, 75.0) is LeadStatus.BEYOND_RANGE  # P = 0.93
+    assert lead_status(40.0, 400.0, 25.0, 75.0) is LeadStatus.IN_RANGE      # P = 0.77
     assert lead_status(75.0, 1e4, 25.0, 75.0) is LeadStatus.NO_LEAD
-    # a far mean with a huge sigma is still "beyond": P(d > R) stays above one half
-    assert lead_status(30.0, 1e6, 25.0, 75.0) is LeadStatus.BEYOND_RANGE
-    assert lead_status(20.0, 1e6, 25.0, 75.0) is LeadStatus.IN_RANGE
+    # a far mean with a huge sigma says little: it stays a (very uncertain) distance
+    assert lead_status(30.0, 1e6, 25.0, 75.0) is LeadStatus.IN_RANGE

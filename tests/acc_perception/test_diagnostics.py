@@ -3,6 +3,8 @@ for models trained without censored labels."""
 
 from __future__ import annotations
 
+import pytest
+
 from acc_perception.checkpoint import load_checkpoint
 from acc_perception.diagnostics import PairStats, outside_trained_range, pair_diagnostics
 from acc_perception.inference import ModelRange, PairEstimate, model_range, trained_range
@@ -69,7 +71,7 @@ def test_uncensored_model_outside_its_range_is_a_warning() -> None:
 
 def test_pair_stats_count_pairs_share_statuses_and_out_of_range() -> None:
     """The running counts the node and the engine report: processed pairs, the mean
-    epistemic share (0.2 / 0.5 for every pair here), per-status and out-of-range
+    epistemic share (0.2 m^2 of each variance here), per-status and out-of-range
     counts."""
     stats = PairStats(CENSORED)
     for mean, var in ((10.0, 0.5), (27.3, 0.5), (0.5, 0.5), (24.0, 0.5), (50.0, 200.0),
@@ -80,5 +82,7 @@ def test_pair_stats_count_pairs_share_statuses_and_out_of_range() -> None:
     values = _values(stats.diagnostics(7, _est(24.0), skipped=1, unpaired=2, rejected=3))
     assert values['processed_pairs'] == '6' and values['outside_trained_range_pairs'] == '4'
     assert values['beyond_range_pairs'] == '2' and values['no_lead_pairs'] == '1'
-    assert values['mean_epistemic_share'] == '0.4' and values['skipped_pairs'] == '1'
+    share = (4 * 0.2 / 0.5 + 0.2 / 200.0 + 0.2 / 900.0) / 6
+    assert float(values['mean_epistemic_share']) == pytest.approx(share, rel=1e-4)
+    assert values['skipped_pairs'] == '1'
     assert PairStats(None).outside_range == 0

@@ -96,7 +96,9 @@ def test_censored_rows_by_hand() -> None:
     assert far['coverage_3sigma'] == pytest.approx(2 / 3)       # |40-26|/1 = 14: never
     assert far['mean_sigma_m'] == pytest.approx(7.0)
     assert far['sigma_ratio_to_last_bin'] == pytest.approx(3.5)
-    assert far['read_as'] == {'in_range': 0.0, 'beyond_range': 1.0, 'no_lead': 0.0}
+    # P(d > 25) of 0.84 is below the 0.9 of "beyond": the 26 m reading stays in range
+    assert far['read_as'] == pytest.approx({'in_range': 1 / 3, 'beyond_range': 2 / 3,
+                                            'no_lead': 0.0})
     assert empty['read_as']['no_lead'] == 0.5 and empty['share_p_beyond_ge_0.9'] == 1.0
     assert 'coverage_1sigma' not in empty
     assert censored_rows(truth[:1], mean[:1], var[:1], kind[:1], 25, 75, 2.0)[

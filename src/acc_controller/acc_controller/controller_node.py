@@ -49,7 +49,7 @@ SUPERVISOR_DOCS = {
     'max_future_s': 'estimates stamped more than this ahead of the node\'s clock are '
                     'rejected (they would prune the history) [s]',
     'lead_range_max_m': 'the perception\'s range R (the checkpoint\'s, acc run sets it: '
-                        'compact 25 m, long_range 100 m): an estimate with P(d > R) >= 0.5 '
+                        'compact 25 m, long_range 100 m): an estimate with P(d > R) >= 0.9 '
                         'is taken as "gap > R", never as a distance [m]',
     'range_edge_lead': 'without a track, a beyond-range or no-lead estimate is planned as '
                        'a lead at the range edge: ego_speed (driving at the ego\'s speed) '

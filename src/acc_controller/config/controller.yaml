@@ -29,7 +29,7 @@ controller_node:
     emergency_brake: false      # not in the paper: a_min when p - z sigma cannot absorb the closing speed
     emergency_sigma: 2.0
     emergency_reaction_s: 1.0   # control period + actuator lag [s]
-    lead_range_max_m: 25.0      # perception's range R: P(d > R) >= 0.5 reads as "gap > R" (long_range: 100)
+    lead_range_max_m: 25.0      # perception's range R: P(d > R) >= 0.9 reads as "gap > R" (long_range: 100)
     no_lead_min_m: 75.0         # a mean beyond this reads as no lead (3 R; long_range: 300)
     range_edge_lead: ego_speed  # without a track: a lead at the range edge at ego speed (or standing)
     # the command stream to the vehicle interface

@@ -9,9 +9,14 @@ the ``/acc/lead`` output, so it is written once here:
 
 * ``no_lead`` when the mean lies at or beyond ``no_lead_m`` (more likely than not,
   there is nothing within the farthest distance the camera was taught);
-* else ``beyond_range`` when P(d > R) = 1 - Phi((R - p) / sigma) >= 0.5 (the estimate
+* else ``beyond_range`` when P(d > R) = 1 - Phi((R - p) / sigma) >= 0.9 (the estimate
   says "farther than the range" rather than giving a distance);
 * else ``in_range``.
+
+The threshold is asymmetric on purpose. Reading an estimate as beyond the range makes the
+controller drop it as a distance; reading it as in range keeps it, with its variance,
+which the chance constraint then answers with caution. An ambiguous estimate (a mean
+near R, or an out-of-distribution scene with a wide sigma) therefore stays in range.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ class LeadStatus(Enum):
     NO_LEAD = 'no_lead'
 
 
-BEYOND_RANGE_PROBABILITY = 0.5
+BEYOND_RANGE_PROBABILITY = 0.9
 """P(d > R) at or above which an estimate is read as beyond the range."""
 
 

@@ -46,7 +46,7 @@ def pair_diagnostics(stamp_ns: int, est: PairEstimate, *, processed: int, skippe
     """The DiagnosticArray reporting one processed pair.
 
     ``lead_status`` says what the estimate reads as: in_range, beyond_range (P(d > R)
-    >= 0.5: "farther than the camera's range, distance unknown") or no_lead, with
+    >= 0.9: "farther than the camera's range, distance unknown") or no_lead, with
     P(d > R) and per-status counts so far. A model trained with censored labels says
     this with its variance, so those are normal readings (level OK). A model trained
     without them (no far or empty frames) gets WARN whenever its mean lies outside its

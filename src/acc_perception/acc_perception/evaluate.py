@@ -75,6 +75,13 @@ def binned(truth: Array, mean: Array, var: Array,
     return out
 
 
+def read_as(mean: Array, var: Array, range_m: float, no_lead_m: float) -> dict[str, float]:
+    """The share of estimates read as each :class:`LeadStatus`."""
+    status = [lead_status(a, b, range_m, no_lead_m) for a, b in zip(mean, var, strict=True)]
+    return {s.value: float(np.mean([x is s for x in status])) if status else math.nan
+            for s in LeadStatus}
+
+
 def censored_rows(truth: Array, mean: Array, var: Array, kind: npt.NDArray[np.int64],
                   range_m: float, no_lead_m: float, last_bin_sigma_m: float
                   ) -> dict[str, Any]:
@@ -89,7 +96,6 @@ def censored_rows(truth: Array, mean: Array, var: Array, kind: npt.NDArray[np.in
             continue
         m, v = mean[sel], var[sel]
         p_beyond = np.array([prob_beyond(a, b, range_m) for a, b in zip(m, v, strict=True)])
-        status = [lead_status(a, b, range_m, no_lead_m) for a, b in zip(m, v, strict=True)]
         sd = np.sqrt(np.maximum(v, 1e-12))
         row: dict[str, Any] = {
             'count': n, 'share_p_beyond_ge_0.9': float(np.mean(p_beyond >= CONFIDENT_BEYOND)),
@@ -97,7 +103,7 @@ def censored_rows(truth: Array, mean: Array, var: Array, kind: npt.NDArray[np.in
             'mean_sigma_m': float(np.mean(sd)),
             'sigma_ratio_to_last_bin': float(np.mean(sd)) / last_bin_sigma_m
             if last_bin_sigma_m > 0 else math.nan,
-            'read_as': {s.value: float(np.mean([x is s for x in status])) for s in LeadStatus},
+            'read_as': read_as(m, v, range_m, no_lead_m),
         }
         if code == LABEL_BEYOND_RANGE:
             z = np.abs(m - truth[sel]) / sd
@@ -145,6 +151,9 @@ def evaluate(estimator: HeadwayEstimator,
                     for i, name in enumerate(estimator.names)},
         **censored_rows(truth, preds['mean'], preds['var'], kind, model_range, no_lead_m,
                         last),
+        # the unsafe error of censored training: a lead in range read as far or absent
+        'in_range_read_as': read_as(preds['mean'][inr], preds['var'][inr], model_range,
+                                    no_lead_m),
         'model_range_m': model_range, 'model_no_lead_m': no_lead_m,
         'mean_aleatoric_m2': float(np.mean(preds['aleatoric'][inr])),
         'mean_epistemic_m2': float(np.mean(preds['epistemic'][inr])),
@@ -266,6 +275,8 @@ def evaluate_cli(args: Any) -> int:
             print(f'  {name} ({r["count"]}): P(d > R) >= 0.9 in {r["share_p_beyond_ge_0.9"]:.1%}, '
                   f'sigma {r["mean_sigma_m"]:.2f} m ({r["sigma_ratio_to_last_bin"]:.1f}x the '
                   f'last bin){cover}, read as {r["read_as"]}')
+    print(f'  in-range leads read as {metrics["in_range_read_as"]}')
     if 'ood_sigma_ratio' in metrics:
-        print(f'OOD / in-distribution mean sigma: {metrics["ood_sigma_ratio"]:.2f}x')
+        print(f'OOD / in-distribution mean sigma: {metrics["ood_sigma_ratio"]:.2f}x; '
+              f'OOD in-range leads read as {metrics["ood"]["in_range_read_as"]}')
     return 0
