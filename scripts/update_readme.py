@@ -3,6 +3,7 @@
     .venv/bin/python scripts/update_readme.py
 
 Blocks: <!-- perception:start/end --> from results/perception/metrics.json,
+<!-- long_range:start/end --> from results/perception_long_range/metrics.json,
 <!-- cases:start/end --> from results/RESULTS.md, <!-- batch:start/end --> from
 results/batch_*/results.json and results.md, <!-- bench:start/end --> from
 results/bench/*.json.
@@ -17,17 +18,37 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def perception_block() -> str:
-    m = json.loads((ROOT / 'results/perception/metrics.json').read_text())
+def _model_rows(m: dict) -> list[str]:
+    """Per-bin, censored-frame and member rows of one ``acc evaluate`` metrics file."""
     e = m['ensemble']
     rows = ['| distance | samples | RMSE [m] | RMSE / distance | mean sigma [m] | NLL '
             '| inside 1 sigma | inside 2 sigma | inside 3 sigma |',
             '|---|---|---|---|---|---|---|---|---|']
-    for key in ('1-5m', '5-10m', '10-15m', '15-20m', '20-25m', 'overall'):
+    for key in [k for k in e if k != 'overall'] + ['overall']:
         b = e[key]
         rows.append(f'| {key} | {b["count"]} | {b["rmse_m"]:.3f} | {b["rel_rmse"]:.1%} | '
                     f'{b["mean_sigma_m"]:.3f} | {b["nll"]:.3f} | {b["coverage_1sigma"]:.3f} | '
                     f'{b["coverage_2sigma"]:.3f} | {b["coverage_3sigma"]:.3f} |')
+    r_m = m.get('model_range_m', 25.0)
+    rows += ['', f'| frames (R = {r_m:g} m) | samples | P(d > R) >= 0.9 | mean sigma [m] '
+             '| sigma / last bin\'s | truth inside 3 sigma | read as in range / beyond / no '
+             'lead |', '|---|---|---|---|---|---|---|']
+    for name in ('beyond_range', 'no_lead'):
+        r = m.get(name, {})
+        if not r.get('count'):
+            continue
+        read = r['read_as']
+        lo_hi = r.get('true_range_m')
+        label = (f'lead at {lo_hi[0]:.0f}-{lo_hi[1]:.0f} m' if lo_hi else 'no lead')
+        cover = f'{r["coverage_3sigma"]:.3f}' if 'coverage_3sigma' in r else '-'
+        rows.append(f'| {label} | {r["count"]} | {r["share_p_beyond_ge_0.9"]:.3f} | '
+                    f'{r["mean_sigma_m"]:.2f} | {r["sigma_ratio_to_last_bin"]:.1f}x | {cover} | '
+                    f'{read["in_range"]:.3f} / {read["beyond_range"]:.3f} / '
+                    f'{read["no_lead"]:.3f} |')
+    if 'in_range_read_as' in m:
+        read = m['in_range_read_as']
+        rows.append(f'| lead in range | {e["overall"]["count"]} | | | | | {read["in_range"]:.3f} '
+                    f'/ {read["beyond_range"]:.3f} / {read["no_lead"]:.3f} |')
     rows += ['', '| member | RMSE [m] | mean sigma [m] | NLL | inside 1 sigma | inside 2 sigma |',
              '|---|---|---|---|---|---|']
     for name, mm in m['members'].items():
@@ -36,11 +57,25 @@ def perception_block() -> str:
                     f'{b["coverage_1sigma"]:.3f} | {b["coverage_2sigma"]:.3f} |')
     if 'ood' in m:
         o = m['ood']['ensemble']['overall']
+        read = m['ood'].get('in_range_read_as')
         rows += ['', f'Out of distribution (firetruck, HardRainSunset, same distances): RMSE '
                  f'{o["rmse_m"]:.2f} m, mean sigma {o["mean_sigma_m"]:.2f} m = '
                  f'**{m["ood_sigma_ratio"]:.1f}x** the in-distribution value, inside 1/2 sigma '
-                 f'{o["coverage_1sigma"]:.2f}/{o["coverage_2sigma"]:.2f}.']
-    return '\n'.join(rows)
+                 f'{o["coverage_1sigma"]:.2f}/{o["coverage_2sigma"]:.2f}'
+                 + (f'; read as in range / beyond / no lead {read["in_range"]:.3f} / '
+                    f'{read["beyond_range"]:.3f} / {read["no_lead"]:.3f}' if read else '')
+                 + '.']
+    return rows
+
+
+def perception_block() -> str:
+    m = json.loads((ROOT / 'results/perception/metrics.json').read_text())
+    return '\n'.join(_model_rows(m))
+
+
+def long_range_block() -> str:
+    m = json.loads((ROOT / 'results/perception_long_range/metrics.json').read_text())
+    return '\n'.join(_model_rows(m))
 
 
 def bench_block() -> str:
@@ -128,7 +163,8 @@ def batch_block() -> str:
 
 def main() -> int:
     text = (ROOT / 'README.md').read_text()
-    blocks = {'perception': perception_block, 'bench': bench_block,
+    blocks = {'perception': perception_block, 'long_range': long_range_block,
+              'bench': bench_block,
               'cases': cases_block, 'batch': batch_block}
     for name, fn in blocks.items():
         try:
