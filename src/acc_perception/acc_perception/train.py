@@ -219,7 +219,7 @@ def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
             loss_sum += float(loss.detach())
             if progress and step % 20 == 0:
                 progress(f'member {index} {arch} epoch {epoch + 1}/{cfg.epochs} '
-                         f'step {step + 1}/{steps_per_epoch} loss {float(loss):.3f}')
+                         f'step {step + 1}/{steps_per_epoch} loss {float(loss.detach()):.3f}')
         val_nll = _evaluate(member, pre, left, right, target, censor, val_idx, batch)
         log.epochs.append({'epoch': epoch + 1, 'train_nll': loss_sum / steps_per_epoch,
                            'val_nll': val_nll, 'seconds': time.perf_counter() - t0})
