@@ -151,3 +151,20 @@ def test_bad_fractions_are_refused() -> None:
                    {'beyond_max_distance_m': 20.0}):
         with pytest.raises(SimError):
             DatasetSpec(count=5, seed=0, **kwargs)  # type: ignore[arg-type]
+
+
+def test_a_finished_dataset_is_reused_by_later_code(tmp_path: Path) -> None:
+    """Rerunning the command of a finished dataset after the code version changed skips
+    it (its manifest keeps the version that wrote it); a partial one does not resume
+    under other code."""
+    generate(tmp_path / 'd', DatasetSpec(count=4, seed=1), workers=1)
+    mpath = tmp_path / 'd' / 'manifest.json'
+    manifest = json.loads(mpath.read_text())
+    manifest['settings']['code_version'] = '0.0.1+gold'
+    mpath.write_text(json.dumps(manifest))
+    generate(tmp_path / 'd', DatasetSpec(count=4, seed=1), workers=1)
+    assert load_dataset(tmp_path / 'd').manifest['settings']['code_version'] == '0.0.1+gold'
+    manifest['complete'] = False
+    mpath.write_text(json.dumps(manifest))
+    with pytest.raises(DatasetError, match='other settings'):
+        generate(tmp_path / 'd', DatasetSpec(count=4, seed=1), workers=1)

@@ -93,6 +93,16 @@ def _write_json(path: Path, obj: Any) -> None:
     os.replace(tmp, path)
 
 
+def _comparable(manifest: dict[str, Any], *, code: bool = True) -> dict[str, Any]:
+    """The manifest fields two generations must share to be the same dataset (without
+    the completion flag, and without the code version when ``code`` is False)."""
+    out = {k: v for k, v in manifest.items() if k != 'complete'}
+    if not code:
+        out['settings'] = {k: v for k, v in out.get('settings', {}).items()
+                           if k != 'code_version'}
+    return out
+
+
 class DatasetWriter:
     """Create or resume a dataset of ``capacity`` samples of size (height, width)."""
 
@@ -112,11 +122,17 @@ class DatasetWriter:
         mpath = self.path / 'manifest.json'
         if mpath.exists():
             old = json.loads(mpath.read_text())
-            if {k: v for k, v in old.items() if k != 'complete'} != {
-                    k: v for k, v in manifest.items() if k != 'complete'}:
+            if _comparable(old) != _comparable(manifest) and not (
+                    old.get('complete') and _comparable(old, code=False)
+                    == _comparable(manifest, code=False)):
+                # a finished dataset is reused by later code versions as it is (its
+                # manifest keeps the version that wrote it); a partial one resumes only
+                # with the code that started it
                 raise DatasetError(
                     f'{self.path} holds a dataset generated with other settings; '
                     'choose another directory or delete it')
+            if old.get('complete'):
+                manifest = old
             self.done = int(json.loads((self.path / 'progress.json').read_text())['done'])
             mode: Literal['r+', 'w+'] = 'r+'
         else:
