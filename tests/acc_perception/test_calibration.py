@@ -83,3 +83,30 @@ def test_manifest_round_trip_and_legacy_entry() -> None:
                 {'nodes_m': [1, 2], 'scales': [1]}, {'scales': [1]}, [1, 2]):
         with pytest.raises(CheckpointError):
             VarianceCalibration.from_manifest(bad)  # type: ignore[arg-type]
+
+
+def test_epistemic_scale_narrows_members_that_disagree_more_than_they_err() -> None:
+    """Members spread 1 m around a mean that errs by 0.3 m: no aleatoric scale can
+    narrow that, the pair fit finds e near (0.3 / 1)^2, and the calibrated coverage is
+    Gaussian again; apply() keeps the mixture mean and gives s alea + e epi."""
+    from acc_perception.model import mixture
+
+    rng = np.random.default_rng(4)
+    n = 20000
+    truth = rng.uniform(1, 25, n)
+    p = truth + 0.3 * rng.standard_normal(n)
+    offsets = np.array([-1.0, -0.5, 0.5, 1.0]) / np.sqrt(0.625)   # population std 1 m
+    means = p[None, :] + offsets[:, None]
+    variances = np.full((4, n), 0.01)
+    cal, rows = fit_per_distance(truth, means, variances, calibration_edges(1, 25))
+    for r in rows:
+        if r['hi_m'] <= 25:      # above, the few samples are those that err upwards
+            assert r['raw_epistemic_scale'] == pytest.approx(0.09, rel=0.25), r
+    m2, v2 = cal.apply(means, variances)
+    np.testing.assert_allclose(m2.mean(0), p, atol=1e-9)
+    import torch
+    mix = mixture(torch.from_numpy(m2), torch.from_numpy(v2))
+    s, e = cal.scale(p), cal.epistemic_scale(p)
+    np.testing.assert_allclose(mix.var_m2.numpy(), s * 0.01 + e * 1.0, rtol=1e-6)
+    inside = np.abs(truth - p) <= np.sqrt(mix.var_m2.numpy())
+    assert 0.64 <= inside.mean() <= 0.72

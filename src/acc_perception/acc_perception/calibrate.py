@@ -34,9 +34,11 @@ def calibrate_cli(args: Any) -> int:
         **cal.to_manifest(), 'bins': rows, 'global_scale': global_scale,
         'dataset': ds.manifest, 'dataset_path': str(args.data),
         'method': 'per predicted-distance bin: max likelihood of N(p, s * mean sigma_i^2 '
-                  '+ var p_i), log s smoothed (0.2, 0.6, 0.2) and interpolated in p'}
+                  '+ e * var p_i), log s and log e smoothed (0.2, 0.6, 0.2) and '
+                  'interpolated in p'}
     (ckpt / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True))
     print(json.dumps({'checkpoint': str(ckpt), 'nodes_m': [round(n, 2) for n in cal.nodes_m],
                       'scales': [round(s, 4) for s in cal.scales],
+                      'epistemic_scales': [round(e, 4) for e in cal.epistemic_scales or ()],
                       'global_scale': global_scale}))
     return 0

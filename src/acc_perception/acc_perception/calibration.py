@@ -3,10 +3,14 @@
 The members' variances are not equally wrong at every distance: measured on the
 shipped default model before this calibration existed, the 1 sigma coverage was 0.94
 at 1-5 m (too wide) and 0.59 at 15-25 m (too narrow), so one global scale cannot fix
-both. The calibration therefore multiplies every member's sigma_i^2 by s(p), a scale
-that depends on the ensemble's predicted distance p (the mixture mean, which the scale
-does not change), before the mixture of Eq. (8); the members' disagreement (the
-epistemic part) is left as it is.
+both. The calibration therefore scales both parts of the mixture variance of Eq. (8)
+by factors that depend on the ensemble's predicted distance p (the mixture mean, which
+the calibration does not change): every member's sigma_i^2 by s(p) (the aleatoric
+part) and every member's deviation p_i - p from the mixture mean by sqrt(e(p)) (the
+epistemic part, the members' disagreement, which then becomes e(p) var_i p_i). Scaling
+the aleatoric part alone, as the global fit of earlier versions did, cannot narrow a
+bin whose members disagree more than they err (measured on the long-range model at
+1-30 m: 1 sigma coverage 0.81-0.86 with s at 0.03).
 
 s(p) is fitted on a calibration set of its own (neither training nor test data):
 
@@ -14,16 +18,16 @@ s(p) is fitted on a calibration set of its own (neither training nor test data):
    evaluation bins inside the range R, then R-1.5R, 1.5R-2R, 2R-3R and beyond), using
    every sample with a known true distance (far leads included: the simulator knows
    their distance even though training only saw "d > R"; empty frames have none);
-2. in each bin holding at least ``min_count`` samples, the scale that maximises the
-   Gaussian likelihood of N(p, s * mean_i sigma_i^2 + var_i p_i) (the global fit of
-   earlier versions, per bin);
-3. log s is smoothed across neighbouring bins (weights 0.2, 0.6, 0.2) and interpolated
-   linearly in p between the bins' median predictions, held flat beyond the first and
-   the last.
+2. in each bin holding at least ``min_count`` samples, the pair (s, e) that maximises
+   the Gaussian likelihood of N(p, s mean_i sigma_i^2 + e var_i p_i) on a log grid;
+3. log s and log e are smoothed across neighbouring bins (weights 0.2, 0.6, 0.2) and
+   interpolated linearly in p between the bins' median predictions, held flat beyond
+   the first and the last.
 
 The result is stored in the checkpoint manifest's ``calibration`` entry and applied by
-:class:`~acc_perception.inference.HeadwayEstimator`. A manifest holding only the former
-``variance_scale`` still loads, as a constant scale.
+:class:`~acc_perception.inference.HeadwayEstimator` (:meth:`VarianceCalibration.apply`).
+A manifest holding only the former ``variance_scale`` still loads, as a constant s with
+e = 1, and one without ``epistemic_scales`` has e = 1.
 """
 
 from __future__ import annotations
@@ -39,7 +43,9 @@ from acc_perception.errors import CheckpointError
 
 Array = npt.NDArray[np.float64]
 SCALE_GRID = np.exp(np.linspace(math.log(0.02), math.log(50.0), 1201))
-"""Candidate scales of the likelihood fit (log-spaced)."""
+"""Candidate scales of the one-scale likelihood fit (log-spaced)."""
+PAIR_GRID = np.exp(np.linspace(math.log(0.01), math.log(100.0), 161))
+"""Candidate values of s and of e in the per-bin fit (log-spaced, 2.5 % apart)."""
 SMOOTHING = (0.2, 0.6, 0.2)
 """Weights of (previous, own, next) bin in the smoothing of log s."""
 
@@ -72,12 +78,31 @@ def fit_variance_scale(truth: Array, means: Array, variances: Array) -> float:
     return float(SCALE_GRID[int(np.argmin(nll))])
 
 
+def fit_scale_pair(truth: Array, means: Array, variances: Array) -> tuple[float, float]:
+    """The (s, e) maximising the likelihood of N(p, s * aleatoric + e * epistemic) on
+    :data:`PAIR_GRID` (means and variances (n, N), truth (N,))."""
+    p = means.mean(0)
+    alea = variances.mean(0)
+    epi = ((means - p) ** 2).mean(0)
+    err2 = (truth - p) ** 2
+    best, arg = math.inf, (1.0, 1.0)
+    for e in PAIR_GRID:
+        total = PAIR_GRID[:, None] * alea[None, :] + e * epi[None, :] + 1e-12
+        nll = np.mean(np.log(total) + err2[None, :] / total, axis=1)
+        i = int(np.argmin(nll))
+        if nll[i] < best:
+            best, arg = float(nll[i]), (float(PAIR_GRID[i]), float(e))
+    return arg
+
+
 @dataclass(frozen=True)
 class VarianceCalibration:
-    """s(p): member-variance scale as a function of the predicted distance p [m]."""
+    """s(p) and e(p): the aleatoric and epistemic scales as functions of the predicted
+    distance p [m] (module docstring)."""
 
     nodes_m: tuple[float, ...]
     scales: tuple[float, ...]
+    epistemic_scales: tuple[float, ...] | None = None    # None: e = 1
 
     def __post_init__(self) -> None:
         """Validate: as many nodes as scales, nodes increasing, scales finite and > 0.
@@ -86,17 +111,35 @@ class VarianceCalibration:
             CheckpointError: otherwise (it comes from a manifest).
         """
         nodes, scales = np.asarray(self.nodes_m, float), np.asarray(self.scales, float)
-        if (nodes.size == 0 or nodes.shape != scales.shape or not np.all(np.isfinite(nodes))
-                or not np.all(np.diff(nodes) > 0) or not np.all(np.isfinite(scales))
-                or not np.all(scales > 0)):
+        epi = scales if self.epistemic_scales is None else np.asarray(self.epistemic_scales,
+                                                                      float)
+        if (nodes.size == 0 or nodes.shape != scales.shape or epi.shape != scales.shape
+                or not np.all(np.isfinite(nodes)) or not np.all(np.diff(nodes) > 0)
+                or not np.all(np.isfinite(scales)) or not np.all(scales > 0)
+                or not np.all(np.isfinite(epi)) or not np.all(epi > 0)):
             raise CheckpointError(f'calibration: need increasing finite nodes and finite '
-                                  f'positive scales of equal length, got {self.nodes_m} '
-                                  f'and {self.scales}')
+                                  f'positive scales of equal length, got {self.nodes_m}, '
+                                  f'{self.scales} and {self.epistemic_scales}')
 
     def scale(self, mean_m: npt.ArrayLike) -> Array:
         """s at predicted distances ``mean_m`` (log-linear between nodes, flat outside)."""
         log_s = np.interp(np.asarray(mean_m, float), self.nodes_m, np.log(self.scales))
         return np.asarray(np.exp(log_s), np.float64)
+
+    def epistemic_scale(self, mean_m: npt.ArrayLike) -> Array:
+        """e at predicted distances ``mean_m`` (as :meth:`scale`; 1 when not fitted)."""
+        if self.epistemic_scales is None:
+            return np.ones_like(np.asarray(mean_m, float))
+        log_e = np.interp(np.asarray(mean_m, float), self.nodes_m,
+                          np.log(self.epistemic_scales))
+        return np.asarray(np.exp(log_e), np.float64)
+
+    def apply(self, means: Array, variances: Array) -> tuple[Array, Array]:
+        """Calibrated member means and variances (n, B): variances times s(p), each
+        member's deviation from the mixture mean p times sqrt(e(p)); p is unchanged."""
+        p = means.mean(0)
+        return (p + np.sqrt(self.epistemic_scale(p)) * (means - p),
+                variances * self.scale(p))
 
     @classmethod
     def constant(cls, scale: float) -> VarianceCalibration:
@@ -117,22 +160,27 @@ class VarianceCalibration:
             raise CheckpointError(f'calibration entry must be a mapping, got {entry!r}')
         try:
             if 'nodes_m' in entry:
+                epi = entry.get('epistemic_scales')
                 return cls(tuple(float(v) for v in entry['nodes_m']),
-                           tuple(float(v) for v in entry['scales']))
+                           tuple(float(v) for v in entry['scales']),
+                           None if epi is None else tuple(float(v) for v in epi))
             return cls.constant(float(entry['variance_scale']))
         except (KeyError, TypeError, ValueError) as exc:
             raise CheckpointError(f'calibration entry is malformed ({exc})') from exc
 
     def to_manifest(self) -> dict[str, Any]:
         """The fields the manifest stores."""
-        return {'nodes_m': list(self.nodes_m), 'scales': list(self.scales)}
+        out: dict[str, Any] = {'nodes_m': list(self.nodes_m), 'scales': list(self.scales)}
+        if self.epistemic_scales is not None:
+            out['epistemic_scales'] = list(self.epistemic_scales)
+        return out
 
 
 def fit_per_distance(truth: Array, means: Array, variances: Array,
                      edges: tuple[float, ...], *, min_count: int = 40
                      ) -> tuple[VarianceCalibration, list[dict[str, float]]]:
-    """Fit s(p) (module docstring) and return it with one record per fitted bin
-    (edges, count, median p, raw and smoothed scale).
+    """Fit s(p) and e(p) (module docstring) and return them with one record per fitted
+    bin (edges, count, median p, raw and smoothed scales).
 
     ``truth`` may hold +inf (no lead): such samples carry no distance and are left out.
 
@@ -147,23 +195,31 @@ def fit_per_distance(truth: Array, means: Array, variances: Array,
         sel = (p >= lo) & (p < hi)
         if int(sel.sum()) < min_count:
             continue
+        s_raw, e_raw = fit_scale_pair(truth[sel], means[:, sel], variances[:, sel])
         rows.append({'lo_m': lo, 'hi_m': hi, 'count': int(sel.sum()),
-                     'node_m': float(np.median(p[sel])),
-                     'raw_scale': fit_variance_scale(truth[sel], means[:, sel],
-                                                     variances[:, sel])})
+                     'node_m': float(np.median(p[sel])), 'raw_scale': s_raw,
+                     'raw_epistemic_scale': e_raw})
     if not rows:
         raise ValueError(f'no distance bin holds {min_count} calibration samples')
-    log_s = np.log([r['raw_scale'] for r in rows])
-    smooth = np.empty_like(log_s)
-    w_prev, w_own, w_next = SMOOTHING
-    for i in range(len(log_s)):
-        num, den = w_own * log_s[i], w_own
-        if i > 0:
-            num, den = num + w_prev * log_s[i - 1], den + w_prev
-        if i + 1 < len(log_s):
-            num, den = num + w_next * log_s[i + 1], den + w_next
-        smooth[i] = num / den
-    for r, s in zip(rows, smooth, strict=True):
-        r['scale'] = float(math.exp(s))
-    cal = VarianceCalibration(tuple(r['node_m'] for r in rows), tuple(r['scale'] for r in rows))
+    for key in ('scale', 'epistemic_scale'):
+        for r, v in zip(rows, _smooth_log([r[f'raw_{key}'] for r in rows]), strict=True):
+            r[key] = v
+    cal = VarianceCalibration(tuple(r['node_m'] for r in rows), tuple(r['scale'] for r in rows),
+                              tuple(r['epistemic_scale'] for r in rows))
     return cal, rows
+
+
+def _smooth_log(values: list[float]) -> list[float]:
+    """Values smoothed in log space with the :data:`SMOOTHING` weights (renormalised at
+    the ends)."""
+    logs = np.log(values)
+    w_prev, w_own, w_next = SMOOTHING
+    out = []
+    for i in range(len(logs)):
+        num, den = w_own * logs[i], w_own
+        if i > 0:
+            num, den = num + w_prev * logs[i - 1], den + w_prev
+        if i + 1 < len(logs):
+            num, den = num + w_next * logs[i + 1], den + w_next
+        out.append(float(math.exp(num / den)))
+    return out

@@ -215,9 +215,9 @@ class HeadwayEstimator:
         with torch.inference_mode(), torch.autocast(self.device.type, dtype=torch.bfloat16,
                                                     enabled=self.use_bf16):
             means, variances = self._run(lt, rt)
-        means, variances = means.float().cpu(), variances.float().cpu()
-        scale = torch.from_numpy(self.calibration.scale(means.mean(0).double().numpy()))
-        return means, variances * scale.float()[None, :]
+        m, v = self.calibration.apply(means.double().cpu().numpy(),
+                                      variances.double().cpu().numpy())
+        return torch.from_numpy(m).float(), torch.from_numpy(v).float()
 
     def estimate(self, left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8]) -> PairEstimate:
         """Estimate the headway from one (H, W, 3) uint8 RGB pair."""
