@@ -146,3 +146,47 @@ def test_named_checkpoints_resolve(tmp_path: Path) -> None:
     assert resolve_checkpoint('compact_inrange').name == 'compact_inrange'
     with pytest.raises(CheckpointError, match='compact, long_range, compact_inrange'):
         resolve_checkpoint('huge')
+
+
+def test_constant_nll_is_the_best_constant_gaussian() -> None:
+    """For exact labels uniform on [1, 25] the best constant Gaussian is their mean and
+    spread: its NLL is log var + 1 (Prop. 1's scale), which a member must beat."""
+    import math
+
+    import numpy as np
+
+    from acc_perception.train import constant_nll
+
+    rng = np.random.default_rng(0)
+    target = torch.from_numpy(rng.uniform(1, 25, 5000)).float()
+    censor = torch.full_like(target, float('nan'))
+    idx = np.arange(5000)
+    got = constant_nll(target, censor, idx[:4000], idx[4000:])
+    assert got == pytest.approx(math.log(24 ** 2 / 12) + 1, abs=0.1)   # 1,000 val samples
+
+
+def test_a_collapsed_member_is_retrained(tmp_path: Path,
+                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """train_member starts a new initialisation (attempt 1, recorded in state.json)
+    when an attempt collapses, and gives up with a TrainingError after MAX_ATTEMPTS."""
+    from acc_perception import train as train_mod
+    from acc_perception.errors import TrainingError
+    from acc_perception.model import Member
+
+    calls: list[int] = []
+
+    def fake(index: int, arch: str, cfg: object, left: object, right: object,
+             target: object, censor: object, work: Path, attempt: int,
+             progress: object) -> Member | None:
+        calls.append(attempt)
+        return Member(arch) if attempt == 1 else None
+
+    monkeypatch.setattr(train_mod, '_train_attempt', fake)
+    t = torch.zeros(4)
+    cfg = config_for('compact')
+    train_mod.train_member(0, 'alexnet_compact', cfg, t, t, t, tmp_path / 'm')
+    assert calls == [0, 1]
+    assert json.loads((tmp_path / 'm' / 'state.json').read_text())['attempt'] == 1
+    monkeypatch.setattr(train_mod, '_train_attempt', lambda *a, **k: None)
+    with pytest.raises(TrainingError, match='collapsed in all 3'):
+        train_mod.train_member(0, 'alexnet_compact', cfg, t, t, t, tmp_path / 'n')

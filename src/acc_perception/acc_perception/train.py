@@ -100,6 +100,7 @@ class MemberLog:
     best_val_nll: float = math.inf
     best_epoch: int = -1
     done: bool = False
+    attempt: int = 0
 
 
 def resize_dataset(ds: Dataset, size: ImageSize, *,
@@ -150,18 +151,96 @@ def _evaluate(member: Member, pre: Preprocess, left: torch.Tensor, right: torch.
     return total / max(count, 1)
 
 
+MAX_ATTEMPTS = 3
+"""Initialisations a member gets before training gives up on it (:func:`train_member`)."""
+
+
 def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
                  right: torch.Tensor, target: torch.Tensor, work: Path, *,
                  censor: torch.Tensor | None = None,
                  progress: Callable[[str], None] | None = None) -> Member:
     """Train (or resume) member ``index`` and return it with its best weights.
 
-    ``censor`` (:func:`censoring`; None: every label exact) marks censored labels."""
+    ``censor`` (:func:`censoring`; None: every label exact) marks censored labels.
+
+    A member that has collapsed, its validation NLL after the first epoch less than
+    :data:`COLLAPSE_MARGIN` better than that of the best constant Gaussian for the
+    training labels (:func:`constant_nll`: a network that answers every pair alike),
+    is trained again from a new initialisation and shuffle, with the
+    learning rate warmed up linearly over that first epoch, up to :data:`MAX_ATTEMPTS`
+    times. Seen once: the compact AlexNet (no batch norm) on the censored default set,
+    where the first steps' gradient comes mostly from the empty frames' labels, far
+    above the initial prediction. The first attempt is the recipe as it always was, so
+    members that train normally are unchanged; the attempts are logged in
+    ``state.json`` and the manifest. Runs with ``max_steps_per_epoch`` (smoke tests)
+    are not checked.
+
+    Raises:
+        TrainingError: when every attempt collapsed.
+    """
     if censor is None:
         censor = torch.full_like(target, float('nan'))
     work.mkdir(parents=True, exist_ok=True)
     state_path = work / 'state.json'
-    torch.manual_seed(cfg.seed * 1000 + index)
+    attempt = 0
+    if state_path.exists():
+        attempt = int(json.loads(state_path.read_text()).get('attempt', 0))
+    while True:
+        member = _train_attempt(index, arch, cfg, left, right, target, censor, work, attempt,
+                                progress)
+        if member is not None:
+            return member
+        if attempt + 1 >= MAX_ATTEMPTS:
+            raise TrainingError(f'member {index} ({arch}) collapsed in all {MAX_ATTEMPTS} '
+                                'initialisations')
+        if progress:
+            progress(f'member {index} {arch}: collapsed (attempt {attempt + 1}); '
+                     'new initialisation with a warm-up')
+        attempt += 1
+        for name in ('best.safetensors', 'last.safetensors'):
+            (work / name).unlink(missing_ok=True)
+        state_path.write_text(json.dumps({'arch': arch, 'attempt': attempt, 'epochs': [],
+                                          'best_val_nll': math.inf, 'best_epoch': -1,
+                                          'done': False}))
+
+
+COLLAPSE_MARGIN = 0.5
+"""How much better than the best constant predictor a member's first-epoch validation
+NLL must be not to count as collapsed (Prop. 1's scale)."""
+
+
+def constant_nll(target: torch.Tensor, censor: torch.Tensor, train_idx: np.ndarray,
+                 val_idx: np.ndarray) -> float:
+    """Validation NLL of the best constant Gaussian N(m, s^2) for the training labels,
+    censored ones included (m and s on a grid): what a member that answers every pair
+    alike reaches at best."""
+    tr, vi = torch.from_numpy(train_idx), torch.from_numpy(val_idx)
+    exact = target[tr][torch.isnan(censor[tr])]
+    lo, hi = float(exact.min()), float(exact.max())
+    means = torch.linspace(lo, 4.0 * hi, 121)
+    sigmas = torch.exp(torch.linspace(math.log(0.1 * (hi - lo) + 1e-3),
+                                      math.log(4.0 * hi + 1e-3), 61))
+    sub = tr[torch.randperm(len(tr), generator=torch.Generator().manual_seed(0))[:4000]]
+    t, c = target[sub].cpu(), censor[sub].cpu()
+    best, arg = math.inf, (lo, hi)
+    for m in means:
+        for sd in sigmas:
+            val = float(headway_nll(m.expand(len(t)), (sd * sd).expand(len(t)), t, c))
+            if val < best:
+                best, arg = val, (float(m), float(sd))
+    m, sd = arg
+    n = len(vi)
+    return float(headway_nll(torch.full((n,), m), torch.full((n,), sd * sd),
+                             target[vi].cpu(), censor[vi].cpu()))
+
+
+def _train_attempt(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
+                   right: torch.Tensor, target: torch.Tensor, censor: torch.Tensor,
+                   work: Path, attempt: int,
+                   progress: Callable[[str], None] | None) -> Member | None:
+    """One initialisation of :func:`train_member`; None when it collapsed."""
+    state_path = work / 'state.json'
+    torch.manual_seed(cfg.seed * 1000 + index + 7919 * attempt)
     device = torch.device(cfg.device or ('cuda' if torch.cuda.is_available() else 'cpu'))
     member = Member(arch).to(memory_format=torch.channels_last)
     train_idx, val_idx = member_split(len(target), cfg.seed, index, cfg.val_fraction)
@@ -173,16 +252,21 @@ def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
     member.set_target_scale(float(tr.mean()), float(tr.std()))
     member.to(device)
     pre = Preprocess(cfg.image_size).to(device)
+    # a capped epoch (a smoke run) is too short to judge: no collapse check then
+    collapse_nll = (-math.inf if cfg.max_steps_per_epoch
+                    else constant_nll(target, censor, train_idx, val_idx))
     target, censor = target.to(device), censor.to(device)
     batch = cfg.batch_sizes.get(arch, 64)
     opt = torch.optim.SGD(member.parameters(), lr=cfg.lr, momentum=cfg.momentum)
-    log = MemberLog(arch)
-    if state_path.exists():
+    log = MemberLog(arch, attempt=attempt)
+    if state_path.exists() and json.loads(state_path.read_text()).get('epochs'):
         saved = json.loads(state_path.read_text())
         if saved.get('arch') != arch:
             raise TrainingError(f'{work}: holds member {saved.get("arch")!r}, not {arch!r}')
         log = MemberLog(arch, saved['epochs'], saved['best_val_nll'], saved['best_epoch'],
-                        saved['done'])
+                        saved['done'], int(saved.get('attempt', 0)))
+        if log.epochs and log.epochs[0]['val_nll'] > collapse_nll - COLLAPSE_MARGIN:
+            return None
         if log.done:
             member.load_state_dict(load_file(str(work / 'best.safetensors')))
             return member.cpu()
@@ -198,13 +282,17 @@ def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
     total_steps = steps_per_epoch * cfg.epochs
     for epoch in range(len(log.epochs), cfg.epochs):
         member.train()
-        order = np.random.default_rng([cfg.seed, index, epoch]).permutation(train_idx)
+        order = np.random.default_rng(
+            [cfg.seed, index, epoch, *([attempt] if attempt else [])]).permutation(train_idx)
         t0, loss_sum = time.perf_counter(), 0.0
         for step in range(steps_per_epoch):
-            if cfg.lr_schedule == 'cosine':
-                k = epoch * steps_per_epoch + step
-                for g in opt.param_groups:
-                    g['lr'] = 0.5 * cfg.lr * (1 + math.cos(math.pi * k / total_steps))
+            k = epoch * steps_per_epoch + step
+            lr = (0.5 * cfg.lr * (1 + math.cos(math.pi * k / total_steps))
+                  if cfg.lr_schedule == 'cosine' else cfg.lr)
+            if attempt and epoch == 0:
+                lr *= (step + 1) / steps_per_epoch        # a retry warms up
+            for g in opt.param_groups:
+                g['lr'] = lr
             b = torch.from_numpy(order[step * batch:(step + 1) * batch])
             mean, var = member(pre(left[b].to(device)), pre(right[b].to(device)))
             bd = b.to(device)
@@ -240,6 +328,8 @@ def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
             progress(f'member {index} {arch} epoch {epoch + 1}: train NLL '
                      f'{log.epochs[-1]["train_nll"]:.3f} val NLL {val_nll:.3f} '
                      f'({log.epochs[-1]["seconds"]:.0f}s)')
+        if epoch == 0 and val_nll > collapse_nll - COLLAPSE_MARGIN:
+            return None
     member.load_state_dict(load_file(str(work / 'best.safetensors')))
     return member.cpu()
 
