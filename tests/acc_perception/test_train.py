@@ -170,7 +170,7 @@ def test_a_collapsed_member_is_retrained(tmp_path: Path,
     """train_member starts a new initialisation (attempt 1, recorded in state.json)
     when an attempt collapses, and gives up with a TrainingError after MAX_ATTEMPTS."""
     from acc_perception import train as train_mod
-    from acc_perception.errors import TrainingError
+    from acc_perception.errors import MemberCollapsedError
     from acc_perception.model import Member
 
     calls: list[int] = []
@@ -188,5 +188,32 @@ def test_a_collapsed_member_is_retrained(tmp_path: Path,
     assert calls == [0, 1]
     assert json.loads((tmp_path / 'm' / 'state.json').read_text())['attempt'] == 1
     monkeypatch.setattr(train_mod, '_train_attempt', lambda *a, **k: None)
-    with pytest.raises(TrainingError, match='collapsed in all 3'):
+    with pytest.raises(MemberCollapsedError, match='collapsed in all 3'):
         train_mod.train_member(0, 'alexnet_compact', cfg, t, t, t, tmp_path / 'n')
+
+
+def test_a_member_that_never_trains_is_left_out(tiny_dataset: Path, tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """A member collapsing in every initialisation is named in the manifest and left
+    out; the others keep their indices (seeds, splits); none left is an error."""
+    from acc_perception import train as train_mod
+    from acc_perception.errors import MemberCollapsedError, TrainingError
+
+    real = train_mod.train_member
+
+    def flaky(index: int, arch: str, *args: object, **kwargs: object) -> object:
+        if arch == 'alexnet_compact':
+            raise MemberCollapsedError(f'member {index} ({arch}) collapsed in all 3 '
+                                       'initialisations')
+        return real(index, arch, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(train_mod, 'train_member', flaky)
+    cfg = config_for('compact', epochs=1, max_steps_per_epoch=1)
+    out = train_ensemble(tiny_dataset, tmp_path / 'c', cfg,
+                         members=('resnet_compact', 'alexnet_compact', 'vgg_compact'))
+    _ens, manifest = load_checkpoint(out)
+    assert manifest['archs'] == ['resnet_compact', 'vgg_compact']
+    assert manifest['excluded_members'][0]['arch'] == 'alexnet_compact'
+    assert (tmp_path / 'c' / 'work' / 'member_2').exists()        # vgg kept index 2
+    with pytest.raises(TrainingError, match='no member trained'):
+        train_ensemble(tiny_dataset, tmp_path / 'd', cfg, members=('alexnet_compact',))

@@ -27,15 +27,15 @@ def calibrate_cli(args: Any) -> int:
     ds = load_dataset(args.data)
     means, variances = predict_dataset(estimator, ds)
     truth = np.asarray(ds.headway_m, np.float64)
-    cal, rows = fit_per_distance(truth, means, variances, calibration_edges(lo, hi))
+    cal, rows = fit_per_distance(truth, means, variances, calibration_edges(lo, hi), range_m=hi)
     known = np.isfinite(truth)
     global_scale = fit_variance_scale(truth[known], means[:, known], variances[:, known])
     manifest['calibration'] = {
         **cal.to_manifest(), 'bins': rows, 'global_scale': global_scale,
         'dataset': ds.manifest, 'dataset_path': str(args.data),
         'method': 'per predicted-distance bin: max likelihood of N(p, s * mean sigma_i^2 '
-                  '+ e * var p_i), log s and log e smoothed (0.2, 0.6, 0.2) and '
-                  'interpolated in p'}
+                  '+ e * var p_i), log s and log e smoothed (0.2, 0.6, 0.2) on each side '
+                  'of the range and interpolated in p'}
     (ckpt / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True))
     print(json.dumps({'checkpoint': str(ckpt), 'nodes_m': [round(n, 2) for n in cal.nodes_m],
                       'scales': [round(s, 4) for s in cal.scales],

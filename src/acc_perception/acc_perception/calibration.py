@@ -20,9 +20,11 @@ s(p) is fitted on a calibration set of its own (neither training nor test data):
    their distance even though training only saw "d > R"; empty frames have none);
 2. in each bin holding at least ``min_count`` samples, the pair (s, e) that maximises
    the Gaussian likelihood of N(p, s mean_i sigma_i^2 + e var_i p_i) on a log grid;
-3. log s and log e are smoothed across neighbouring bins (weights 0.2, 0.6, 0.2) and
-   interpolated linearly in p between the bins' median predictions, held flat beyond
-   the first and the last.
+3. log s and log e are smoothed across neighbouring bins (weights 0.2, 0.6, 0.2), but
+   not across R: inside the range and beyond it are two regimes (a distance, and "d >
+   R"), and smoothing across the edge widened the last in-range bin (measured on the
+   default model: 1 sigma coverage 0.81 at 20-25 m); then interpolated linearly in p
+   between the bins' median predictions, held flat beyond the first and the last.
 
 The result is stored in the checkpoint manifest's ``calibration`` entry and applied by
 :class:`~acc_perception.inference.HeadwayEstimator` (:meth:`VarianceCalibration.apply`).
@@ -177,12 +179,14 @@ class VarianceCalibration:
 
 
 def fit_per_distance(truth: Array, means: Array, variances: Array,
-                     edges: tuple[float, ...], *, min_count: int = 40
+                     edges: tuple[float, ...], *, min_count: int = 40,
+                     range_m: float = math.inf
                      ) -> tuple[VarianceCalibration, list[dict[str, float]]]:
     """Fit s(p) and e(p) (module docstring) and return them with one record per fitted
     bin (edges, count, median p, raw and smoothed scales).
 
     ``truth`` may hold +inf (no lead): such samples carry no distance and are left out.
+    Bins below and above ``range_m`` are smoothed separately.
 
     Raises:
         ValueError: when no bin holds ``min_count`` samples with a known distance.
@@ -201,9 +205,13 @@ def fit_per_distance(truth: Array, means: Array, variances: Array,
                      'raw_epistemic_scale': e_raw})
     if not rows:
         raise ValueError(f'no distance bin holds {min_count} calibration samples')
-    for key in ('scale', 'epistemic_scale'):
-        for r, v in zip(rows, _smooth_log([r[f'raw_{key}'] for r in rows]), strict=True):
-            r[key] = v
+    inside = [r for r in rows if r['hi_m'] <= range_m]
+    beyond = [r for r in rows if r['hi_m'] > range_m]
+    for group in (inside, beyond):
+        for key in ('scale', 'epistemic_scale'):
+            smooth = _smooth_log([r[f'raw_{key}'] for r in group]) if group else []
+            for r, v in zip(group, smooth, strict=True):
+                r[key] = v
     cal = VarianceCalibration(tuple(r['node_m'] for r in rows), tuple(r['scale'] for r in rows),
                               tuple(r['epistemic_scale'] for r in rows))
     return cal, rows

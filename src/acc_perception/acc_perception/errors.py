@@ -17,3 +17,7 @@ class CheckpointError(PerceptionError):
 
 class TrainingError(PerceptionError):
     """Training cannot start or resume (bad data, mismatched resume state)."""
+
+
+class MemberCollapsedError(TrainingError):
+    """An ensemble member collapsed in every initialisation it was given."""

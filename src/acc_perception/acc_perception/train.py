@@ -33,7 +33,7 @@ from acc_msgs_py.dataset import LABEL_BEYOND_RANGE, LABEL_NO_LEAD, Dataset, load
 from acc_msgs_py.version import code_version
 from acc_perception.backbones import PAPER_BATCH_SIZES, Preset, architectures
 from acc_perception.checkpoint import save_checkpoint
-from acc_perception.errors import TrainingError
+from acc_perception.errors import MemberCollapsedError, TrainingError
 from acc_perception.model import Ensemble, ImageSize, Member, Preprocess, headway_nll
 
 
@@ -176,7 +176,7 @@ def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
     are not checked.
 
     Raises:
-        TrainingError: when every attempt collapsed.
+        MemberCollapsedError: when every attempt collapsed.
     """
     if censor is None:
         censor = torch.full_like(target, float('nan'))
@@ -191,8 +191,8 @@ def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
         if member is not None:
             return member
         if attempt + 1 >= MAX_ATTEMPTS:
-            raise TrainingError(f'member {index} ({arch}) collapsed in all {MAX_ATTEMPTS} '
-                                'initialisations')
+            raise MemberCollapsedError(f'member {index} ({arch}) collapsed in all '
+                                       f'{MAX_ATTEMPTS} initialisations')
         if progress:
             progress(f'member {index} {arch}: collapsed (attempt {attempt + 1}); '
                      'new initialisation with a warm-up')
@@ -253,7 +253,7 @@ def _train_attempt(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
     member.to(device)
     pre = Preprocess(cfg.image_size).to(device)
     # a capped epoch (a smoke run) is too short to judge: no collapse check then
-    collapse_nll = (-math.inf if cfg.max_steps_per_epoch
+    collapse_nll = (math.inf if cfg.max_steps_per_epoch
                     else constant_nll(target, censor, train_idx, val_idx))
     target, censor = target.to(device), censor.to(device)
     batch = cfg.batch_sizes.get(arch, 64)
@@ -337,24 +337,46 @@ def _train_attempt(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
 def train_ensemble(data_dir: Path | str, out: Path | str, cfg: TrainConfig, *,
                    members: tuple[str, ...] | None = None,
                    progress: Callable[[str], None] | None = None) -> Path:
-    """Train every member of ``cfg.preset`` on ``data_dir`` and write the checkpoint."""
+    """Train every member of ``cfg.preset`` on ``data_dir`` and write the checkpoint.
+
+    A member that collapses in every initialisation (:func:`train_member`) is left out
+    of the ensemble and named in the manifest (``excluded_members``) and the progress;
+    the others keep their index, so their seeds and splits are those of the full
+    ensemble.
+
+    Raises:
+        TrainingError: for bad data, a mismatched resume state, or when no member
+            trained.
+    """
     out = Path(out)
     ds = load_dataset(data_dir)
     archs = members or cfg.members
     left, right = resize_dataset(ds, cfg.image_size)
     target = torch.from_numpy(np.ascontiguousarray(ds.headway_m)).float()
     censor = censoring(ds)
-    ensemble = Ensemble(archs, cfg.image_size)
-    logs = []
+    trained: list[tuple[str, Member]] = []
+    logs, excluded = [], []
     for i, arch in enumerate(archs):
-        trained = train_member(i, arch, cfg, left, right, target, out / 'work' / f'member_{i}',
-                               censor=censor, progress=progress)
-        ensemble.members[i].load_state_dict(trained.state_dict())
-        logs.append(json.loads((out / 'work' / f'member_{i}' / 'state.json').read_text()))
+        work = out / 'work' / f'member_{i}'
+        try:
+            member = train_member(i, arch, cfg, left, right, target, work, censor=censor,
+                                  progress=progress)
+        except MemberCollapsedError as exc:
+            excluded.append({'index': i, 'arch': arch, 'reason': str(exc)})
+            if progress:
+                progress(f'{exc}: left out of the ensemble')
+            continue
+        trained.append((arch, member))
+        logs.append(json.loads((work / 'state.json').read_text()))
+    if not trained:
+        raise TrainingError('no member trained: every one collapsed')
+    ensemble = Ensemble([a for a, _m in trained], cfg.image_size)
+    for slot, (_arch, member) in zip(ensemble.members, trained, strict=True):
+        slot.load_state_dict(member.state_dict())
     info: dict[str, Any] = {
         'preset': cfg.preset, 'seed': cfg.seed, 'code_version': code_version(),
         'train_config': asdict(cfg), 'dataset': ds.manifest, 'dataset_path': str(data_dir),
-        'training_logs': logs,
+        'training_logs': logs, 'excluded_members': excluded,
     }
     save_checkpoint(ensemble.eval(), out, info=info,
                     dtype=getattr(torch, cfg.weight_storage))
