@@ -110,3 +110,18 @@ def test_epistemic_scale_narrows_members_that_disagree_more_than_they_err() -> N
     np.testing.assert_allclose(mix.var_m2.numpy(), s * 0.01 + e * 1.0, rtol=1e-6)
     inside = np.abs(truth - p) <= np.sqrt(mix.var_m2.numpy())
     assert 0.64 <= inside.mean() <= 0.72
+
+
+def test_no_smoothing_or_interpolation_across_the_range() -> None:
+    """With the range given, the last in-range bin keeps its own scale up to R and the
+    first beyond-range bin's applies just past it."""
+    truth, means, variances = synthetic(40000, 3)
+    cal, rows = fit_per_distance(truth, means, variances, calibration_edges(1, 25),
+                                 range_m=25.0)
+    inside = [r for r in rows if r['hi_m'] <= 25]
+    beyond = [r for r in rows if r['hi_m'] > 25]
+    assert cal.scale([24.99])[0] == pytest.approx(inside[-1]['scale'])
+    assert cal.scale([25.01])[0] == pytest.approx(beyond[0]['scale'])
+    assert inside[-1]['scale'] == pytest.approx(
+        math.exp((0.2 * math.log(inside[-2]['raw_scale'])
+                  + 0.6 * math.log(inside[-1]['raw_scale'])) / 0.8))

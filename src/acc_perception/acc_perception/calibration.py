@@ -24,7 +24,8 @@ s(p) is fitted on a calibration set of its own (neither training nor test data):
    not across R: inside the range and beyond it are two regimes (a distance, and "d >
    R"), and smoothing across the edge widened the last in-range bin (measured on the
    default model: 1 sigma coverage 0.81 at 20-25 m); then interpolated linearly in p
-   between the bins' median predictions, held flat beyond the first and the last.
+   between the bins' median predictions, held flat beyond the first and the last, and
+   on each side of R up to R (a step there).
 
 The result is stored in the checkpoint manifest's ``calibration`` entry and applied by
 :class:`~acc_perception.inference.HeadwayEstimator` (:meth:`VarianceCalibration.apply`).
@@ -212,9 +213,16 @@ def fit_per_distance(truth: Array, means: Array, variances: Array,
             smooth = _smooth_log([r[f'raw_{key}'] for r in group]) if group else []
             for r, v in zip(group, smooth, strict=True):
                 r[key] = v
-    cal = VarianceCalibration(tuple(r['node_m'] for r in rows), tuple(r['scale'] for r in rows),
-                              tuple(r['epistemic_scale'] for r in rows))
-    return cal, rows
+    nodes = [r['node_m'] for r in rows]
+    scales = [r['scale'] for r in rows]
+    epis = [r['epistemic_scale'] for r in rows]
+    if inside and beyond and inside[-1]['node_m'] < range_m < beyond[0]['node_m']:
+        # no interpolation across R either: each regime's scales hold up to the edge
+        k = len(inside)
+        nodes[k:k] = [range_m, range_m * (1 + 1e-6)]
+        scales[k:k] = [inside[-1]['scale'], beyond[0]['scale']]
+        epis[k:k] = [inside[-1]['epistemic_scale'], beyond[0]['epistemic_scale']]
+    return VarianceCalibration(tuple(nodes), tuple(scales), tuple(epis)), rows
 
 
 def _smooth_log(values: list[float]) -> list[float]:
