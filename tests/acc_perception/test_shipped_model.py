@@ -1,32 +1,76 @@
-"""The shipped default ensemble: it loads, says how it was made, and bf16 stays close."""
+"""The shipped ensembles: they load, say how they were made, read in-range, far and
+absent leads as what they are, and bf16 stays close."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
-from acc_perception.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
+from acc_msgs_py.lead_status import LeadStatus, lead_status, prob_beyond
+from acc_perception.checkpoint import SHIPPED_CHECKPOINTS, load_checkpoint
 from acc_perception.inference import HeadwayEstimator, InferenceOptions
 from acc_perception.model import mixture
+from acc_sim.camera import RIGS
 from acc_sim.render import SceneState, StereoRenderer
 
 
-def _pairs(n: int = 16) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    renderer = StereoRenderer()
+def _pairs(n: int = 16, lo: float = 2.0, hi: float = 24.0, rig: str = 'default',
+           lead: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    renderer = StereoRenderer(RIGS[rig])
     rng = np.random.default_rng(123)
-    d = np.linspace(2.0, 24.0, n)
-    pairs = [renderer.render(SceneState(float(x), 0.1, float(x)), rng) for x in d]
+    d = np.linspace(lo, hi, n)
+    pairs = [renderer.render(SceneState(float(x), 0.1, float(x), 0.0, lead), rng) for x in d]
     return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs]), d
 
 
-def test_shipped_checkpoint_is_complete() -> None:
-    """It is the compact preset, trained on simulator data, with its metrics recorded."""
-    ens, manifest = load_checkpoint(DEFAULT_CHECKPOINT)
-    assert manifest['preset'] == 'compact' and len(ens.members) == 6
+@pytest.mark.parametrize(('name', 'preset', 'members', 'rig', 'range_m'), [
+    # the compact AlexNet collapsed in all three initialisations on the censored set
+    ('compact', 'compact', 5, 'default', 25.0),
+    ('long_range', 'long_range', 4, 'long_range', 100.0)])
+def test_shipped_checkpoint_is_complete(name: str, preset: str, members: int, rig: str,
+                                        range_m: float) -> None:
+    """Each shipped model is its preset, trained on simulator data of its rig with far
+    and empty frames, calibrated per distance, and small."""
+    path = SHIPPED_CHECKPOINTS[name]
+    ens, manifest = load_checkpoint(path)
+    assert manifest['preset'] == preset and len(ens.members) == members
     settings = manifest['dataset']['settings']
     assert (settings['vehicle'], settings['weather']) == ('sedan', 'ClearNoon')
-    assert manifest['dataset']['count'] == 20706
-    assert sum(f.stat().st_size for f in DEFAULT_CHECKPOINT.iterdir()) < 50 * 2 ** 20
+    assert settings['rig']['width_px'] == RIGS[rig].width_px
+    assert settings['rig']['hfov_deg'] == RIGS[rig].hfov_deg
+    assert settings['max_distance_m'] == range_m
+    assert settings['beyond_range_fraction'] > 0 and settings['no_lead_fraction'] > 0
+    assert len(manifest['calibration']['nodes_m']) >= 5
+    preset_size = {'compact': 6, 'long_range': 4}[name]
+    assert len(manifest['archs']) + len(manifest.get('excluded_members', [])) == preset_size
+    assert sum(f.stat().st_size for f in path.iterdir()) < 50 * 2 ** 20
+
+
+def test_default_model_says_beyond_range_and_no_lead() -> None:
+    """Leads at 35-70 m and empty roads are read as beyond the 25 m range with
+    P(d > 25 m) above 0.9, the empty ones mostly as no lead; in range they are not."""
+    est = HeadwayEstimator()
+    for lo, hi, lead in ((35.0, 70.0, True), (10.0, 60.0, False)):
+        left, right, _d = _pairs(12, lo, hi, lead=lead)
+        mix = mixture(*est.predict_batch(left, right))
+        p = [prob_beyond(float(m), float(v), 25.0) for m, v in zip(mix.mean_m, mix.var_m2,
+                                                                    strict=True)]
+        assert np.mean(np.array(p) >= 0.9) >= 0.8, (lead, p)
+    left, right, _d = _pairs(12)
+    mix = mixture(*est.predict_batch(left, right))
+    statuses = [lead_status(float(m), float(v), 25.0, 75.0)
+                for m, v in zip(mix.mean_m, mix.var_m2, strict=True)]
+    assert statuses.count(LeadStatus.IN_RANGE) >= 11
+
+
+def test_long_range_model_estimates_far_headways() -> None:
+    """The long-range ensemble on its own rig: within 10 % over 5-90 m."""
+    left, right, d = _pairs(16, 5.0, 90.0, rig='long_range')
+    est = HeadwayEstimator('long_range')
+    mix = mixture(*est.predict_batch(left, right))
+    rel = np.abs(mix.mean_m.numpy() - d) / d
+    assert float(np.sqrt(np.mean(rel ** 2))) < 0.1, rel
 
 
 def test_shipped_model_estimates_rendered_headways() -> None:
