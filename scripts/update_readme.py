@@ -24,7 +24,8 @@ def _model_rows(m: dict) -> list[str]:
     rows = ['| distance | samples | RMSE [m] | RMSE / distance | mean sigma [m] | NLL '
             '| inside 1 sigma | inside 2 sigma | inside 3 sigma |',
             '|---|---|---|---|---|---|---|---|---|']
-    for key in [k for k in e if k != 'overall'] + ['overall']:
+    bins = sorted((k for k in e if k != 'overall'), key=lambda k: float(k.split('-')[0]))
+    for key in [*bins, 'overall']:
         b = e[key]
         rows.append(f'| {key} | {b["count"]} | {b["rmse_m"]:.3f} | {b["rel_rmse"]:.1%} | '
                     f'{b["mean_sigma_m"]:.3f} | {b["nll"]:.3f} | {b["coverage_1sigma"]:.3f} | '
