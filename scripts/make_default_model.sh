@@ -1,32 +1,24 @@
 #!/usr/bin/env bash
-# Produce the shipped default ensemble (models/compact) from scratch, dataset included,
-# then calibrate and evaluate it. The training set holds, next to the paper's 1-25 m
-# leads, far leads at 25-75 m (labelled "d > 25 m") and empty frames (labelled "no
-# lead"): the censored training of docs/perception_range.md.
+# Produce the shipped default ensemble from scratch (dataset included) and evaluate it.
 # Resumable: rerun after an interruption and finished steps are skipped.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ACC=.venv/bin/acc
-CENSORED=(--beyond-range-fraction 0.2 --no-lead-fraction 0.1)
 start=$(date +%s)
-$ACC dataset --out data/train_censored --count 20706 --seed 1 "${CENSORED[@]}" --quiet
-$ACC train --preset compact --data data/train_censored --out data/train_runs/compact_censored --seed 0
-echo "default model trained in $(( $(date +%s) - start )) s (dataset included)"
-if [ "${TRAIN_ONLY:-0}" = 1 ]; then exit 0; fi
-# calibration on its own set (neither training nor test data), seeds used nowhere else
-$ACC dataset --out data/calib_censored --count 3000 --seed 25 "${CENSORED[@]}" --quiet
-$ACC calibrate --checkpoint data/train_runs/compact_censored --data data/calib_censored
+$ACC dataset --out data/train --count 20706 --seed 1
+$ACC train --preset compact --data data/train --out data/train_runs/compact --seed 0
 mkdir -p src/acc_perception/acc_perception/models/compact
-cp data/train_runs/compact_censored/weights.safetensors \
-   data/train_runs/compact_censored/manifest.json src/acc_perception/acc_perception/models/compact/
-# held-out evaluation sets
-$ACC dataset --out data/test_censored --count 4000 --seed 22 "${CENSORED[@]}" --quiet
-$ACC dataset --out data/test_ood_22 --count 4000 --seed 23 --vehicle firetruck \
-  --weather HardRainSunset --quiet
-$ACC dataset --out data/test_traj_22 --count 200 --seed 24 --trajectory --quiet
+cp data/train_runs/compact/weights.safetensors data/train_runs/compact/manifest.json \
+   src/acc_perception/acc_perception/models/compact/
+echo "default model produced in $(( $(date +%s) - start )) s"
+# held-out evaluation sets, other seeds than training
+$ACC dataset --out data/test_id --count 4000 --seed 2
+$ACC dataset --out data/test_ood --count 4000 --seed 3 --vehicle firetruck --weather HardRainSunset
+$ACC dataset --out data/test_traj --count 200 --seed 4 --trajectory
+# post-hoc variance calibration on its own set (neither training nor test data)
+$ACC dataset --out data/calib --count 2000 --seed 5
+$ACC calibrate --data data/calib
 mkdir -p results/perception
-$ACC evaluate --data data/test_censored --ood-data data/test_ood_22 \
-  --trajectory-data data/test_traj_22 \
+$ACC evaluate --data data/test_id --ood-data data/test_ood --trajectory-data data/test_traj \
   --json results/perception/metrics.json --predictions results/perception/predictions.csv \
   --plot results/perception/fig3.png
-echo "default model produced, calibrated and evaluated in $(( $(date +%s) - start )) s"

@@ -3,6 +3,7 @@
     .venv/bin/python scripts/update_readme.py
 
 Blocks: <!-- perception:start/end --> from results/perception/metrics.json,
+<!-- censored:start/end --> from results/perception_censored/metrics.json,
 <!-- long_range:start/end --> from results/perception_long_range/metrics.json,
 <!-- cases:start/end --> from results/RESULTS.md, <!-- batch:start/end --> from
 results/batch_*/results.json and results.md, <!-- bench:start/end --> from
@@ -71,6 +72,11 @@ def _model_rows(m: dict) -> list[str]:
 
 def perception_block() -> str:
     m = json.loads((ROOT / 'results/perception/metrics.json').read_text())
+    return '\n'.join(_model_rows(m))
+
+
+def censored_block() -> str:
+    m = json.loads((ROOT / 'results/perception_censored/metrics.json').read_text())
     return '\n'.join(_model_rows(m))
 
 
@@ -164,7 +170,8 @@ def batch_block() -> str:
 
 def main() -> int:
     text = (ROOT / 'README.md').read_text()
-    blocks = {'perception': perception_block, 'long_range': long_range_block,
+    blocks = {'perception': perception_block, 'censored': censored_block,
+              'long_range': long_range_block,
               'bench': bench_block,
               'cases': cases_block, 'batch': batch_block}
     for name, fn in blocks.items():

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from acc_msgs_py.lead_status import LeadStatus, lead_status, prob_beyond
-from acc_perception.checkpoint import SHIPPED_CHECKPOINTS, load_checkpoint
+from acc_perception.checkpoint import DEFAULT_CHECKPOINT, SHIPPED_CHECKPOINTS, load_checkpoint
 from acc_perception.inference import HeadwayEstimator, InferenceOptions
 from acc_perception.model import mixture
 from acc_sim.camera import RIGS
@@ -24,13 +24,26 @@ def _pairs(n: int = 16, lo: float = 2.0, hi: float = 24.0, rig: str = 'default',
     return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs]), d
 
 
+def test_default_checkpoint_is_the_papers_labels() -> None:
+    """The default is the compact preset on the paper's 1-25 m labels (no censored
+    frames), with one global variance scale, and small."""
+    ens, manifest = load_checkpoint(DEFAULT_CHECKPOINT)
+    assert manifest['preset'] == 'compact' and len(ens.members) == 6
+    settings = manifest['dataset']['settings']
+    assert (settings['vehicle'], settings['weather']) == ('sedan', 'ClearNoon')
+    assert manifest['dataset']['count'] == 20706 and settings['max_distance_m'] == 25.0
+    assert not settings.get('beyond_range_fraction') and not settings.get('no_lead_fraction')
+    assert 'variance_scale' in manifest['calibration']
+    assert sum(f.stat().st_size for f in DEFAULT_CHECKPOINT.iterdir()) < 50 * 2 ** 20
+
+
 @pytest.mark.parametrize(('name', 'preset', 'members', 'rig', 'range_m'), [
     # the compact AlexNet collapsed in all three initialisations on the censored set
-    ('compact', 'compact', 5, 'default', 25.0),
+    ('compact_censored', 'compact', 5, 'default', 25.0),
     ('long_range', 'long_range', 4, 'long_range', 100.0)])
-def test_shipped_checkpoint_is_complete(name: str, preset: str, members: int, rig: str,
-                                        range_m: float) -> None:
-    """Each shipped model is its preset, trained on simulator data of its rig with far
+def test_censored_checkpoints_are_complete(name: str, preset: str, members: int, rig: str,
+                                           range_m: float) -> None:
+    """Each censored model is its preset, trained on simulator data of its rig with far
     and empty frames, calibrated per distance, and small."""
     path = SHIPPED_CHECKPOINTS[name]
     ens, manifest = load_checkpoint(path)
@@ -42,15 +55,15 @@ def test_shipped_checkpoint_is_complete(name: str, preset: str, members: int, ri
     assert settings['max_distance_m'] == range_m
     assert settings['beyond_range_fraction'] > 0 and settings['no_lead_fraction'] > 0
     assert len(manifest['calibration']['nodes_m']) >= 5
-    preset_size = {'compact': 6, 'long_range': 4}[name]
+    preset_size = {'compact_censored': 6, 'long_range': 4}[name]
     assert len(manifest['archs']) + len(manifest.get('excluded_members', [])) == preset_size
     assert sum(f.stat().st_size for f in path.iterdir()) < 50 * 2 ** 20
 
 
-def test_default_model_says_beyond_range_and_no_lead() -> None:
+def test_censored_model_says_beyond_range_and_no_lead() -> None:
     """Leads at 35-70 m and empty roads are read as beyond the 25 m range with
     P(d > 25 m) above 0.9, the empty ones mostly as no lead; in range they are not."""
-    est = HeadwayEstimator()
+    est = HeadwayEstimator('compact_censored')
     for lo, hi, lead in ((35.0, 70.0, True), (10.0, 60.0, False)):
         left, right, _d = _pairs(12, lo, hi, lead=lead)
         mix = mixture(*est.predict_batch(left, right))

@@ -143,8 +143,8 @@ def test_named_checkpoints_resolve(tmp_path: Path) -> None:
     assert resolve_checkpoint(None) == resolve_checkpoint('') == DEFAULT_CHECKPOINT
     assert resolve_checkpoint(str(tmp_path)) == tmp_path
     assert resolve_checkpoint('./nowhere') == Path('./nowhere')
-    assert resolve_checkpoint('compact_inrange').name == 'compact_inrange'
-    with pytest.raises(CheckpointError, match='compact, long_range, compact_inrange'):
+    assert resolve_checkpoint('compact_censored').name == 'compact_censored'
+    with pytest.raises(CheckpointError, match='compact, long_range, compact_censored'):
         resolve_checkpoint('huge')
 
 

@@ -28,12 +28,15 @@ WEIGHTS = 'weights.safetensors'
 MANIFEST = 'manifest.json'
 MODELS_DIR = Path(__file__).resolve().parent / 'models'
 SHIPPED_CHECKPOINTS: dict[str, Path] = {
-    # the default rig's ensemble (compact preset, trained with censored far/no-lead labels)
+    # the default rig's ensemble on the paper's labels (1-25 m), one global variance
+    # scale: the default, because it is the one that stays safe out of distribution
     'compact': MODELS_DIR / 'compact',
     # the long-range rig's ensemble (acc_sim.camera.RIGS['long_range'])
     'long_range': MODELS_DIR / 'long_range',
-    # the former default: 1-25 m labels only (the paper's), one global variance scale
-    'compact_inrange': MODELS_DIR / 'compact_inrange',
+    # the default rig's ensemble trained with censored far and empty frames, calibrated
+    # per distance: honest beyond its range, but it reads a firetruck in rain a few
+    # metres ahead as 30-40 m (docs/perception_range.md)
+    'compact_censored': MODELS_DIR / 'compact_censored',
 }
 """The shipped models by name: every ``--checkpoint`` option and ``checkpoint`` node
 parameter takes one of these names or a checkpoint directory."""
