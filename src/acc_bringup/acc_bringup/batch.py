@@ -701,10 +701,16 @@ def plan_jobs(spec: BatchSpec, out: Path, *, threads: int) -> list[Job]:
 
 def checkpoint_identity(checkpoint: str | None) -> str:
     """What names a checkpoint's model in a job key: its weights' SHA-256 (from the
-    manifest, which loading checks against the file)."""
+    manifest, which loading checks against the file). A checkpoint that cannot be read
+    is named by its path: its jobs then fail, each a named error."""
     from acc_perception.checkpoint import read_manifest, resolve_checkpoint
+    from acc_perception.errors import CheckpointError
 
-    return str(read_manifest(resolve_checkpoint(checkpoint))['sha256'])
+    try:
+        return str(read_manifest(resolve_checkpoint(checkpoint))['sha256'])
+    except CheckpointError:
+        return f'unreadable:{checkpoint}'
+
 
 
 def _done(job: Job) -> dict[str, Any] | None:
