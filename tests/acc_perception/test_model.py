@@ -124,7 +124,7 @@ def test_censored_loss_matches_hand_computation_and_gradient_sign() -> None:
     loss = censored_nll(mean, var, torch.tensor(25.0))
     for k, (p, v) in enumerate(((20.0, 4.0), (30.0, 9.0))):
         survival = 0.5 * math.erfc((25.0 - p) / math.sqrt(2 * v))
-        assert float(loss[k]) == pytest.approx(-2 * math.log(survival), rel=1e-5)
+        assert float(loss[k].detach()) == pytest.approx(-2 * math.log(survival), rel=1e-5)
     loss.sum().backward()
     assert mean.grad is not None and var.grad is not None
     assert torch.all(mean.grad < 0)          # descent raises the mean
