@@ -50,7 +50,6 @@ class EnsemblePerception:
         """Wrap a loaded estimator."""
         self.estimator = estimator
         self.names = estimator.names
-        self.trained_range_m = estimator.trained_range_m
         self.range = estimator.range
         self.variance_scale = variance_scale
         self.needs_images = True
@@ -71,7 +70,6 @@ class OraclePerception:
 
     names = ('ground_truth',)
     needs_images = False
-    trained_range_m: tuple[float, float] | None = None
     # the truth has no range: a lead is in range at any distance a consumer accepts
     range: ModelRange | None = ModelRange(0.0, HEADWAY_MAX_M, 3.0 * HEADWAY_MAX_M, False)
 

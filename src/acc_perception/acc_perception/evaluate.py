@@ -142,8 +142,8 @@ def evaluate(estimator: HeadwayEstimator,
     ensemble = binned(truth[inr], preds['mean'][inr], preds['var'][inr], bins)
     lo, hi = bins[-1]
     last = ensemble[f'{lo:g}-{hi:g}m'].get('mean_sigma_m', math.nan)
-    model_range = estimator.trained_range_m[1] if estimator.trained_range_m else ds.range_m
-    no_lead_m = estimator.no_lead_m or 3.0 * model_range
+    model_range = estimator.range.range_m if estimator.range else ds.range_m
+    no_lead_m = estimator.range.no_lead_m if estimator.range else 3.0 * model_range
     metrics: dict[str, Any] = {
         'dataset': str(ds.path), 'dataset_settings': settings,
         'ensemble': ensemble,

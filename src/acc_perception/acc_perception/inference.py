@@ -175,7 +175,6 @@ class HeadwayEstimator:
         self.ensemble = ensemble.to(self.device).to(memory_format=torch.channels_last).eval()
         self.names: tuple[str, ...] = tuple(self.manifest['archs'])
         self.trained_range_m = trained_range(self.manifest)
-        self.no_lead_m = no_lead_distance(self.manifest)
         self.range = model_range(self.manifest)
         # post-hoc calibration of the members' variances (acc_perception.calibration)
         self.calibration = VarianceCalibration.from_manifest(self.manifest.get('calibration'))
