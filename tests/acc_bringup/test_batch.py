@@ -21,10 +21,12 @@ from acc_bringup.batch import (
     BatchSpec,
     aggregate,
     case_record,
+    controller_settings,
     controller_spec,
     full_braking_collision,
     generate_cases,
     generated_scenarios,
+    job_key,
     lead_traces,
     open_loop_collision,
     run_batch,
@@ -398,3 +400,22 @@ def test_dask_cluster_started_as_the_readme_says(tmp_path: Path) -> None:
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait(timeout=10)
+
+
+def test_job_key_follows_the_controllers_parameters(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A profile whose parameters change gets new job keys, so a rerun of the cases
+    recomputes them instead of resuming results of the old parameters; the same
+    parameters give the same key, and an unknown controller is a named error."""
+    import hashlib
+
+    import acc_controller.profiles as profiles
+
+    digest = hashlib.sha256(b'scenario')
+    before = job_key(digest, 'safe', 'in_distribution', 'sha', 0.5)
+    assert job_key(digest, 'safe', 'in_distribution', 'sha', 0.5) == before
+    assert controller_settings('safe_aeb')['supervisor']['emergency_brake'] is True
+    monkeypatch.setattr(profiles, 'SAFE_FIRST_STEP_EPSILON', 0.1)
+    assert controller_settings('safe')['mpc']['epsilon'][0] == 0.1
+    assert job_key(digest, 'safe', 'in_distribution', 'sha', 0.5) != before
+    with pytest.raises(BatchError, match='unknown controller'):
+        controller_settings('fast')

@@ -2,7 +2,8 @@
 closed-loop regressions with the shipped ensemble: the paper's batch start (ego 5 m
 behind the lead and 5 m/s faster, v_s 19 m/s, 0.5 s actuator lag) behind a lead that
 slows gently from 12 to 8 m/s, in distribution and out of distribution (firetruck in
-HardRainSunset). Full braking from t = 0 avoids both; ``paper`` collides in both."""
+HardRainSunset). Full braking from t = 0 avoids both; ``paper`` collides in both,
+with the default ensemble (censored labels) and with the paper-label one."""
 
 from __future__ import annotations
 
@@ -18,10 +19,10 @@ from acc_controller.supervisor import SupervisorParams
 from acc_sim.scenario import Scenario, scenario_from_dict
 
 
-@pytest.fixture(scope='module')
-def estimator() -> Any:
+@pytest.fixture(scope='module', params=['compact_censored', 'compact'])
+def estimator(request: pytest.FixtureRequest) -> Any:
     from acc_perception.inference import HeadwayEstimator
-    return HeadwayEstimator(None)
+    return HeadwayEstimator(request.param)
 
 
 def _slowing_lead(vehicle: str, weather: str) -> Scenario:

@@ -13,7 +13,8 @@ import pytest
 from scipy.special import erfinv
 
 from acc_controller.errors import InputError, ParameterError
-from acc_controller.mpc import MpcInput, StochasticMpc
+from acc_controller.lead_filter import LeadState
+from acc_controller.mpc import MpcInput, StochasticMpc, approach_speed_mps
 from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
 from acc_controller.profiles import profile_params
@@ -408,3 +409,34 @@ def test_priority_brakes_fully_to_a_standstill() -> None:
     calm = StochasticMpc(params).solve(MpcInput(Estimate(60.0, 0.01), Estimate(60.0, 0.01),
                                                 0.0, 1.0, 0.0))
     assert calm.ok and calm.command_mps2 > params.accel_min_mps2
+
+
+def test_approach_speed_cap() -> None:
+    """The comfortable-approach cap: off (+inf) at b = 0; v_l + sqrt(2 b room) on the
+    gap's first-step quantile otherwise, v_l where there is no room; and a vehicle that
+    follows the cap behind a constant lead decelerates at b (integrated here, an
+    independent check of the formula's derivative)."""
+    state = LeadState(0, 80.0, -16.0, 4.0, 0.0, 1.0)
+    assert approach_speed_mps(MpcParams(), state, 28.0) == math.inf
+    p = replace(MpcParams(), approach_decel_mps2=1.0, epsilon=(0.05, 0.4, 0.6),
+                time_headway_s=0.5)
+    z = math.sqrt(2.0) * float(erfinv(0.9))
+    room = 80.0 - z * 2.0 - 15.0 - 0.5 * 12.0
+    assert approach_speed_mps(p, state, 28.0) == pytest.approx(12.0 + math.sqrt(2.0 * room))
+    assert approach_speed_mps(p, state._replace(gap_m=10.0), 28.0) == pytest.approx(12.0)
+    # eps_1 > 0.5 has a negative quantile: the mean is used, never a gap above it
+    wide = replace(p, epsilon=(0.6, 0.6, 0.6))
+    assert approach_speed_mps(wide, state, 28.0) == pytest.approx(
+        12.0 + math.sqrt(2.0 * (80.0 - 15.0 - 6.0)))
+    # following the cap exactly behind a 12 m/s lead: deceleration b throughout
+    exact = replace(p, time_headway_s=0.0)
+    gap, v, dt, accels = 120.0, 28.0, 0.01, []
+    v = approach_speed_mps(exact, LeadState(0, gap, 12.0 - v, 0.0, 0.0, 0.0), v)
+    for _ in range(1500):
+        gap += (12.0 - v) * dt
+        v_new = approach_speed_mps(exact, LeadState(0, gap, 12.0 - v, 0.0, 0.0, 0.0), v)
+        accels.append((v_new - v) / dt)
+        v = v_new
+        if v < 12.5:
+            break
+    assert np.median(accels) == pytest.approx(-1.0, abs=0.02)

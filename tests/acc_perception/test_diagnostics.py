@@ -28,13 +28,13 @@ def _diag(est: PairEstimate, rng: ModelRange | None, **counts: int) -> object:
 
 
 def test_range_comes_from_the_manifest() -> None:
-    """The default model says 1-25 m without censored training, the censored one says
-    so, the long-range one 1-100 m (empty frames beyond 300 m); a manifest without
-    dataset settings says nothing."""
-    _ens, manifest = load_checkpoint(None)
+    """The paper-label model says 1-25 m without censored training, the censored one
+    (the default) says so, the long-range one 1-100 m (empty frames beyond 300 m); a
+    manifest without dataset settings says nothing."""
+    _ens, manifest = load_checkpoint('compact')
     assert trained_range(manifest) == (1.0, 25.0)
     assert model_range(manifest) == UNCENSORED
-    assert model_range(load_checkpoint('compact_censored')[1]) == CENSORED
+    assert model_range(load_checkpoint(None)[1]) == CENSORED
     assert model_range(load_checkpoint('long_range')[1]) == ModelRange(1.0, 100.0, 300.0, True)
     assert trained_range({'archs': []}) is None and model_range({'archs': []}) is None
     assert trained_range({'dataset': {'settings': {'min_distance_m': 2}}}) is None

@@ -24,17 +24,20 @@ def _pairs(n: int = 16, lo: float = 2.0, hi: float = 24.0, rig: str = 'default',
     return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs]), d
 
 
-def test_default_checkpoint_is_the_papers_labels() -> None:
-    """The default is the compact preset on the paper's 1-25 m labels (no censored
-    frames), with one global variance scale, and small."""
-    ens, manifest = load_checkpoint(DEFAULT_CHECKPOINT)
+def test_paper_label_checkpoint_is_complete() -> None:
+    """``compact`` is the compact preset on the paper's 1-25 m labels (no censored
+    frames), with one global variance scale, and small; the default is the censored
+    model."""
+    assert DEFAULT_CHECKPOINT == SHIPPED_CHECKPOINTS['compact_censored']
+    path = SHIPPED_CHECKPOINTS['compact']
+    ens, manifest = load_checkpoint(path)
     assert manifest['preset'] == 'compact' and len(ens.members) == 6
     settings = manifest['dataset']['settings']
     assert (settings['vehicle'], settings['weather']) == ('sedan', 'ClearNoon')
     assert manifest['dataset']['count'] == 20706 and settings['max_distance_m'] == 25.0
     assert not settings.get('beyond_range_fraction') and not settings.get('no_lead_fraction')
     assert 'variance_scale' in manifest['calibration']
-    assert sum(f.stat().st_size for f in DEFAULT_CHECKPOINT.iterdir()) < 50 * 2 ** 20
+    assert sum(f.stat().st_size for f in path.iterdir()) < 50 * 2 ** 20
 
 
 @pytest.mark.parametrize(('name', 'preset', 'members', 'rig', 'range_m'), [

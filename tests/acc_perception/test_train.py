@@ -138,13 +138,14 @@ def test_named_checkpoints_resolve(tmp_path: Path) -> None:
         resolve_checkpoint,
     )
 
-    assert resolve_checkpoint('compact') == SHIPPED_CHECKPOINTS['compact'] == DEFAULT_CHECKPOINT
+    assert resolve_checkpoint('compact') == SHIPPED_CHECKPOINTS['compact']
+    assert SHIPPED_CHECKPOINTS['compact_censored'] == DEFAULT_CHECKPOINT
     assert resolve_checkpoint('long_range').name == 'long_range'
     assert resolve_checkpoint(None) == resolve_checkpoint('') == DEFAULT_CHECKPOINT
     assert resolve_checkpoint(str(tmp_path)) == tmp_path
     assert resolve_checkpoint('./nowhere') == Path('./nowhere')
     assert resolve_checkpoint('compact_censored').name == 'compact_censored'
-    with pytest.raises(CheckpointError, match='compact, long_range, compact_censored'):
+    with pytest.raises(CheckpointError, match='compact_censored, compact, long_range'):
         resolve_checkpoint('huge')
 
 

@@ -125,7 +125,7 @@ def test_bad_geometry_raises() -> None:
 # SHA-256 of the images below, rendered by the renderer the shipped model was trained on
 # (ClearNoon sedan) and its OOD evaluation used (HardRainSunset firetruck). Speed work on
 # the renderer must leave them unchanged; a deliberate change of the pictures means
-# regenerating the data and retraining (scripts/make_default_model.sh) and new values.
+# regenerating the data and retraining (scripts/make_*_model.sh) and new values.
 PINNED = {
     (VehicleModel.SEDAN, WeatherName.CLEAR_NOON):
         'ea4159688e621cc8fee7d922a952e6764af0a6711b81a5159be71ce8beeda5c9',

@@ -39,7 +39,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -327,13 +327,32 @@ def scenario_digest(scenario_file: Path, scenario: Scenario) -> Any:
     return h
 
 
+def controller_settings(controller: str) -> dict[str, Any]:
+    """Every parameter a controller name runs with (its profile's MPC parameters, the
+    supervisor's and the lead filter's defaults; the set speed is the scenario's), so
+    that a job key changes when a profile does and a rerun never reuses a stale case.
+
+    Raises:
+        BatchError: for an unknown controller name.
+    """
+    from acc_controller.lead_filter import LeadFilterParams
+    from acc_controller.profiles import profile_params
+    from acc_controller.supervisor import SupervisorParams
+
+    profile, _, aeb = controller_spec(controller)
+    return {'mpc': asdict(profile_params(profile)),
+            'supervisor': asdict(SupervisorParams(emergency_brake=aeb)),
+            'lead_filter': asdict(LeadFilterParams())}
+
+
 def job_key(scenario_hash: Any, controller: str, condition: str, checkpoint: str | None,
             actuator_tau_s: float) -> str:
     """What a job's result depends on, hashed: the scenario file and its lead CSV
-    (:func:`scenario_digest`), the controller, the condition, the checkpoint and the
-    plant lag."""
+    (:func:`scenario_digest`), the controller and all its parameters
+    (:func:`controller_settings`), the condition, the checkpoint and the plant lag."""
     h = scenario_hash.copy()
-    h.update(json.dumps([controller, condition, checkpoint, actuator_tau_s]).encode())
+    h.update(json.dumps([controller, controller_settings(controller), condition, checkpoint,
+                         actuator_tau_s], sort_keys=True, default=str).encode())
     return str(h.hexdigest()[:16])
 
 

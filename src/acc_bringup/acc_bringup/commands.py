@@ -7,6 +7,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+from acc_perception.shipped import DEFAULT_CHECKPOINT_NAME, checkpoint_help
+
 
 def register_run(sub: Any) -> None:
     """Add ``acc run``."""
@@ -26,8 +28,8 @@ def register_run(sub: Any) -> None:
                    help='override a scenario key (repeatable): seed=3, camera.weather=Fog, '
                         'lead.speed_after_mps=25, ... (VALUE is YAML)')
     p.add_argument('--out', type=Path, help='output folder (default bags/<scenario>-<time>)')
-    p.add_argument('--checkpoint', help='shipped model (compact, long_range) or checkpoint '
-                   'folder (default: the scenario\'s checkpoint, else compact)')
+    p.add_argument('--checkpoint', help=checkpoint_help(
+        f'the scenario\'s checkpoint, else {DEFAULT_CHECKPOINT_NAME}'))
     p.add_argument('--mode', choices=['lockstep', 'realtime'], default='lockstep')
     p.add_argument('--in-process', action='store_true', help='no DDS: one process')
     p.add_argument('--threads', type=int, default=0,
@@ -62,16 +64,15 @@ def register_replay(sub: Any) -> None:
     p.add_argument('--out', type=Path, required=True)
     p.add_argument('--rate', type=float, default=1.0, help='realtime playback factor')
     p.add_argument('--mode', choices=['lockstep', 'realtime'], default='lockstep')
-    p.add_argument('--checkpoint', help='shipped model (compact, long_range) or checkpoint '
-                   'folder (default: compact)')
+    p.add_argument('--checkpoint', help=checkpoint_help())
     p.set_defaults(func=replay_cli)
 
 
 def _add_batch_options(p: Any) -> None:
     """The options ``acc batch`` and ``acc cases`` share: the model, the generated
     cases, the plant and the workers."""
-    p.add_argument('--checkpoint', help='shipped model (compact, long_range) or checkpoint '
-                   'folder (default: each scenario\'s checkpoint, else compact)')
+    p.add_argument('--checkpoint', help=checkpoint_help(
+        f'each scenario\'s checkpoint, else {DEFAULT_CHECKPOINT_NAME}'))
     p.add_argument('--highd', help='folder with highD recordings (NN_tracks.csv ...)')
     p.add_argument('--seed', type=int, default=1, help='seed of the generated cases')
     p.add_argument('--duration', type=float, default=30.0, help='generated case length [s]')

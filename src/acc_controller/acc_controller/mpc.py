@@ -121,6 +121,29 @@ def fallback_accel(params: MpcParams, headway_m: float, speed_mps: float) -> flo
     return params.fallback_accel_mps2
 
 
+def approach_speed_mps(params: MpcParams, state: LeadState, speed_mps: float) -> float:
+    """The comfortable-approach cap on the speed reference [m/s] (``approach_decel_mps2``
+    b > 0; +inf when it is 0).
+
+    The gap one may plan on is its first-step chance-constraint quantile, g = d -
+    sqrt(2 P_dd) erfinv(1 - 2 eps_1); the ego can still come down to the lead's speed
+    v_l = v + r at deceleration b before g shrinks to the following distance d_s + T_s v_l
+    if it is no faster than v_l + sqrt(2 b (g - d_s - T_s v_l)). Tracking this instead
+    of v_s above it starts the approach where b suffices rather than where the
+    horizon first sees the constraint (for a constant lead, following the cap exactly
+    decelerates at b). It is a reference, not a constraint: the chance constraint stays
+    what enforces the gap."""
+    b = params.approach_decel_mps2
+    if b <= 0.0:
+        return INF
+    eps = params.epsilon[0]
+    z = max(0.0, math.sqrt(2.0) * float(erfinv(1.0 - 2.0 * eps))) if eps < 1.0 else 0.0
+    gap_low = state.gap_m - z * math.sqrt(max(state.p_dd, 0.0))
+    lead = max(speed_mps + state.rel_speed_mps, 0.0)
+    room = gap_low - params.stop_distance_m - params.time_headway_s * lead
+    return lead + math.sqrt(2.0 * b * max(room, 0.0))
+
+
 def safety_margins(params: MpcParams, var_p: FloatArray) -> FloatArray:
     """sqrt(2 s_i^2) erfinv(1 - 2 eps_i) per step; -inf where eps_i = 1 (no constraint)."""
     out = np.empty(params.horizon_steps)

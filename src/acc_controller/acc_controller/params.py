@@ -49,6 +49,7 @@ class MpcParams:
     idm_decel_mps2: float = 2.0
     idm_time_headway_s: float = 1.0
     idm_exponent: float = 4.0
+    approach_decel_mps2: float = 0.0
 
     def __post_init__(self) -> None:
         """Check every parameter; raise :class:`ParameterError` naming the first bad one."""
@@ -98,6 +99,9 @@ class MpcParams:
         for name in ('idm_accel_mps2', 'idm_decel_mps2', 'idm_exponent'):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ParameterError(f'{name} must be > 0, got {getattr(self, name)}')
+        if not (math.isfinite(self.approach_decel_mps2) and self.approach_decel_mps2 >= 0):
+            raise ParameterError(f'approach_decel_mps2 must be >= 0 (0: off), got '
+                                 f'{self.approach_decel_mps2}')
         if not (math.isfinite(self.idm_time_headway_s) and self.idm_time_headway_s >= 0):
             raise ParameterError(f'idm_time_headway_s must be >= 0, got '
                                  f'{self.idm_time_headway_s}')
@@ -173,4 +177,8 @@ PARAM_DOCS: dict[str, str] = {
     'idm_time_headway_s': 'planner: idm: desired time gap T [s] (its minimum gap s0 is '
                           'stop_distance_m)',
     'idm_exponent': 'planner: idm: free-road exponent delta',
+    'approach_decel_mps2': 'comfortable approach (prediction: filter, the safe profile): '
+                           'the speed reference is capped at the speed from which the ego '
+                           'comes down to the lead\'s at this deceleration before the gap\'s '
+                           'first-step quantile reaches d_s [m/s^2]; 0 = off (the paper)',
 }

@@ -3,13 +3,19 @@
 * ``paper``: the published formulation, unchanged: Prop. 2 as printed (two-point
   relative speed, the paper's variance recursion) and Prop. 3's L1 slack rho * delta.
   It reproduces the paper and is kept for that; every table labels it.
-* ``safe`` (the default of the node and of every command): the same weights, risks and
-  limits, with two changes that make the chance constraint win when it matters:
+* ``safe`` (the default of the node and of every command): the same weights and
+  limits, with three changes that make the chance constraint win when it matters:
   ``slack: priority`` (the constraint violation is minimised before anything else, so an
-  unsafe gap is answered with as much braking as it takes, up to a_min) and
+  unsafe gap is answered with as much braking as it takes, up to a_min),
   ``prediction: filter`` (the lead-state Kalman filter gives the gap and relative speed
   with their covariance from the first frame on, predicts through dropouts and gates
-  outliers).
+  outliers) and a tighter risk at the first step of the horizon, eps_1 =
+  :data:`SAFE_FIRST_STEP_EPSILON` instead of the paper's 0.2 (the later steps keep 0.4
+  and 0.6: they are predictions the next solves revisit). The first step is the gap
+  the plan commits to; at 20 % risk a reading with a mean far off and a sigma of metres
+  (out of distribution) can clear d_s with the true gap far below it, at 5 % it does
+  not. In distribution sigma is a few decimetres and the margin moves by as much
+  (docs/perception_range.md has the measured cases).
 * ``idm``: a baseline, not uncertainty-aware: the Intelligent Driver Model
   (:mod:`acc_controller.idm`) on the lead-state filter's mean gap and relative speed,
   with the same stopping distance and acceleration limits.
@@ -26,17 +32,24 @@ from acc_controller.errors import ParameterError
 from acc_controller.params import MpcParams
 from acc_msgs_py import contract
 
+SAFE_FIRST_STEP_EPSILON = 0.05
+"""The ``safe`` profile's chance-constraint risk eps_1 at the first step of the horizon."""
+
+SAFE_APPROACH_DECEL_MPS2 = 1.0
+"""The ``safe`` profile's comfortable-approach deceleration (``approach_decel_mps2``)."""
+
 PROFILES: dict[str, dict[str, str]] = {
-    'paper': {'slack': 'paper', 'prediction': 'paper', 'planner': 'mpc'},
-    'safe': {'slack': 'priority', 'prediction': 'filter', 'planner': 'mpc'},
-    'idm': {'slack': 'paper', 'prediction': 'filter', 'planner': 'idm'},
+    'paper': {'slack': 'paper', 'prediction': 'paper', 'planner': 'mpc', 'safety': 'paper'},
+    'safe': {'slack': 'priority', 'prediction': 'filter', 'planner': 'mpc', 'safety': 'safe'},
+    'idm': {'slack': 'paper', 'prediction': 'filter', 'planner': 'idm', 'safety': 'paper'},
 }
 DEFAULT_PROFILE = contract.DEFAULT_CONTROLLER_PROFILE
 if set(PROFILES) != set(contract.CONTROLLER_PROFILES):  # pragma: no cover - a coding error
     raise ImportError('acc_controller.profiles and contract.CONTROLLER_PROFILES disagree')
-PROFILE_DOC = ('controller profile: safe (safety-priority slack and the lead-state '
-               'filter; the default), paper (the published formulation, unchanged) or '
-               'idm (the Intelligent Driver Model on the filter\'s mean, a baseline)')
+PROFILE_DOC = ('controller profile: safe (safety-priority slack, the lead-state '
+               'filter and a 5 % risk at the first step; the default), paper (the '
+               'published formulation, unchanged) or idm (the Intelligent Driver Model '
+               'on the filter\'s mean, a baseline)')
 
 
 def check_profile(name: str) -> str:
@@ -58,5 +71,10 @@ def profile_params(name: str, base: MpcParams | None = None) -> MpcParams:
         ParameterError: for an unknown profile.
     """
     choice = PROFILES[check_profile(name)]
-    return replace(base or MpcParams(), slack=choice['slack'], prediction=choice['prediction'],
-                   planner=choice['planner'])
+    base = base or MpcParams()
+    epsilon, approach = base.epsilon, base.approach_decel_mps2
+    if choice['safety'] == 'safe':
+        epsilon = (SAFE_FIRST_STEP_EPSILON,) + base.epsilon[1:]
+        approach = SAFE_APPROACH_DECEL_MPS2
+    return replace(base, slack=choice['slack'], prediction=choice['prediction'],
+                   planner=choice['planner'], epsilon=epsilon, approach_decel_mps2=approach)

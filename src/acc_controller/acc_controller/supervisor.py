@@ -72,7 +72,13 @@ from typing import NamedTuple
 from acc_controller.errors import InputError, ParameterError
 from acc_controller.idm import IdmPlanner
 from acc_controller.lead_filter import LeadFilter, LeadFilterParams, LeadState
-from acc_controller.mpc import MpcInput, MpcResult, StochasticMpc, fallback_accel
+from acc_controller.mpc import (
+    MpcInput,
+    MpcResult,
+    StochasticMpc,
+    approach_speed_mps,
+    fallback_accel,
+)
 from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
 from acc_msgs_py import contract
@@ -630,8 +636,10 @@ class Supervisor:
                 ahead = filt.predict_state(state, delay, accel_now)
                 state = ahead
                 speed = max(speed + accel_now * delay, 0.0)
+            reference = min(self.set_speed_mps,
+                            approach_speed_mps(self.mpc.params, state, speed))
             res = self.mpc.solve_state(state, filt.params.lead_accel_std_mps2, a_last,
-                                       speed, self.set_speed_mps)
+                                       speed, reference)
         except InputError as exc:
             self.rejected_inputs += 1
             return self._fallback(now_ns, TickStatus.BAD_INPUT, est_age, odom_age, str(exc))

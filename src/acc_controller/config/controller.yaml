@@ -1,9 +1,9 @@
 # controller_node parameters. The weights, risks and limits are the paper's (Section IV-B).
 # profile picks the formulation (acc_controller/profiles.py):
-#   safe  (default): slack priority + prediction filter, safety before speed tracking
+#   safe  (default): slack priority + prediction filter + eps_1 = 0.05, safety first
 #   paper          : the published formulation unchanged (Prop. 2 + L1 slack)
 #   idm            : a baseline, the Intelligent Driver Model on the filter's mean
-# Setting slack, prediction or planner here as well would override the profile's choice.
+# Setting slack, prediction, planner or epsilon here as well would override the profile's choice.
 controller_node:
   ros__parameters:
     profile: safe
@@ -16,7 +16,9 @@ controller_node:
     q1: 5.0
     q2: 1.0
     rho: 50.0
-    epsilon: [0.2, 0.4, 0.6]    # eps_1..eps_N
+    # epsilon (eps_1..eps_N) is the profile's: safe [0.05, 0.4, 0.6], paper and idm
+    # [0.2, 0.4, 0.6]; approach_decel_mps2 too: safe 1.0, paper and idm 0 (off). Setting
+    # either here would override the profile's choice
     speed_min_mps: 0.0
     speed_max_mps: 34.0
     accel_min_mps2: -6.0

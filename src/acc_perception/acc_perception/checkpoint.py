@@ -22,50 +22,16 @@ from safetensors.torch import load_file, save_file
 
 from acc_perception.errors import CheckpointError
 from acc_perception.model import IMAGENET_MEAN, IMAGENET_STD, Ensemble, ImageSize
+from acc_perception.shipped import DEFAULT_CHECKPOINT as DEFAULT_CHECKPOINT
+from acc_perception.shipped import DEFAULT_CHECKPOINT_NAME as DEFAULT_CHECKPOINT_NAME
+from acc_perception.shipped import MODELS_DIR as MODELS_DIR
+from acc_perception.shipped import SHIPPED_CHECKPOINTS as SHIPPED_CHECKPOINTS
+from acc_perception.shipped import checkpoint_help as checkpoint_help
+from acc_perception.shipped import resolve_checkpoint as resolve_checkpoint
 
 FORMAT = 'acc-ensemble/1'
 WEIGHTS = 'weights.safetensors'
 MANIFEST = 'manifest.json'
-MODELS_DIR = Path(__file__).resolve().parent / 'models'
-SHIPPED_CHECKPOINTS: dict[str, Path] = {
-    # the default rig's ensemble on the paper's labels (1-25 m), one global variance
-    # scale: the default, because it is the one that stays safe out of distribution
-    'compact': MODELS_DIR / 'compact',
-    # the long-range rig's ensemble (acc_sim.camera.RIGS['long_range'])
-    'long_range': MODELS_DIR / 'long_range',
-    # the default rig's ensemble trained with censored far and empty frames, calibrated
-    # per distance: honest beyond its range, but it reads a firetruck in rain a few
-    # metres ahead as 30-40 m (docs/perception_range.md)
-    'compact_censored': MODELS_DIR / 'compact_censored',
-}
-"""The shipped models by name: every ``--checkpoint`` option and ``checkpoint`` node
-parameter takes one of these names or a checkpoint directory."""
-DEFAULT_CHECKPOINT = SHIPPED_CHECKPOINTS['compact']
-
-
-def resolve_checkpoint(name_or_path: str | Path | None) -> Path:
-    """The checkpoint directory a ``--checkpoint`` value names: a shipped model's name
-    (:data:`SHIPPED_CHECKPOINTS`), a path, or None/'' for the default.
-
-    A path that does not exist is returned as it is (loading then says what is
-    missing); a bare word that is neither a shipped name nor an existing path is an
-    error that lists the names.
-
-    Raises:
-        CheckpointError: for an unknown bare name.
-    """
-    if name_or_path is None or str(name_or_path) == '':
-        return DEFAULT_CHECKPOINT
-    text = str(name_or_path)
-    if text in SHIPPED_CHECKPOINTS:
-        return SHIPPED_CHECKPOINTS[text]
-    path = Path(text)
-    if not path.exists() and '/' not in text and not text.startswith('.'):
-        raise CheckpointError(f'unknown checkpoint {text!r}: neither a shipped model '
-                              f'({", ".join(SHIPPED_CHECKPOINTS)}) nor an existing directory')
-    return path
-
-
 def _sha256(path: Path) -> str:
     h = hashlib.sha256()
     with path.open('rb') as f:

@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from acc_perception.shipped import checkpoint_help
+
 
 def _threads(n: int | None) -> None:
     import torch
@@ -70,8 +72,7 @@ def register_evaluate(sub: Any) -> None:
     p = sub.add_parser('evaluate', help='evaluate an ensemble on a dataset',
                        description='RMSE, MAE, NLL and 1/2/3-sigma coverage of the ensemble and '
                                    'each member, overall and per distance bin.')
-    p.add_argument('--checkpoint', help='shipped model name (compact, long_range) or '
-                   'checkpoint directory (default: compact)')
+    p.add_argument('--checkpoint', help=checkpoint_help())
     p.add_argument('--data', type=Path, required=True)
     p.add_argument('--json', type=Path, required=True, help='metrics output')
     p.add_argument('--predictions', type=Path, help='per-sample CSV output')
@@ -96,8 +97,7 @@ def register_calibrate(sub: Any) -> None:
                        description='Fit one scale of the members\' variances by maximum '
                                    'likelihood on a calibration dataset (not the test set) and '
                                    'store it in the checkpoint manifest.')
-    p.add_argument('--checkpoint', help='shipped model name (compact, long_range) or '
-                   'checkpoint directory (default: compact)')
+    p.add_argument('--checkpoint', help=checkpoint_help())
     p.add_argument('--data', type=Path, required=True, help='calibration dataset')
     p.add_argument('--threads', type=int)
     p.set_defaults(func=_calibrate)

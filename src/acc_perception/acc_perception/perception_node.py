@@ -31,13 +31,14 @@ from acc_perception.diagnostics import PairStats, estimate_messages
 from acc_perception.errors import PerceptionError
 from acc_perception.inference import HeadwayEstimator, InferenceOptions, PairEstimate
 from acc_perception.pairing import StereoPairer
+from acc_perception.shipped import DEFAULT_CHECKPOINT_NAME, checkpoint_help
 
 
 @dataclass(frozen=True)
 class PerceptionParams:
     """Node parameters."""
 
-    checkpoint: str = ''          # '' = the shipped compact ensemble; or a shipped name
+    checkpoint: str = ''          # '' = the shipped default ensemble; or a shipped name
     device: str = 'cpu'
     threads: int = 0
     bf16: bool = False
@@ -62,8 +63,7 @@ class PerceptionParams:
                                   f'{self.image_qos!r}')
 
 
-DOCS = {'checkpoint': 'shipped model name (compact, long_range) or checkpoint directory '
-                      '("" = compact)',
+DOCS = {'checkpoint': checkpoint_help(f'"" = {DEFAULT_CHECKPOINT_NAME}'),
         'device': 'torch device (cpu or cuda)', 'threads': 'torch CPU threads (0 = default)',
         'bf16': 'bf16 autocast where the CPU supports it natively',
         'pair_buffer': 'half pairs kept while waiting for the other image',

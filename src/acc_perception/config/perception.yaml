@@ -1,6 +1,6 @@
 perception_node:
   ros__parameters:
-    checkpoint: ""      # "" = the shipped compact ensemble
+    checkpoint: ""      # "" = the shipped default, compact_censored (or compact, long_range, a folder)
     device: cpu
     threads: 0          # 0 = torch default
     bf16: false         # only takes effect on CPUs with native bf16

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Produce the shipped default ensemble from scratch (dataset included) and evaluate it.
+# Produce the shipped `compact` ensemble (the paper's labels only) from scratch, dataset included, and evaluate it.
 # Resumable: rerun after an interruption and finished steps are skipped.
 set -euo pipefail
 cd "$(dirname "$0")/.."
