@@ -47,6 +47,7 @@ import numpy as np
 import yaml
 
 from acc_bringup.errors import BringupError
+from acc_perception.shipped import DEFAULT_CHECKPOINT_NAME
 from acc_sim.plant import Collision, PlantParams
 from acc_sim.profiles import (
     HIGHD_MIN_STD_MPS,
@@ -86,6 +87,10 @@ INITIAL_CLOSING_MPS = 5.0
 class BatchError(BringupError):
     """A batch that cannot be set up: unknown controller, condition or source, an empty
     scenario folder, a failed job."""
+
+
+DEFAULT_LABEL = f'shipped default ({DEFAULT_CHECKPOINT_NAME})'
+"""How the tables name the model when no ``--checkpoint`` was given."""
 
 
 def controller_spec(name: str) -> tuple[str, str, bool]:
@@ -877,7 +882,7 @@ def write_outputs(out: Path, spec: BatchSpec, records: Sequence[dict[str, Any]],
     results: dict[str, Any] = {
         'batch': {'source': spec.source, 'cases': len(spec.scenario_files),
                   'controllers': list(spec.controllers), 'conditions': list(spec.conditions),
-                  'checkpoint': spec.checkpoint or 'shipped default',
+                  'checkpoint': spec.checkpoint or DEFAULT_LABEL,
                   'actuator_tau_s': spec.actuator_tau_s,
                   'unavoidable_cases': len(unavoidable), 'unavoidable_case_names': unavoidable,
                   **(extra or {})},

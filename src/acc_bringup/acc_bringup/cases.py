@@ -21,6 +21,7 @@ from typing import Any
 
 from acc_bringup.batch import (
     CONDITIONS,
+    DEFAULT_LABEL,
     KNOWN_CONTROLLERS,
     BatchError,
     BatchSpec,
@@ -94,7 +95,7 @@ def cases_cli(args: Any) -> int:
     out.mkdir(parents=True, exist_ok=True)
     controllers = _names(args.controllers, KNOWN_CONTROLLERS, 'controller')
     conditions = _names(args.conditions, tuple(CONDITIONS), 'condition')
-    report: dict[str, Any] = {'checkpoint': str(args.checkpoint or 'shipped default'),
+    report: dict[str, Any] = {'checkpoint': str(args.checkpoint or DEFAULT_LABEL),
                               'controllers': list(controllers),
                               'actuator_tau_s': args.actuator_tau}
     which = ('step', 'ood', 'batch') if args.case == 'all' else (args.case,)
