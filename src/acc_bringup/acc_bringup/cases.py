@@ -34,7 +34,7 @@ from acc_bringup.batch import (
 from acc_bringup.summary import read_case_results, write_case_results
 from acc_sim.scenario import SCENARIO_DIR
 
-CONTROLLERS = ('safe', 'paper', 'oracle', 'paper_oracle', 'safe_aeb', 'paper_aeb')
+CONTROLLERS = ('safe', 'paper', 'certainty_equivalent', 'oracle', 'idm', 'paper_oracle', 'safe_aeb')
 """The default comparison of ``acc cases``."""
 SINGLE_STUDIES = {'step': ('step', 'Step-change example (Fig. 5)'),
                   'ood': ('ood_step', 'OOD example: firetruck in HardRainSunset (Fig. 9)')}
