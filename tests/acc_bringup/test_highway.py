@@ -15,10 +15,10 @@ from acc_sim.scenario import load_scenario
 
 def test_highway_approach_with_the_long_range_model(tmp_path: Path) -> None:
     """No collision, never inside d_s, and the controller reads the estimates against
-    the long-range model's 100 m range (beyond-range readings first, then a track).
-    The issue's comfort target, a peak deceleration within ISO 15622's 3.5 m/s^2, is
-    missed (measured 3.9 m/s^2: the paper's 3 s horizon starts braking only about 57 m
-    before the safe gap at this closing speed); the bound here guards that figure."""
+    the long-range model's 100 m range (beyond-range readings first, then a track), and
+    a comfortable approach: the vehicle's peak deceleration within ISO 15622's 3.5 m/s^2
+    (the safe profile's approach cap; without it the paper's 3 s horizon braked at 3.9
+    m/s^2)."""
     scenario = load_scenario('highway_approach')
     estimator = HeadwayEstimator(scenario.checkpoint)
     res = run_in_process(scenario, tmp_path / 'bag', perception=EnsemblePerception(estimator),
@@ -31,7 +31,7 @@ def test_highway_approach_with_the_long_range_model(tmp_path: Path) -> None:
     # the vehicle's deceleration (the plant lags the commands by its actuator's 0.5 s)
     v, t = np.array(series.ego_v), np.array(series.ego_t)
     accel = np.diff(v) / np.diff(t)
-    assert accel.min() >= -4.5, accel.min()
+    assert accel.min() >= -3.5, accel.min()
     assert v[-1] < 14.0                     # it came down to the lead's speed
     statuses = [d.get('lead_status') for d in series.diagnostics['acc/controller']]
     assert statuses[0] == 'beyond_range' and statuses[-1] == 'in_range'

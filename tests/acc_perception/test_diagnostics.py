@@ -89,3 +89,14 @@ def test_pair_stats_count_pairs_share_statuses_and_out_of_range() -> None:
     assert float(values['mean_epistemic_share']) == pytest.approx(share, rel=1e-4)
     assert values['skipped_pairs'] == '1'
     assert PairStats(None).outside_range == 0
+
+
+def test_diagnostics_name_the_inference_path() -> None:
+    """The running counts carry the estimator's path into every status; without one
+    (an old caller) the key is absent rather than empty."""
+    stats = PairStats(CENSORED, 'frozen fp32 (auto: 0.2 GFLOP per pair)')
+    est = _est(12.0)
+    stats.add(est)
+    values = _values(stats.diagnostics(5, est, skipped=0, unpaired=0, rejected=0))
+    assert values['inference_path'] == 'frozen fp32 (auto: 0.2 GFLOP per pair)'
+    assert 'inference_path' not in _values(_diag(est, CENSORED))

@@ -183,6 +183,12 @@ def test_a_camera_clock_that_restarts_is_reported(rclpy_context: Any,
         left.publish(convert.rgb_to_image(img, stamp_ns=5_000_000_000, frame_id='l'))
         right.publish(convert.rgb_to_image(img, stamp_ns=5_000_000_000, frame_id='r'))
         spin(20.0, lambda: len(got) >= 1)
+        # the processed pair's status names the inference path the node chose
+        spin(5.0, lambda: any(kv.key == 'inference_path' for m in diags for st in m.status
+                              for kv in st.values))
+        paths = {kv.value for m in diags for st in m.status for kv in st.values
+                 if kv.key == 'inference_path'}
+        assert paths == {str(node.estimator.path)}
         for k in range(3):
             stamp = k * 100_000_000
             left.publish(convert.rgb_to_image(img, stamp_ns=stamp, frame_id='l'))

@@ -99,14 +99,17 @@ def test_shipped_model_estimates_rendered_headways() -> None:
     assert float(torch.sqrt(torch.mean((mix.mean_m - torch.from_numpy(d).float()) ** 2))) < 2.0
 
 
-def test_bf16_autocast_within_one_percent() -> None:
-    """bf16 autocast (forced here, even without native bf16) keeps every member's mean and
-    sigma, and the mixture mean, within 1 % of fp32 on average. The mixture sigma moves
-    more (measured 3 %): its epistemic part is the spread of member means that agree to a
+@pytest.mark.parametrize('name', list(SHIPPED_CHECKPOINTS))
+def test_bf16_within_one_percent(name: str) -> None:
+    """bf16 (the frozen graph traced under autocast; forced here, emulated where the CPU
+    has no bf16 units) keeps every member's mean and sigma, and the mixture mean, within
+    1 % of fp32 on average, for every shipped model. The mixture sigma moves more
+    (measured 3 %): its epistemic part is the spread of member means that agree to a
     few centimetres, so bf16's rounding of the means shows up there; README says so."""
-    left, right, _d = _pairs()
-    fp32 = HeadwayEstimator()
-    bf16 = HeadwayEstimator(options=InferenceOptions(bf16=True))
+    rig = 'long_range' if name == 'long_range' else 'default'
+    left, right, _d = _pairs(rig=rig, hi=90.0 if rig == 'long_range' else 24.0)
+    fp32 = HeadwayEstimator(name, InferenceOptions(precision='fp32'))
+    bf16 = HeadwayEstimator(name, InferenceOptions(precision='bf16'))
     bf16.use_bf16 = True
     m32, v32 = fp32.predict_batch(left, right)
     m16, v16 = bf16.predict_batch(left, right)

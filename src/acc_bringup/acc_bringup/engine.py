@@ -51,6 +51,7 @@ class EnsemblePerception:
         self.estimator = estimator
         self.names = estimator.names
         self.range = estimator.range
+        self.path = str(estimator.path)
         self.variance_scale = variance_scale
         self.needs_images = True
 
@@ -72,6 +73,7 @@ class OraclePerception:
     needs_images = False
     # the truth has no range: a lead is in range at any distance a consumer accepts
     range: ModelRange | None = ModelRange(0.0, HEADWAY_MAX_M, 3.0 * HEADWAY_MAX_M, False)
+    path = 'ground truth, no inference'
 
     def __call__(self, frame: Frame) -> PairEstimate:
         """Return the truth."""
@@ -96,7 +98,7 @@ class _EngineHooks:
         self.bag, self.core, self.perception, self.supervisor = bag, core, perception, supervisor
         self.outage_s = outage_s
         self.commands, self.images, self.progress, self.wall0 = commands, images, progress, wall0
-        self.stats = PairStats(perception.range)
+        self.stats = PairStats(perception.range, perception.path)
         self.fallbacks = self.ticks = 0
 
     def frame(self, frame: Frame) -> None:

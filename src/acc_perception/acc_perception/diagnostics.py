@@ -42,8 +42,9 @@ def read_estimate(est: PairEstimate, rng: ModelRange | None) -> LeadStatus | Non
 def pair_diagnostics(stamp_ns: int, est: PairEstimate, *, processed: int, skipped: int,
                      unpaired: int, rejected: int, mean_epistemic_share: float,
                      rng: ModelRange | None = None, status_counts: dict[str, int] | None = None,
-                     outside_range: int = 0, stale: int = 0) -> Any:
-    """The DiagnosticArray reporting one processed pair.
+                     outside_range: int = 0, stale: int = 0, inference_path: str = '') -> Any:
+    """The DiagnosticArray reporting one processed pair (``inference_path``: the
+    estimator's :class:`~acc_perception.inference.InferencePath`, as text).
 
     ``lead_status`` says what the estimate reads as: in_range, beyond_range (P(d > R)
     >= 0.9: "farther than the camera's range, distance unknown") or no_lead, with
@@ -62,6 +63,8 @@ def pair_diagnostics(stamp_ns: int, est: PairEstimate, *, processed: int, skippe
         'rejected_inputs': rejected,
         'epistemic_share': epistemic_share(est), 'mean_epistemic_share': mean_epistemic_share,
         'mean_m': est.mean_m, 'var_m2': est.var_m2, 'outside_trained_range_pairs': outside_range}
+    if inference_path:
+        values['inference_path'] = inference_path
     level, message = 0, 'ok'
     status = read_estimate(est, rng)
     if rng is not None and status is not None:
@@ -88,9 +91,11 @@ class PairStats:
     in-process engine: pairs processed, their mean epistemic share, how each estimate
     read (:func:`read_estimate`) and how many fell outside the trained range."""
 
-    def __init__(self, rng: ModelRange | None) -> None:
-        """Start counting for a model of range ``rng`` (None: unknown)."""
+    def __init__(self, rng: ModelRange | None, inference_path: str = '') -> None:
+        """Start counting for a model of range ``rng`` (None: unknown) run on
+        ``inference_path``."""
         self.rng = rng
+        self.inference_path = inference_path
         self.processed = 0
         self.outside_range = 0
         self.status_counts = {s.value: 0 for s in LeadStatus}
@@ -114,4 +119,4 @@ class PairStats:
             stamp_ns, est, processed=self.processed, skipped=skipped, unpaired=unpaired,
             rejected=rejected, mean_epistemic_share=self._share_sum / max(self.processed, 1),
             rng=self.rng, status_counts=self.status_counts, outside_range=self.outside_range,
-            stale=stale)
+            stale=stale, inference_path=self.inference_path)

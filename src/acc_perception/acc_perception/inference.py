@@ -2,13 +2,24 @@
 evaluation and the in-process engine alike).
 
 Both images of a pair (or of a batch of pairs) go through each member in one batch;
-evaluation runs under ``torch.inference_mode`` with channels_last tensors. bf16 autocast
-is used only where the CPU has native bf16 (AVX512-BF16/AMX) and when asked for;
+evaluation runs under ``torch.inference_mode`` with channels_last tensors;
 ``torch.compile`` is optional.
 
+Precision (``InferenceOptions.precision``): ``fp32``, ``bf16`` (autocast; the small heads
+stay fp32, :class:`acc_perception.model.Member`) or ``auto``, the default, which takes
+bf16 only where it is both native and worth it: on CUDA, or on a CPU with AMX-BF16 or
+AVX512-BF16, for an ensemble of at least :data:`BF16_MIN_GFLOP` GFLOP per pair. bf16
+matrix units speed up convolutions that are compute-bound; the compact ensembles' small
+convolutions are not, and there the casts cost more than the units save (docs/
+benchmarks.md has both measured). The rule is a fixed function of the hardware and the
+model, not a timing race at start-up, so the same machine always takes the same path and
+a lockstep run over DDS still matches the in-process one. :attr:`HeadwayEstimator.path`
+says which path was taken and why; the node logs it and its diagnostics carry it.
+
 On the CPU the default path (``InferenceOptions.jit``) traces the ensemble once per input
-shape into a frozen TorchScript graph (batch norms folded into the convolutions, oneDNN
-kernels via ``torch.jit.optimize_for_inference``) in which every member is a forked task:
+shape (and precision; bf16 is traced under autocast) into a frozen TorchScript graph
+(batch norms folded into the convolutions, oneDNN kernels via
+``torch.jit.optimize_for_inference``) in which every member is a forked task:
 the members, each too small to keep two cores busy, then run side by side on torch's
 inter-op threads instead of one after another. ``bench/bench_inference.py`` measures
 each path against eager (figures in the README and results/bench/); a test requires
@@ -21,6 +32,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple, cast
@@ -31,6 +43,7 @@ import torch
 
 from acc_perception.calibration import VarianceCalibration
 from acc_perception.checkpoint import load_checkpoint
+from acc_perception.errors import ModelConfigError
 from acc_perception.model import Ensemble, mixture
 
 
@@ -76,15 +89,83 @@ def cpu_has_bf16() -> bool:
     return 'avx512_bf16' in flags or 'amx_bf16' in flags
 
 
+PRECISIONS = ('auto', 'fp32', 'bf16')
+"""``InferenceOptions.precision`` choices (module doc)."""
+
+BF16_MIN_GFLOP = 10.0
+"""``auto`` takes bf16 for ensembles of at least this many GFLOP per stereo pair (the
+paper preset: about 90; the shipped compact ensembles: under 0.3)."""
+
+
 @dataclass
 class InferenceOptions:
     """How to run the model."""
 
     device: str = 'cpu'
     threads: int = 0             # 0 = leave torch's default
-    bf16: bool = False           # autocast to bf16 (ignored on CPUs without native bf16)
+    precision: str = 'auto'      # auto | fp32 | bf16 (module doc)
     compile: bool = False        # torch.compile the eager ensemble
-    jit: bool = True             # frozen TorchScript with forked members (CPU, fp32 only)
+    jit: bool = True             # frozen TorchScript with forked members (CPU)
+
+    def __post_init__(self) -> None:
+        """Check the choices.
+
+        Raises:
+            ModelConfigError: for an unknown precision or a negative thread count.
+        """
+        if self.precision not in PRECISIONS:
+            raise ModelConfigError(f'precision must be one of {", ".join(PRECISIONS)}, got '
+                                   f'{self.precision!r}')
+        if self.threads < 0:
+            raise ModelConfigError(f'threads must be >= 0, got {self.threads}')
+
+
+class InferencePath(NamedTuple):
+    """The path an estimator runs: ``graph`` (frozen | eager | compiled), ``precision``
+    (fp32 | bf16) and why."""
+
+    graph: str
+    precision: str
+    reason: str
+
+    def __str__(self) -> str:
+        return f'{self.graph} {self.precision} ({self.reason})'
+
+
+def ensemble_gflop(ensemble: Ensemble) -> float:
+    """GFLOP of one stereo pair through every member at the model's input size, counted
+    by torch's FLOP counter on one eager pass (convolutions and matrix products)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    h, w = ensemble.preprocess.hw
+    blank = torch.zeros((1, h, w, 3), dtype=torch.uint8)
+    counter = FlopCounterMode(display=False)
+    with torch.inference_mode(), counter:
+        ensemble(blank, blank)
+    return float(counter.get_total_flops()) / 1e9
+
+
+def choose_path(options: InferenceOptions, device: torch.device, gflop: Callable[[], float],
+                native_bf16: bool) -> InferencePath:
+    """The path for ``options`` on this hardware (module doc); ``gflop`` is called only
+    when the choice depends on the model's size."""
+    graph = ('compiled' if options.compile else
+             'frozen' if options.jit and device.type == 'cpu' else 'eager')
+    unit = 'CUDA' if device.type == 'cuda' else 'AMX-BF16 or AVX512-BF16'
+    if options.precision == 'fp32':
+        return InferencePath(graph, 'fp32', 'fp32 asked for')
+    if not native_bf16:
+        why = 'no native bf16 (AMX-BF16 or AVX512-BF16) on this CPU'
+        return InferencePath(graph, 'fp32', f'bf16 asked for, but {why}'
+                             if options.precision == 'bf16' else why)
+    if options.precision == 'bf16':
+        return InferencePath(graph, 'bf16', f'bf16 asked for, native on {unit}')
+    size = gflop()
+    if size >= BF16_MIN_GFLOP:
+        return InferencePath(graph, 'bf16', f'auto: {size:.1f} GFLOP per pair, native bf16 '
+                                            f'on {unit}')
+    return InferencePath(graph, 'fp32', f'auto: {size:.1f} GFLOP per pair, below the '
+                                        f'{BF16_MIN_GFLOP:g} at which bf16 pays off')
 
 
 class ForkedEnsemble(torch.nn.Module):
@@ -103,18 +184,22 @@ class ForkedEnsemble(torch.nn.Module):
                     self.ensemble(left_u8, right_u8, fork=True))
 
 
-def freeze_for_shape(ensemble: Ensemble, left_u8: torch.Tensor, right_u8: torch.Tensor
-                     ) -> torch.jit.ScriptModule:
-    """Trace :class:`ForkedEnsemble` on example uint8 batches and freeze it.
+def freeze_for_shape(ensemble: Ensemble, left_u8: torch.Tensor, right_u8: torch.Tensor,
+                     *, bf16: bool = False) -> torch.jit.ScriptModule:
+    """Trace :class:`ForkedEnsemble` on example uint8 batches and freeze it (``bf16``:
+    traced under CPU autocast, so the graph holds the casts and bf16 convolutions).
 
     The graph is specialised to the example's shape (the resize branch and the batch
     split are recorded as constants), so callers keep one per input shape."""
-    with torch.inference_mode(), warnings.catch_warnings():
+    with torch.inference_mode(), warnings.catch_warnings(), \
+            torch.autocast('cpu', dtype=torch.bfloat16, enabled=bf16):
         # torch warns that TorchScript is deprecated, and that the size comparison in
         # the resize is traced as a constant: both are intended here (see module doc)
         warnings.simplefilter('ignore')
         traced = torch.jit.trace(ForkedEnsemble(ensemble).eval(), (left_u8, right_u8),
                                  check_trace=False)
+    with torch.inference_mode(), warnings.catch_warnings():
+        warnings.simplefilter('ignore')
         return torch.jit.optimize_for_inference(torch.jit.freeze(traced))
 
 
@@ -178,24 +263,29 @@ class HeadwayEstimator:
         self.range = model_range(self.manifest)
         # post-hoc calibration of the members' variances (acc_perception.calibration)
         self.calibration = VarianceCalibration.from_manifest(self.manifest.get('calibration'))
-        self.use_bf16 = opts.bf16 and (self.device.type == 'cuda' or cpu_has_bf16())
+        native = self.device.type == 'cuda' or cpu_has_bf16()
+        self.path = choose_path(opts, self.device, lambda: ensemble_gflop(self.ensemble),
+                                native)
+        self.use_bf16 = self.path.precision == 'bf16'
         self._forward: Any = torch.compile(self.ensemble) if opts.compile else self.ensemble
-        self._frozen: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
+        self._frozen: dict[tuple[Any, ...], torch.jit.ScriptModule] = {}
 
     _MAX_FROZEN = 4   # input shapes kept traced (a node sees one; evaluation two)
 
     def _run(self, lt: torch.Tensor, rt: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The ensemble on uint8 batches, through the frozen graph for this shape when
-        the JIT path applies (CPU, fp32, no torch.compile)."""
-        if (not self.options.jit or self.options.compile or self.use_bf16
-                or self.device.type != 'cpu' or lt.shape != rt.shape):
-            return cast(tuple[torch.Tensor, torch.Tensor], self._forward(lt, rt))
-        key = tuple(lt.shape)
+        """The ensemble on uint8 batches, through the frozen graph for this shape and
+        precision when the JIT path applies (CPU, no torch.compile)."""
+        if self.path.graph != 'frozen' or lt.shape != rt.shape:
+            with torch.autocast(self.device.type, dtype=torch.bfloat16,
+                                enabled=self.use_bf16):
+                return cast(tuple[torch.Tensor, torch.Tensor], self._forward(lt, rt))
+        key = (*lt.shape, self.use_bf16)
         frozen = self._frozen.get(key)
         if frozen is None:
             if len(self._frozen) >= self._MAX_FROZEN:
                 self._frozen.pop(next(iter(self._frozen)))
-            frozen = self._frozen[key] = freeze_for_shape(self.ensemble, lt, rt)
+            frozen = self._frozen[key] = freeze_for_shape(self.ensemble, lt, rt,
+                                                          bf16=self.use_bf16)
         return cast(tuple[torch.Tensor, torch.Tensor], frozen(lt, rt))
 
     def warm_up(self, height: int, width: int, batch: int = 1) -> float:
@@ -211,8 +301,7 @@ class HeadwayEstimator:
         """Member means and variances (n, B) for uint8 batches (B, H, W, 3)."""
         lt = torch.from_numpy(np.array(left, dtype=np.uint8, order='C')).to(self.device)
         rt = torch.from_numpy(np.array(right, dtype=np.uint8, order='C')).to(self.device)
-        with torch.inference_mode(), torch.autocast(self.device.type, dtype=torch.bfloat16,
-                                                    enabled=self.use_bf16):
+        with torch.inference_mode():
             means, variances = self._run(lt, rt)
         m, v = self.calibration.apply(means.double().cpu().numpy(),
                                       variances.double().cpu().numpy())

@@ -41,7 +41,7 @@ class PerceptionParams:
     checkpoint: str = ''          # '' = the shipped default ensemble; or a shipped name
     device: str = 'cpu'
     threads: int = 0
-    bf16: bool = False
+    precision: str = 'auto'
     pair_buffer: int = 8
     jit: bool = True
     warmup_image_size: int = 224
@@ -65,9 +65,10 @@ class PerceptionParams:
 
 DOCS = {'checkpoint': checkpoint_help(f'"" = {DEFAULT_CHECKPOINT_NAME}'),
         'device': 'torch device (cpu or cuda)', 'threads': 'torch CPU threads (0 = default)',
-        'bf16': 'bf16 autocast where the CPU supports it natively',
+        'precision': 'auto (bf16 where native, AMX-BF16, AVX512-BF16 or CUDA, and the model '
+                     'large enough to gain), fp32 or bf16',
         'pair_buffer': 'half pairs kept while waiting for the other image',
-        'jit': 'frozen TorchScript graph with the members run in parallel (CPU, fp32)',
+        'jit': 'frozen TorchScript graph with the members run in parallel (CPU)',
         'warmup_image_size': 'prepare the model for camera images this many pixels high at '
                              'start (0 = on the first frame)',
         'warmup_image_width': 'their width in pixels (0 = square; the long-range rig: 448)',
@@ -87,8 +88,9 @@ class PerceptionNode(Node):
         self.estimator = HeadwayEstimator(self.params.checkpoint or None,
                                           InferenceOptions(self.params.device,
                                                            self.params.threads,
-                                                           self.params.bf16,
+                                                           self.params.precision,
                                                            jit=self.params.jit))
+        self.get_logger().info(f'inference path: {self.estimator.path}')
         if self.params.warmup_image_size:
             height = self.params.warmup_image_size
             width = self.params.warmup_image_width or height
@@ -96,7 +98,7 @@ class PerceptionNode(Node):
             self.get_logger().info(f'model prepared for {width}x{height} images in {took:.1f} s')
         self.pairer: StereoPairer[Any] = StereoPairer(self.params.pair_buffer)
         self.rejections = Counter(self.get_logger())
-        self.stats = PairStats(self.estimator.range)
+        self.stats = PairStats(self.estimator.range, str(self.estimator.path))
         self.last_latency_s = float('nan')
         for topic, side in ((contract.LEFT_IMAGE, 'left'), (contract.RIGHT_IMAGE, 'right')):
             self.create_subscription(topic.python_type(), topic.name,

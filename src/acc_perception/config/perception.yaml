@@ -3,9 +3,9 @@ perception_node:
     checkpoint: ""      # "" = the shipped default, compact_censored (or compact, long_range, a folder)
     device: cpu
     threads: 0          # 0 = torch default
-    bf16: false         # only takes effect on CPUs with native bf16
+    precision: auto     # auto: bf16 where native (AMX/AVX512-BF16, CUDA) and the model large enough; fp32; bf16
     pair_buffer: 8
-    jit: true           # frozen TorchScript, members in parallel (CPU, fp32)
+    jit: true           # frozen TorchScript, members in parallel (CPU)
     warmup_image_size: 224   # prepare for camera images this high at start (0 = first frame)
     warmup_image_width: 0    # and this wide (0 = square; acc run sets the scenario rig's size)
     image_qos: sensor_data   # best effort: matches any camera driver (acc run's lockstep sets reliable)
