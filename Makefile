@@ -26,11 +26,7 @@ test: setup
 
 bench: setup
 	$(PY) -m pip install --quiet -r requirements-bench.txt
-	@mkdir -p results/bench
-	$(PY) bench/bench_mpc.py --json results/bench/mpc.json
-	$(PY) bench/bench_render.py --json results/bench/render.json
-	$(PY) bench/bench_inference.py --json results/bench/inference.json
-	$(PY) bench/bench_batch.py --json results/bench/batch.json
+	$(VENV)/bin/acc bench --out results/bench/bench.json --docs docs/benchmarks.md
 	$(PY) scripts/update_readme.py
 
 clean-venv:

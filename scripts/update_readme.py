@@ -7,7 +7,7 @@ Blocks: <!-- perception:start/end --> from results/perception/metrics.json,
 <!-- long_range:start/end --> from results/perception_long_range/metrics.json,
 <!-- cases:start/end --> from results/RESULTS.md, <!-- batch:start/end --> from
 results/batch_*/results.json and results.md, <!-- bench:start/end --> from
-results/bench/*.json.
+results/bench/bench.json (``acc bench``).
 """
 
 from __future__ import annotations
@@ -86,57 +86,22 @@ def long_range_block() -> str:
 
 
 def bench_block() -> str:
-    out = []
-    d = ROOT / 'results/bench'
-    if (d / 'mpc.json').exists():
-        r = json.loads((d / 'mpc.json').read_text())
-        base = r['osqp_update_solve']['median_us']
-        if 'cpu' in r:
-            out += [f'MPC figures on {r["cpu"]}, Python {r.get("python", "?")}; '
-                    '`tick_*` rows are whole control ticks of each profile on closed-loop '
-                    'car following (`tick_*_private_osqp`: the same with osqp\'s private '
-                    'compiled object, a baseline the package does not use).', '']
-        out += ['| MPC step | median [us] | p99 [us] | median vs OSQP update+solve |',
-                '|---|---|---|---|']
-        for k, v in r.items():
-            if isinstance(v, dict) and 'median_us' in v:
-                out.append(f'| {k} | {v["median_us"]:.1f} | {v["p99_us"]:.1f} | '
-                           f'{v["median_us"] / base:.1f}x |')
-        err = r.get('max_first_action_error_vs_tight_clarabel_mps2')
-        if err:
-            out += ['', 'Largest first-action error against Clarabel at tight tolerances, '
-                    'on the baseline states [m/s^2]: '
-                    + ', '.join(f'{k} {v:.1e}' for k, v in err.items()) + '.']
-        out.append('')
-    if (d / 'render.json').exists():
-        r = json.loads((d / 'render.json').read_text())
-        out += ['| renderer (one core, 224x224, noise and weather on) | stereo pairs/s |',
-                '|---|---|'] + [f'| {k} | {v:.0f} |' for k, v in r.items()] + ['']
-    if (d / 'inference.json').exists():
-        for name in ('inference.json', 'inference_avx2.json'):
-            if not (d / name).exists():
-                continue
-            r = json.loads((d / name).read_text())
-            models = [k for k in ('compact', 'long_range', 'paper') if k in r]
-            bf16 = all('bf16_eager_pairs_per_s' in r[k] for k in models)
-            out += [f'| ensemble inference ({r.get("cpu", "CPU")}, {r["threads"]} threads, '
-                    f'native bf16: {r["cpu_bf16"]}) | fp32 eager [pairs/s] | batched eager '
-                    '[pairs/s] | optimised (frozen, members in parallel) [pairs/s] | speed-up |'
-                    + (' bf16 autocast, eager [pairs/s] | bf16 vs optimised: mean / sigma |'
-                       if bf16 else ''),
-                    '|---|---|---|---|---|' + ('---|---|' if bf16 else '')]
-            for k in models:
-                v = r[k]
-                row = (f'| {k} | {v["fp32_eager_pairs_per_s"]:.2f} | '
-                       f'{v.get("batched_eager_pairs_per_s", float("nan")):.2f} | '
-                       f'{v["optimised_pairs_per_s"]:.2f} | {v["speedup"]:.2f}x |')
-                if bf16:
-                    row += (f' {v["bf16_eager_pairs_per_s"]:.2f} | '
-                            f'{100 * v["bf16_mean_rel_diff"]:.2f} % / '
-                            f'{100 * v["bf16_sigma_rel_diff"]:.2f} % |')
-                out.append(row)
-            out.append('')
-    return '\n'.join(out)
+    """The targets, MPC and inference tables of ``make bench``'s results (the whole page
+    is docs/benchmarks.md)."""
+    from acc_bringup.benchmarks.markdown import section, targets_table
+
+    r = json.loads((ROOT / 'results/bench/bench.json').read_text())
+    m = r['machine']
+    isa = ', '.join(k for k, v in m['isa'].items() if v) or 'no AVX2'
+    out = [f'Measured by `make bench` (`acc bench`, {r["started"]}) on {m["cpu"]} ({isa}), '
+           f'{m["cores"]} cores, {m["torch_threads"]} torch threads; every section, the '
+           'machine and the library versions: [docs/benchmarks.md](docs/benchmarks.md), '
+           'JSON: `results/bench/bench.json`.', '']
+    out += targets_table(r)
+    for name in ('mpc', 'inference'):
+        if name in r['sections']:
+            out += section(name, r['sections'][name])
+    return '\n'.join(out).rstrip()
 
 
 def cases_block() -> str:

@@ -116,6 +116,14 @@ def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None
     # perception's WARN count of out-of-range estimates agrees with the estimates recorded
     assert summary['estimates_outside_trained_range'] == _outside_trained_range(out / 'bag')
     assert (out / 'run.png').stat().st_size > 20_000
+    # the simulator logged its waits; the summary says what DDS added above inference
+    waits = [json.loads(x) for x in (out / 'latency.jsonl').read_text().splitlines()]
+    assert len(waits) == frames and sum(w['command_s'] is not None for w in waits) == 8
+    dds = summary['dds_overhead']
+    assert dds['frames_joined'] == frames - 1
+    assert dds['command_above_inference']['count'] == 7
+    assert 0 < dds['estimate_above_inference']['median_ms'] \
+        < dds['command_above_inference']['median_ms']
     assert not _domain_procs(dds_run['domain'])
 
 
@@ -154,6 +162,7 @@ def test_in_process_gives_the_same_commands(dds_run: dict[str, Any], tmp_path: P
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['collision'] is False
     assert summary['estimates_outside_trained_range'] == _outside_trained_range(out / 'bag')
+    assert 'dds_overhead' not in summary and not (out / 'latency.jsonl').exists()
 
 
 def test_every_input_topic_remapped(dds_run: dict[str, Any], tmp_path: Path) -> None:

@@ -31,6 +31,7 @@ setup(
             'batch = acc_bringup.commands:register_batch',
             'cases = acc_bringup.commands:register_cases',
             'report = acc_bringup.report:register',
+            'bench = acc_bringup.benchmarks:register',
         ],
     },
 )

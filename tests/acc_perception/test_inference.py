@@ -114,3 +114,18 @@ def test_model_size_puts_the_presets_on_either_side_of_the_bf16_rule() -> None:
     compact = ensemble_gflop(Ensemble(architectures(Preset.COMPACT), 128).eval())
     assert paper > 5 * BF16_MIN_GFLOP
     assert compact < BF16_MIN_GFLOP / 5
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason='no CUDA device on this machine')
+def test_cuda_path_matches_the_cpu(tiny_checkpoint: object) -> None:
+    """``device: cuda``: eager on the GPU, fp32 within float rounding of the CPU's frozen
+    graph, and auto takes bf16 there only for a large model (the tiny one stays fp32)."""
+    cpu = HeadwayEstimator(tiny_checkpoint, InferenceOptions(precision='fp32'))
+    gpu = HeadwayEstimator(tiny_checkpoint, InferenceOptions('cuda', precision='fp32'))
+    assert gpu.path.graph == 'eager' and gpu.path.precision == 'fp32'
+    left, right = _images(2, 224, 224, seed=3)
+    m_cpu, v_cpu = cpu.predict_batch(left, right)
+    m_gpu, v_gpu = gpu.predict_batch(left, right)
+    torch.testing.assert_close(m_gpu, m_cpu, atol=1e-3, rtol=1e-3)
+    torch.testing.assert_close(v_gpu, v_cpu, atol=1e-3, rtol=1e-3)
+    assert HeadwayEstimator(tiny_checkpoint, InferenceOptions('cuda')).path.precision == 'fp32'

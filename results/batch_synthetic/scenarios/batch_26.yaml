@@ -10,6 +10,7 @@ lead:
 camera:
   vehicle: sedan
   weather: ClearNoon
+  rig: default
 seed: 1026
 controller:
   profile: safe

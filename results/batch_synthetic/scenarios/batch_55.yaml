@@ -10,6 +10,7 @@ lead:
 camera:
   vehicle: sedan
   weather: ClearNoon
+  rig: default
 seed: 1055
 controller:
   profile: safe

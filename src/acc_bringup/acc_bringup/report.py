@@ -405,10 +405,18 @@ def plot_run(series: RunSeries, path: Path | str, *, title: str = '',
 
 def report(bag: Path | str, *, out_dir: Path | str | None = None, title: str = '',
            stop_distance_m: float | None = None, time_headway_s: float | None = None,
-           plot: bool = True) -> RunSummary:
-    """Write ``summary.json`` (and ``run.png``) for ``bag`` into ``out_dir``; return the summary."""
+           plot: bool = True, latency_log: Path | None = None) -> RunSummary:
+    """Write ``summary.json`` (and ``run.png``) for ``bag`` into ``out_dir``; return the
+    summary. With a lockstep run's ``latency_log`` (the simulator's waits), the summary
+    gets ``dds_overhead``: what the graph added above inference
+    (:func:`acc_bringup.latency.pipeline_overhead`)."""
     series = read_series(bag)
     summary = summarize(series, stop_distance_m=stop_distance_m, time_headway_s=time_headway_s)
+    if latency_log is not None and latency_log.exists():
+        from acc_bringup.latency import pipeline_overhead, read_waits
+
+        summary['dds_overhead'] = pipeline_overhead(
+            read_waits(latency_log), series.diagnostics.get(contract.DIAG_PERCEPTION, []))
     out = Path(out_dir) if out_dir is not None else Path(bag).parent
     out.mkdir(parents=True, exist_ok=True)
     write_summary(out / 'summary.json', summary)
@@ -457,6 +465,13 @@ def human_summary(summary: RunSummary) -> str:
     lines.append(f"missed deadlines: {md.get('estimates', 0)} estimates, "
                  f"{md.get('commands', 0)} commands; fallback ticks "
                  f"{summary.get('controller_fallback_ticks', 0)}")
+    dds = summary.get('dds_overhead', {})
+    e = cast(dict[str, Any], dds.get('estimate_above_inference', {}))
+    c = cast(dict[str, Any], dds.get('command_above_inference', {}))
+    if e.get('count') and c.get('count'):
+        lines.append(f"DDS and nodes above inference: estimate {e['median_ms']:.2f} ms "
+                     f"median / {e['p99_ms']:.2f} ms p99, command {c['median_ms']:.2f} / "
+                     f"{c['p99_ms']:.2f} ms ({dds['frames_joined']} frames)")
     return '\n'.join(lines)
 
 

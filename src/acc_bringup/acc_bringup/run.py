@@ -59,6 +59,8 @@ def controller_range_args(checkpoint: str | None) -> list[str]:
     return ['-p', f'lead_range_max_m:={rng.range_m}', '-p', f'no_lead_min_m:={rng.no_lead_m}']
 
 NODES = ('recorder_node', 'perception_node', 'controller_node')
+LATENCY_LOG = 'latency.jsonl'
+"""The simulator's per-frame waits in a lockstep run's folder (:mod:`acc_bringup.latency`)."""
 
 
 def default_out(scenario: Scenario) -> Path:
@@ -110,6 +112,7 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
                        'every estimate and command, so a faulted node ends the run at its '
                        'deadline (strict_lockstep)')
     out.mkdir(parents=True, exist_ok=True)
+    (out / LATENCY_LOG).unlink(missing_ok=True)     # never report an earlier run's waits
     graph = Graph(out / 'logs')
     modes = graph_parameters(mode, deadline_s)
     say = print if echo else (lambda *_a, **_k: None)
@@ -136,9 +139,11 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
         say(f'[acc run] domain {graph.domain_id}: waiting for {", ".join(NODES)} ...')
         graph.wait_for_nodes(list(NODES), startup_timeout_s)
         say('[acc run] all nodes up; starting sim_node')
+        latency = ['-p', f'latency_log:={(out / LATENCY_LOG).resolve()}'] \
+            if mode == 'lockstep' else []
         graph.start('sim_node', 'acc_sim', 'sim_node',
                     [*_params('acc_sim', 'sim.yaml'),
-                     '-p', f'scenario:={scenario_file.resolve()}',
+                     '-p', f'scenario:={scenario_file.resolve()}', *latency,
                      *ros_args(modes['sim_node']),
                      '-p', 'wait_for_nodes:=[perception_node, controller_node, recorder_node]',
                      *remap])
@@ -195,7 +200,8 @@ def _watch(graph: Graph, name: str, progress: Any = None, poll: Any = None,
 
 
 def _finish(out: Path, scenario: Scenario, say: Any) -> RunSummary:
-    summary = report(out / 'bag', out_dir=out, title=f'{scenario.name}')
+    summary = report(out / 'bag', out_dir=out, title=f'{scenario.name}',
+                     latency_log=out / LATENCY_LOG)
     say(human_summary(summary))
     say(f'[acc run] wrote {out}/bag, {out}/summary.json, {out}/run.png, {out}/scenario.yaml')
     return summary
@@ -209,6 +215,7 @@ def run_in_process_cli(scenario: Scenario, out: Path, *, checkpoint: str | None,
     from acc_perception.inference import HeadwayEstimator, InferenceOptions
 
     out.mkdir(parents=True, exist_ok=True)
+    (out / LATENCY_LOG).unlink(missing_ok=True)     # no DDS: no waits to report
     say = print if echo else (lambda *_a, **_k: None)
     estimator = HeadwayEstimator(checkpoint, InferenceOptions(threads=threads))
 

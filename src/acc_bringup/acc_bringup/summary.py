@@ -8,7 +8,7 @@ test checks the summaries against these types at run time.
 
 import json
 from pathlib import Path
-from typing import NotRequired, TypedDict, cast
+from typing import Any, NotRequired, TypedDict, cast
 
 __all__ = ['CommandStats', 'EstimationMetrics', 'LeadStateMetrics', 'MissedDeadlines',
            'RunSummary', 'Spacing', 'Stats',
@@ -112,6 +112,8 @@ class RunSummary(TypedDict):
     solve_time_us: Stats
     controller_fallback_ticks: int
     wall_s: NotRequired[float | None]    # acc cases: wall time of the run [s]
+    # lockstep over DDS: what the graph adds above inference (acc_bringup.latency)
+    dds_overhead: NotRequired[dict[str, Any]]
 
 
 def write_summary(path: Path | str, summary: RunSummary) -> None:

@@ -208,7 +208,7 @@ class HorizonPrior(NamedTuple):
 class StochasticMpc:
     """Prop. 3's QP with a persistent OSQP workspace.
 
-    Solver settings (chosen on random states with ``bench/bench_mpc.py`` and a grid over
+    Solver settings (chosen on random states with ``acc bench`` and a grid over
     OSQP's settings): no Ruiz scaling (P and A are small and already well scaled;
     scaling doubled the iteration count and its tail), rho fixed at 10 (adaptive rho
     off), no over-relaxation (alpha 1), termination checked every 10 iterations,

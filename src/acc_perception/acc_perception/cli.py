@@ -24,7 +24,8 @@ def _train(args: argparse.Namespace) -> int:
 
     _threads(args.threads)
     cfg = config_for(args.preset, epochs=args.epochs, lr=args.lr, seed=args.seed,
-                     max_steps_per_epoch=args.max_steps, device=args.device)
+                     max_steps_per_epoch=args.max_steps, device=args.device,
+                     precision=args.precision)
     members = tuple(args.members.split(',')) if args.members else None
     bar = tqdm(bar_format='{desc}', disable=args.quiet)
 
@@ -56,6 +57,10 @@ def register_train(sub: Any) -> None:
     p.add_argument('--max-steps', type=int, help='cap optimizer steps per epoch (smoke tests)')
     p.add_argument('--threads', type=int, help='torch CPU threads')
     p.add_argument('--device', help='torch device (default: cuda when present, else cpu)')
+    p.add_argument('--precision', choices=['fp32', 'bf16', 'auto'],
+                   help='forward passes in fp32 (the presets\' default, as the shipped models '
+                        'were trained), bf16 autocast, or auto: bf16 where native (CUDA, '
+                        'AMX-BF16, AVX512-BF16)')
     p.add_argument('--quiet', action='store_true')
     p.set_defaults(func=_train)
 

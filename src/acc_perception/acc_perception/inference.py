@@ -21,8 +21,8 @@ shape (and precision; bf16 is traced under autocast) into a frozen TorchScript g
 (batch norms folded into the convolutions, oneDNN kernels via
 ``torch.jit.optimize_for_inference``) in which every member is a forked task:
 the members, each too small to keep two cores busy, then run side by side on torch's
-inter-op threads instead of one after another. ``bench/bench_inference.py`` measures
-each path against eager (figures in the README and results/bench/); a test requires
+inter-op threads instead of one after another. ``acc bench`` measures
+each path against eager (docs/benchmarks.md); a test requires
 the outputs to equal the eager ones. ``torch.compile`` was tried and was slower on a
 2-core CPU after a long compile. TorchScript is deprecated upstream but still shipped by
 the pinned torch; ``jit=False`` gives the eager path.

@@ -36,6 +36,19 @@ from acc_perception.checkpoint import save_checkpoint
 from acc_perception.errors import MemberCollapsedError, TrainingError
 from acc_perception.model import Ensemble, ImageSize, Member, Preprocess, headway_nll
 
+TRAIN_PRECISIONS = ('fp32', 'bf16', 'auto')
+
+
+def training_bf16(precision: str, device: torch.device) -> bool:
+    """Whether the forward passes run under bf16 autocast: ``bf16``, or ``auto`` where
+    the hardware has native bf16 (CUDA, or a CPU with AMX-BF16 or AVX512-BF16). The loss,
+    the heads and the optimizer state stay fp32."""
+    from acc_perception.inference import cpu_has_bf16
+
+    if precision == 'bf16':
+        return True
+    return precision == 'auto' and (device.type == 'cuda' or cpu_has_bf16())
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -55,6 +68,7 @@ class TrainConfig:
     seed: int = 0
     device: str = ''                     # '' = CUDA when present, else the CPU
     archs: tuple[str, ...] = ()          # () = every member of Preset(preset)
+    precision: str = 'fp32'              # fp32 | bf16 | auto (training_bf16)
 
     def __post_init__(self) -> None:
         """Validate the recipe."""
@@ -62,6 +76,9 @@ class TrainConfig:
             raise TrainingError('need epochs >= 1, lr > 0, 0 < val_fraction < 1')
         if self.lr_schedule not in ('constant', 'cosine'):
             raise TrainingError(f'unknown lr_schedule {self.lr_schedule!r}')
+        if self.precision not in TRAIN_PRECISIONS:
+            raise TrainingError(f'precision must be one of {", ".join(TRAIN_PRECISIONS)}, got '
+                                f'{self.precision!r}')
         if not self.archs:
             Preset(self.preset)
 
@@ -257,6 +274,7 @@ def _train_attempt(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
                     else constant_nll(target, censor, train_idx, val_idx))
     target, censor = target.to(device), censor.to(device)
     batch = cfg.batch_sizes.get(arch, 64)
+    bf16 = training_bf16(cfg.precision, device)
     opt = torch.optim.SGD(member.parameters(), lr=cfg.lr, momentum=cfg.momentum)
     log = MemberLog(arch, attempt=attempt)
     if state_path.exists() and json.loads(state_path.read_text()).get('epochs'):
@@ -294,7 +312,8 @@ def _train_attempt(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
             for g in opt.param_groups:
                 g['lr'] = lr
             b = torch.from_numpy(order[step * batch:(step + 1) * batch])
-            mean, var = member(pre(left[b].to(device)), pre(right[b].to(device)))
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
+                mean, var = member(pre(left[b].to(device)), pre(right[b].to(device)))
             bd = b.to(device)
             loss = headway_nll(mean, var, target[bd], censor[bd])
             if not torch.isfinite(loss):

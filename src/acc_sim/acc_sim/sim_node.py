@@ -17,9 +17,11 @@ publishing a final diagnostics message with the outcome.
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from rclpy.node import Node
@@ -51,6 +53,7 @@ class SimNodeParams:
     strict_lockstep: bool = True
     command_timeout_s: float = 1.0
     timeout_accel_mps2: float = -3.0
+    latency_log: str = ''
 
     def __post_init__(self) -> None:
         """Validate."""
@@ -81,7 +84,10 @@ DOCS = {'scenario': 'shipped scenario name or path to a scenario YAML',
         'command_timeout_s': 'real time: with no new command for this long (simulated time), '
                              'the simulated vehicle interface brakes, as a real one must when '
                              'its controller dies [s]',
-        'timeout_accel_mps2': 'the deceleration it brakes with then [m/s^2]'}
+        'timeout_accel_mps2': 'the deceleration it brakes with then [m/s^2]',
+        'latency_log': 'lockstep: write every frame\'s wall-clock waits (frame published -> '
+                       'its estimate received, -> its command received) to this JSON-lines '
+                       'file when the run ends ("" = off; acc bench reads it)'}
 
 
 class SimNode(Node):
@@ -188,8 +194,12 @@ class _NodeHooks:
         self.node = node
         self.rig = node.core.rig
         self._timed_out = False
+        self._timing = bool(node.params.latency_log)
+        self._waits: list[dict[str, float | int | None]] = []
+        self._t_frame = 0.0
 
     def frame(self, frame: Frame) -> None:
+        self._t_frame = time.perf_counter()
         for topic, msg in messages.frame_messages(frame, self.rig):
             self.node._publish(topic, msg)
 
@@ -199,6 +209,9 @@ class _NodeHooks:
     def estimate(self, frame: Frame) -> bool:
         n = self.node
         if n._estimates.wait(frame.stamp_ns, n.params.deadline_s, n._stop) is not None:
+            if self._timing:
+                self._waits.append({'stamp_ns': frame.stamp_ns, 'command_s': None,
+                                    'estimate_s': time.perf_counter() - self._t_frame})
             return True
         n.missed_estimates += 1
         self._warn('estimate', frame.stamp_ns)
@@ -210,6 +223,8 @@ class _NodeHooks:
         if cmd is None:
             n.missed_commands += 1
             self._warn('command', frame.stamp_ns)
+        elif self._timing and self._waits and self._waits[-1]['stamp_ns'] == frame.stamp_ns:
+            self._waits[-1]['command_s'] = time.perf_counter() - self._t_frame
         return cmd
 
     def latest_command(self, frame: Frame) -> float | None:
@@ -238,6 +253,9 @@ class _NodeHooks:
 
     def finished(self, outcome: str) -> None:
         self.node._final_diagnostics(outcome)
+        if self._timing:
+            path = Path(self.node.params.latency_log)
+            path.write_text(''.join(json.dumps(w) + '\n' for w in self._waits))
 
     def _warn(self, what: str, stamp_ns: int) -> None:
         n = self.node

@@ -1,6 +1,5 @@
-"""MPC benchmark: update + solve time of the OSQP controller against other formulations.
-
-    .venv/bin/python bench/bench_mpc.py [--states 10000] [--json out.json]
+"""``acc bench`` MPC entries: whole control ticks of both profiles, and one OSQP step
+against other formulations of the same QP.
 
 Whole control ticks of both profiles in the same run (``tick_safe``, ``tick_paper``):
 ``Supervisor.tick`` on closed-loop car following (the batch's synthetic lead traces, the
@@ -18,17 +17,15 @@ tight tolerances (1e-10) on the baseline states.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import time
+from typing import Any, cast
 
 import numpy as np
 
 from acc_controller.mpc import MpcInput, StochasticMpc
 from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
-from acc_perception.inference import cpu_description
 
 
 def random_states(n: int, seed: int = 0) -> list[MpcInput]:
@@ -66,27 +63,29 @@ def bench_osqp(states: list[MpcInput]) -> tuple[dict[str, float], dict[str, floa
     return stats(solve), stats(total), firsts
 
 
-def _cvxpy_problem(params: MpcParams, mpc: StochasticMpc, inp: MpcInput | None):
-    import cvxpy as cp
+def _cvxpy_problem(params: MpcParams, mpc: StochasticMpc, inp: MpcInput | None) -> Any:
+    """The same QP in cvxpy: with ``inp``, its data as constants; without, as parameters
+    (DPP). Returns (problem, x, (q, l, u))."""
+    import cvxpy
 
+    cp: Any = cvxpy
     n = params.horizon_steps
     x = cp.Variable(2 * n)
-    if inp is None:
-        q, lo, up = cp.Parameter(2 * n), cp.Parameter(4 * n), cp.Parameter(4 * n)
-    else:
-        qv, lv, uv, _ = mpc.build(inp)
-        q, lo, up = qv, lv, uv
     P = mpc._P.toarray()
     P = P + np.triu(P, 1).T
     A = mpc._A.toarray()
-    finite = np.isfinite(lv) if inp is not None else None
-    cons = []
+    q: Any
+    lo: Any
+    up: Any
     if inp is None:
-        # DPP: infinite bounds are replaced by large finite ones
+        # DPP: infinite bounds are replaced by large finite ones when solving
+        q, lo, up = cp.Parameter(2 * n), cp.Parameter(4 * n), cp.Parameter(4 * n)
         cons = [A @ x >= lo, A @ x <= up]
     else:
-        lower_ok, upper_ok = finite & (lv > -1e29), np.isfinite(uv) & (uv < 1e29)
-        cons = [A[lower_ok] @ x >= lv[lower_ok], A[upper_ok] @ x <= uv[upper_ok]]
+        q, lo, up, _ = mpc.build(inp)
+        lower_ok = np.isfinite(lo) & (lo > -1e29)
+        upper_ok = np.isfinite(up) & (up < 1e29)
+        cons = [A[lower_ok] @ x >= lo[lower_ok], A[upper_ok] @ x <= up[upper_ok]]
     prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(x, cp.psd_wrap(P)) + q @ x), cons)
     return prob, x, (q, lo, up)
 
@@ -201,7 +200,8 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
         sup = Supervisor(profile_params(profile),
                          SupervisorParams(set_speed_mps=sc.set_speed_mps))
         if private_osqp:
-            sup.mpc._solver = _PrivateOsqp(sup.mpc._solver)  # type: ignore[assignment]
+            planner = cast(Any, sup.mpc)
+            planner._solver = _PrivateOsqp(planner._solver)
         err = 0.0
         while not core.done:
             f = core.frame()
@@ -220,25 +220,20 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
     return out
 
 
-def main() -> int:
-    """Run the benchmark and print a table (and JSON)."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--states', type=int, default=10_000)
-    ap.add_argument('--baseline-states', type=int, default=1000,
-                    help='states for the slow baselines (same first states)')
-    ap.add_argument('--tick-cases', type=int, default=56,
-                    help='closed-loop cases for the whole-tick timing of both profiles')
-    ap.add_argument('--json')
-    args = ap.parse_args()
-    states = random_states(args.states)
+def run(quick: bool = False) -> dict[str, Any]:
+    """Every MPC entry (``quick``: fewer states and cases, the same entries)."""
+    n_states, n_base, n_cases = (300, 50, 2) if quick else (10_000, 1000, 56)
+    states = random_states(n_states)
     ours, ours_total, ours_first = bench_osqp(states)
     mpc = StochasticMpc()
-    base = states[:args.baseline_states]
-    results: dict[str, object] = {'osqp_update_solve': ours, 'osqp_full_step': ours_total}
+    base = states[:n_base]
+    results: dict[str, Any] = {'states': n_states, 'baseline_states': n_base,
+                               'tick_cases': n_cases,
+                               'osqp_update_solve': ours, 'osqp_full_step': ours_total}
     for profile in ('safe', 'paper'):
-        results[f'tick_{profile}'] = closed_loop_ticks(profile, args.tick_cases)
+        results[f'tick_{profile}'] = closed_loop_ticks(profile, n_cases)
         results[f'tick_{profile}_private_osqp'] = closed_loop_ticks(
-            profile, args.tick_cases, private_osqp=True)
+            profile, n_cases, private_osqp=True)
     reference = np.array(tight_reference(base, mpc))
     agree: dict[str, float] = {
         'osqp': float(np.max(np.abs(np.array(ours_first[:len(base)]) - reference)))}
@@ -246,29 +241,9 @@ def main() -> int:
                      ('pydrake', bench_drake)):
         out = fn(base, mpc)
         if out is None:
-            results[name] = 'not installed'
+            results[name] = 'not installed (pip install drake: requirements-bench.txt)'
             continue
         results[name], firsts = out
         agree[name] = float(np.max(np.abs(np.array(firsts) - reference)))
     results['max_first_action_error_vs_tight_clarabel_mps2'] = agree
-    import platform
-    results['cpu'] = cpu_description()
-    results['python'] = platform.python_version()
-    print(f'CPU: {results["cpu"]}')
-    print(f'{"method":22s} {"median [us]":>12s} {"p99 [us]":>10s} {"vs OSQP (median)":>18s}')
-    for name, r in results.items():
-        if isinstance(r, dict) and 'median_us' in r:
-            ratio = r['median_us'] / ours['median_us']
-            print(f'{name:22s} {r["median_us"]:12.1f} {r["p99_us"]:10.1f} {ratio:17.1f}x')
-        elif isinstance(r, str):
-            print(f'{name:22s} {r}')
-    print('max |first action - tight Clarabel| [m/s^2]:',
-          {k: f'{v:.2e}' for k, v in agree.items() if math.isfinite(v)})
-    if args.json:
-        with open(args.json, 'w') as f:
-            json.dump(results, f, indent=2)
-    return 0
-
-
-if __name__ == '__main__':
-    raise SystemExit(main())
+    return results

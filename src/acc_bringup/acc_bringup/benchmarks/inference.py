@@ -1,0 +1,157 @@
+"""``acc bench`` inference entries: stereo pairs per second of every model on every path
+this machine has, and bf16's accuracy against fp32.
+
+Models: the paper preset (randomly initialised: speed does not depend on the weights) at
+224 x 224, the shipped default and paper-label compact ensembles at 224 x 224, and the
+long-range ensemble at its rig's 448 x 224. Paths, in the same run:
+
+* ``fp32_eager``: the baseline, each member called on the left and the right image
+  separately under ``torch.no_grad`` (the plain way to run an ensemble);
+* ``fp32_frozen``: the frozen TorchScript graph with the members forked;
+* ``bf16_frozen``: the same graph traced under autocast, and ``bf16_eager``: eager
+  autocast; both only where the hardware has native bf16 (emulated bf16 says nothing
+  about speed);
+* ``int8``: not built (see the reason in the entry);
+* ``cuda_fp32``, ``cuda_bf16``: eager on the GPU, where one is present.
+
+``auto`` names the path ``precision: auto`` takes here (:func:`choose_path`). The bf16
+accuracy is the mean and the largest relative difference of the members' means and
+sigmas from fp32 over a few inputs: rendered pairs for the shipped models, random images
+for the paper preset.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from collections.abc import Callable
+from functools import partial
+from pathlib import Path
+from typing import Any, cast
+
+import numpy as np
+
+INT8_REASON = ('not built: PyTorch\'s PT2E int8 quantization for x86 needs torch.compile '
+               '(Inductor) to run fast, and torch.compile was slower than the frozen graph '
+               'on this 2-core CPU; the frozen TorchScript path has no int8 kernels')
+
+
+def _rate(fn: Callable[[], object], seconds: float) -> float:
+    """Calls per second of ``fn`` over at least ``seconds`` (after one warm call) and at
+    least 3 calls."""
+    fn()
+    n, t0 = 0, time.perf_counter()
+    while n < 3 or time.perf_counter() - t0 < seconds:
+        fn()
+        n += 1
+    return n / (time.perf_counter() - t0)
+
+
+def _pairs(rig_name: str, count: int, random: bool) -> tuple[np.ndarray, np.ndarray]:
+    from acc_sim.camera import rig_by_name
+    from acc_sim.render import SceneState, StereoRenderer
+
+    rig = rig_by_name(rig_name)
+    rng = np.random.default_rng(0)
+    if random:
+        shape = (count, rig.height_px, rig.width_px, 3)
+        return (rng.integers(0, 256, shape, dtype=np.uint8),
+                rng.integers(0, 256, shape, dtype=np.uint8))
+    far = 90.0 if rig_name == 'long_range' else 24.0
+    renderer = StereoRenderer(rig)
+    pairs = [renderer.render(SceneState(float(d), 0.1, float(d), 0.0), rng)
+             for d in np.linspace(3.0, far, count)]
+    return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
+
+
+def _bf16_error(checkpoint: Path, left: np.ndarray, right: np.ndarray) -> dict[str, float]:
+    """Mean and largest relative difference of member means and sigmas, bf16 frozen
+    against fp32 (the target is on the mean)."""
+    from acc_perception.inference import HeadwayEstimator, InferenceOptions
+
+    fp32 = HeadwayEstimator(checkpoint, InferenceOptions(precision='fp32'))
+    bf16 = HeadwayEstimator(checkpoint, InferenceOptions(precision='bf16'))
+    m32, v32 = fp32.predict_batch(left, right)
+    m16, v16 = bf16.predict_batch(left, right)
+    mean = (m16 - m32).abs() / m32.abs()
+    sigma = (v16.sqrt() - v32.sqrt()).abs() / v32.sqrt()
+    return {'bf16_mean_rel_mean_diff': float(mean.mean()),
+            'bf16_max_rel_mean_diff': float(mean.max()),
+            'bf16_mean_rel_sigma_diff': float(sigma.mean()),
+            'bf16_max_rel_sigma_diff': float(sigma.max())}
+
+
+def bench_model(name: str, checkpoint: Path, rig: str, *, seconds: float,
+                random_weights: bool) -> dict[str, Any]:
+    """Every path of one model (module doc)."""
+    import torch
+
+    from acc_perception.inference import HeadwayEstimator, InferenceOptions, cpu_has_bf16
+
+    left, right = _pairs(rig, 1, random=True)
+    est = HeadwayEstimator(checkpoint, InferenceOptions(precision='fp32'))
+    ens = est.ensemble
+    auto = HeadwayEstimator(checkpoint, InferenceOptions())
+    h, w = left.shape[1:3]
+    out: dict[str, Any] = {'image_hw': [int(h), int(w)], 'members': len(est.names),
+                           'auto_path': str(auto.path)}
+
+    def eager() -> None:
+        with torch.no_grad():
+            for img in (left, right):
+                x = ens.preprocess(torch.from_numpy(img.copy())).contiguous()
+                for m in ens.members:
+                    cast(Any, m).encoder(x)
+
+    paths: dict[str, Any] = {'fp32_eager': _rate(eager, seconds)}
+    est.warm_up(h, w)
+    paths['fp32_frozen'] = _rate(lambda: est.estimate(left[0], right[0]), seconds)
+    if cpu_has_bf16():
+        bf16 = HeadwayEstimator(checkpoint, InferenceOptions(precision='bf16'))
+        bf16.warm_up(h, w)
+        paths['bf16_frozen'] = _rate(lambda: bf16.estimate(left[0], right[0]), seconds)
+        bf16_eager = HeadwayEstimator(checkpoint, InferenceOptions(precision='bf16', jit=False))
+        paths['bf16_eager'] = _rate(lambda: bf16_eager.estimate(left[0], right[0]), seconds)
+        sl, sr = _pairs(rig, 6, random=random_weights)
+        out.update(_bf16_error(checkpoint, sl, sr))
+    else:
+        paths['bf16_frozen'] = paths['bf16_eager'] = 'no native bf16 on this CPU'
+    paths['int8'] = INT8_REASON
+    if torch.cuda.is_available():
+        for precision in ('fp32', 'bf16'):
+            gpu = HeadwayEstimator(checkpoint, InferenceOptions('cuda', precision=precision))
+            paths[f'cuda_{precision}'] = _rate(partial(gpu.estimate, left[0], right[0]),
+                                               seconds)
+    out['pairs_per_s'] = paths
+    out['frozen_vs_eager'] = paths['fp32_frozen'] / paths['fp32_eager']
+    return out
+
+
+def run(quick: bool = False) -> dict[str, Any]:
+    """Every model (``quick``: 1 s per path and the paper preset left out, since its
+    tracing alone takes most of a minute)."""
+    import torch
+
+    from acc_perception.backbones import Preset, architectures
+    from acc_perception.checkpoint import SHIPPED_CHECKPOINTS, save_checkpoint
+    from acc_perception.model import Ensemble
+
+    seconds = 1.0 if quick else 8.0
+    results: dict[str, Any] = {'threads': torch.get_num_threads(),
+                               'seconds_per_path': seconds,
+                               'cuda': (torch.cuda.get_device_name(0)
+                                        if torch.cuda.is_available() else None)}
+    models = [('compact_censored', 'default'), ('compact', 'default'),
+              ('long_range', 'long_range')]
+    for name, rig in models:
+        results[name] = bench_model(name, SHIPPED_CHECKPOINTS[name], rig, seconds=seconds,
+                                    random_weights=False)
+    if quick:
+        results['paper'] = 'skipped with --quick'
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            paper = save_checkpoint(Ensemble(architectures(Preset.PAPER), 224).eval(),
+                                    Path(tmp) / 'paper', info={'preset': 'paper'})
+            results['paper'] = bench_model('paper', paper, 'default', seconds=seconds,
+                                           random_weights=True)
+    return results

@@ -1,0 +1,218 @@
+"""``docs/benchmarks.md`` from ``acc bench``'s results: the machine, one table per
+section, and the issue's targets read off the figures (met or missed)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+MODELS = ('paper', 'compact_censored', 'compact', 'long_range')
+PATHS = ('fp32_eager', 'fp32_frozen', 'bf16_frozen', 'bf16_eager', 'int8')
+
+
+def _num(v: Any, fmt: str = '{:.2f}') -> str:
+    return fmt.format(v) if isinstance(v, int | float) else str(v)
+
+
+def _machine(m: dict[str, Any]) -> list[str]:
+    isa = ', '.join(f'{k}: {"yes" if v else "no"}' for k, v in m['isa'].items())
+    libs = ', '.join(f'{k} {v}' for k, v in m['libraries'].items())
+    return ['| machine | |', '|---|---|', f'| CPU | {m["cpu"]} |', f'| ISA flags | {isa} |',
+            f'| cores | {m["cores"]} |', f'| torch threads | {m["torch_threads"]} |',
+            f'| CUDA | {m["cuda"] or "none"} |', f'| Python | {m["python"]} |',
+            f'| libraries | {libs} |', '']
+
+
+def _mpc(r: dict[str, Any]) -> list[str]:
+    base = r['osqp_update_solve']['median_us']
+    out = [f'{r["states"]} random states, the slow baselines on the first '
+           f'{r["baseline_states"]}; `tick_*`: whole control ticks of each profile on '
+           f'{r["tick_cases"]} closed-loop cases (`*_private_osqp`: osqp\'s private compiled '
+           'object, a baseline the package does not use).', '',
+           '| MPC | median [us] | p99 [us] | median vs OSQP update+solve |', '|---|---|---|---|']
+    for k, v in r.items():
+        if isinstance(v, dict) and 'median_us' in v:
+            out.append(f'| {k} | {v["median_us"]:.1f} | {v["p99_us"]:.1f} | '
+                       f'{v["median_us"] / base:.1f}x |')
+        elif k in ('cvxpy_rebuild', 'cvxpy_dpp', 'pydrake') and isinstance(v, str):
+            out.append(f'| {k} | {v} | | |')
+    err = r.get('max_first_action_error_vs_tight_clarabel_mps2', {})
+    out += ['', 'Largest first-action error against Clarabel at tight tolerances [m/s^2]: '
+            + ', '.join(f'{k} {v:.1e}' for k, v in err.items()) + '.', '']
+    return out
+
+
+def _inference(r: dict[str, Any]) -> list[str]:
+    out = [f'{r["threads"]} torch threads, at least {r["seconds_per_path"]:g} s per path. '
+           'Pairs per second (and the ratio to `fp32_eager`, the baseline of the same run).',
+           '', '| model | ' + ' | '.join(PATHS) + ' | `precision: auto` takes |',
+           '|---|' + '---|' * (len(PATHS) + 1)]
+    notes = []
+    for name in MODELS:
+        v = r.get(name)
+        if v is None:
+            continue
+        if not isinstance(v, dict):
+            out.append(f'| {name} | {v} |' + ' |' * len(PATHS))
+            continue
+        rates = v['pairs_per_s']
+        base = rates['fp32_eager']
+        gpu = {k: x for k, x in rates.items() if k.startswith('cuda_')}
+        if gpu:
+            notes.append(f'{name} on {results_gpu(r)}: ' + ', '.join(
+                f'{k} {x:.1f} pairs/s' for k, x in gpu.items()))
+        cells = []
+        for p in PATHS:
+            x = rates.get(p)
+            if isinstance(x, int | float):
+                cells.append(f'{x:.2f} ({x / base:.2f}x)')
+            else:
+                cells.append('n/a' if p != 'int8' else 'not built')
+                if x and p != 'int8':
+                    notes.append(f'{name} {p}: {x}')
+        out.append(f'| {name} ({v["image_hw"][1]}x{v["image_hw"][0]}, {v["members"]} members) '
+                   f'| ' + ' | '.join(cells) + f' | {v["auto_path"]} |')
+        if 'bf16_max_rel_mean_diff' in v:
+            notes.append(f'{name}: bf16 against fp32, relative difference of the members\' '
+                         f'means {100 * v["bf16_mean_rel_mean_diff"]:.2f} % on average '
+                         f'({100 * v["bf16_max_rel_mean_diff"]:.2f} % at most), of their '
+                         f'sigmas {100 * v["bf16_mean_rel_sigma_diff"]:.2f} % '
+                         f'({100 * v["bf16_max_rel_sigma_diff"]:.2f} %)')
+    first = next((r[m] for m in MODELS if isinstance(r.get(m), dict)), None)
+    if first is not None:
+        notes.append(f'int8: {first["pairs_per_s"]["int8"]}')
+    return out + [''] + [f'- {n}' for n in dict.fromkeys(notes)] + ['']
+
+
+def results_gpu(r: dict[str, Any]) -> str:
+    """The GPU's name where the inference section recorded one."""
+    return str(r.get('cuda') or 'the GPU')
+
+
+def _render(r: dict[str, Any]) -> list[str]:
+    out = [f'One core, {r["pairs_per_combination"]} pairs per combination, noise and lens '
+           'effects on.', '', '| vehicle/weather | default rig [pairs/s] | long-range rig '
+           '[pairs/s] |', '|---|---|---|']
+    for k, v in r['default'].items():
+        out.append(f'| {k} | {v:.0f} | {r["long_range"].get(k, float("nan")):.0f} |')
+    return out + ['']
+
+
+def _dataset(r: dict[str, Any]) -> list[str]:
+    return [f'`acc dataset`, default rig: {r["samples"]} samples in {r["wall_s"]:.1f} s with '
+            f'{r["workers"]} workers = **{r["samples_per_s"]:.0f} samples/s**.', '']
+
+
+def _bag(r: dict[str, Any]) -> list[str]:
+    return ['| bag writing | frames/s | MB/s |', '|---|---|---|',
+            f'| BagWriter (rosbag2 MCAP, {r["bytes_per_frame"] / 1e3:.0f} kB per frame) | '
+            f'{r["bag_frames_per_s"]:.0f} | {r["bag_mb_per_s"]:.0f} |',
+            f'| plain file write of the same bytes (baseline) | | {r["raw_file_mb_per_s"]:.0f} |',
+            '', f'BagWriter runs at {r["bag_vs_raw"]:.2f}x the plain write.', '']
+
+
+def _dds(r: dict[str, Any]) -> list[str]:
+    est, cmd = r.get('estimate_above_inference', {}), r.get('command_above_inference', {})
+    inf = r.get('inference', {})
+    if not est.get('count'):
+        return ['No frames joined: see the JSON.', '']
+    return [f'Lockstep run of `{r["scenario"]}` over DDS, {", ".join(r["processes"])} as '
+            f'separate processes; {r["frames_joined"]} frames. Wall time from the simulator '
+            'starting to publish a frame to its estimate (and, on control ticks, its command) '
+            'arriving back, minus that frame\'s inference time.', '',
+            '| | median [ms] | p99 [ms] | max [ms] |', '|---|---|---|---|',
+            f'| image -> estimate, above inference | {est["median_ms"]:.2f} | '
+            f'{est["p99_ms"]:.2f} | {est["max_ms"]:.2f} |',
+            f'| image -> command, above inference | {cmd.get("median_ms", float("nan")):.2f} | '
+            f'{cmd.get("p99_ms", float("nan")):.2f} | {cmd.get("max_ms", float("nan")):.2f} |',
+            f'| inference (perception\'s own figure) | {inf["median_ms"]:.2f} | '
+            f'{inf["p99_ms"]:.2f} | {inf["max_ms"]:.2f} |', '']
+
+
+def _batch(r: dict[str, Any]) -> list[str]:
+    return [f'`acc batch`: {r["cases"]} cases of {r["case_duration_s"]:g} s ({r["source"]}), '
+            f'`{r["controller"]}`, {r["condition"]}, {r["workers"]} workers of '
+            f'{r["threads_per_worker"]} thread: **{r["wall_s"]:.0f} s** wall, '
+            f'{r["simulated_per_wall"]:.1f} simulated seconds per wall second.', '']
+
+
+def targets(results: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """(target, measured, verdict) of issue #16's targets that this run measured."""
+    s, m = results['sections'], results['machine']
+    amx = bool(m['isa'].get('amx_bf16'))
+    rows: list[tuple[str, str, str]] = []
+    inf = s.get('inference', {})
+
+    def best(name: str) -> float | None:
+        v = inf.get(name)
+        if not isinstance(v, dict):
+            return None
+        return max(x for k, x in v['pairs_per_s'].items()
+                   if isinstance(x, int | float) and not k.startswith('cuda_'))
+
+    paper = best('paper')
+    if paper is not None:
+        goal = 8.0 if amx else None
+        rows.append(('paper preset, 2 threads: >= 8 pairs/s on AMX-BF16 CPUs, reported '
+                     'elsewhere', f'{paper:.2f} pairs/s (fastest path)',
+                     ('met' if paper >= 8.0 else '**missed**') if goal else 'reported'))
+    for name in ('compact_censored', 'compact'):
+        rate = best(name)
+        if rate is not None:
+            goal = 100.0 if amx else 64.0
+            rows.append((f'{name}: >= {goal:g} pairs/s', f'{rate:.1f} pairs/s',
+                         'met' if rate >= goal else '**missed**'))
+    lr = best('long_range')
+    if lr is not None:
+        rows.append(('long_range: >= 20 pairs/s', f'{lr:.1f} pairs/s',
+                     'met' if lr >= 20 else '**missed**'))
+    dds = s.get('dds', {}).get('command_above_inference', {})
+    if dds.get('count'):
+        ok = dds['median_ms'] <= 2.0 and dds['p99_ms'] <= 5.0
+        rows.append(('DDS + nodes above inference: <= 2 ms median, <= 5 ms p99 '
+                     '(image -> command)', f'{dds["median_ms"]:.2f} / {dds["p99_ms"]:.2f} ms',
+                     'met' if ok else '**missed**'))
+    tick = s.get('mpc', {}).get('tick_safe', {})
+    if 'median_us' in tick:
+        rows.append(('`safe` MPC tick: <= 100 us median', f'{tick["median_us"]:.1f} us',
+                     'met' if tick['median_us'] <= 100 else '**missed**'))
+    return rows
+
+
+WRITERS = {'mpc': ('MPC', _mpc), 'inference': ('Inference', _inference),
+           'render': ('Renderer', _render), 'dataset': ('Dataset generation', _dataset),
+           'bag': ('Bag writing', _bag), 'dds': ('DDS latency', _dds),
+           'batch': ('Batch', _batch)}
+
+
+def section(name: str, r: dict[str, Any]) -> list[str]:
+    """The Markdown lines of one section's results (a failed one says so)."""
+    if 'error' in r:
+        return [f'Failed: `{r["error"]}`', '']
+    return WRITERS[name][1](r)
+
+
+def targets_table(results: dict[str, Any]) -> list[str]:
+    """The :func:`targets` rows as a Markdown table (nothing when none was measured)."""
+    rows = targets(results)
+    if not rows:
+        return []
+    return (['| target | measured | |', '|---|---|---|']
+            + [f'| {a} | {b} | {c} |' for a, b, c in rows] + [''])
+
+
+def page(results: dict[str, Any]) -> str:
+    """The whole Markdown page."""
+    lines = ['# Benchmarks', '',
+             f'Generated by `acc bench{" --quick" if results["quick"] else ""}` on '
+             f'{results["started"]} (regenerate with `make bench`). '
+             + ('**Quick run: smaller sections, figures not to be quoted.** '
+                if results['quick'] else '')
+             + 'Every figure below is from this machine:', '']
+    lines += _machine(results['machine'])
+    table = targets_table(results)
+    if table:
+        lines += ['## Targets', ''] + table
+    for name, r in results['sections'].items():
+        lines += [f'## {WRITERS[name][0]}', ''] + section(name, r)
+        lines += [f'(section took {r["section_wall_s"]:.0f} s)', '']
+    return '\n'.join(lines).rstrip() + '\n'

@@ -1,0 +1,154 @@
+"""``acc bench`` entries of the pipeline around the models: the renderer, dataset
+generation, bag writing, the DDS graph's overhead and the batch.
+
+* ``render``: stereo pairs per second of the renderer on one core (noise and lens
+  effects on), per vehicle and weather, on the default and the long-range rig.
+* ``dataset``: ``acc dataset``'s throughput (render, label, write) with its worker
+  processes.
+* ``bag``: frames per second and MB/s of :class:`~acc_msgs_py.bag.BagWriter` writing a
+  simulated frame's messages (serialised once beforehand), against writing the same
+  bytes to a plain file: the baseline in the same run.
+* ``dds``: a lockstep run of the ``short`` scenario over DDS (simulator, perception and
+  controller as separate processes, and the recorder): what the graph adds above
+  inference (:mod:`acc_bringup.latency`).
+* ``batch``: wall time of ``acc batch`` for one controller and condition (56 WLTC cases
+  of 30 s; ``--quick``: 4).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+
+def bench_render(quick: bool) -> dict[str, Any]:
+    """Pairs per second per vehicle, weather and rig, one core."""
+    import cv2
+    import numpy as np
+
+    from acc_sim.camera import RIGS
+    from acc_sim.render import SceneState, StereoRenderer, VehicleModel, WeatherName
+
+    cv2.setNumThreads(1)
+    pairs = 60 if quick else 1000
+    combos = ([(VehicleModel.SEDAN, WeatherName.CLEAR_NOON)] if quick else
+              [(v, w) for v in VehicleModel for w in WeatherName])
+    out: dict[str, Any] = {'pairs_per_combination': pairs}
+    for rig_name in ('default', 'long_range'):
+        rates = {}
+        for vehicle, weather in combos:
+            r = StereoRenderer(RIGS[rig_name], vehicle=vehicle, weather=weather)
+            rng = np.random.default_rng(0)
+            states = [SceneState(1 + 24 * (i % 97) / 97, 0.3 * np.sin(i), 0.7 * i, 0.2)
+                      for i in range(pairs)]
+            r.render(states[0], rng)
+            t0 = time.perf_counter()
+            for s in states:
+                r.render(s, rng)
+            rates[f'{vehicle.value}/{weather.value}'] = pairs / (time.perf_counter() - t0)
+        out[rig_name] = rates
+    return out
+
+
+def bench_dataset(quick: bool) -> dict[str, Any]:
+    """``acc dataset`` samples per second (the default rig, its worker processes)."""
+    from acc_sim.datagen import DatasetSpec, generate
+
+    count = 256 if quick else 4096
+    workers = os.cpu_count() or 1
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        generate(Path(tmp) / 'ds', DatasetSpec(count=count, seed=99), workers=workers)
+        wall = time.perf_counter() - t0
+    return {'samples': count, 'workers': workers, 'wall_s': wall,
+            'samples_per_s': count / wall}
+
+
+def bench_bag(quick: bool) -> dict[str, Any]:
+    """BagWriter against a plain file write of the same serialised bytes."""
+    from rclpy.serialization import serialize_message
+
+    from acc_msgs_py.bag import BagWriter
+    from acc_sim import messages
+    from acc_sim.scenario import load_scenario
+    from acc_sim.simcore import SimCore
+
+    frames = 30 if quick else 300
+    core = SimCore(load_scenario('short'))
+    batch = []
+    for _ in range(min(frames, 20)):          # 20 distinct frames, written round robin
+        frame = core.frame()
+        batch.append([(topic.name, frame.stamp_ns, serialize_message(msg))
+                      for topic, msg in messages.frame_messages(frame, core.rig)])
+        core.advance()
+    size = sum(len(d) for _n, _s, d in batch[0])
+    with tempfile.TemporaryDirectory() as tmp:
+        writer = BagWriter(Path(tmp) / 'bag')
+        t0 = time.perf_counter()
+        for k in range(frames):
+            for name, stamp, data in batch[k % len(batch)]:
+                writer.write(name, stamp + k, data)
+        writer.close()
+        bag_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        with open(Path(tmp) / 'raw.bin', 'wb') as f:
+            for k in range(frames):
+                for _name, _stamp, data in batch[k % len(batch)]:
+                    f.write(data)
+        raw_s = time.perf_counter() - t0
+    mb = frames * size / 1e6
+    return {'frames': frames, 'bytes_per_frame': size,
+            'bag_frames_per_s': frames / bag_s, 'bag_mb_per_s': mb / bag_s,
+            'raw_file_mb_per_s': mb / raw_s, 'bag_vs_raw': raw_s / bag_s}
+
+
+def bench_dds() -> dict[str, Any]:
+    """A lockstep DDS run of ``short``: the summary's overhead above inference."""
+    import yaml
+
+    from acc_bringup.run import run_dds
+    from acc_sim.scenario import load_scenario
+
+    scenario = load_scenario('short')
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / 'run'
+        out.mkdir()
+        scenario_file = out / 'scenario.yaml'
+        scenario_file.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
+        t0 = time.perf_counter()
+        summary = run_dds(scenario, scenario_file, out, checkpoint=None, mode='lockstep',
+                          echo=False)
+        wall = time.perf_counter() - t0
+    overhead = dict(summary.get('dds_overhead', {}))
+    overhead.update(scenario='short', frames=summary['samples'], wall_s=wall,
+                    processes=['sim_node', 'perception_node', 'controller_node',
+                               'recorder_node'])
+    return overhead
+
+
+def bench_batch(quick: bool) -> dict[str, Any]:
+    """Wall time of ``acc batch`` (one controller, one condition, no bags)."""
+    from acc_bringup.batch import BatchSpec, generate_cases, run_batch
+
+    cases, duration = (4 if quick else 56), 30.0
+    workers = os.cpu_count() or 1
+    tmp = Path(tempfile.mkdtemp(prefix='acc-bench-batch-'))
+    try:
+        t0 = time.perf_counter()
+        files, label = generate_cases(tmp, count=cases, source='wltc', seed=1,
+                                      duration_s=duration)
+        spec = BatchSpec(tuple(files), ('safe',), ('in_distribution',), source=label,
+                         keep_bags=False)
+        results = run_batch(spec, tmp, workers=workers)
+        wall = time.perf_counter() - t0
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    sim_s = sum(r['frames'] for r in results['cases']) * 0.1
+    return {'cases': cases, 'case_duration_s': duration, 'source': label,
+            'controller': 'safe', 'condition': 'in_distribution', 'workers': workers,
+            'threads_per_worker': 1, 'wall_s': wall, 'simulated_s': sim_s,
+            'simulated_per_wall': sim_s / wall}

@@ -1,0 +1,97 @@
+"""``acc bench --quick`` once: every section ran and its JSON is complete (never the
+figures), and the page names the machine and every section; the page and the target
+verdicts are also checked on hand-made results."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from acc_bringup.benchmarks import SECTIONS
+from acc_bringup.benchmarks.markdown import page, targets
+
+ACC = [sys.executable, '-m', 'acc_bringup.cli']
+
+
+@pytest.fixture(scope='module')
+def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], str]:
+    out = tmp_path_factory.mktemp('bench')
+    proc = subprocess.run([*ACC, 'bench', '--quick', '--out', str(out / 'b.json'),
+                           '--docs', str(out / 'b.md')], capture_output=True, text=True,
+                          timeout=600, check=False)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return json.loads((out / 'b.json').read_text()), (out / 'b.md').read_text()
+
+
+def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
+    results, _page = quick
+    assert results['quick'] is True and list(results['sections']) == list(SECTIONS)
+    m = results['machine']
+    assert m['cpu'] and set(m['isa']) >= {'avx2', 'avx512f', 'avx512_bf16', 'amx_bf16'}
+    assert m['torch_threads'] >= 1 and 'torch' in m['libraries']
+    s = results['sections']
+    assert not [k for k, v in s.items() if 'error' in v]
+    assert {'tick_safe', 'tick_paper', 'osqp_update_solve', 'cvxpy_rebuild',
+            'cvxpy_dpp', 'pydrake'} <= set(s['mpc'])
+    for model in ('compact_censored', 'compact', 'long_range'):
+        paths = s['inference'][model]['pairs_per_s']
+        assert set(paths) == {'fp32_eager', 'fp32_frozen', 'bf16_frozen', 'bf16_eager', 'int8'}
+        assert paths['fp32_frozen'] > 0 and 'auto' in s['inference'][model]['auto_path']
+    assert s['inference']['paper'] == 'skipped with --quick'
+    assert s['render']['default'] and s['render']['long_range']
+    assert s['dataset']['samples_per_s'] > 0
+    assert s['bag']['bag_mb_per_s'] > 0 and s['bag']['raw_file_mb_per_s'] > 0
+    assert s['dds']['estimate_above_inference']['count'] > 0
+    assert s['dds']['command_above_inference']['count'] > 0
+    assert s['batch']['cases'] == 4 and s['batch']['wall_s'] > 0
+
+
+def test_quick_page_names_machine_and_sections(quick: tuple[dict[str, Any], str]) -> None:
+    results, text = quick
+    assert results['machine']['cpu'] in text and 'Quick run' in text
+    for title in ('## MPC', '## Inference', '## Renderer', '## Dataset generation',
+                  '## Bag writing', '## DDS latency', '## Batch', '## Targets'):
+        assert title in text
+
+
+def _fake(amx: bool, paper_rate: float) -> dict[str, Any]:
+    rates = {'fp32_eager': 1.0, 'fp32_frozen': paper_rate, 'bf16_frozen': 'n/a',
+             'bf16_eager': 'n/a', 'int8': 'not built'}
+    model = {'pairs_per_s': rates, 'image_hw': [224, 224], 'members': 6,
+             'auto_path': 'frozen fp32 (x)'}
+    return {'quick': False, 'started': 'now',
+            'machine': {'cpu': 'Test CPU', 'isa': {'amx_bf16': amx, 'avx2': True},
+                        'cores': 2, 'torch_threads': 2, 'cuda': None, 'python': '3.11',
+                        'libraries': {'torch': '2'}},
+            'sections': {'inference': {'threads': 2, 'seconds_per_path': 1.0,
+                                       'paper': model, 'section_wall_s': 1.0},
+                         'dds': {'command_above_inference': {'count': 3, 'median_ms': 1.5,
+                                                             'p99_ms': 6.0},
+                                 'section_wall_s': 1.0},
+                         'batch': {'error': 'BatchError: boom', 'section_wall_s': 0.0}}}
+
+
+def test_target_verdicts_and_failed_sections() -> None:
+    """The paper preset's 8 pairs/s is a target only on AMX CPUs; the DDS target needs
+    both the median and the p99; a failed section is shown as failed."""
+    on_amx = {t[0]: t[2] for t in targets(_fake(True, 6.0))}
+    assert any(v == '**missed**' for k, v in on_amx.items() if k.startswith('paper'))
+    assert any(v == '**missed**' for k, v in on_amx.items() if k.startswith('DDS'))
+    elsewhere = {t[0]: t[2] for t in targets(_fake(False, 6.0))}
+    assert any(v == 'reported' for k, v in elsewhere.items() if k.startswith('paper'))
+    text = page(_fake(True, 9.0))
+    assert 'Failed: `BatchError: boom`' in text and '| 9.00 (9.00x)' in text
+    assert 'Test CPU' in text
+
+
+def test_unknown_section_is_a_named_error(tmp_path: Path) -> None:
+    proc = subprocess.run([*ACC, 'bench', '--only', 'mpc,gpu', '--out', str(tmp_path / 'x'),
+                           '--docs', str(tmp_path / 'y')], capture_output=True, text=True,
+                          timeout=120, check=False)
+    assert proc.returncode == 2 and 'unknown section(s) gpu' in proc.stderr
+    assert not (tmp_path / 'x').exists()
