@@ -11,8 +11,8 @@ import torch
 from safetensors.torch import load_file
 
 from acc_perception.checkpoint import load_checkpoint, read_manifest
-from acc_perception.errors import CheckpointError
-from acc_perception.train import config_for, member_split, train_ensemble
+from acc_perception.errors import CheckpointError, TrainingError
+from acc_perception.train import config_for, member_split, train_ensemble, training_bf16
 
 
 def test_paper_preset_runs_one_step(tiny_dataset: Path, tmp_path: Path) -> None:
@@ -218,3 +218,28 @@ def test_a_member_that_never_trains_is_left_out(tiny_dataset: Path, tmp_path: Pa
     assert (tmp_path / 'c' / 'work' / 'member_2').exists()        # vgg kept index 2
     with pytest.raises(TrainingError, match='no member trained'):
         train_ensemble(tiny_dataset, tmp_path / 'd', cfg, members=('alexnet_compact',))
+
+
+def test_training_precision(tiny_dataset: Path, tmp_path: Path,
+                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """fp32 by default (the shipped recipes); bf16 when asked; auto takes bf16 only
+    where it is native; the choice is recorded and a bf16 run trains to finite weights;
+    an unknown precision is a named error."""
+    import acc_perception.inference as inference
+
+    cpu, cuda = torch.device('cpu'), torch.device('cuda')
+    assert config_for('compact').precision == 'fp32'
+    assert training_bf16('bf16', cpu) and not training_bf16('fp32', cuda)
+    assert training_bf16('auto', cuda)
+    monkeypatch.setattr(inference, 'cpu_has_bf16', lambda: False)
+    assert not training_bf16('auto', cpu)
+    monkeypatch.setattr(inference, 'cpu_has_bf16', lambda: True)
+    assert training_bf16('auto', cpu)
+    with pytest.raises(TrainingError, match='precision must be one of fp32, bf16, auto'):
+        config_for('compact', precision='fp16')
+    cfg = config_for('compact', epochs=1, max_steps_per_epoch=2, precision='bf16',
+                     archs=('resnet_compact',))
+    out = train_ensemble(tiny_dataset, tmp_path / 'bf16', cfg)
+    ens, manifest = load_checkpoint(out)
+    assert manifest['train_config']['precision'] == 'bf16'
+    assert all(torch.isfinite(p).all() for p in ens.parameters())
