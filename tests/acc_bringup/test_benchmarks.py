@@ -95,3 +95,20 @@ def test_unknown_section_is_a_named_error(tmp_path: Path) -> None:
                           timeout=120, check=False)
     assert proc.returncode == 2 and 'unknown section(s) gpu' in proc.stderr
     assert not (tmp_path / 'x').exists()
+
+
+def test_rerun_sections_merge_into_the_same_machines_results() -> None:
+    """``--only`` keeps the other sections of the same CPU's earlier run, in section
+    order; another CPU's (or a quick run's) results are not mixed in."""
+    from acc_bringup.benchmarks import merge
+
+    old = _fake(True, 6.0)
+    new = {**_fake(True, 6.0), 'started': 'later',
+           'sections': {'batch': {'wall_s': 1.0, 'section_wall_s': 1.0}}}
+    merged = merge(old, new)
+    assert list(merged['sections']) == ['inference', 'dds', 'batch']
+    assert merged['sections']['batch'] == {'wall_s': 1.0, 'section_wall_s': 1.0}
+    assert merged['started'] == 'later' and merged['merged_from'] == 'now'
+    other = {**new, 'machine': {**new['machine'], 'cpu': 'Other CPU'}}
+    assert merge(old, other) == other
+    assert merge(old, {**new, 'quick': True}) == {**new, 'quick': True}

@@ -222,13 +222,14 @@ def test_a_member_that_never_trains_is_left_out(tiny_dataset: Path, tmp_path: Pa
 
 def test_training_precision(tiny_dataset: Path, tmp_path: Path,
                             monkeypatch: pytest.MonkeyPatch) -> None:
-    """fp32 by default (the shipped recipes); bf16 when asked; auto takes bf16 only
-    where it is native; the choice is recorded and a bf16 run trains to finite weights;
-    an unknown precision is a named error."""
+    """fp32 for the compact presets (the shipped recipes), auto for the paper's; bf16
+    when asked; auto takes bf16 only where it is native; the choice is recorded and a
+    bf16 run trains to finite weights; an unknown precision is a named error."""
     import acc_perception.inference as inference
 
     cpu, cuda = torch.device('cpu'), torch.device('cuda')
-    assert config_for('compact').precision == 'fp32'
+    assert config_for('compact').precision == config_for('long_range').precision == 'fp32'
+    assert config_for('paper').precision == 'auto'
     assert training_bf16('bf16', cpu) and not training_bf16('fp32', cuda)
     assert training_bf16('auto', cuda)
     monkeypatch.setattr(inference, 'cpu_has_bf16', lambda: False)

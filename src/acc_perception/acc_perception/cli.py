@@ -58,9 +58,9 @@ def register_train(sub: Any) -> None:
     p.add_argument('--threads', type=int, help='torch CPU threads')
     p.add_argument('--device', help='torch device (default: cuda when present, else cpu)')
     p.add_argument('--precision', choices=['fp32', 'bf16', 'auto'],
-                   help='forward passes in fp32 (the presets\' default, as the shipped models '
-                        'were trained), bf16 autocast, or auto: bf16 where native (CUDA, '
-                        'AMX-BF16, AVX512-BF16)')
+                   help='forward passes in fp32, bf16 autocast, or auto: bf16 where native '
+                        '(CUDA, AMX-BF16, AVX512-BF16); default: the preset\'s (paper auto, '
+                        'the compact presets fp32, as the shipped models were trained)')
     p.add_argument('--quiet', action='store_true')
     p.set_defaults(func=_train)
 

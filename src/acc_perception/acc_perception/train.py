@@ -68,7 +68,8 @@ class TrainConfig:
     seed: int = 0
     device: str = ''                     # '' = CUDA when present, else the CPU
     archs: tuple[str, ...] = ()          # () = every member of Preset(preset)
-    precision: str = 'fp32'              # fp32 | bf16 | auto (training_bf16)
+    precision: str = 'fp32'              # fp32 | bf16 | auto (training_bf16); the compact
+    #   presets stay fp32: their step is bound by preprocessing, bf16 gained nothing
 
     def __post_init__(self) -> None:
         """Validate the recipe."""
@@ -90,8 +91,10 @@ class TrainConfig:
 
 PRESETS: dict[str, TrainConfig] = {
     # The paper: 100 epochs, lr 1e-3, its batch sizes, full 224 x 224 input.
+    # bf16 where native: 3x faster on an AMX-BF16 CPU (docs/benchmarks.md: the README's
+    # paper-preset training), and what an accelerator takes anyway
     'paper': TrainConfig(preset='paper', image_size=224, epochs=100, lr=1e-3,
-                         batch_sizes=dict(PAPER_BATCH_SIZES)),
+                         batch_sizes=dict(PAPER_BATCH_SIZES), precision='auto'),
     # CPU-sized: 128 x 128 input, 6 epochs, the paper's rate decayed to zero (cosine).
     'compact': TrainConfig(preset='compact', image_size=128, epochs=6, lr=1e-3,
                            batch_sizes={a: 64 for a in architectures(Preset.COMPACT)},

@@ -90,6 +90,24 @@ def run_benchmarks(*, quick: bool = False, sections: tuple[str, ...] = SECTIONS,
     return out
 
 
+def merge(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
+    """``new``'s sections over ``old``'s (``--only`` reruns some sections): the other
+    sections are kept, in :data:`SECTIONS` order, where both runs are of the same kind
+    (quick or not) on the same CPU; otherwise only ``new``.
+
+    The merged run's ``started`` is the newest; ``merged_from`` keeps the older start."""
+    same = (old.get('quick') == new['quick']
+            and old.get('machine', {}).get('cpu') == new['machine']['cpu']
+            and old.get('machine', {}).get('isa') == new['machine']['isa'])
+    if not same:
+        return new
+    sections = {**old.get('sections', {}), **new['sections']}
+    out = dict(new)
+    out['sections'] = {k: sections[k] for k in SECTIONS if k in sections}
+    out['merged_from'] = old.get('merged_from', old.get('started'))
+    return out
+
+
 def write_outputs(results: dict[str, Any], json_path: Path | None,
                   docs_path: Path | None) -> None:
     """The JSON and the Markdown page (:func:`acc_bringup.benchmarks.markdown.page`)."""
@@ -114,7 +132,8 @@ def register(sub: Any) -> None:
     p.add_argument('--docs', type=Path, default=Path('docs/benchmarks.md'),
                    help='Markdown page to regenerate (default docs/benchmarks.md)')
     p.add_argument('--only', default=','.join(SECTIONS),
-                   help=f'comma-separated sections (default all: {",".join(SECTIONS)})')
+                   help=f'comma-separated sections (default all: {",".join(SECTIONS)}); '
+                        'the other sections of an existing --out of the same CPU are kept')
     p.set_defaults(func=bench_cli)
 
 
@@ -128,6 +147,8 @@ def bench_cli(args: Any) -> int:
         raise BringupError(f'unknown section(s) {", ".join(unknown) or "(none)"}; known: '
                            f'{", ".join(SECTIONS)}')
     results = run_benchmarks(quick=args.quick, sections=sections)
+    if set(sections) != set(SECTIONS) and args.out.exists():
+        results = merge(json.loads(args.out.read_text()), results)
     write_outputs(results, args.out, args.docs)
     print(f'[acc bench] wrote {args.out} and {args.docs}')
     failed = [k for k, v in results['sections'].items() if 'error' in v]

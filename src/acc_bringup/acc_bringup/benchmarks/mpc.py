@@ -206,7 +206,8 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
         while not core.done:
             f = core.frame()
             err = 0.9 * err + rng.normal(0.0, 0.3 * math.sqrt(1 - 0.81))
-            sup.add_estimate(f.stamp_ns, f.headway_m + err, 0.09)
+            # an estimate is never below 0 (perception's input contract)
+            sup.add_estimate(f.stamp_ns, max(f.headway_m + err, 0.05), 0.09)
             sup.set_speed(f.stamp_ns, f.ego.speed_mps)
             if f.is_control_tick:
                 t0 = time.perf_counter()
