@@ -6,6 +6,8 @@ from __future__ import annotations
 from typing import Any
 
 MODELS = ('paper', 'compact_censored', 'compact', 'long_range')
+MPC_ROWS = ('osqp_update_solve', 'osqp_full_step', 'tick_safe', 'tick_safe_private_osqp',
+            'tick_paper', 'tick_paper_private_osqp', 'cvxpy_rebuild', 'cvxpy_dpp', 'pydrake')
 PATHS = ('fp32_eager', 'fp32_frozen', 'bf16_frozen', 'bf16_eager', 'int8')
 
 
@@ -29,7 +31,8 @@ def _mpc(r: dict[str, Any]) -> list[str]:
            f'{r["tick_cases"]} closed-loop cases (`*_private_osqp`: osqp\'s private compiled '
            'object, a baseline the package does not use).', '',
            '| MPC | median [us] | p99 [us] | median vs OSQP update+solve |', '|---|---|---|---|']
-    for k, v in r.items():
+    for k in MPC_ROWS:
+        v = r.get(k)
         if isinstance(v, dict) and 'median_us' in v:
             out.append(f'| {k} | {v["median_us"]:.1f} | {v["p99_us"]:.1f} | '
                        f'{v["median_us"] / base:.1f}x |')
@@ -215,7 +218,10 @@ def page(results: dict[str, Any]) -> str:
     table = targets_table(results)
     if table:
         lines += ['## Targets', ''] + table
-    for name, r in results['sections'].items():
+    for name in WRITERS:          # the sections' order (JSON may hold them sorted)
+        r = results['sections'].get(name)
+        if r is None:
+            continue
         lines += [f'## {WRITERS[name][0]}', ''] + section(name, r)
         lines += [f'(section took {r["section_wall_s"]:.0f} s)', '']
     return '\n'.join(lines).rstrip() + '\n'
