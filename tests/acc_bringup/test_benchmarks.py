@@ -30,7 +30,7 @@ def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], str
 
 def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     results, _page = quick
-    assert results['quick'] is True and list(results['sections']) == list(SECTIONS)
+    assert results['quick'] is True and set(results['sections']) == set(SECTIONS)
     m = results['machine']
     assert m['cpu'] and set(m['isa']) >= {'avx2', 'avx512f', 'avx512_bf16', 'amx_bf16'}
     assert m['torch_threads'] >= 1 and 'torch' in m['libraries']

@@ -81,7 +81,8 @@ def _check_keys(value: dict, typed: Any) -> None:
 
 def test_summaries_match_their_types_and_round_trip(tmp_path: Path) -> None:
     """What summarize builds key by key has exactly the keys RunSummary declares (for a
-    run with every kind of data and for an empty bag), and write/read round-trips it."""
+    run with every kind of data and for an empty bag; ``wall_s`` comes from acc cases and
+    ``dds_overhead`` from report() on a lockstep DDS run), and write/read round-trips it."""
     scenario = scenario_from_dict({
         'name': 'typed', 'duration_s': 3.0, 'set_speed_mps': 12.0,
         'initial_headway_m': 20.0, 'initial_relative_speed_mps': 0.0,
@@ -90,7 +91,8 @@ def test_summaries_match_their_types_and_round_trip(tmp_path: Path) -> None:
                    record_images=False)
     full = summarize(read_series(tmp_path / 'bag'))
     _check_keys(dict(full), RunSummary)
-    assert set(full) == (RunSummary.__required_keys__ | RunSummary.__optional_keys__) - {'wall_s'}
+    assert set(full) == (RunSummary.__required_keys__ | RunSummary.__optional_keys__) \
+        - {'wall_s', 'dds_overhead'}
     _check_keys(dict(full['estimation']), EstimationMetrics)
     _check_keys(dict(full['lead_state']), LeadStateMetrics)
     empty = summarize(RunSeries())

@@ -14,8 +14,8 @@
   and 0.6: they are predictions the next solves revisit). The first step is the gap
   the plan commits to; at 20 % risk a reading with a mean far off and a sigma of metres
   (out of distribution) can clear d_s with the true gap far below it, at 5 % it does
-  not. In distribution sigma is a few decimetres and the margin moves by as much
-  (docs/perception_range.md has the measured cases).
+  not. In distribution sigma is a few decimetres and the margin moves little
+  (docs/perception_range.md and the README have the measured cases).
 * ``idm``: a baseline, not uncertainty-aware: the Intelligent Driver Model
   (:mod:`acc_controller.idm`) on the lead-state filter's mean gap and relative speed,
   with the same stopping distance and acceleration limits.
