@@ -121,9 +121,9 @@ def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None
     assert len(waits) == frames and sum(w['command_s'] is not None for w in waits) == 8
     dds = summary['dds_overhead']
     assert dds['frames_joined'] == frames - 1
-    assert dds['command_above_inference']['count'] == 7
-    assert 0 < dds['estimate_above_inference']['median_ms'] \
-        < dds['command_above_inference']['median_ms']
+    assert dds['command_above_inference_ms']['count'] == 7
+    assert 0 < dds['estimate_above_inference_ms']['median'] \
+        < dds['command_above_inference_ms']['median']
     assert not _domain_procs(dds_run['domain'])
 
 

@@ -46,8 +46,8 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     assert s['render']['default'] and s['render']['long_range']
     assert s['dataset']['samples_per_s'] > 0
     assert s['bag']['bag_mb_per_s'] > 0 and s['bag']['raw_file_mb_per_s'] > 0
-    assert s['dds']['estimate_above_inference']['count'] > 0
-    assert s['dds']['command_above_inference']['count'] > 0
+    assert s['dds']['estimate_above_inference_ms']['count'] > 0
+    assert s['dds']['command_above_inference_ms']['count'] > 0
     assert s['batch']['cases'] == 4 and s['batch']['wall_s'] > 0
 
 
@@ -70,8 +70,8 @@ def _fake(amx: bool, paper_rate: float) -> dict[str, Any]:
                         'libraries': {'torch': '2'}},
             'sections': {'inference': {'threads': 2, 'seconds_per_path': 1.0,
                                        'paper': model, 'section_wall_s': 1.0},
-                         'dds': {'command_above_inference': {'count': 3, 'median_ms': 1.5,
-                                                             'p99_ms': 6.0},
+                         'dds': {'command_above_inference_ms': {'count': 3, 'median': 1.5,
+                                                                'p99': 6.0},
                                  'section_wall_s': 1.0},
                          'batch': {'error': 'BatchError: boom', 'section_wall_s': 0.0}}}
 

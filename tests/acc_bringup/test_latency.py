@@ -25,15 +25,15 @@ def test_overhead_is_the_wait_minus_that_frames_inference(tmp_path: Path) -> Non
     diags.append({'t': '0.5'})
     out = pipeline_overhead(read_waits(log), diags)
     assert out['frames_logged'] == 5 and out['frames_joined'] == 3     # frames 1, 2, 3
-    est = out['estimate_above_inference']
+    est = out['estimate_above_inference_ms']
     assert est['count'] == 3
-    assert est['median_ms'] == pytest.approx(4.0) and est['max_ms'] == pytest.approx(5.0)
-    cmd = out['command_above_inference']
-    assert cmd['count'] == 2 and cmd['max_ms'] == pytest.approx(15.0)   # frames 1 and 3
-    assert out['inference']['median_ms'] == pytest.approx(18.0)
+    assert est['median'] == pytest.approx(4.0) and est['max'] == pytest.approx(5.0)
+    cmd = out['command_above_inference_ms']
+    assert cmd['count'] == 2 and cmd['max'] == pytest.approx(15.0)   # frames 1 and 3
+    assert out['inference_ms']['median'] == pytest.approx(18.0)
 
 
 def test_no_frames_gives_empty_stats() -> None:
     out = pipeline_overhead([], [])
-    assert out['estimate_above_inference'] == {'count': 0}
+    assert out['estimate_above_inference_ms'] == {'count': 0}
     assert out['frames_joined'] == 0

@@ -14,11 +14,10 @@ controller's wake-up, solve and the command's delivery. Three processes take par
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from acc_bringup.summary import describe
 
 
 def read_waits(path: Path | str) -> list[dict[str, Any]]:
@@ -35,18 +34,11 @@ def _key(stamp_ns: float) -> int:
     return int(round(stamp_ns / 1e3))
 
 
-def _stats_ms(values: list[float]) -> dict[str, float | int]:
-    arr = np.array([v for v in values if math.isfinite(v)], float) * 1e3
-    if arr.size == 0:
-        return {'count': 0}
-    return {'count': int(arr.size), 'median_ms': float(np.median(arr)),
-            'p99_ms': float(np.percentile(arr, 99)), 'max_ms': float(arr.max())}
-
-
 def pipeline_overhead(waits: list[dict[str, Any]],
                       perception_diagnostics: list[dict[str, str]]) -> dict[str, Any]:
-    """Median, p99 and max [ms] of: the estimate's wait and the command's wait, each
-    minus that frame's inference time, and the inference time itself, over the frames
+    """The distributions [ms] (:func:`acc_bringup.summary.describe`) of: the estimate's
+    wait and the command's wait, each minus that frame's inference time, and the
+    inference time itself, over the frames
     whose estimate and inference time are both known. The first frame is left out (it
     may include the graph's first delivery on a new connection)."""
     inference: dict[int, float] = {}
@@ -60,11 +52,11 @@ def pipeline_overhead(waits: list[dict[str, Any]],
         took = inference.get(_key(float(w['stamp_ns'])))
         if took is None or w.get('estimate_s') is None:
             continue
-        inf.append(took)
-        est.append(float(w['estimate_s']) - took)
+        inf.append(1e3 * took)
+        est.append(1e3 * (float(w['estimate_s']) - took))
         if w.get('command_s') is not None:
-            cmd.append(float(w['command_s']) - took)
-    return {'estimate_above_inference': _stats_ms(est),
-            'command_above_inference': _stats_ms(cmd),
-            'inference': _stats_ms(inf),
+            cmd.append(1e3 * (float(w['command_s']) - took))
+    return {'estimate_above_inference_ms': describe(est),
+            'command_above_inference_ms': describe(cmd),
+            'inference_ms': describe(inf),
             'frames_joined': len(est), 'frames_logged': len(waits)}

@@ -27,7 +27,7 @@ import numpy as np
 from acc_bringup.summary import (
     LeadStateMetrics,
     RunSummary,
-    Stats,
+    describe,
     write_summary,
 )
 from acc_msgs_py import contract, convert
@@ -111,15 +111,6 @@ def read_series(bag: Path | str) -> RunSeries:
     for name in ('gt_t', 'ego_t', 'lead_t', 'est_t', 'cmd_t', 'lead_est_t'):
         setattr(s, name, [x - t0 for x in getattr(s, name)])
     return s
-
-
-def _stats(values: list[float]) -> Stats:
-    arr = np.array([v for v in values if math.isfinite(v)], float)
-    if arr.size == 0:
-        return {'count': 0}
-    return {'count': int(arr.size), 'median': float(np.median(arr)),
-            'p95': float(np.percentile(arr, 95)), 'p99': float(np.percentile(arr, 99)),
-            'max': float(arr.max())}
 
 
 def _diag_values(s: RunSeries, name: str, key: str) -> list[float]:
@@ -315,12 +306,12 @@ def summarize(series: RunSeries, *, stop_distance_m: float | None = None,
     out['missed_deadlines'] = {
         'estimates': int(float(sim_final.get('missed_estimate_deadlines', 0) or 0)),
         'commands': int(float(sim_final.get('missed_command_deadlines', 0) or 0))}
-    out['inference_latency_s'] = _stats(_diag_values(s, contract.DIAG_PERCEPTION,
+    out['inference_latency_s'] = describe(_diag_values(s, contract.DIAG_PERCEPTION,
                                                      'inference_latency_s'))
     # perception's count of estimates outside its model's training range (WARN status)
     outside = _diag_values(s, contract.DIAG_PERCEPTION, 'outside_trained_range_pairs')
     out['estimates_outside_trained_range'] = int(max(outside)) if outside else None
-    out['solve_time_us'] = _stats(_diag_values(s, contract.DIAG_CONTROLLER, 'solve_time_us'))
+    out['solve_time_us'] = describe(_diag_values(s, contract.DIAG_CONTROLLER, 'solve_time_us'))
     statuses = [r.get('status', '') for r in s.diagnostics.get(contract.DIAG_CONTROLLER, [])]
     out['controller_fallback_ticks'] = int(sum(1 for x in statuses if x and x != 'solved'))
     # built key by key above; tests/acc_bringup/test_report.py checks it against the type
@@ -466,12 +457,12 @@ def human_summary(summary: RunSummary) -> str:
                  f"{md.get('commands', 0)} commands; fallback ticks "
                  f"{summary.get('controller_fallback_ticks', 0)}")
     dds = summary.get('dds_overhead', {})
-    e = cast(dict[str, Any], dds.get('estimate_above_inference', {}))
-    c = cast(dict[str, Any], dds.get('command_above_inference', {}))
+    e = cast(dict[str, Any], dds.get('estimate_above_inference_ms', {}))
+    c = cast(dict[str, Any], dds.get('command_above_inference_ms', {}))
     if e.get('count') and c.get('count'):
-        lines.append(f"DDS and nodes above inference: estimate {e['median_ms']:.2f} ms "
-                     f"median / {e['p99_ms']:.2f} ms p99, command {c['median_ms']:.2f} / "
-                     f"{c['p99_ms']:.2f} ms ({dds['frames_joined']} frames)")
+        lines.append(f"DDS and nodes above inference: estimate {e['median']:.2f} ms "
+                     f"median / {e['p99']:.2f} ms p99, command {c['median']:.2f} / "
+                     f"{c['p99']:.2f} ms ({dds['frames_joined']} frames)")
     return '\n'.join(lines)
 
 

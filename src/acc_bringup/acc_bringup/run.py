@@ -63,6 +63,15 @@ LATENCY_LOG = 'latency.jsonl'
 """The simulator's per-frame waits in a lockstep run's folder (:mod:`acc_bringup.latency`)."""
 
 
+def write_scenario_file(scenario: Scenario, out: Path) -> Path:
+    """Write ``scenario`` (as loaded, overrides included) as ``out/scenario.yaml``, the
+    file the simulator node reads and the folder's record of how to rerun it."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / 'scenario.yaml'
+    path.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
+    return path
+
+
 def default_out(scenario: Scenario) -> Path:
     """``bags/<scenario>-<time>``."""
     return Path('bags') / f'{scenario.name}-{datetime.now():%Y%m%d-%H%M%S}'
@@ -249,9 +258,7 @@ def run_cli(args: Any) -> int:
         raise RunError(f'{out}/bag exists; choose another --out')
     # the scenario as run (file plus --set overrides), loaded once: the folder says how
     # to rerun it, and it is what the simulator node reads
-    out.mkdir(parents=True, exist_ok=True)
-    scenario_file = out / 'scenario.yaml'
-    scenario_file.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
+    scenario_file = write_scenario_file(scenario, out)
     checkpoint = args.checkpoint or scenario.resolved_checkpoint
     try:
         if args.in_process and getattr(args, 'fault', None):

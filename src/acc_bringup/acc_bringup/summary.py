@@ -7,12 +7,15 @@ test checks the summaries against these types at run time.
 """
 
 import json
+import math
 from pathlib import Path
 from typing import Any, NotRequired, TypedDict, cast
 
+import numpy as np
+
 __all__ = ['CommandStats', 'EstimationMetrics', 'LeadStateMetrics', 'MissedDeadlines',
            'RunSummary', 'Spacing', 'Stats',
-           'TrainedRange', 'read_case_results', 'read_summary', 'write_case_results',
+           'TrainedRange', 'describe', 'read_case_results', 'read_summary', 'write_case_results',
            'write_summary']
 
 
@@ -24,6 +27,16 @@ class Stats(TypedDict):
     p95: NotRequired[float]
     p99: NotRequired[float]
     max: NotRequired[float]
+
+
+def describe(values: list[float]) -> Stats:
+    """The :class:`Stats` of ``values`` (non-finite ones left out), in their unit."""
+    arr = np.array([v for v in values if math.isfinite(v)], float)
+    if arr.size == 0:
+        return {'count': 0}
+    return {'count': int(arr.size), 'median': float(np.median(arr)),
+            'p95': float(np.percentile(arr, 95)), 'p99': float(np.percentile(arr, 99)),
+            'max': float(arr.max())}
 
 
 Spacing = TypedDict('Spacing', {'stop_distance_m': float, 'time_headway_s': float,

@@ -89,6 +89,12 @@ def cpu_has_bf16() -> bool:
     return 'avx512_bf16' in flags or 'amx_bf16' in flags
 
 
+def native_bf16(device: torch.device) -> bool:
+    """True where ``device`` runs bf16 matrix math natively: CUDA, or a CPU with
+    AMX-BF16 or AVX512-BF16."""
+    return device.type == 'cuda' or cpu_has_bf16()
+
+
 PRECISIONS = ('auto', 'fp32', 'bf16')
 """``InferenceOptions.precision`` choices (module doc)."""
 
@@ -263,9 +269,8 @@ class HeadwayEstimator:
         self.range = model_range(self.manifest)
         # post-hoc calibration of the members' variances (acc_perception.calibration)
         self.calibration = VarianceCalibration.from_manifest(self.manifest.get('calibration'))
-        native = self.device.type == 'cuda' or cpu_has_bf16()
         self.path = choose_path(opts, self.device, lambda: ensemble_gflop(self.ensemble),
-                                native)
+                                native_bf16(self.device))
         self.use_bf16 = self.path.precision == 'bf16'
         self._forward: Any = torch.compile(self.ensemble) if opts.compile else self.ensemble
         self._frozen: dict[tuple[Any, ...], torch.jit.ScriptModule] = {}

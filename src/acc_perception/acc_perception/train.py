@@ -43,11 +43,11 @@ def training_bf16(precision: str, device: torch.device) -> bool:
     """Whether the forward passes run under bf16 autocast: ``bf16``, or ``auto`` where
     the hardware has native bf16 (CUDA, or a CPU with AMX-BF16 or AVX512-BF16). The loss,
     the heads and the optimizer state stay fp32."""
-    from acc_perception.inference import cpu_has_bf16
+    from acc_perception.inference import native_bf16
 
     if precision == 'bf16':
         return True
-    return precision == 'auto' and (device.type == 'cuda' or cpu_has_bf16())
+    return precision == 'auto' and native_bf16(device)
 
 
 @dataclass(frozen=True)

@@ -64,13 +64,10 @@ def _pairs(rig_name: str, count: int, random: bool) -> tuple[np.ndarray, np.ndar
     return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
 
 
-def _bf16_error(checkpoint: Path, left: np.ndarray, right: np.ndarray) -> dict[str, float]:
-    """Mean and largest relative difference of member means and sigmas, bf16 frozen
-    against fp32 (the target is on the mean)."""
-    from acc_perception.inference import HeadwayEstimator, InferenceOptions
-
-    fp32 = HeadwayEstimator(checkpoint, InferenceOptions(precision='fp32'))
-    bf16 = HeadwayEstimator(checkpoint, InferenceOptions(precision='bf16'))
+def _bf16_error(fp32: Any, bf16: Any, left: np.ndarray, right: np.ndarray
+                ) -> dict[str, float]:
+    """Mean and largest relative difference of member means and sigmas, the ``bf16``
+    estimator's frozen graph against the ``fp32`` one's (the target is on the mean)."""
     m32, v32 = fp32.predict_batch(left, right)
     m16, v16 = bf16.predict_batch(left, right)
     mean = (m16 - m32).abs() / m32.abs()
@@ -86,15 +83,24 @@ def bench_model(name: str, checkpoint: Path, rig: str, *, seconds: float,
     """Every path of one model (module doc)."""
     import torch
 
-    from acc_perception.inference import HeadwayEstimator, InferenceOptions, cpu_has_bf16
+    from acc_perception.inference import (
+        HeadwayEstimator,
+        InferenceOptions,
+        choose_path,
+        cpu_has_bf16,
+        ensemble_gflop,
+        native_bf16,
+    )
 
     left, right = _pairs(rig, 1, random=True)
     est = HeadwayEstimator(checkpoint, InferenceOptions(precision='fp32'))
     ens = est.ensemble
-    auto = HeadwayEstimator(checkpoint, InferenceOptions())
+    # what precision: auto takes here, decided as HeadwayEstimator decides it
+    auto = choose_path(InferenceOptions(), est.device, lambda: ensemble_gflop(ens),
+                       native_bf16(est.device))
     h, w = left.shape[1:3]
     out: dict[str, Any] = {'image_hw': [int(h), int(w)], 'members': len(est.names),
-                           'auto_path': str(auto.path)}
+                           'auto_path': str(auto)}
 
     def eager() -> None:
         with torch.no_grad():
@@ -113,7 +119,7 @@ def bench_model(name: str, checkpoint: Path, rig: str, *, seconds: float,
         bf16_eager = HeadwayEstimator(checkpoint, InferenceOptions(precision='bf16', jit=False))
         paths['bf16_eager'] = _rate(lambda: bf16_eager.estimate(left[0], right[0]), seconds)
         sl, sr = _pairs(rig, 6, random=random_weights)
-        out.update(_bf16_error(checkpoint, sl, sr))
+        out.update(_bf16_error(est, bf16, sl, sr))
     else:
         paths['bf16_frozen'] = paths['bf16_eager'] = 'no native bf16 on this CPU'
     paths['int8'] = INT8_REASON

@@ -114,8 +114,8 @@ def _bag(r: dict[str, Any]) -> list[str]:
 
 
 def _dds(r: dict[str, Any]) -> list[str]:
-    est, cmd = r.get('estimate_above_inference', {}), r.get('command_above_inference', {})
-    inf = r.get('inference', {})
+    est, cmd = r.get('estimate_above_inference_ms', {}), r.get('command_above_inference_ms', {})
+    inf = r.get('inference_ms', {})
     if not est.get('count'):
         return ['No frames joined: see the JSON.', '']
     return [f'Lockstep run of `{r["scenario"]}` over DDS, {", ".join(r["processes"])} as '
@@ -123,12 +123,12 @@ def _dds(r: dict[str, Any]) -> list[str]:
             'starting to publish a frame to its estimate (and, on control ticks, its command) '
             'arriving back, minus that frame\'s inference time.', '',
             '| | median [ms] | p99 [ms] | max [ms] |', '|---|---|---|---|',
-            f'| image -> estimate, above inference | {est["median_ms"]:.2f} | '
-            f'{est["p99_ms"]:.2f} | {est["max_ms"]:.2f} |',
-            f'| image -> command, above inference | {cmd.get("median_ms", float("nan")):.2f} | '
-            f'{cmd.get("p99_ms", float("nan")):.2f} | {cmd.get("max_ms", float("nan")):.2f} |',
-            f'| inference (perception\'s own figure) | {inf["median_ms"]:.2f} | '
-            f'{inf["p99_ms"]:.2f} | {inf["max_ms"]:.2f} |', '']
+            f'| image -> estimate, above inference | {est["median"]:.2f} | '
+            f'{est["p99"]:.2f} | {est["max"]:.2f} |',
+            f'| image -> command, above inference | {cmd.get("median", float("nan")):.2f} | '
+            f'{cmd.get("p99", float("nan")):.2f} | {cmd.get("max", float("nan")):.2f} |',
+            f'| inference (perception\'s own figure) | {inf["median"]:.2f} | '
+            f'{inf["p99"]:.2f} | {inf["max"]:.2f} |', '']
 
 
 def _batch(r: dict[str, Any]) -> list[str]:
@@ -168,11 +168,11 @@ def targets(results: dict[str, Any]) -> list[tuple[str, str, str]]:
     if lr is not None:
         rows.append(('long_range: >= 20 pairs/s', f'{lr:.1f} pairs/s',
                      'met' if lr >= 20 else '**missed**'))
-    dds = s.get('dds', {}).get('command_above_inference', {})
+    dds = s.get('dds', {}).get('command_above_inference_ms', {})
     if dds.get('count'):
-        ok = dds['median_ms'] <= 2.0 and dds['p99_ms'] <= 5.0
+        ok = dds['median'] <= 2.0 and dds['p99'] <= 5.0
         rows.append(('DDS + nodes above inference: <= 2 ms median, <= 5 ms p99 '
-                     '(image -> command)', f'{dds["median_ms"]:.2f} / {dds["p99_ms"]:.2f} ms',
+                     '(image -> command)', f'{dds["median"]:.2f} / {dds["p99"]:.2f} ms',
                      'met' if ok else '**missed**'))
     tick = s.get('mpc', {}).get('tick_safe', {})
     if 'median_us' in tick:

@@ -108,17 +108,13 @@ def bench_bag(quick: bool) -> dict[str, Any]:
 
 def bench_dds() -> dict[str, Any]:
     """A lockstep DDS run of ``short``: the summary's overhead above inference."""
-    import yaml
-
-    from acc_bringup.run import run_dds
+    from acc_bringup.run import run_dds, write_scenario_file
     from acc_sim.scenario import load_scenario
 
     scenario = load_scenario('short')
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / 'run'
-        out.mkdir()
-        scenario_file = out / 'scenario.yaml'
-        scenario_file.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
+        scenario_file = write_scenario_file(scenario, out)
         t0 = time.perf_counter()
         summary = run_dds(scenario, scenario_file, out, checkpoint=None, mode='lockstep',
                           echo=False)
