@@ -32,6 +32,7 @@ setup(
             'cases = acc_bringup.commands:register_cases',
             'report = acc_bringup.report:register',
             'bench = acc_bringup.benchmarks:register',
+            'stress = acc_bringup.commands:register_stress',
         ],
     },
 )

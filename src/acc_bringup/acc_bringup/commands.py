@@ -1,4 +1,4 @@
-"""``acc`` subcommands of the application layer: run, replay, batch, cases (``report``
+"""``acc`` subcommands of the application layer: run, replay, batch, cases, stress (``report``
 is registered by :mod:`acc_bringup.report`)."""
 
 from __future__ import annotations
@@ -162,3 +162,29 @@ def register_batch(sub: Any) -> None:
                    help='do not keep each run\'s bag (metrics only)')
     p.add_argument('--out', type=Path, required=True)
     p.set_defaults(func=batch_cli)
+
+
+def register_stress(sub: Any) -> None:
+    """Add ``acc stress``."""
+    from acc_bringup.stress import NODES, SIGNALS, STATES, stress_cli
+
+    p = sub.add_parser('stress', help='reliability checks: stop every node in every state, '
+                                      'run the camera faster than perception',
+                       description='shutdown: start each node, bring it to each state (idle, '
+                                   'busy, bad_input, load), stop it with SIGINT and SIGTERM, '
+                                   'and check it exits within 5 s with status 0 and no '
+                                   'traceback (the recorder: with a closed bag). load: '
+                                   'perception and controller with the camera at --camera-hz '
+                                   'for --seconds; memory growth, stamp-to-estimate delay, '
+                                   'controller ticks. Exit status 1 when a check fails.')
+    p.add_argument('check', choices=['shutdown', 'load'])
+    p.add_argument('--out', type=Path, default=Path('results/reliability'),
+                   help='folder for CHECK.json and the node logs')
+    p.add_argument('--cycles', type=int, default=3,
+                   help='shutdown: cycles per node, state and signal (3: 24 per node)')
+    p.add_argument('--nodes', default=','.join(NODES), help='shutdown: comma-separated')
+    p.add_argument('--states', default=','.join(STATES), help='shutdown: comma-separated')
+    p.add_argument('--signals', default=','.join(SIGNALS), help='shutdown: comma-separated')
+    p.add_argument('--seconds', type=float, default=60.0, help='load: measured window [s]')
+    p.add_argument('--camera-hz', type=float, default=100.0, help='load: camera rate')
+    p.set_defaults(func=stress_cli)

@@ -5,8 +5,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import faulthandler
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -181,6 +184,35 @@ def check_parameters(node: Any) -> list[str]:
 DEBUG_ENV = 'ACC_DEBUG'
 """Set to 1 for a node's full traceback when it fails to start."""
 
+SHUTDOWN_DEADLINE_S = 4.0
+"""Wall time a node's shutdown (its ``close()``, ``destroy_node()``, rclpy's shutdown and
+the interpreter's exit) may take once a signal asked it to stop [s]. Past it the node's
+threads are dumped to stderr and the process exits with status 1: a worker thread stuck
+in a lock must not keep a node alive that its supervisor (``acc run``, docker stop,
+systemd) was told to stop."""
+
+
+def _stop_on_sigterm() -> None:
+    """Make SIGTERM stop the node the way SIGINT does, by a ``KeyboardInterrupt`` in the
+    main thread.
+
+    rclpy's own SIGTERM handler shuts the context down from a helper thread; the Python
+    handler installed first still runs (rclpy chains to it), so the exit no longer
+    depends on that thread alone."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, signal.default_int_handler)
+
+
+def _arm_shutdown_deadline() -> None:
+    """From now on, the process has :data:`SHUTDOWN_DEADLINE_S` to exit (see there), and
+    a second SIGINT or SIGTERM no longer interrupts the clean-up (the recorder is closing
+    its bag). faulthandler's watchdog is a C thread: it fires even if Python code cannot
+    run."""
+    faulthandler.dump_traceback_later(SHUTDOWN_DEADLINE_S, exit=True)
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+
 
 def run_node(factory: Callable[[], Any], description: str,
              argv: Sequence[str] | None = None) -> int:
@@ -200,6 +232,7 @@ def run_node(factory: Callable[[], Any], description: str,
         epilog='ROS arguments follow --ros-args: -r old:=new remaps a topic, -p name:=value '
                'sets a parameter, --params-file f.yaml loads parameters.')
     parser.parse_args(remove_ros_args(args)[1:])
+    _stop_on_sigterm()
     rclpy.init(args=args)
     node = None
     name = args[0].rsplit('/', 1)[-1]
@@ -220,6 +253,7 @@ def run_node(factory: Callable[[], Any], description: str,
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        _arm_shutdown_deadline()
         if node is not None:
             close = getattr(node, 'close', None)
             if close is not None:

@@ -153,6 +153,11 @@ class SimNode(Node):
             self.error = str(exc)
             self.get_logger().error(str(exc))
             self._final_diagnostics(f'error: {exc}')
+        except Exception:
+            # a signal shuts the context down before close() stops this thread: the
+            # publish that fails then is the end of the run, not an error
+            if not self._stopping():
+                raise
         finally:
             self.finished.set()
 
@@ -167,10 +172,14 @@ class SimNode(Node):
 
         outcome = run_loop(core, _NodeHooks(self), lockstep=lockstep,
                            strict=self.params.strict_lockstep, pace=pace,
-                           should_stop=self._stop.is_set)
+                           should_stop=self._stopping)
         if outcome is not None:
             self.get_logger().info(f'scenario {self.scenario.name} {outcome} at '
                                    f'{core.stamp_ns / 1e9:.2f} s')
+
+    def _stopping(self) -> bool:
+        """close() was called, or a signal shut rclpy down."""
+        return self._stop.is_set() or not self.context.ok()
 
     def _diagnostics(self, stamp_ns: int, message: str, level: int = 0) -> None:
         self._publish(contract.DIAGNOSTICS, messages.sim_diagnostics(

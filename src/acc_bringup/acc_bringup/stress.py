@@ -1,0 +1,559 @@
+"""Stop every node in every state: the shutdown check of ``acc stress shutdown``.
+
+Each cycle starts one node as its own process (the way ``acc run`` does), puts it in a
+state with traffic from a driver node in this process, sends SIGINT or SIGTERM, and
+measures how long the process takes to exit, its status, and whether its log has a
+traceback. The states:
+
+- ``idle``: started and ready, no input;
+- ``busy``: valid input at its normal rate while the signal arrives (perception
+  mid-inference, the controller solving, the simulator running);
+- ``bad_input``: a burst of malformed input (the burst of the issue that once left
+  perception_node deaf to SIGTERM), then valid input;
+- ``load``: input at 100 Hz (images) or 1 kHz (estimates, commands) during the stop.
+
+A node passes a cycle when it exits within :data:`STOP_LIMIT_S` with status 0 and no
+traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from acc_bringup.errors import BringupError
+from acc_bringup.launcher import Graph
+
+STATES = ('idle', 'busy', 'bad_input', 'load')
+SIGNALS = ('SIGINT', 'SIGTERM')
+STOP_LIMIT_S = 5.0
+"""What issue #15 asks of every node: exit within 5 s of SIGINT or SIGTERM."""
+
+NODES = {'perception_node': 'acc_perception', 'controller_node': 'acc_controller',
+         'sim_node': 'acc_sim', 'recorder_node': 'acc_msgs_py'}
+NODE_ARGS = {
+    # 64 px images keep the cycles short; the model resizes them to its input anyway
+    'perception_node': ['-p', 'warmup_image_size:=64'],
+    'controller_node': [],
+    # real time, never finishing on its own, no peers to wait for
+    'sim_node': ['-p', 'mode:=realtime', '-p', 'exit_on_finish:=false'],
+    'recorder_node': [],     # and output:=<the cycle's bag>
+}
+READY_TIMEOUT_S = 60.0
+
+
+@dataclass(frozen=True)
+class StopResult:
+    """One start/stop cycle."""
+
+    node: str
+    state: str
+    signal: str
+    cycle: int
+    stop_s: float           # signal sent -> process gone (inf: killed after the wait)
+    returncode: int | None
+    traceback: bool         # a Python traceback in the node's log
+    bag_complete: bool | None = None   # recorder_node: its bag was closed, not truncated
+
+    @property
+    def ok(self) -> bool:
+        """Exited in time, with status 0, without a traceback (and a closed bag)."""
+        return (self.stop_s <= STOP_LIMIT_S and self.returncode == 0 and not self.traceback
+                and self.bag_complete is not False)
+
+
+class _Driver:
+    """The test's side of the graph: publishers for every input of the three nodes."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.context import Context
+
+        from acc_msgs_py import contract
+
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = rclpy.create_node('acc_stress_driver', context=self.ctx)
+        self.pubs = {t.name: self.node.create_publisher(t.python_type(), t.name,
+                                                        t.qos.to_rclpy())
+                     for t in (contract.LEFT_IMAGE, contract.RIGHT_IMAGE, contract.HEADWAY,
+                               contract.EGO_ODOM, contract.ACCEL_CMD, contract.SET_SPEED)}
+        self._stamp = time.time_ns()
+
+    def close(self) -> None:
+        from rclpy.utilities import try_shutdown
+
+        self.node.destroy_node()
+        try_shutdown(context=self.ctx)
+
+    def wait_matched(self, topics: tuple[str, ...], timeout_s: float) -> bool:
+        """Wait until the node under test subscribes to each of ``topics``."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if all(self.pubs[t].get_subscription_count() > 0 for t in topics):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def next_stamp(self) -> int:
+        """Wall-clock stamps, strictly increasing."""
+        self._stamp = max(self._stamp + 1, time.time_ns())
+        return self._stamp
+
+    # -- one message of each kind, valid or bad ------------------------------------
+    def image_pair(self, bad: int | None = None) -> None:
+        import numpy as np
+
+        from acc_msgs_py import contract, convert
+
+        img = np.full((64, 64, 3), 90, np.uint8)
+        stamp = self.next_stamp()
+        left = convert.rgb_to_image(img, stamp_ns=stamp, frame_id='l')
+        right = convert.rgb_to_image(img, stamp_ns=stamp, frame_id='r')
+        if bad is not None:
+            kind = bad % 4
+            if kind == 0:
+                left.data = bytes(7)                # truncated buffer
+            elif kind == 1:
+                right.encoding = 'yuv422_weird'     # unknown encoding
+            elif kind == 2:
+                left.step = 1                       # a step shorter than a row
+            else:
+                convert.set_stamp(right.header, 0)  # unpaired, and stale for the left
+        self.pubs[contract.LEFT_IMAGE.name].publish(left)
+        self.pubs[contract.RIGHT_IMAGE.name].publish(right)
+
+    def estimate(self, bad: int | None = None) -> None:
+        from acc_msgs_py import contract, convert
+        from acc_msgs_py.convert import HeadwayEstimate
+
+        msg = convert.headway_to_msg(HeadwayEstimate(self.next_stamp(), 30.0, 1.0))
+        if bad is not None:
+            kind = bad % 5
+            if kind == 0:
+                msg.pose.pose.position.x = math.nan
+            elif kind == 1:
+                msg.pose.covariance[0] = 1e300
+            elif kind == 2:
+                msg.pose.pose.position.x = -5.0
+            elif kind == 3:
+                convert.set_stamp(msg.header, time.time_ns() + 3_600_000_000_000)
+            else:
+                msg.pose.covariance[0] = -1.0
+        self.pubs[contract.HEADWAY.name].publish(msg)
+
+    def odometry(self, bad: int | None = None) -> None:
+        from nav_msgs.msg import Odometry
+
+        from acc_msgs_py import contract, convert
+
+        msg = Odometry()
+        convert.set_stamp(msg.header, self.next_stamp())
+        msg.twist.twist.linear.x = 20.0 if bad is None else (math.inf, -1e9, math.nan)[bad % 3]
+        self.pubs[contract.EGO_ODOM.name].publish(msg)
+
+    def command(self, bad: int | None = None) -> None:
+        from geometry_msgs.msg import AccelStamped
+
+        from acc_msgs_py import contract, convert
+
+        msg = AccelStamped()
+        convert.set_stamp(msg.header, self.next_stamp() if bad != 1 else 0)
+        msg.accel.linear.x = 0.5 if bad is None else (math.nan, 1e12, -math.inf)[bad % 3]
+        self.pubs[contract.ACCEL_CMD.name].publish(msg)
+
+    def set_speed(self, value: float) -> None:
+        from std_msgs.msg import Float64
+
+        from acc_msgs_py import contract
+
+        self.pubs[contract.SET_SPEED.name].publish(Float64(data=value))
+
+
+# what each node consumes: (topics it must have matched, one valid input, rate in Hz
+# for busy and load, a bad input)
+def _inputs(driver: _Driver, node: str) -> tuple[tuple[str, ...], Callable[[], None],
+                                                  float, float, Callable[[int], None]]:
+    from acc_msgs_py import contract
+
+    if node == 'perception_node':
+        return ((contract.LEFT_IMAGE.name, contract.RIGHT_IMAGE.name), driver.image_pair,
+                30.0, 100.0, lambda k: driver.image_pair(bad=k))
+    if node == 'recorder_node':    # records the images (and everything else)
+        return ((contract.LEFT_IMAGE.name, contract.RIGHT_IMAGE.name), driver.image_pair,
+                30.0, 100.0, lambda k: driver.image_pair(bad=k))
+    if node == 'controller_node':
+        def valid() -> None:
+            driver.estimate()
+            driver.odometry()
+
+        def bad(k: int) -> None:
+            (driver.estimate if k % 2 else driver.odometry)(bad=k // 2)
+            if k % 50 == 0:
+                driver.set_speed((1e6, -3.0, math.nan)[k // 50 % 3])
+        return ((contract.HEADWAY.name, contract.EGO_ODOM.name), valid, 20.0, 1000.0, bad)
+    return ((contract.ACCEL_CMD.name,), driver.command, 10.0, 1000.0,
+            lambda k: driver.command(bad=k))
+
+
+@contextmanager
+def _streaming(send: Callable[[], None], rate_hz: float) -> Iterator[None]:
+    """Call ``send`` at ``rate_hz`` from a thread while the block runs."""
+    stop = threading.Event()
+
+    def loop() -> None:
+        period, nxt = 1.0 / rate_hz, time.monotonic()
+        while not stop.is_set():
+            try:
+                send()
+            except Exception:   # noqa: BLE001 - the context may be shutting down
+                return
+            nxt += period
+            stop.wait(max(0.0, nxt - time.monotonic()))
+
+    thread = threading.Thread(target=loop, name='acc-stress-stream', daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join(timeout=2.0)
+
+
+def _has_traceback(path: Path) -> bool:
+    try:
+        text = path.read_text(errors='replace')
+    except OSError:
+        return False
+    return 'Traceback (most recent call last)' in text
+
+
+def stop_cycle(graph: Graph, driver: _Driver, node: str, state: str, sig: str,
+               cycle: int) -> StopResult:
+    """Start ``node``, bring it to ``state``, send ``sig`` and measure its exit.
+
+    Raises:
+        BringupError: if the node does not come up, or dies before the signal.
+    """
+    if state not in STATES or sig not in SIGNALS or node not in NODES:
+        raise BringupError(f'unknown node, state or signal: {node}, {state}, {sig}')
+    topics, valid, busy_hz, load_hz, bad = _inputs(driver, node)
+    name = f'{node}-{state}-{sig}-{cycle}'
+    bag = graph.log_dir / f'{name}.bag'
+    args = NODE_ARGS[node] + (['-p', f'output:={bag}'] if node == 'recorder_node' else [])
+    proc = graph.start(name, NODES[node], node, args)
+    try:
+        if not driver.wait_matched(topics, READY_TIMEOUT_S):
+            raise BringupError(f'{node} did not subscribe within {READY_TIMEOUT_S:.0f} s:\n'
+                               f'{proc.tail()}')
+        time.sleep(0.3)   # the node's own publishers match the driver's probe
+        rate = {'busy': busy_hz, 'load': load_hz}.get(state)
+        if state == 'bad_input':
+            for k in range(300):
+                bad(k)
+            for _ in range(20):
+                valid()
+                time.sleep(0.01)
+            time.sleep(0.3)
+        with _streaming(valid, rate) if rate is not None else _nothing():
+            if rate is not None:
+                time.sleep(1.0)
+            if proc.popen.poll() is not None:
+                raise BringupError(f'{node} exited before the signal '
+                                   f'(status {proc.popen.returncode}):\n{proc.tail()}')
+            start = time.monotonic()
+            os.kill(proc.popen.pid, getattr(signal, sig))
+            try:
+                proc.popen.wait(timeout=STOP_LIMIT_S + 10.0)
+                stop_s = time.monotonic() - start
+            except Exception:   # noqa: BLE001 - subprocess.TimeoutExpired: record it
+                stop_s = math.inf
+    finally:
+        graph.stop([name], timeout_s=1.0)
+        graph.procs.remove(proc)
+    return StopResult(node, state, sig, cycle, round(stop_s, 3), proc.popen.returncode,
+                      _has_traceback(proc.log_path),
+                      _bag_complete(bag) if node == 'recorder_node' else None)
+
+
+def _bag_complete(path: Path) -> bool:
+    """The recorder closed its bag: it opens without a truncation."""
+    from acc_msgs_py.bag import BagReader
+    from acc_msgs_py.errors import ContractError
+
+    try:
+        return not BagReader(path).truncated
+    except (ContractError, OSError):
+        return False
+
+
+@contextmanager
+def _nothing() -> Iterator[None]:
+    yield
+
+
+def check_shutdown(log_dir: Path, nodes: tuple[str, ...] = tuple(NODES),
+                   states: tuple[str, ...] = STATES, signals: tuple[str, ...] = SIGNALS,
+                   cycles: int = 1,
+                   progress: Callable[[StopResult], None] | None = None) -> list[StopResult]:
+    """Run ``cycles`` start/stop cycles of each node in each state with each signal."""
+    graph = Graph(log_dir)
+    driver = _Driver(graph.domain_id)
+    results: list[StopResult] = []
+    try:
+        for node in nodes:
+            for cycle in range(cycles):
+                for state in states:
+                    for sig in signals:
+                        result = stop_cycle(graph, driver, node, state, sig, cycle)
+                        results.append(result)
+                        if progress is not None:
+                            progress(result)
+    finally:
+        driver.close()
+        graph.stop()
+    return results
+
+
+def summarize(results: list[StopResult]) -> dict[str, Any]:
+    """Per node: cycles, failures, and the slowest exit."""
+    out: dict[str, Any] = {}
+    for node in dict.fromkeys(r.node for r in results):
+        mine = [r for r in results if r.node == node]
+        out[node] = {'cycles': len(mine), 'failed': sum(not r.ok for r in mine),
+                     'max_stop_s': max(r.stop_s for r in mine),
+                     'median_stop_s': sorted(r.stop_s for r in mine)[len(mine) // 2]}
+    return out
+
+
+def write_results(path: Path, results: list[StopResult]) -> None:
+    """Write every cycle and the summary as JSON."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({'limit_s': STOP_LIMIT_S, 'summary': summarize(results),
+                                'cycles': [asdict(r) for r in results]}, indent=1) + '\n')
+
+
+# -- load: the camera faster than perception ----------------------------------------
+LOAD_MEMORY_GROWTH_MB = 50.0
+"""Issue #15's bound on resident-memory growth under load."""
+LOAD_DELAY_LIMIT_S = 0.5
+"""Stamp-to-estimate delay that counts as a backlog (perception takes the newest pair,
+so a delay near one inference is expected, and one that grows is a queue)."""
+LOAD_TICK_LIMIT_S = 1.5 * 0.5
+"""A controller tick later than 1.5 control periods after the previous one is missed."""
+
+
+@dataclass(frozen=True)
+class LoadResult:
+    """What ``acc stress load`` measured."""
+
+    seconds: float
+    camera_hz: float
+    image_pairs_sent: int
+    estimates: int
+    estimate_hz: float
+    delay_median_s: float
+    delay_p99_s: float
+    delay_max_s: float
+    rss_start_mb: dict[str, float]     # per node, after the first estimate
+    rss_end_mb: dict[str, float]
+    ticks: int
+    max_tick_interval_s: float
+    commands: int
+    max_command_gap_s: float
+    fallback_ticks: int
+
+    @property
+    def problems(self) -> list[str]:
+        """Each bound of issue #15 that this run broke, in words (empty: all met)."""
+        out = []
+        for node, end in self.rss_end_mb.items():
+            if end - self.rss_start_mb[node] > LOAD_MEMORY_GROWTH_MB:
+                out.append(f'{node} grew {end - self.rss_start_mb[node]:.0f} MB')
+        if not self.estimate_hz < self.camera_hz:
+            out.append('perception kept up with the camera: not a load case')
+        if not self.delay_max_s < LOAD_DELAY_LIMIT_S:
+            out.append(f'stamp-to-estimate delay reached {self.delay_max_s:.2f} s')
+        if not self.max_tick_interval_s < LOAD_TICK_LIMIT_S:
+            out.append(f'a controller tick came {self.max_tick_interval_s:.2f} s after the last')
+        if self.fallback_ticks:
+            out.append(f'{self.fallback_ticks} ticks fell back')
+        expected = self.seconds / 0.5
+        if self.ticks < 0.9 * expected:
+            out.append(f'{self.ticks} controller ticks in {self.seconds:.0f} s')
+        return out
+
+
+def _rss_mb(pid: int) -> float:
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) / 1024.0
+    return math.nan
+
+
+def check_load(log_dir: Path, seconds: float = 60.0, camera_hz: float = 100.0,
+               image_size: tuple[int, int] = (240, 320)) -> LoadResult:
+    """Run perception_node and controller_node with the camera at ``camera_hz`` for
+    ``seconds``: images of ``image_size`` (height, width), odometry at 50 Hz, wall-clock
+    stamps; perception on one thread, so slower than the camera.
+
+    Raises:
+        BringupError: if a node does not come up or dies during the run.
+    """
+    import numpy as np
+    from rclpy.executors import SingleThreadedExecutor
+
+    from acc_msgs_py import contract, convert
+
+    graph = Graph(log_dir)
+    driver = _Driver(graph.domain_id)
+    height, width = image_size
+    procs = {'perception_node': graph.start('perception_node', 'acc_perception',
+                                            'perception_node',
+                                            ['-p', 'threads:=1',
+                                             '-p', f'warmup_image_size:={height}',
+                                             '-p', f'warmup_image_width:={width}']),
+             'controller_node': graph.start('controller_node', 'acc_controller',
+                                            'controller_node', [])}
+    delays: list[float] = []
+    ticks: list[float] = []
+    commands: list[float] = []
+    fallbacks = [0]
+
+    def on_headway(msg: Any) -> None:
+        delays.append((time.time_ns() - convert.stamp_to_ns(msg.header.stamp)) / 1e9)
+
+    def on_diag(msg: Any) -> None:
+        for st in msg.status:
+            if st.name == contract.DIAG_CONTROLLER:
+                ticks.append(time.monotonic())
+                values = {kv.key: kv.value for kv in st.values}
+                fallbacks[0] += values.get('status', 'solved') != 'solved'
+
+    sub_qos = contract.HEADWAY.qos.to_rclpy()
+    driver.node.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name,
+                                    on_headway, sub_qos)
+    driver.node.create_subscription(contract.ACCEL_CMD.python_type(), contract.ACCEL_CMD.name,
+                                    lambda _m: commands.append(time.monotonic()),
+                                    contract.ACCEL_CMD.qos.to_rclpy())
+    driver.node.create_subscription(contract.DIAGNOSTICS.python_type(),
+                                    contract.DIAGNOSTICS.name, on_diag,
+                                    contract.DIAGNOSTICS.qos.to_rclpy())
+    exe = SingleThreadedExecutor(context=driver.ctx)
+    exe.add_node(driver.node)
+    spinner = threading.Thread(target=exe.spin, name='acc-stress-spin', daemon=True)
+    spinner.start()
+    rng = np.random.default_rng(0)
+    frame = rng.integers(0, 255, (height, width, 3), dtype=np.uint8)
+    sent = [0]
+
+    def pair() -> None:
+        stamp = driver.next_stamp()
+        driver.pubs[contract.LEFT_IMAGE.name].publish(
+            convert.rgb_to_image(frame, stamp_ns=stamp, frame_id=contract.FRAME_LEFT_CAMERA))
+        driver.pubs[contract.RIGHT_IMAGE.name].publish(
+            convert.rgb_to_image(frame, stamp_ns=stamp, frame_id=contract.FRAME_RIGHT_CAMERA))
+        sent[0] += 1
+
+    def alive() -> None:
+        for name, proc in procs.items():
+            if proc.popen.poll() is not None:
+                raise BringupError(f'{name} exited with status {proc.popen.returncode}:\n'
+                                   f'{proc.tail()}')
+
+    try:
+        topics = (contract.LEFT_IMAGE.name, contract.RIGHT_IMAGE.name, contract.EGO_ODOM.name)
+        if not driver.wait_matched(topics, READY_TIMEOUT_S):
+            alive()
+            raise BringupError(f'nodes not subscribed within {READY_TIMEOUT_S:.0f} s')
+        time.sleep(1.0)
+        driver.set_speed(25.0)
+        with _streaming(driver.odometry, 50.0), _streaming(pair, camera_hz):
+            deadline = time.monotonic() + 30.0
+            while not delays and time.monotonic() < deadline:
+                alive()
+                time.sleep(0.1)
+            # the baseline: both nodes running on traffic; then the measured window
+            rss_start = {n: _rss_mb(p.popen.pid) for n, p in procs.items()}
+            del delays[:], ticks[:], commands[:]
+            fallbacks[0], sent[0] = 0, 0
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < seconds:
+                alive()
+                time.sleep(0.5)
+            rss_end = {n: _rss_mb(p.popen.pid) for n, p in procs.items()}
+            elapsed = time.monotonic() - t0
+            got_delays, got_ticks, got_cmds = list(delays), list(ticks), list(commands)
+    finally:
+        exe.shutdown()
+        driver.close()
+        graph.stop()
+    d = np.array(got_delays) if got_delays else np.array([math.inf])
+
+    def max_gap(times: list[float]) -> float:
+        return float(np.diff(times).max()) if len(times) > 1 else math.inf
+
+    return LoadResult(
+        seconds=round(elapsed, 2), camera_hz=camera_hz, image_pairs_sent=sent[0],
+        estimates=len(got_delays), estimate_hz=round(len(got_delays) / elapsed, 2),
+        delay_median_s=round(float(np.median(d)), 4),
+        delay_p99_s=round(float(np.percentile(d, 99)), 4), delay_max_s=round(float(d.max()), 4),
+        rss_start_mb={k: round(v, 1) for k, v in rss_start.items()},
+        rss_end_mb={k: round(v, 1) for k, v in rss_end.items()},
+        ticks=len(got_ticks), max_tick_interval_s=round(max_gap(got_ticks), 3),
+        commands=len(got_cmds), max_command_gap_s=round(max_gap(got_cmds), 3),
+        fallback_ticks=fallbacks[0])
+
+
+def _split(text: str, allowed: tuple[str, ...], what: str) -> tuple[str, ...]:
+    items = tuple(x.strip() for x in text.split(',') if x.strip())
+    unknown = [x for x in items if x not in allowed]
+    if unknown or not items:
+        raise BringupError(f'{what}: choose from {", ".join(allowed)} (got {text!r})')
+    return items
+
+
+def stress_cli(args: Any) -> int:
+    """``acc stress``: run a check, write OUT/CHECK.json, exit 1 if it failed."""
+    from acc_perception.inference import cpu_description
+
+    out = Path(args.out)
+    if args.check == 'shutdown':
+        if args.cycles < 1:
+            raise BringupError('--cycles must be >= 1')
+        results = check_shutdown(
+            out / 'logs' / 'shutdown', _split(args.nodes, tuple(NODES), '--nodes'),
+            _split(args.states, STATES, '--states'),
+            _split(args.signals, SIGNALS, '--signals'), args.cycles,
+            progress=lambda r: print(f'{r.node:16s} {r.state:10s} {r.signal:8s} '
+                                     f'#{r.cycle}: {r.stop_s:6.2f} s, status '
+                                     f'{r.returncode}{"" if r.ok else "  FAILED"}',
+                                     flush=True))
+        write_results(out / 'shutdown.json', results)
+        summary = summarize(results)
+        for node, s in summary.items():
+            print(f'{node}: {s["cycles"]} cycles, {s["failed"]} failed, slowest exit '
+                  f'{s["max_stop_s"]:.2f} s (limit {STOP_LIMIT_S:g} s)')
+        return 1 if any(s['failed'] for s in summary.values()) else 0
+    if not args.seconds > 0 or not args.camera_hz > 0:
+        raise BringupError('--seconds and --camera-hz must be > 0')
+    result = check_load(out / 'logs' / 'load', args.seconds, args.camera_hz)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'load.json').write_text(json.dumps(
+        {**asdict(result), 'problems': result.problems,
+         'bounds': {'memory_growth_mb': LOAD_MEMORY_GROWTH_MB,
+                    'delay_limit_s': LOAD_DELAY_LIMIT_S, 'tick_limit_s': LOAD_TICK_LIMIT_S},
+         'cpu': cpu_description()}, indent=1) + '\n')
+    print(json.dumps(asdict(result), indent=1))
+    for problem in result.problems:
+        print(f'FAILED: {problem}')
+    return 1 if result.problems else 0
