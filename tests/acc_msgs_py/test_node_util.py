@@ -1,10 +1,13 @@
-"""Node start-up: unknown parameters are named, start-up errors are one line."""
+"""Node start-up and shutdown: unknown parameters are named, start-up errors are one line,
+SIGTERM stops a node as SIGINT does, and a stuck clean-up cannot keep it alive."""
 
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +15,12 @@ import pytest
 import rclpy
 from rclpy.parameter import Parameter
 
-from acc_msgs_py.node_util import UnknownParameterError, check_parameters, unknown_parameters
+from acc_msgs_py.node_util import (
+    SHUTDOWN_DEADLINE_S,
+    UnknownParameterError,
+    check_parameters,
+    unknown_parameters,
+)
 
 EXE = Path(sys.executable).parent
 
@@ -54,3 +62,69 @@ def test_a_start_up_error_is_one_line_and_status_1() -> None:
     strict = _start(['-p', 'no_such_param:=1', '-p', 'strict_parameters:=true'], env, 221)
     assert strict.returncode == 1
     assert 'unknown parameter(s) for controller_node: no_such_param' in strict.stderr
+
+
+_STUCK_NODE = '''
+import sys, threading
+import rclpy.node
+from acc_msgs_py.node_util import run_node
+
+class Stuck(rclpy.node.Node):
+    """A node whose clean-up waits on a lock its worker never releases."""
+    def __init__(self):
+        super().__init__('stuck_node')
+        self.lock = threading.Lock()
+        self.lock.acquire()
+        self.create_timer(0.1, lambda: None)
+        print('ready', flush=True)
+    def close(self):
+        self.lock.acquire()       # the deadlock a stuck worker thread would cause
+
+sys.exit(run_node(Stuck, 'a node that cannot clean up', ['stuck_node']))
+'''
+
+
+def _started(code: str, domain: int) -> subprocess.Popen[str]:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONUNBUFFERED='1')
+    proc = subprocess.Popen([sys.executable, '-c', code], env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stdout.readline().strip() == 'ready'
+    return proc
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_node_stuck_in_its_clean_up_still_exits(sig: signal.Signals) -> None:
+    """A node whose close() never returns (a worker thread holding a lock) exits within
+    the shutdown deadline after SIGINT or SIGTERM, with status 1 and the stuck thread's
+    stack on stderr, instead of running on (issue #15: perception_node once ignored
+    SIGTERM for 14 minutes)."""
+    proc = _started(_STUCK_NODE, 222)
+    try:
+        time.sleep(0.3)
+        start = time.monotonic()
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=SHUTDOWN_DEADLINE_S + 10.0)
+        took = time.monotonic() - start
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert took < SHUTDOWN_DEADLINE_S + 1.0 and proc.returncode == 1
+    assert 'Timeout' in err and 'in close' in err     # faulthandler's dump names the frame
+
+
+def test_sigterm_stops_a_node_like_sigint() -> None:
+    """SIGTERM raises KeyboardInterrupt in the main thread as SIGINT does: a clean exit,
+    status 0, the node's close() run, no traceback."""
+    code = _STUCK_NODE.replace('self.lock.acquire()       #', 'print("closed", flush=True)  #')
+    proc = _started(code, 223)
+    try:
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=10.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0 and 'closed' in out and 'Traceback' not in err

@@ -48,6 +48,12 @@ def register_run(sub: Any) -> None:
                         'simulation (repeatable); the run goes on and DIR/faults.json '
                         'records when each was applied')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')
+    p.add_argument('--external', action='append', metavar='NODE', default=[],
+                   choices=['perception_node', 'controller_node'],
+                   help='do not start NODE: print the command that starts it with this '
+                        'run\'s parameters, and wait for it (perception on a GPU host, for '
+                        'example; set ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET on both hosts). '
+                        'Repeatable')
     p.set_defaults(func=run_cli)
 
 

@@ -59,6 +59,36 @@ def controller_range_args(checkpoint: str | None) -> list[str]:
     return ['-p', f'lead_range_max_m:={rng.range_m}', '-p', f'no_lead_min_m:={rng.no_lead_m}']
 
 NODES = ('recorder_node', 'perception_node', 'controller_node')
+EXTERNAL_NODES = ('perception_node', 'controller_node')
+"""The nodes ``acc run --external`` lets the user start elsewhere (another host)."""
+EXTERNAL_STARTUP_TIMEOUT_S = 600.0
+"""How long ``acc run`` waits for external nodes to join [s]."""
+
+
+def external_command(graph: Graph, name: str, ros_arguments: list[str]) -> str:
+    """The shell command that starts node ``name`` on another host in ``graph``'s run:
+    the run's domain, the node's parameters. Parameter files are inlined as ``-p``
+    (their paths need not exist there); a checkpoint path must."""
+    import shlex
+
+    args: list[str] = []
+    it = iter(ros_arguments)
+    for arg in it:
+        if arg == '--params-file':
+            path = Path(next(it))
+            node_params = yaml.safe_load(path.read_text()) or {}
+            for section in node_params.values():
+                for key, value in (section.get('ros__parameters') or {}).items():
+                    args += ['-p', f'{key}:={_yaml_value(value)}']
+        else:
+            args.append(arg)
+    return (f'ROS_DOMAIN_ID={graph.domain_id} {name} --ros-args '
+            + ' '.join(shlex.quote(a) for a in args))
+
+
+def _yaml_value(value: Any) -> str:
+    """A parameter value as ``-p key:=VALUE`` reads it (YAML)."""
+    return yaml.safe_dump(value, default_flow_style=True).strip().removesuffix('...').strip()
 LATENCY_LOG = 'latency.jsonl'
 """The simulator's per-frame waits in a lockstep run's folder (:mod:`acc_bringup.latency`)."""
 
@@ -100,19 +130,28 @@ def remap_args(remaps: list[str]) -> list[str]:
 def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: str | None,
             mode: str, startup_timeout_s: float = 120.0, deadline_s: float = 30.0,
             echo: bool = True, remaps: list[str] | None = None,
-            faults: list[str] | None = None) -> RunSummary:
+            faults: list[str] | None = None,
+            external: tuple[str, ...] = ()) -> RunSummary:
     """Run the graph over DDS; return the summary. ``scenario_file`` is ``scenario``
     written as YAML (:meth:`Scenario.to_dict`): the simulator node loads it. ``remaps``
     (``FROM:=TO``) rename topics for every node alike, as a vehicle stack with other names
     would; the recorder subscribes under the new names and writes the contract names, so
     the bag and its report read as usual. ``faults`` (``NODE:ACTION@SECONDS``, real time
     only, see :mod:`acc_bringup.faults`) are applied during the run and written to
-    ``DIR/faults.json``; the faulted nodes may die without ending the run.
+    ``DIR/faults.json``; the faulted nodes may die without ending the run. ``external``
+    names nodes (perception_node, controller_node) this call does not start: it prints
+    the command that starts each with the run's parameters (to run on another host, on
+    the run's domain) and waits for them as for its own.
 
     Raises:
         RunError: if a node dies or does not come up (everything is stopped first), for a
-            malformed remap or fault, or for faults in lockstep.
+            malformed remap or fault, for faults in lockstep, or for an external node
+            that is not perception_node or controller_node.
     """
+    unknown = set(external) - set(EXTERNAL_NODES)
+    if unknown:
+        raise RunError(f'--external: only {", ".join(EXTERNAL_NODES)} can run elsewhere, '
+                       f'not {", ".join(sorted(unknown))}')
     remap = remap_args(remaps or [])
     ranges = controller_range_args(checkpoint)
     scheduled = [parse_fault(f) for f in faults or []]
@@ -130,23 +169,31 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
                     ['-p', f'output:={(out / "bag").resolve()}',
                      *ros_args(modes['recorder_node']), *remap])
         rig = rig_by_name(scenario.rig)
-        graph.start('perception_node', 'acc_perception', 'perception_node',
-                    [*_params('acc_perception', 'perception.yaml'),
-                     '-p', f'warmup_image_size:={rig.height_px}',
-                     '-p', f'warmup_image_width:={rig.width_px}',
-                     *ros_args(modes['perception_node']),
-                     *(['-p', f'checkpoint:={resolve_checkpoint(checkpoint).resolve()}']
-                       if checkpoint else []),
-                     *remap])
-        graph.start('controller_node', 'acc_controller', 'controller_node',
-                    [*_params('acc_controller', 'controller.yaml'),
-                     '-p', f'profile:={scenario.controller_profile}',
-                     *[a for k, v in scenario.controller_overrides().items()
-                       for a in ('-p', f'{k}:={v}')],
-                     '-p', f'set_speed_mps:={scenario.set_speed_mps}', *ranges,
-                     *ros_args(modes['controller_node']), *remap])
+        nodes = {
+            'perception_node': ('acc_perception', [
+                *_params('acc_perception', 'perception.yaml'),
+                '-p', f'warmup_image_size:={rig.height_px}',
+                '-p', f'warmup_image_width:={rig.width_px}',
+                *ros_args(modes['perception_node']),
+                *(['-p', f'checkpoint:={resolve_checkpoint(checkpoint).resolve()}']
+                  if checkpoint else []),
+                *remap]),
+            'controller_node': ('acc_controller', [
+                *_params('acc_controller', 'controller.yaml'),
+                '-p', f'profile:={scenario.controller_profile}',
+                *[a for k, v in scenario.controller_overrides().items()
+                  for a in ('-p', f'{k}:={v}')],
+                '-p', f'set_speed_mps:={scenario.set_speed_mps}', *ranges,
+                *ros_args(modes['controller_node']), *remap])}
+        for name, (package, args) in nodes.items():
+            if name in external:
+                say(f'[acc run] start {name} yourself (on the other host, with the same '
+                    f'ROS_AUTOMATIC_DISCOVERY_RANGE): {external_command(graph, name, args)}')
+            else:
+                graph.start(name, package, name, args)
         say(f'[acc run] domain {graph.domain_id}: waiting for {", ".join(NODES)} ...')
-        graph.wait_for_nodes(list(NODES), startup_timeout_s)
+        graph.wait_for_nodes(list(NODES), startup_timeout_s if not external
+                             else max(startup_timeout_s, EXTERNAL_STARTUP_TIMEOUT_S))
         say('[acc run] all nodes up; starting sim_node')
         latency = ['-p', f'latency_log:={(out / LATENCY_LOG).resolve()}'] \
             if mode == 'lockstep' else []
@@ -270,7 +317,8 @@ def run_cli(args: Any) -> int:
             summary = run_dds(scenario, scenario_file, out, checkpoint=checkpoint,
                               mode=args.mode, deadline_s=args.deadline,
                               remaps=list(getattr(args, 'remap', None) or []),
-                              faults=list(getattr(args, 'fault', None) or []))
+                              faults=list(getattr(args, 'fault', None) or []),
+                              external=tuple(getattr(args, 'external', None) or ()))
     except RunError as exc:
         print(f'[acc run] FAILED: {exc}')
         (out / 'error.txt').write_text(str(exc))

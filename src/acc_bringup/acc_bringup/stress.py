@@ -30,6 +30,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from acc_bringup.errors import BringupError
 from acc_bringup.launcher import Graph
 
@@ -88,6 +90,7 @@ class _Driver:
                      for t in (contract.LEFT_IMAGE, contract.RIGHT_IMAGE, contract.HEADWAY,
                                contract.EGO_ODOM, contract.ACCEL_CMD, contract.SET_SPEED)}
         self._stamp = time.time_ns()
+        self.rng = np.random.default_rng(domain_id)
 
     def close(self) -> None:
         from rclpy.utilities import try_shutdown
@@ -109,100 +112,88 @@ class _Driver:
         self._stamp = max(self._stamp + 1, time.time_ns())
         return self._stamp
 
-    # -- one message of each kind, valid or bad ------------------------------------
-    def image_pair(self, bad: int | None = None) -> None:
-        import numpy as np
-
-        from acc_msgs_py import contract, convert
+    # -- one message of each kind, valid or bad (acc_msgs_py.fuzz) --------------------
+    def image_pair(self, bad: bool = False) -> None:
+        """A valid 64x64 pair stamped now, or a bad one."""
+        from acc_msgs_py import contract, convert, fuzz
 
         img = np.full((64, 64, 3), 90, np.uint8)
         stamp = self.next_stamp()
-        left = convert.rgb_to_image(img, stamp_ns=stamp, frame_id='l')
-        right = convert.rgb_to_image(img, stamp_ns=stamp, frame_id='r')
-        if bad is not None:
-            kind = bad % 4
-            if kind == 0:
-                left.data = bytes(7)                # truncated buffer
-            elif kind == 1:
-                right.encoding = 'yuv422_weird'     # unknown encoding
-            elif kind == 2:
-                left.step = 1                       # a step shorter than a row
-            else:
-                convert.set_stamp(right.header, 0)  # unpaired, and stale for the left
-        self.pubs[contract.LEFT_IMAGE.name].publish(left)
-        self.pubs[contract.RIGHT_IMAGE.name].publish(right)
+        if bad:
+            pair = fuzz.bad_image_pair(self.rng, img, stamp, newest_ns=stamp - 1).messages
+        else:
+            pair = (convert.rgb_to_image(img, stamp_ns=stamp, frame_id='l'),
+                    convert.rgb_to_image(img, stamp_ns=stamp, frame_id='r'))
+        for topic, msg in zip((contract.LEFT_IMAGE, contract.RIGHT_IMAGE), pair, strict=True):
+            if msg is not None:
+                self.pubs[topic.name].publish(msg)
 
-    def estimate(self, bad: int | None = None) -> None:
-        from acc_msgs_py import contract, convert
-        from acc_msgs_py.convert import HeadwayEstimate
+    def estimate(self, bad: bool = False) -> None:
+        """A valid headway estimate (30 m, 1 m^2) stamped now, or a bad one."""
+        from acc_msgs_py import contract, convert, fuzz
 
-        msg = convert.headway_to_msg(HeadwayEstimate(self.next_stamp(), 30.0, 1.0))
-        if bad is not None:
-            kind = bad % 5
-            if kind == 0:
-                msg.pose.pose.position.x = math.nan
-            elif kind == 1:
-                msg.pose.covariance[0] = 1e300
-            elif kind == 2:
-                msg.pose.pose.position.x = -5.0
-            elif kind == 3:
-                convert.set_stamp(msg.header, time.time_ns() + 3_600_000_000_000)
-            else:
-                msg.pose.covariance[0] = -1.0
+        stamp = self.next_stamp()
+        msg = (fuzz.bad_headway(self.rng, stamp).messages[0] if bad else
+               convert.headway_to_msg(convert.HeadwayEstimate(stamp, 30.0, 1.0)))
         self.pubs[contract.HEADWAY.name].publish(msg)
 
-    def odometry(self, bad: int | None = None) -> None:
-        from nav_msgs.msg import Odometry
+    def odometry(self, bad: bool = False) -> None:
+        """A valid ego odometry (20 m/s) stamped now, or a bad one."""
+        from acc_msgs_py import contract, convert, fuzz
 
-        from acc_msgs_py import contract, convert
-
-        msg = Odometry()
-        convert.set_stamp(msg.header, self.next_stamp())
-        msg.twist.twist.linear.x = 20.0 if bad is None else (math.inf, -1e9, math.nan)[bad % 3]
+        case = fuzz.bad_odometry(self.rng, self.next_stamp())
+        msg = case.messages[0]
+        if not bad:
+            msg.twist.twist.linear.x = 20.0
+            convert.set_stamp(msg.header, self.next_stamp())
         self.pubs[contract.EGO_ODOM.name].publish(msg)
 
-    def command(self, bad: int | None = None) -> None:
-        from geometry_msgs.msg import AccelStamped
+    def command(self, bad: bool = False) -> None:
+        """A valid command (0.5 m/s^2) stamped now, or a bad one. The simulator refuses
+        wall-clock stamps far ahead of its own time: traffic all the same."""
+        from acc_msgs_py import contract, convert, fuzz
 
-        from acc_msgs_py import contract, convert
-
-        msg = AccelStamped()
-        convert.set_stamp(msg.header, self.next_stamp() if bad != 1 else 0)
-        msg.accel.linear.x = 0.5 if bad is None else (math.nan, 1e12, -math.inf)[bad % 3]
+        stamp = self.next_stamp()
+        msg = (fuzz.bad_command(self.rng, stamp).messages[0] if bad else
+               convert.accel_to_msg(convert.AccelCommand(stamp, 0.5)))
         self.pubs[contract.ACCEL_CMD.name].publish(msg)
 
     def set_speed(self, value: float) -> None:
+        """Publish a set speed [m/s] (any value: the controller validates it)."""
         from std_msgs.msg import Float64
 
         from acc_msgs_py import contract
 
         self.pubs[contract.SET_SPEED.name].publish(Float64(data=value))
 
+    def bad_set_speed(self) -> None:
+        """A set speed out of any range (acc_msgs_py.fuzz)."""
+        from acc_msgs_py import contract, fuzz
+
+        self.pubs[contract.SET_SPEED.name].publish(fuzz.bad_set_speed(self.rng).messages[0])
+
 
 # what each node consumes: (topics it must have matched, one valid input, rate in Hz
-# for busy and load, a bad input)
+# for busy and load, one bad input)
 def _inputs(driver: _Driver, node: str) -> tuple[tuple[str, ...], Callable[[], None],
                                                   float, float, Callable[[int], None]]:
     from acc_msgs_py import contract
 
-    if node == 'perception_node':
-        return ((contract.LEFT_IMAGE.name, contract.RIGHT_IMAGE.name), driver.image_pair,
-                30.0, 100.0, lambda k: driver.image_pair(bad=k))
-    if node == 'recorder_node':    # records the images (and everything else)
-        return ((contract.LEFT_IMAGE.name, contract.RIGHT_IMAGE.name), driver.image_pair,
-                30.0, 100.0, lambda k: driver.image_pair(bad=k))
+    images = (contract.LEFT_IMAGE.name, contract.RIGHT_IMAGE.name)
+    if node in ('perception_node', 'recorder_node'):   # the recorder: images and all
+        return images, driver.image_pair, 30.0, 100.0, lambda _k: driver.image_pair(bad=True)
     if node == 'controller_node':
         def valid() -> None:
             driver.estimate()
             driver.odometry()
 
         def bad(k: int) -> None:
-            (driver.estimate if k % 2 else driver.odometry)(bad=k // 2)
+            (driver.estimate, driver.odometry, driver.estimate)[k % 3](bad=True)
             if k % 50 == 0:
-                driver.set_speed((1e6, -3.0, math.nan)[k // 50 % 3])
+                driver.bad_set_speed()
         return ((contract.HEADWAY.name, contract.EGO_ODOM.name), valid, 20.0, 1000.0, bad)
     return ((contract.ACCEL_CMD.name,), driver.command, 10.0, 1000.0,
-            lambda k: driver.command(bad=k))
+            lambda _k: driver.command(bad=True))
 
 
 @contextmanager
@@ -409,7 +400,6 @@ def check_load(log_dir: Path, seconds: float = 60.0, camera_hz: float = 100.0,
     Raises:
         BringupError: if a node does not come up or dies during the run.
     """
-    import numpy as np
     from rclpy.executors import SingleThreadedExecutor
 
     from acc_msgs_py import contract, convert

@@ -190,7 +190,8 @@ class ControllerNode(Node):
     def _on_odom(self, msg: Any) -> None:
         try:
             self.supervisor.set_speed(convert.stamp_to_ns(msg.header.stamp),
-                                      float(msg.twist.twist.linear.x))
+                                      float(msg.twist.twist.linear.x),
+                                      now_ns=self.get_clock().now().nanoseconds)
         except ControllerError as exc:
             self.rejections.reject('odometry', str(exc))
         self._publish_leads()

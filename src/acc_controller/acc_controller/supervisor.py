@@ -299,10 +299,7 @@ class Supervisor:
         if problem is not None:
             self.rejected_inputs += 1
             raise InputError(f'estimate ({mean_m}, {var_m2}) rejected: {problem}')
-        if now_ns is not None and stamp_ns > now_ns + int(self.params.max_future_s * NS):
-            self.rejected_inputs += 1
-            raise InputError(f'estimate stamped {(stamp_ns - now_ns) / NS:.2f} s in the '
-                             f'future rejected')
+        self._refuse_future('estimate', stamp_ns, now_ns)
         if self._estimates and stamp_ns < self._estimates[-1][0] - int(self.params.history_s * NS):
             self._jumped_back()      # far older than the newest: the clock went back
         est = (stamp_ns, Estimate(mean_m, var_m2))
@@ -317,16 +314,20 @@ class Supervisor:
         while len(self._estimates) > 2 and self._estimates[0][0] < horizon:
             self._estimates.popleft()
 
-    def set_speed(self, stamp_ns: int, speed_mps: float) -> None:
+    def set_speed(self, stamp_ns: int, speed_mps: float, now_ns: int | None = None) -> None:
         """Store the newest ego speed (an older reading than the newest is ignored).
 
         Raises:
-            InputError: for a NaN, infinite or negative speed, or one above
-                ``MAX_SPEED_MPS`` (no road vehicle; an overflow risk for the QP).
+            InputError: for a NaN, infinite or negative speed, one above
+                ``MAX_SPEED_MPS`` (no road vehicle; an overflow risk for the QP), or
+                (given the receiver's clock ``now_ns``) a stamp more than
+                ``max_future_s`` ahead of it: as the newest reading it would make every
+                later, valid one look late.
         """
         if not math.isfinite(speed_mps) or speed_mps < -1e-6 or speed_mps > MAX_SPEED_MPS:
             self.rejected_inputs += 1
             raise InputError(f'ego speed {speed_mps} rejected (valid: 0 to {MAX_SPEED_MPS})')
+        self._refuse_future('ego speed', stamp_ns, now_ns)
         reading = (stamp_ns, max(speed_mps, 0.0))
         if self._speed is not None and stamp_ns < self._speed[0] - int(self.params.history_s * NS):
             self._jumped_back()
@@ -340,6 +341,13 @@ class Supervisor:
         keep = stamp_ns - int(self.params.history_s * NS)
         while len(self._odom) > 2 and self._odom[0][0] < keep:
             self._odom.popleft()
+
+    def _refuse_future(self, what: str, stamp_ns: int, now_ns: int | None) -> None:
+        """Count and raise for a stamp more than ``max_future_s`` ahead of ``now_ns``."""
+        if now_ns is not None and stamp_ns > now_ns + int(self.params.max_future_s * NS):
+            self.rejected_inputs += 1
+            raise InputError(f'{what} stamped {(stamp_ns - now_ns) / NS:.2f} s in the '
+                             f'future rejected')
 
     def set_set_speed(self, speed_mps: float) -> None:
         """Change the driver-set speed v_s; a value above the MPC's ``speed_max_mps`` is

@@ -15,7 +15,7 @@ import numpy.typing as npt
 
 from acc_msgs_py import contract
 from acc_msgs_py.errors import EstimateError, ImageConversionError
-from acc_msgs_py.validate import gaussian_problem
+from acc_msgs_py.validate import accel_problem, gaussian_problem
 
 RgbImage = npt.NDArray[np.uint8]
 
@@ -257,10 +257,12 @@ def accel_to_msg(cmd: AccelCommand, *, msg_type: Any = None) -> Any:
     """Build the ``/control/accel_cmd`` message.
 
     Raises:
-        EstimateError: on a non-finite acceleration.
+        EstimateError: on a non-finite acceleration or one beyond +-20 m/s^2
+            (:func:`~acc_msgs_py.validate.accel_problem`).
     """
-    if not math.isfinite(cmd.accel_mps2):
-        raise EstimateError(f'acceleration {cmd.accel_mps2} is not finite')
+    problem = accel_problem(cmd.accel_mps2)
+    if problem is not None:
+        raise EstimateError(problem)
     if msg_type is None:
         from geometry_msgs.msg import AccelStamped
         msg_type = AccelStamped
@@ -275,11 +277,12 @@ def accel_from_msg(msg: Any) -> AccelCommand:
     """Read an ``/control/accel_cmd`` message.
 
     Raises:
-        EstimateError: on a non-finite acceleration.
+        EstimateError: on a non-finite acceleration or one beyond +-20 m/s^2.
     """
     a = float(msg.accel.linear.x)
-    if not math.isfinite(a):
-        raise EstimateError(f'acceleration {a} is not finite')
+    problem = accel_problem(a)
+    if problem is not None:
+        raise EstimateError(problem)
     return AccelCommand(stamp_to_ns(msg.header.stamp), a)
 
 

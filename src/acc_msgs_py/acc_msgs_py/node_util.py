@@ -185,38 +185,87 @@ DEBUG_ENV = 'ACC_DEBUG'
 """Set to 1 for a node's full traceback when it fails to start."""
 
 SHUTDOWN_DEADLINE_S = 4.0
-"""Wall time a node's shutdown (its ``close()``, ``destroy_node()``, rclpy's shutdown and
-the interpreter's exit) may take once a signal asked it to stop [s]. Past it the node's
-threads are dumped to stderr and the process exits with status 1: a worker thread stuck
-in a lock must not keep a node alive that its supervisor (``acc run``, docker stop,
-systemd) was told to stop."""
+"""Wall time a node has to exit once a signal asked it to stop (its ``close()``,
+``destroy_node()``, rclpy's shutdown) [s]. Past it the node's threads are dumped to
+stderr and the process exits with status 1: a worker thread stuck in a lock must not
+keep alive a node that its supervisor (``acc run``, docker stop, systemd) was told to
+stop."""
+
+SPIN_POLL_S = 0.1
+"""How often the spin loop looks at the stop request [s]: the longest a signal waits."""
 
 
-def _stop_on_sigterm() -> None:
-    """Make SIGTERM stop the node the way SIGINT does, by a ``KeyboardInterrupt`` in the
-    main thread.
+class StopRequest:
+    """SIGINT and SIGTERM, handled alike and in one place.
 
-    rclpy's own SIGTERM handler shuts the context down from a helper thread; the Python
-    handler installed first still runs (rclpy chains to it), so the exit no longer
-    depends on that thread alone."""
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, signal.default_int_handler)
+    While the node starts, a signal aborts the start-up (``KeyboardInterrupt``). Once it
+    spins, a signal only sets :attr:`requested`: the spin loop ends, and the node's
+    ``close()`` stops its worker threads *before* rclpy shuts down, so no thread
+    publishes on a dead context and no exception escapes the executor. (rclpy's own
+    handlers, which shut the context down from a helper thread at any moment, are not
+    installed.) The first signal also arms the :data:`SHUTDOWN_DEADLINE_S` watchdog,
+    faulthandler's C thread, which fires even where Python code cannot run; later
+    signals are ignored, so a second Ctrl-C cannot interrupt the recorder closing its
+    bag.
+    """
+
+    def __init__(self) -> None:
+        """Install the handlers (from the main thread; elsewhere, do nothing)."""
+        self.requested = False
+        self.spinning = False
+        self._armed = False
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum: int, _frame: Any) -> None:
+        if self.requested:
+            return
+        self.requested = True
+        self.arm_deadline()
+        if not self.spinning:
+            raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    def arm_deadline(self) -> None:
+        """Start the exit watchdog (once)."""
+        if not self._armed:
+            self._armed = True
+            faulthandler.dump_traceback_later(SHUTDOWN_DEADLINE_S, exit=True)
+
+    def begin_shutdown(self) -> None:
+        """The node is stopping, for whatever reason: arm the watchdog, ignore signals."""
+        self.requested = True
+        self.arm_deadline()
 
 
-def _arm_shutdown_deadline() -> None:
-    """From now on, the process has :data:`SHUTDOWN_DEADLINE_S` to exit (see there), and
-    a second SIGINT or SIGTERM no longer interrupts the clean-up (the recorder is closing
-    its bag). faulthandler's watchdog is a C thread: it fires even if Python code cannot
-    run."""
-    faulthandler.dump_traceback_later(SHUTDOWN_DEADLINE_S, exit=True)
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, signal.SIG_IGN)
+def spin_until_stopped(node: Any, stop: StopRequest) -> None:
+    """Spin ``node`` in a single-threaded executor until ``stop`` is requested or its
+    context is shut down (``shut_down_when``, a test)."""
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    stop.spinning = True
+    try:
+        while not stop.requested and node.context.ok():
+            try:
+                executor.spin_once(timeout_sec=SPIN_POLL_S)
+            except ExternalShutdownException:
+                break
+            except Exception:
+                if node.context.ok():
+                    raise
+                break      # the context went down under the wait: the end, not an error
+    finally:
+        stop.spinning = False
+        executor.remove_node(node)
+        executor.shutdown(timeout_sec=0.0)
 
 
 def run_node(factory: Callable[[], Any], description: str,
              argv: Sequence[str] | None = None) -> int:
-    """The Jazzy main idiom with a ``--help`` that works without starting ROS.
+    """The Jazzy main idiom with a ``--help`` that works without starting ROS, and a
+    shutdown that always ends (:class:`StopRequest`).
 
     A node that cannot start (a bad parameter, a missing checkpoint, an unknown
     parameter with ``strict_parameters``) exits with status 1 after one line naming the
@@ -224,6 +273,7 @@ def run_node(factory: Callable[[], Any], description: str,
     Unknown parameters are warned about once the node is built."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args, try_shutdown
 
     args = list(sys.argv if argv is None else argv)
@@ -232,8 +282,8 @@ def run_node(factory: Callable[[], Any], description: str,
         epilog='ROS arguments follow --ros-args: -r old:=new remaps a topic, -p name:=value '
                'sets a parameter, --params-file f.yaml loads parameters.')
     parser.parse_args(remove_ros_args(args)[1:])
-    _stop_on_sigterm()
-    rclpy.init(args=args)
+    stop = StopRequest()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     name = args[0].rsplit('/', 1)[-1]
     try:
@@ -249,11 +299,11 @@ def run_node(factory: Callable[[], Any], description: str,
             print(f'{name}: error: {exc} ({type(exc).__name__})'
                   + ('' if debug else f'; {DEBUG_ENV}=1 for the traceback'), file=sys.stderr)
             return 1
-        rclpy.spin(node)
+        spin_until_stopped(node, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        _arm_shutdown_deadline()
+        stop.begin_shutdown()
         if node is not None:
             close = getattr(node, 'close', None)
             if close is not None:

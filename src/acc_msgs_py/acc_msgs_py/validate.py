@@ -35,3 +35,18 @@ def headway_problem(mean_m: float, var_m2: float) -> str | None:
     if not 0.0 <= mean_m <= HEADWAY_MAX_M:
         return f'headway mean {mean_m} m outside [0, {HEADWAY_MAX_M:g}] m'
     return None
+
+
+ACCEL_MAX_ABS_MPS2 = 20.0
+"""The largest acceleration command a consumer accepts, either sign [m/s^2] (2 g: no
+road vehicle brakes or accelerates harder; a larger value is a unit or sign error)."""
+
+
+def accel_problem(accel_mps2: float) -> str | None:
+    """Why ``accel_mps2`` is not an acceleration command, or None: finite, and within
+    +-:data:`ACCEL_MAX_ABS_MPS2`."""
+    if not math.isfinite(accel_mps2):
+        return f'acceleration {accel_mps2} is not finite'
+    if abs(accel_mps2) > ACCEL_MAX_ABS_MPS2:
+        return (f'acceleration {accel_mps2} m/s^2 outside +-{ACCEL_MAX_ABS_MPS2:g} m/s^2')
+    return None

@@ -36,6 +36,10 @@ from acc_sim.peers import MatchReports, StampWaiter, shut_down_when, wait_for_pe
 from acc_sim.scenario import load_scenario
 from acc_sim.simcore import Frame, SimCore
 
+MAX_COMMAND_LEAD_S = 1.0
+"""How far ahead of the simulated time a command's stamp may be [s]: the controller
+stamps with the simulation's /clock, so only a broken or hostile sender is further."""
+
 
 @dataclass(frozen=True)
 class SimNodeParams:
@@ -131,11 +135,24 @@ class SimNode(Node):
         self._estimates.post(est.stamp_ns, est.mean_m)
 
     def on_accel_cmd(self, msg: Any) -> None:
-        """Receive a command (held until the next)."""
+        """Receive a command (held until the next). As a vehicle interface must, refuse
+        a command beyond +-20 m/s^2, one stamped more than ``MAX_COMMAND_LEAD_S`` ahead
+        of the simulated time (it would look fresh to the command timeout for as long),
+        and one older than the newest taken (a reordered or replayed message)."""
         try:
             cmd = convert.accel_from_msg(msg)
         except ContractError as exc:
             self.rejections.reject('accel_cmd', str(exc))
+            return
+        now_ns = self.core.stamp_ns
+        if cmd.stamp_ns > now_ns + int(MAX_COMMAND_LEAD_S * 1e9):
+            self.rejections.reject('accel_cmd_future', f'command stamped '
+                                   f'{(cmd.stamp_ns - now_ns) / 1e9:.3f} s ahead of the '
+                                   f'simulation ({now_ns} ns)')
+            return
+        if cmd.stamp_ns < self._latest_cmd_stamp:
+            self.rejections.reject('accel_cmd_stale', f'command stamped {cmd.stamp_ns} ns, '
+                                   f'before the newest ({self._latest_cmd_stamp} ns)')
             return
         self._latest_cmd = cmd.accel_mps2
         self._latest_cmd_stamp = cmd.stamp_ns

@@ -1,0 +1,71 @@
+"""acc stress: every node stops in every state; the camera faster than perception.
+
+CI runs one cycle per node, state and signal (8 per node, 32 in all, about two
+minutes); ``acc stress shutdown`` runs three (24 per node) and its result is in
+results/reliability/shutdown.json.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from acc_bringup import stress
+from acc_bringup.cli import main as acc_main
+from acc_bringup.errors import BringupError
+
+CYCLES = int(os.environ.get('ACC_STRESS_CYCLES', '1'))
+
+
+def test_every_node_stops_in_every_state(ros_domain: int, tmp_path: Path) -> None:
+    """perception, controller, simulator and recorder, each idle, busy, after a burst of
+    bad input and under load, stopped with SIGINT and with SIGTERM: each exits within
+    5 s with status 0 and no traceback, and the recorder's bag is closed."""
+    results = stress.check_shutdown(tmp_path / 'logs', cycles=CYCLES)
+    assert len(results) == len(stress.NODES) * len(stress.STATES) * len(stress.SIGNALS) * CYCLES
+    failed = [r for r in results if not r.ok]
+    assert not failed, failed
+    summary = stress.summarize(results)
+    assert all(s['max_stop_s'] <= stress.STOP_LIMIT_S for s in summary.values())
+    stress.write_results(tmp_path / 'shutdown.json', results)
+    assert json.loads((tmp_path / 'shutdown.json').read_text())['summary'] == summary
+
+
+def test_a_result_fails_on_each_bound() -> None:
+    """The pass rule reads every field: slow, non-zero, traceback, truncated bag."""
+    good = stress.StopResult('sim_node', 'idle', 'SIGINT', 0, 0.3, 0, False)
+    assert good.ok
+    for change in ({'stop_s': 6.0}, {'returncode': 1}, {'returncode': None},
+                   {'traceback': True}, {'bag_complete': False}):
+        assert not replace(good, **change).ok
+    assert replace(good, bag_complete=True).ok
+
+
+def test_load_camera_faster_than_perception(ros_domain: int, tmp_path: Path) -> None:
+    """Camera at 100 Hz for 60 s, 320x240 images, perception on one thread: perception
+    takes fewer pairs than arrive (it skips, it does not queue), its resident memory
+    grows by less than 50 MB, the stamp-to-estimate delay stays below 0.5 s, and the
+    controller ticks every period without a fallback."""
+    result = stress.check_load(tmp_path / 'logs', seconds=60.0, camera_hz=100.0)
+    assert result.problems == [], result
+    assert result.image_pairs_sent > 0.9 * 60 * 100
+    assert 0 < result.estimate_hz < 100.0
+
+
+def test_cli_rejects_unknown_names(capsys: pytest.CaptureFixture[str]) -> None:
+    assert acc_main(['stress', 'shutdown', '--nodes', 'teleop_node']) == 2
+    assert 'choose from' in capsys.readouterr().err
+    with pytest.raises(BringupError, match='--cycles'):
+        stress.stress_cli(_Args(check='shutdown', cycles=0))
+
+
+class _Args:
+    def __init__(self, **kw: Any) -> None:
+        defaults = dict(out=Path('unused'), nodes='sim_node', states='idle', signals='SIGINT',
+                        seconds=1.0, camera_hz=10.0)
+        self.__dict__.update({**defaults, **kw})
