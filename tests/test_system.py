@@ -329,3 +329,44 @@ def test_faults_in_a_realtime_run(tiny_checkpoint: Path, tmp_path: Path) -> None
                               '--fault', 'perception_node:kill@1'], env=_env(215),
                              capture_output=True, text=True, timeout=120, check=False)
     assert refused.returncode == 1 and '--fault needs --mode realtime' in refused.stdout
+
+
+def test_outage_and_restart_over_dds(tmp_path: Path) -> None:
+    """The step scenario's approach (ego 20 m/s, lead 15 m/s, 25 m apart) in real time
+    with the shipped ensemble: perception frozen for 3 s (4-7 s), then killed and
+    started again (10 s). The controller's stale-estimate fallback engages within one
+    control period of the estimate timeout, holds through the outage, and control
+    resumes only on estimates younger than the timeout; the restarted perception node
+    publishes again and the controller solves on it; no collision."""
+    out = tmp_path / 'outage'
+    proc = subprocess.run([*ACC, 'run', '--scenario', 'step', '--set', 'duration_s=18',
+                           '--mode', 'realtime', '--out', str(out),
+                           '--fault', 'perception_node:stop@4', '--fault',
+                           'perception_node:cont@7', '--fault', 'perception_node:restart@10'],
+                          env=_env(216), capture_output=True, text=True, timeout=600,
+                          check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    applied = json.loads((out / 'faults.json').read_text())['applied']
+    assert [a['outcome'] for a in applied] == ['stopped', 'continued', 'restarted']
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['collision'] is False
+    bag = out / 'bag'
+    estimates = sorted(s / 1e9 for _t, s, _m in read_messages(bag, [contract.HEADWAY.name]))
+    ticks = [(s / 1e9, v) for s, v in _statuses(bag, contract.DIAG_CONTROLLER)]
+    timeout_s, period_s = 1.0, contract.CONTROL_PERIOD_S
+    # the outage as the controller saw it: the last estimate before the freeze and the
+    # first after it (wall-clock fault times, simulated stamps: read them from the bag)
+    gaps = [(a, b) for a, b in zip(estimates, estimates[1:], strict=False) if b - a > 2.0]
+    assert len(gaps) >= 2, gaps              # the freeze, and the restart's model load
+    last, resumed = gaps[0]
+    assert 2.5 <= resumed - last <= 4.5      # about 3 s without an estimate
+    late = [(t, v) for t, v in ticks if last + timeout_s < t < resumed]
+    assert late and late[0][0] <= last + timeout_s + period_s + 1e-6
+    assert all(v['status'] == 'stale_estimate' for _t, v in late), late
+    # every solved tick used an estimate younger than the timeout
+    solved = [(t, v) for t, v in ticks if v['status'] == 'solved']
+    assert all(float(v['estimate_age_s']) <= timeout_s for _t, v in solved)
+    assert any(t > resumed for t, _v in solved)
+    restart_last, restart_resumed = gaps[-1]
+    assert any(t > restart_resumed for t, _v in solved), (gaps, ticks[-5:])
+    assert not _domain_procs(216)

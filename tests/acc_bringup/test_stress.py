@@ -57,6 +57,16 @@ def test_load_camera_faster_than_perception(ros_domain: int, tmp_path: Path) -> 
     assert 0 < result.estimate_hz < 100.0
 
 
+def test_estimate_flood(ros_domain: int, tmp_path: Path) -> None:
+    """controller_node under 1 kHz estimates for 10 s, every tenth a fuzzed bad one:
+    it ticks every period without a fallback, refuses bad ones but no valid one, and
+    does not grow (the flood that passed when issue #15 was filed, kept as a test; the
+    old-stamped estimates in it reset the controller's histories before this test)."""
+    result = stress.check_flood(tmp_path / 'logs', seconds=10.0)
+    assert result.problems == [], result
+    assert result.sent > 0.9 * 10 * 1000
+
+
 def test_cli_rejects_unknown_names(capsys: pytest.CaptureFixture[str]) -> None:
     assert acc_main(['stress', 'shutdown', '--nodes', 'teleop_node']) == 2
     assert 'choose from' in capsys.readouterr().err

@@ -1,5 +1,5 @@
 """controller_node's property test: 1,000 seeded bad estimates, odometry and set speeds,
-each followed by valid input on which the very next tick must solve.
+each followed by valid input that the very next tick must use.
 
 The node runs in this process; its subscription and timer callbacks are called
 directly, with wall-clock stamps (the node's clock)."""
@@ -13,9 +13,12 @@ import numpy as np
 from rclpy.parameter import Parameter
 
 from acc_controller.controller_node import ControllerNode
+from acc_controller.supervisor import TickStatus
 from acc_msgs_py import convert, fuzz
 
 CASES = 1000
+LOST = (TickStatus.NO_ESTIMATE, TickStatus.STALE_ESTIMATE, TickStatus.NO_ODOMETRY,
+        TickStatus.NO_HISTORY, TickStatus.BAD_INPUT)
 
 
 def test_bad_inputs_never_disable_the_controller(rclpy_context: Any) -> None:
@@ -31,6 +34,7 @@ def test_bad_inputs_never_disable_the_controller(rclpy_context: Any) -> None:
     rng = np.random.default_rng(7)
     valid_odom = fuzz.bad_odometry(np.random.default_rng(0), 0).messages[0]
     kinds: dict[str, int] = {}
+    alarmed = 0
     try:
         for i in range(CASES):
             now = time.time_ns()
@@ -49,13 +53,35 @@ def test_bad_inputs_never_disable_the_controller(rclpy_context: Any) -> None:
             node.on_tick()
             assert len(sent) == before + 1, f'case {i} ({case.kind}): no command'
             last = node.last
-            assert last is not None and not last.status.fallback, \
-                f'case {i} ({case.kind}): {last.status if last else None} ' \
-                f'{last.detail if last else ""}'
+            assert last is not None
+            why = f'case {i} ({case.kind}): {last.status} {last.detail}'
+            # the valid input was used: never a missing or stale input after a bad one
+            assert last.status not in LOST, why
+            # a valid but alarming reading the fuzz may give (a 0 m gap with a 1 m^2
+            # variance, 1 ms after a 40 m one) can leave no admissible plan: then the
+            # controller brakes as hard as it may, never anything milder
+            if last.status is TickStatus.SOLVER_FALLBACK:
+                assert sent[-1][1] == node.supervisor.mpc.params.accel_min_mps2, why
+                alarmed += 1
+            else:
+                assert last.status is TickStatus.SOLVED, why
             assert np.isfinite(sent[-1][1])
             assert node.supervisor.mpc.params.speed_min_mps <= node.supervisor.set_speed_mps \
                 <= node.supervisor.mpc.params.speed_max_mps
+        assert alarmed < CASES // 20, alarmed
+        # and once the input is consistent again, the MPC plans as usual
+        for _ in range(40):
+            now = time.time_ns()
+            node.on_headway(convert.headway_to_msg(convert.HeadwayEstimate(now, 40.0, 1.0)))
+            convert.set_stamp(valid_odom.header, now)
+            node.on_odom(valid_odom)
+            node.on_tick()
+            time.sleep(0.05)
+        assert node.last is not None and node.last.status is TickStatus.SOLVED
         assert len(kinds) >= 20, kinds
         assert 'internal_error' not in node.rejections.counts, node.rejections.counts
+        # no bad stamp passed for a clock that jumped back (that would reset every
+        # history and the filter: a stamp an hour old did, before)
+        assert node.supervisor.time_resets == 0
     finally:
         node.destroy_node()

@@ -287,6 +287,29 @@ def test_future_stamps_and_a_clock_that_jumps_back() -> None:
     assert jump.time_resets == 1 and r.status is TickStatus.SOLVED
 
 
+def test_stamps_outside_the_clock_window_are_refused() -> None:
+    """Given the receiver's clock: odometry stamped an hour ahead is refused (as the
+    newest reading it made every later one look late, and the controller braked on
+    stale odometry for that hour); an estimate or odometry stamped an hour ago, or at 0,
+    is refused too instead of passing for a clock that jumped back (which reset every
+    history and the filter); the next tick solves and no history was reset."""
+    sup = _safe()
+    now = 100 * NS
+    for k in range(30):
+        t = now - 3 * NS + k * NS // 10
+        sup.add_estimate(t, 30.0, 0.2, now_ns=now)
+        sup.set_speed(t, 15.0, now_ns=now)
+    for stamp in (now + 3600 * NS, now - 3600 * NS, 0):
+        with pytest.raises(InputError, match='future|past'):
+            sup.set_speed(stamp, 15.0, now_ns=now)
+        with pytest.raises(InputError, match='future|past'):
+            sup.add_estimate(stamp, 30.0, 0.2, now_ns=now)
+    sup.add_estimate(now, 30.0, 0.2, now_ns=now)
+    sup.set_speed(now, 15.0, now_ns=now)
+    assert sup.tick(now).status is TickStatus.SOLVED
+    assert sup.time_resets == 0 and sup.rejected_inputs == 6
+
+
 def _drive(sup: Supervisor, readings: list[tuple[float, float]], speed: float,
            t0_s: float = 0.0) -> list[object]:
     """Feed 10 Hz (mean, var) readings with a constant ego speed, ticking every 0.5 s;

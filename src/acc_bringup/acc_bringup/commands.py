@@ -182,8 +182,10 @@ def register_stress(sub: Any) -> None:
                                    'traceback (the recorder: with a closed bag). load: '
                                    'perception and controller with the camera at --camera-hz '
                                    'for --seconds; memory growth, stamp-to-estimate delay, '
-                                   'controller ticks. Exit status 1 when a check fails.')
-    p.add_argument('check', choices=['shutdown', 'load'])
+                                   'controller ticks. flood: the controller with estimates at '
+                                   '1 kHz, every tenth a bad one, for --seconds. Exit status 1 '
+                                   'when a check fails.')
+    p.add_argument('check', choices=['shutdown', 'load', 'flood'])
     p.add_argument('--out', type=Path, default=Path('results/reliability'),
                    help='folder for CHECK.json and the node logs')
     p.add_argument('--cycles', type=int, default=3,
@@ -191,6 +193,7 @@ def register_stress(sub: Any) -> None:
     p.add_argument('--nodes', default=','.join(NODES), help='shutdown: comma-separated')
     p.add_argument('--states', default=','.join(STATES), help='shutdown: comma-separated')
     p.add_argument('--signals', default=','.join(SIGNALS), help='shutdown: comma-separated')
-    p.add_argument('--seconds', type=float, default=60.0, help='load: measured window [s]')
+    p.add_argument('--seconds', type=float, default=60.0,
+                   help='load, flood: measured window [s]')
     p.add_argument('--camera-hz', type=float, default=100.0, help='load: camera rate')
     p.set_defaults(func=stress_cli)

@@ -504,6 +504,114 @@ def check_load(log_dir: Path, seconds: float = 60.0, camera_hz: float = 100.0,
         fallback_ticks=fallbacks[0])
 
 
+@dataclass(frozen=True)
+class FloodResult:
+    """What ``acc stress flood`` measured: controller_node under an estimate flood."""
+
+    seconds: float
+    rate_hz: float
+    sent: int
+    bad_sent: int
+    rejected: int            # the controller's rejected_inputs at the end
+    ticks: int
+    max_tick_interval_s: float
+    fallback_ticks: int
+    rss_start_mb: float
+    rss_end_mb: float
+
+    @property
+    def problems(self) -> list[str]:
+        """Each bound broken, in words (empty: all met)."""
+        out = []
+        if self.rss_end_mb - self.rss_start_mb > LOAD_MEMORY_GROWTH_MB:
+            out.append(f'the controller grew {self.rss_end_mb - self.rss_start_mb:.0f} MB')
+        if not self.max_tick_interval_s < LOAD_TICK_LIMIT_S:
+            out.append(f'a tick came {self.max_tick_interval_s:.2f} s after the last')
+        if self.ticks < 0.9 * self.seconds / 0.5:
+            out.append(f'{self.ticks} ticks in {self.seconds:.0f} s')
+        if self.fallback_ticks:
+            out.append(f'{self.fallback_ticks} ticks fell back')
+        # the fuzz includes odd but valid values (a zero variance, a stamp a few ns
+        # back): not every bad one is refused, but no valid one may be
+        if not 0 < self.rejected <= self.bad_sent:
+            out.append(f'{self.rejected} estimates refused of {self.bad_sent} bad ones')
+        return out
+
+
+def check_flood(log_dir: Path, seconds: float = 10.0, rate_hz: float = 1000.0,
+                bad_every: int = 10) -> FloodResult:
+    """controller_node with headway estimates at ``rate_hz`` (every ``bad_every``-th a
+    fuzzed bad one) and odometry at 50 Hz for ``seconds``: it must keep ticking on time,
+    without a fallback, count the bad ones, and not grow.
+
+    Raises:
+        BringupError: if the node does not come up or dies.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+
+    from acc_msgs_py import contract
+
+    graph = Graph(log_dir)
+    driver = _Driver(graph.domain_id)
+    proc = graph.start('controller_node', 'acc_controller', 'controller_node', [])
+    ticks: list[float] = []
+    last_values: dict[str, str] = {}
+    fallbacks = [0]
+
+    def on_diag(msg: Any) -> None:
+        for st in msg.status:
+            if st.name == contract.DIAG_CONTROLLER:
+                ticks.append(time.monotonic())
+                last_values.clear()
+                last_values.update({kv.key: kv.value for kv in st.values})
+                fallbacks[0] += last_values.get('status', 'solved') != 'solved'
+
+    driver.node.create_subscription(contract.DIAGNOSTICS.python_type(),
+                                    contract.DIAGNOSTICS.name, on_diag,
+                                    contract.DIAGNOSTICS.qos.to_rclpy())
+    exe = SingleThreadedExecutor(context=driver.ctx)
+    exe.add_node(driver.node)
+    threading.Thread(target=exe.spin, name='acc-stress-spin', daemon=True).start()
+    counts = [0, 0]
+
+    def estimate() -> None:
+        bad = counts[0] % bad_every == bad_every - 1
+        driver.estimate(bad=bad)
+        counts[0] += 1
+        counts[1] += bad
+
+    try:
+        if not driver.wait_matched((contract.HEADWAY.name, contract.EGO_ODOM.name),
+                                   READY_TIMEOUT_S):
+            raise BringupError(f'controller_node did not subscribe:\n{proc.tail()}')
+        time.sleep(0.5)
+        with _streaming(driver.odometry, 50.0):
+            driver.estimate()
+            time.sleep(1.0)         # the first ticks on valid input, then the flood
+            rss_start = _rss_mb(proc.popen.pid)
+            del ticks[:]
+            fallbacks[0] = 0
+            rejected_before = int(last_values.get('rejected_inputs', '0'))
+            t0 = time.monotonic()
+            with _streaming(estimate, rate_hz):
+                while time.monotonic() - t0 < seconds:
+                    if proc.popen.poll() is not None:
+                        raise BringupError(f'controller_node exited:\n{proc.tail()}')
+                    time.sleep(0.2)
+            elapsed = time.monotonic() - t0
+            time.sleep(0.6)         # the last tick's diagnostics
+            rss_end = _rss_mb(proc.popen.pid)
+    finally:
+        exe.shutdown()
+        driver.close()
+        graph.stop()
+    gaps = np.diff(ticks) if len(ticks) > 1 else np.array([math.inf])
+    return FloodResult(round(elapsed, 2), rate_hz, counts[0], counts[1],
+                       int(last_values.get('rejected_inputs', '0')) - rejected_before,
+                       len(ticks), round(float(gaps.max()), 3), fallbacks[0],
+                       round(rss_start, 1), round(rss_end, 1))
+
+
 def _split(text: str, allowed: tuple[str, ...], what: str) -> tuple[str, ...]:
     items = tuple(x.strip() for x in text.split(',') if x.strip())
     unknown = [x for x in items if x not in allowed]
@@ -536,9 +644,13 @@ def stress_cli(args: Any) -> int:
         return 1 if any(s['failed'] for s in summary.values()) else 0
     if not args.seconds > 0 or not args.camera_hz > 0:
         raise BringupError('--seconds and --camera-hz must be > 0')
-    result = check_load(out / 'logs' / 'load', args.seconds, args.camera_hz)
+    result: LoadResult | FloodResult
+    if args.check == 'flood':
+        result = check_flood(out / 'logs' / 'flood', args.seconds)
+    else:
+        result = check_load(out / 'logs' / 'load', args.seconds, args.camera_hz)
     out.mkdir(parents=True, exist_ok=True)
-    (out / 'load.json').write_text(json.dumps(
+    (out / f'{args.check}.json').write_text(json.dumps(
         {**asdict(result), 'problems': result.problems,
          'bounds': {'memory_growth_mb': LOAD_MEMORY_GROWTH_MB,
                     'delay_limit_s': LOAD_DELAY_LIMIT_S, 'tick_limit_s': LOAD_TICK_LIMIT_S},

@@ -39,15 +39,16 @@ SUPERVISOR_DOCS = {
     'odom_timeout_s': 'ego speed older than this -> fallback braking [s]',
     'min_gap_s': 'shortest estimate gap usable before one Dt old exists [s]',
     'gap_tolerance_s': 'how far from Dt the previous estimate may be [s]',
-    'history_s': 'how much estimate and command history to keep [s]',
+    'history_s': 'how much estimate and command history to keep; estimates and odometry '
+                 'stamped further behind the node\'s clock are rejected [s]',
     'set_speed_mps': 'driver-set speed v_s until /acc/set_speed says otherwise [m/s]',
     'emergency_brake': 'command a_min when the pessimistic headway cannot absorb the '
                        'closing speed (not in the paper; off = the paper\'s controller)',
     'emergency_sigma': 'z of the pessimistic headway p - z sigma used by emergency_brake',
     'emergency_reaction_s': 'dead time before full braking acts, for emergency_brake [s] '
                             '(control period + actuator lag)',
-    'max_future_s': 'estimates stamped more than this ahead of the node\'s clock are '
-                    'rejected (they would prune the history) [s]',
+    'max_future_s': 'estimates and odometry stamped more than this ahead of the node\'s '
+                    'clock are rejected (they would prune the history) [s]',
     'lead_range_max_m': 'the perception\'s range R (the checkpoint\'s, acc run sets it: '
                         'compact 25 m, long_range 100 m): an estimate with P(d > R) >= 0.9 '
                         'is taken as "gap > R", never as a distance [m]',

@@ -292,14 +292,14 @@ class Supervisor:
         Raises:
             InputError: for a non-finite mean, a mean outside [0, HEADWAY_MAX_M], a
                 non-finite or negative variance, or (given the receiver's clock
-                ``now_ns``) a stamp more than ``max_future_s`` ahead of it, which would
-                otherwise prune the history.
+                ``now_ns``) a stamp more than ``max_future_s`` ahead of it or more than
+                ``history_s`` behind it (see :meth:`_refuse_out_of_window`).
         """
         problem = headway_problem(mean_m, var_m2)
         if problem is not None:
             self.rejected_inputs += 1
             raise InputError(f'estimate ({mean_m}, {var_m2}) rejected: {problem}')
-        self._refuse_future('estimate', stamp_ns, now_ns)
+        self._refuse_out_of_window('estimate', stamp_ns, now_ns)
         if self._estimates and stamp_ns < self._estimates[-1][0] - int(self.params.history_s * NS):
             self._jumped_back()      # far older than the newest: the clock went back
         est = (stamp_ns, Estimate(mean_m, var_m2))
@@ -320,14 +320,13 @@ class Supervisor:
         Raises:
             InputError: for a NaN, infinite or negative speed, one above
                 ``MAX_SPEED_MPS`` (no road vehicle; an overflow risk for the QP), or
-                (given the receiver's clock ``now_ns``) a stamp more than
-                ``max_future_s`` ahead of it: as the newest reading it would make every
-                later, valid one look late.
+                (given the receiver's clock ``now_ns``) a stamp outside its window (see
+                :meth:`_refuse_out_of_window`).
         """
         if not math.isfinite(speed_mps) or speed_mps < -1e-6 or speed_mps > MAX_SPEED_MPS:
             self.rejected_inputs += 1
             raise InputError(f'ego speed {speed_mps} rejected (valid: 0 to {MAX_SPEED_MPS})')
-        self._refuse_future('ego speed', stamp_ns, now_ns)
+        self._refuse_out_of_window('ego speed', stamp_ns, now_ns)
         reading = (stamp_ns, max(speed_mps, 0.0))
         if self._speed is not None and stamp_ns < self._speed[0] - int(self.params.history_s * NS):
             self._jumped_back()
@@ -342,12 +341,24 @@ class Supervisor:
         while len(self._odom) > 2 and self._odom[0][0] < keep:
             self._odom.popleft()
 
-    def _refuse_future(self, what: str, stamp_ns: int, now_ns: int | None) -> None:
-        """Count and raise for a stamp more than ``max_future_s`` ahead of ``now_ns``."""
-        if now_ns is not None and stamp_ns > now_ns + int(self.params.max_future_s * NS):
+    def _refuse_out_of_window(self, what: str, stamp_ns: int, now_ns: int | None) -> None:
+        """Count and raise for a stamp outside [now - history_s, now + max_future_s] of
+        the receiver's clock ``now_ns`` (no check without it).
+
+        A future stamp would prune the history and make every later input look late; a
+        stamp older than the history would read as a clock that jumped back and reset
+        every history. A clock that really jumps back moves ``now_ns`` too, so its
+        inputs pass here and reset the histories as before."""
+        if now_ns is None:
+            return
+        if stamp_ns > now_ns + int(self.params.max_future_s * NS):
             self.rejected_inputs += 1
             raise InputError(f'{what} stamped {(stamp_ns - now_ns) / NS:.2f} s in the '
                              f'future rejected')
+        if stamp_ns < now_ns - int(self.params.history_s * NS):
+            self.rejected_inputs += 1
+            raise InputError(f'{what} stamped {(now_ns - stamp_ns) / NS:.2f} s in the past '
+                             f'(more than history_s) rejected')
 
     def set_set_speed(self, speed_mps: float) -> None:
         """Change the driver-set speed v_s; a value above the MPC's ``speed_max_mps`` is
