@@ -46,3 +46,32 @@ def test_other_exceptions_still_raise(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(acc_bringup.run, 'run_cli', boom)
     with pytest.raises(ZeroDivisionError):
         main(['run'])
+
+
+def test_external_command_inlines_the_parameter_files(tmp_path: Path) -> None:
+    """acc run --external prints a command another host can run: the run's domain, the
+    parameter file's values as -p (before the run's own -p, which win), shell-quoted."""
+    import shlex
+
+    from acc_bringup.launcher import Graph
+    from acc_bringup.run import external_command
+
+    params = tmp_path / 'p.yaml'
+    params.write_text('perception_node:\n  ros__parameters:\n    checkpoint: ""\n'
+                      '    jit: true\n    idle_report_s: 1.0\n    image_qos: sensor_data\n')
+    cmd = external_command(Graph(tmp_path, domain_id=42), 'perception_node',
+                           ['--params-file', str(params), '-p', 'image_qos:=reliable'])
+    words = shlex.split(cmd)
+    assert words[:3] == ['ROS_DOMAIN_ID=42', 'perception_node', '--ros-args']
+    pairs = [words[i + 1] for i in range(3, len(words) - 1, 2)]
+    assert words[3::2] == ['-p'] * len(pairs)
+    assert pairs == ["checkpoint:=''", 'jit:=true', 'idle_report_s:=1.0',
+                     'image_qos:=sensor_data', 'image_qos:=reliable']
+    assert str(params) not in cmd
+
+
+def test_only_perception_and_controller_run_elsewhere(capsys: pytest.CaptureFixture[str]
+                                                      ) -> None:
+    with pytest.raises(SystemExit):
+        main(['run', '--external', 'sim_node'])
+    assert "invalid choice: 'sim_node'" in capsys.readouterr().err

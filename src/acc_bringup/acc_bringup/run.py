@@ -88,7 +88,7 @@ def external_command(graph: Graph, name: str, ros_arguments: list[str]) -> str:
 
 def _yaml_value(value: Any) -> str:
     """A parameter value as ``-p key:=VALUE`` reads it (YAML)."""
-    return yaml.safe_dump(value, default_flow_style=True).strip().removesuffix('...').strip()
+    return str(yaml.safe_dump(value, default_flow_style=True)).strip().removesuffix("...").strip()
 LATENCY_LOG = 'latency.jsonl'
 """The simulator's per-frame waits in a lockstep run's folder (:mod:`acc_bringup.latency`)."""
 

@@ -328,8 +328,11 @@ def summarize(results: list[StopResult]) -> dict[str, Any]:
 
 def write_results(path: Path, results: list[StopResult]) -> None:
     """Write every cycle and the summary as JSON."""
+    from acc_perception.inference import cpu_description
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({'limit_s': STOP_LIMIT_S, 'summary': summarize(results),
+    path.write_text(json.dumps({'limit_s': STOP_LIMIT_S, 'cpu': cpu_description(),
+                                'summary': summarize(results),
                                 'cycles': [asdict(r) for r in results]}, indent=1) + '\n')
 
 
