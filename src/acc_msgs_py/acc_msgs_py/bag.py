@@ -115,9 +115,17 @@ class BagWriter:
         return self._types[topic]
 
     def write(self, topic: str, stamp_ns: int, data: bytes | memoryview) -> None:
-        """Write one CDR-serialized message."""
+        """Write one CDR-serialized message at log time ``stamp_ns``.
+
+        Raises:
+            BagError: if the bag is closed, or the time is outside MCAP's unsigned
+                64-bit range (checked first: a negative time taken into a chunk made
+                the whole bag fail to close).
+        """
         if self._closed:
             raise BagError('bag is closed')
+        if not 0 <= int(stamp_ns) < 2**64:
+            raise BagError(f'log time {stamp_ns} ns outside [0, 2^64) ns')
         conn = self._connection(topic)
         storage: Any = self._writer.storage   # rosbags' MCAP writer (its chunk state)
         chunks_before = len(getattr(storage, 'chunks', ()))
@@ -173,6 +181,9 @@ class BagReader:
         truncated: set when the bag was not closed by its writer.
         truncation_reason: why, in words.
         topics: type and count per topic (for a truncated bag, filled while reading).
+        undecodable: per topic, messages whose payload does not decode as the topic's
+            type (a sender that published raw bytes): skipped when deserializing,
+            counted, and warned about once per topic; ``raw=True`` still yields them.
     """
 
     def __init__(self, path: Path | str) -> None:
@@ -185,6 +196,7 @@ class BagReader:
         self.truncated = False
         self.truncation_reason = ''
         self.topics: dict[str, TopicSummary] = {}
+        self.undecodable: dict[str, int] = {}
         self._typestore = _typestore()
         self._mcap = self._find_mcap()
         self._complete = (self.path / 'metadata.yaml').exists() if self.path.is_dir() else False
@@ -246,8 +258,23 @@ class BagReader:
         with Reader(self.path) as reader:
             conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
             for conn, stamp, data in reader.messages(connections=conns):
-                msg = data if raw else self._typestore.deserialize_cdr(data, conn.msgtype)
-                yield BagMessage(conn.topic, int(stamp), msg)
+                msg = data if raw else self._decode(conn.topic, conn.msgtype, data)
+                if msg is not None:
+                    yield BagMessage(conn.topic, int(stamp), msg)
+
+    def _decode(self, topic: str, msgtype: str, data: bytes | memoryview) -> Any:
+        """The deserialized message, or None (counted in :attr:`undecodable`)."""
+        from rosbags.serde import SerdeError
+
+        try:
+            return self._typestore.deserialize_cdr(data, msgtype)
+        except SerdeError as exc:
+            count = self.undecodable.get(topic, 0) + 1
+            self.undecodable[topic] = count
+            if count == 1:
+                _LOG.warning('%s: a message on %s does not decode as %s (skipped; later ones '
+                             'counted in undecodable): %s', self.path, topic, msgtype, exc)
+            return None
 
     def _messages_stream(self, wanted: set[str] | None, raw: bool) -> Iterator[BagMessage]:
         from mcap.records import Channel, Message, Schema
@@ -270,8 +297,9 @@ class BagReader:
                             continue
                         self.topics[topic].count += 1
                         msg = (record.data if raw
-                               else self._typestore.deserialize_cdr(record.data, msgtype))
-                        yield BagMessage(topic, int(record.log_time), msg)
+                               else self._decode(topic, msgtype, record.data))
+                        if msg is not None:
+                            yield BagMessage(topic, int(record.log_time), msg)
             except Exception as exc:  # noqa: BLE001 - any decode error marks the cut
                 self.truncation_reason += f' (stream ended: {type(exc).__name__}: {exc})'
 

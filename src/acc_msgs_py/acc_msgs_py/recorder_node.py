@@ -90,8 +90,10 @@ class RecorderNode(Node):
         self.writer.add_topic(topic.name, topic.msgtype, qos)
 
     def _log_time(self, topic: contract.Topic, data: bytes) -> int:
+        """The message's own stamp, or the receive time for a message without one or
+        with a negative one (a malformed header is recorded as it came, not dropped)."""
         stamp = stamp_from_cdr(topic.msgtype, data)
-        if stamp is not None:
+        if stamp is not None and stamp >= 0:
             return stamp
         if topic is contract.HEADWAY_MEMBERS:
             from rclpy.serialization import deserialize_message
@@ -116,6 +118,8 @@ class RecorderNode(Node):
             self.received += 1
         except BagError as exc:
             self.rejections.reject(topic.name, str(exc))
+        except Exception as exc:  # noqa: BLE001 - the recorder must outlive any payload
+            self.rejections.reject(f'{topic.name}_internal_error', f'{type(exc).__name__}: {exc}')
 
     def close(self) -> None:
         """Close the bag (idempotent)."""
