@@ -16,7 +16,8 @@ from acc_sim.sim_node import SimNode
 
 def test_short_realtime_run_publishes_the_contract(rclpy_context: Any) -> None:
     """At 5x real time the 4 s scenario publishes frames, ground truth and /clock; a
-    non-finite command is counted and rejected, an out-of-range one is limited."""
+    non-finite command, one beyond 20 m/s^2 and one stamped far ahead are counted and
+    refused; the hardest accepted one is limited by the plant."""
     peer = rclpy.create_node('test_listener', context=rclpy_context)
     counts: dict[str, int] = {}
     topics = (contract.LEFT_IMAGE, contract.RIGHT_IMAGE, contract.LEFT_INFO, contract.RIGHT_INFO,
@@ -42,11 +43,15 @@ def test_short_realtime_run_publishes_the_contract(rclpy_context: Any) -> None:
         while time.monotonic() < end and not node.finished.is_set():
             exe.spin_once(timeout_sec=0.05)
             if not sent and counts.get(contract.CLOCK.name, 0) >= 5:
-                bad = convert.accel_to_msg(convert.AccelCommand(1, 0.0))
-                bad.accel.linear.x = math.nan    # accel_to_msg itself refuses NaN
-                cmd_pub.publish(bad)
-                # stamped after the run's end, so the command timeout never applies
-                cmd_pub.publish(convert.accel_to_msg(convert.AccelCommand(10 ** 10, -1e6)))
+                now = node.core.stamp_ns
+                for value in (math.nan, -1e6):   # accel_to_msg itself refuses both
+                    bad = convert.accel_to_msg(convert.AccelCommand(now, 0.0))
+                    bad.accel.linear.x = value
+                    cmd_pub.publish(bad)
+                # stamped far ahead of the simulation: it would never time out
+                cmd_pub.publish(convert.accel_to_msg(convert.AccelCommand(now + 10**10, 1.0)))
+                # the hardest a vehicle interface accepts, stamped now
+                cmd_pub.publish(convert.accel_to_msg(convert.AccelCommand(now, -20.0)))
                 sent = True
         assert node.finished.is_set()
         # drain what is still in flight: until every frame is in, or 2 s pass
@@ -65,10 +70,12 @@ def test_short_realtime_run_publishes_the_contract(rclpy_context: Any) -> None:
         assert 20 <= counts[contract.CLOCK.name] <= 40 and counts[contract.SET_SPEED.name] == 1
         assert counts[contract.DIAGNOSTICS.name] >= 4
         assert node.core.collision is None
-        assert sent and node.rejections.counts == {'accel_cmd': 1}
+        # NaN and -1e6 m/s^2 refused, the future stamp refused; -20 m/s^2 taken, limited
+        # by the plant, and then the command timeout brakes (no controller here)
+        assert sent and node.rejections.counts == {'accel_cmd': 2, 'accel_cmd_future': 1}
+        assert node._latest_cmd == -20.0 and node.command_timeouts >= 1
         ego = node.core.plant.ego
-        # the huge command is held, and limited by the plant: full braking to a stop
-        assert node._latest_cmd == -1e6 and ego.accel_mps2 == -6.0 and ego.speed_mps == 0.0
+        assert -6.0 <= ego.accel_mps2 < 0.0
     finally:
         node.close()
         exe.shutdown()
