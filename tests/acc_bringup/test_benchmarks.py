@@ -40,7 +40,8 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
             'cvxpy_dpp', 'pydrake'} <= set(s['mpc'])
     for model in ('compact_censored', 'compact', 'long_range'):
         paths = s['inference'][model]['pairs_per_s']
-        assert set(paths) == {'fp32_eager', 'fp32_frozen', 'bf16_frozen', 'bf16_eager', 'int8'}
+        assert set(paths) >= {'fp32_eager', 'fp32_frozen', 'bf16_frozen', 'bf16_eager',
+                              'int8_eager'}
         assert paths['fp32_frozen'] > 0 and 'auto' in s['inference'][model]['auto_path']
     assert s['inference']['paper'] == 'skipped with --quick'
     assert s['render']['default'] and s['render']['long_range']
@@ -61,7 +62,7 @@ def test_quick_page_names_machine_and_sections(quick: tuple[dict[str, Any], str]
 
 def _fake(amx: bool, paper_rate: float) -> dict[str, Any]:
     rates = {'fp32_eager': 1.0, 'fp32_frozen': paper_rate, 'bf16_frozen': 'n/a',
-             'bf16_eager': 'n/a', 'int8': 'not built'}
+             'bf16_eager': 'n/a', 'int8_eager': 'n/a'}
     model = {'pairs_per_s': rates, 'image_hw': [224, 224], 'members': 6,
              'auto_path': 'frozen fp32 (x)'}
     return {'quick': False, 'started': 'now',

@@ -3,7 +3,9 @@ this machine has, and bf16's accuracy against fp32.
 
 Models: the paper preset (randomly initialised: speed does not depend on the weights) at
 224 x 224, the shipped default and paper-label compact ensembles at 224 x 224, and the
-long-range ensemble at its rig's 448 x 224. Paths, in the same run:
+long-range ensemble at its rig's 448 x 224. Each model is measured in a fresh process,
+its eager paths before its frozen ones (a frozen graph run earlier in a process slowed
+the eager calls after it by up to 3.5x). Paths:
 
 * ``fp32_eager``: the baseline, each member called on the left and the right image
   separately under ``torch.no_grad`` (the plain way to run an ensemble);
@@ -11,7 +13,11 @@ long-range ensemble at its rig's 448 x 224. Paths, in the same run:
 * ``bf16_frozen``: the same graph traced under autocast, and ``bf16_eager``: eager
   autocast; both only where the hardware has native bf16 (emulated bf16 says nothing
   about speed);
-* ``int8``: not built (see the reason in the entry);
+* ``int8_eager``: the members' encoders in int8 (oneDNN, FX post-training
+  quantization calibrated on 32 rendered pairs, heads fp32; :mod:`acc_perception.quantize`)
+  against ``fp32_ensemble_eager``, the same eager ensemble call in fp32; only where the
+  CPU has AMX-INT8 or AVX512-VNNI. Its accuracy is reported like bf16's; it is not a
+  runtime path, because that accuracy does not hold (the module says why);
 * ``cuda_fp32``, ``cuda_bf16``: eager on the GPU, where one is present.
 
 ``auto`` names the path ``precision: auto`` takes here (:func:`choose_path`). The bf16
@@ -31,9 +37,7 @@ from typing import Any, cast
 
 import numpy as np
 
-INT8_REASON = ('not built: PyTorch\'s PT2E int8 quantization for x86 needs torch.compile '
-               '(Inductor) to run fast, and torch.compile was slower than the frozen graph '
-               'on this 2-core CPU; the frozen TorchScript path has no int8 kernels')
+INT8_CALIBRATION_PAIRS = 32
 
 
 def _rate(fn: Callable[[], object], seconds: float) -> float:
@@ -64,18 +68,36 @@ def _pairs(rig_name: str, count: int, random: bool) -> tuple[np.ndarray, np.ndar
     return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
 
 
-def _bf16_error(fp32: Any, bf16: Any, left: np.ndarray, right: np.ndarray
-                ) -> dict[str, float]:
-    """Mean and largest relative difference of member means and sigmas, the ``bf16``
-    estimator's frozen graph against the ``fp32`` one's (the target is on the mean)."""
-    m32, v32 = fp32.predict_batch(left, right)
-    m16, v16 = bf16.predict_batch(left, right)
-    mean = (m16 - m32).abs() / m32.abs()
-    sigma = (v16.sqrt() - v32.sqrt()).abs() / v32.sqrt()
-    return {'bf16_mean_rel_mean_diff': float(mean.mean()),
-            'bf16_max_rel_mean_diff': float(mean.max()),
-            'bf16_mean_rel_sigma_diff': float(sigma.mean()),
-            'bf16_max_rel_sigma_diff': float(sigma.max())}
+def _rel_error(prefix: str, reference: tuple[Any, Any], other: tuple[Any, Any]
+               ) -> dict[str, float]:
+    """Mean and largest relative difference of member means and sigmas, ``other``
+    (means, variances) against ``reference`` (the target is on the mean)."""
+    (m32, v32), (m, v) = reference, other
+    mean = (m - m32).abs() / m32.abs()
+    sigma = (v.sqrt() - v32.sqrt()).abs() / v32.sqrt()
+    return {f'{prefix}_mean_rel_mean_diff': float(mean.mean()),
+            f'{prefix}_max_rel_mean_diff': float(mean.max()),
+            f'{prefix}_mean_rel_sigma_diff': float(sigma.mean()),
+            f'{prefix}_max_rel_sigma_diff': float(sigma.max())}
+
+
+def _int8(ens: Any, rig: str, random_weights: bool, left: np.ndarray, right: np.ndarray,
+          sample: tuple[np.ndarray, np.ndarray], seconds: float) -> dict[str, Any]:
+    """The int8 entry: rates of the eager ensemble call in fp32 and with int8
+    encoders, and int8's error on ``sample`` (pairs other than the calibration ones)."""
+    import torch
+
+    from acc_perception.quantize import native_int8, quantize_encoders
+
+    if not native_int8():
+        return {'pairs_per_s': {'int8_eager': 'no AMX-INT8 or AVX512-VNNI on this CPU'}}
+    q = quantize_encoders(ens, *_pairs(rig, INT8_CALIBRATION_PAIRS, random=random_weights))
+    lt, rt = torch.from_numpy(left.copy()), torch.from_numpy(right.copy())
+    sl, sr = (torch.from_numpy(a.copy()) for a in sample)
+    with torch.no_grad():
+        rates = {'fp32_ensemble_eager': _rate(lambda: ens(lt, rt), seconds),
+                 'int8_eager': _rate(lambda: q(lt, rt), seconds)}
+        return {'pairs_per_s': rates, **_rel_error('int8', ens(sl, sr), q(sl, sr))}
 
 
 def bench_model(name: str, checkpoint: Path, rig: str, *, seconds: float,
@@ -109,20 +131,28 @@ def bench_model(name: str, checkpoint: Path, rig: str, *, seconds: float,
                 for m in ens.members:
                     cast(Any, m).encoder(x)
 
+    # every eager path first: once a frozen graph with forked members has run, eager
+    # calls later in the same process ran at half speed (measured), so each model is
+    # also measured in a fresh process (:func:`run`)
     paths: dict[str, Any] = {'fp32_eager': _rate(eager, seconds)}
+    int8 = _int8(ens, rig, random_weights, left, right, _pairs(rig, 6, random=random_weights),
+                 seconds)
+    paths.update(int8.pop('pairs_per_s'))
+    out.update(int8)
+    bf16_native = cpu_has_bf16()
+    if bf16_native:
+        bf16_eager = HeadwayEstimator(checkpoint, InferenceOptions(precision='bf16', jit=False))
+        paths['bf16_eager'] = _rate(lambda: bf16_eager.estimate(left[0], right[0]), seconds)
     est.warm_up(h, w)
     paths['fp32_frozen'] = _rate(lambda: est.estimate(left[0], right[0]), seconds)
-    if cpu_has_bf16():
+    if bf16_native:
         bf16 = HeadwayEstimator(checkpoint, InferenceOptions(precision='bf16'))
         bf16.warm_up(h, w)
         paths['bf16_frozen'] = _rate(lambda: bf16.estimate(left[0], right[0]), seconds)
-        bf16_eager = HeadwayEstimator(checkpoint, InferenceOptions(precision='bf16', jit=False))
-        paths['bf16_eager'] = _rate(lambda: bf16_eager.estimate(left[0], right[0]), seconds)
         sl, sr = _pairs(rig, 6, random=random_weights)
-        out.update(_bf16_error(est, bf16, sl, sr))
+        out.update(_rel_error('bf16', est.predict_batch(sl, sr), bf16.predict_batch(sl, sr)))
     else:
         paths['bf16_frozen'] = paths['bf16_eager'] = 'no native bf16 on this CPU'
-    paths['int8'] = INT8_REASON
     if torch.cuda.is_available():
         for precision in ('fp32', 'bf16'):
             gpu = HeadwayEstimator(checkpoint, InferenceOptions('cuda', precision=precision))
@@ -150,14 +180,35 @@ def run(quick: bool = False) -> dict[str, Any]:
     models = [('compact_censored', 'default'), ('compact', 'default'),
               ('long_range', 'long_range')]
     for name, rig in models:
-        results[name] = bench_model(name, SHIPPED_CHECKPOINTS[name], rig, seconds=seconds,
-                                    random_weights=False)
+        results[name] = _fresh(name, SHIPPED_CHECKPOINTS[name], rig, seconds, False)
     if quick:
         results['paper'] = 'skipped with --quick'
     else:
         with tempfile.TemporaryDirectory() as tmp:
             paper = save_checkpoint(Ensemble(architectures(Preset.PAPER), 224).eval(),
                                     Path(tmp) / 'paper', info={'preset': 'paper'})
-            results['paper'] = bench_model('paper', paper, 'default', seconds=seconds,
-                                           random_weights=True)
+            results['paper'] = _fresh('paper', paper, 'default', seconds, True)
     return results
+
+
+def _fresh(name: str, checkpoint: Path, rig: str, seconds: float,
+           random_weights: bool) -> dict[str, Any]:
+    """:func:`bench_model` in a new interpreter (spawned), with this process's torch
+    thread count: no model's graphs or thread pools affect another's figures."""
+    import multiprocessing
+
+    import torch
+
+    ctx = multiprocessing.get_context('spawn')
+    with ctx.Pool(1) as pool:
+        result: dict[str, Any] = pool.apply(_bench_in_child, (
+            torch.get_num_threads(), name, checkpoint, rig, seconds, random_weights))
+        return result
+
+
+def _bench_in_child(threads: int, name: str, checkpoint: Path, rig: str, seconds: float,
+                    random_weights: bool) -> dict[str, Any]:
+    import torch
+
+    torch.set_num_threads(threads)
+    return bench_model(name, checkpoint, rig, seconds=seconds, random_weights=random_weights)

@@ -8,7 +8,8 @@ from typing import Any
 MODELS = ('paper', 'compact_censored', 'compact', 'long_range')
 MPC_ROWS = ('osqp_update_solve', 'osqp_full_step', 'tick_safe', 'tick_safe_private_osqp',
             'tick_paper', 'tick_paper_private_osqp', 'cvxpy_rebuild', 'cvxpy_dpp', 'pydrake')
-PATHS = ('fp32_eager', 'fp32_frozen', 'bf16_frozen', 'bf16_eager', 'int8')
+PATHS = ('fp32_eager', 'fp32_frozen', 'bf16_frozen', 'bf16_eager', 'fp32_ensemble_eager',
+         'int8_eager')
 
 
 def _num(v: Any, fmt: str = '{:.2f}') -> str:
@@ -69,20 +70,24 @@ def _inference(r: dict[str, Any]) -> list[str]:
             if isinstance(x, int | float):
                 cells.append(f'{x:.2f} ({x / base:.2f}x)')
             else:
-                cells.append('n/a' if p != 'int8' else 'not built')
-                if x and p != 'int8':
+                cells.append('n/a')
+                if x:
                     notes.append(f'{name} {p}: {x}')
         out.append(f'| {name} ({v["image_hw"][1]}x{v["image_hw"][0]}, {v["members"]} members) '
                    f'| ' + ' | '.join(cells) + f' | {v["auto_path"]} |')
-        if 'bf16_max_rel_mean_diff' in v:
-            notes.append(f'{name}: bf16 against fp32, relative difference of the members\' '
-                         f'means {100 * v["bf16_mean_rel_mean_diff"]:.2f} % on average '
-                         f'({100 * v["bf16_max_rel_mean_diff"]:.2f} % at most), of their '
-                         f'sigmas {100 * v["bf16_mean_rel_sigma_diff"]:.2f} % '
-                         f'({100 * v["bf16_max_rel_sigma_diff"]:.2f} %)')
-    first = next((r[m] for m in MODELS if isinstance(r.get(m), dict)), None)
-    if first is not None:
-        notes.append(f'int8: {first["pairs_per_s"]["int8"]}')
+        for prec in ('bf16', 'int8'):
+            if f'{prec}_max_rel_mean_diff' in v:
+                notes.append(f'{name}: {prec} against fp32, relative difference of the '
+                             f'members\' means {100 * v[f"{prec}_mean_rel_mean_diff"]:.2f} % '
+                             f'on average ({100 * v[f"{prec}_max_rel_mean_diff"]:.2f} % at '
+                             f'most), of their sigmas '
+                             f'{100 * v[f"{prec}_mean_rel_sigma_diff"]:.2f} % '
+                             f'({100 * v[f"{prec}_max_rel_sigma_diff"]:.2f} %)')
+    notes.append('int8_eager: the encoders in int8 (oneDNN, post-training quantization on 32 '
+                 'rendered pairs, heads fp32), against fp32_ensemble_eager, the same call in '
+                 'fp32; measured, not a runtime path: on the shipped ensembles its error is '
+                 'above the 1 % that bf16 keeps (acc_perception.quantize). The paper preset\'s '
+                 'weights are random, so its int8 error says nothing')
     return out + [''] + [f'- {n}' for n in dict.fromkeys(notes)] + ['']
 
 
@@ -149,8 +154,9 @@ def targets(results: dict[str, Any]) -> list[tuple[str, str, str]]:
         v = inf.get(name)
         if not isinstance(v, dict):
             return None
+        # int8 is measured, not offered (its accuracy does not hold): not a candidate
         return max(x for k, x in v['pairs_per_s'].items()
-                   if isinstance(x, int | float) and not k.startswith('cuda_'))
+                   if isinstance(x, int | float) and not k.startswith(('cuda_', 'int8')))
 
     paper = best('paper')
     if paper is not None:

@@ -1,0 +1,49 @@
+"""int8 encoders (acc_perception.quantize): a copy of the ensemble with the same outputs'
+shapes, finite and near fp32; the original untouched; a bad calibration set refused."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from acc_perception.inference import HeadwayEstimator, InferenceOptions
+from acc_perception.quantize import native_int8, quantize_encoders
+
+
+def test_int8_encoders_track_fp32(tiny_checkpoint: Path) -> None:
+    est = HeadwayEstimator(tiny_checkpoint, InferenceOptions(precision='fp32', jit=False))
+    ens = est.ensemble
+    rng = np.random.default_rng(4)
+    left = rng.integers(0, 256, (8, 96, 96, 3), dtype=np.uint8)
+    right = rng.integers(0, 256, (8, 96, 96, 3), dtype=np.uint8)
+    before = {k: v.clone() for k, v in ens.state_dict().items()}
+    q = quantize_encoders(ens, left, right, batch=4)
+    with torch.no_grad():
+        m32, v32 = ens(torch.from_numpy(left[:3]), torch.from_numpy(right[:3]))
+        m8, v8 = q(torch.from_numpy(left[:3]), torch.from_numpy(right[:3]))
+    assert m8.shape == m32.shape and v8.shape == v32.shape
+    assert torch.isfinite(m8).all() and (v8 > 0).all()
+    # near fp32 (the tiny model's outputs sit near the target mean, so relative error
+    # is small whatever the quantization does to the encoder; a broken graph is not)
+    assert float(((m8 - m32).abs() / m32.abs()).max()) < 0.05
+    assert all(torch.equal(before[k], v) for k, v in ens.state_dict().items())
+    assert type(q.members[0].encoder).__name__ == 'GraphModule'
+
+
+def test_bad_calibration_is_refused(tiny_checkpoint: Path) -> None:
+    ens = HeadwayEstimator(tiny_checkpoint, InferenceOptions(precision='fp32',
+                                                             jit=False)).ensemble
+    empty = np.zeros((0, 96, 96, 3), np.uint8)
+    with pytest.raises(ValueError, match='calibration'):
+        quantize_encoders(ens, empty, empty)
+    with pytest.raises(ValueError, match='calibration'):
+        quantize_encoders(ens, np.zeros((2, 96, 96, 3), np.uint8),
+                          np.zeros((3, 96, 96, 3), np.uint8))
+
+
+def test_native_int8_reads_cpuinfo() -> None:
+    flags = Path('/proc/cpuinfo').read_text().split()
+    assert native_int8() == ('amx_int8' in flags or 'avx512_vnni' in flags)
