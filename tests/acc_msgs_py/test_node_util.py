@@ -115,8 +115,8 @@ def test_a_node_stuck_in_its_clean_up_still_exits(sig: signal.Signals) -> None:
 
 
 def test_sigterm_stops_a_node_like_sigint() -> None:
-    """SIGTERM raises KeyboardInterrupt in the main thread as SIGINT does: a clean exit,
-    status 0, the node's close() run, no traceback."""
+    """SIGTERM stops a node as SIGINT does (node_util.StopRequest): the spin loop ends,
+    the node's close() runs, status 0, no traceback."""
     code = _STUCK_NODE.replace('self.lock.acquire()       #', 'print("closed", flush=True)  #')
     proc = _started(code, 223)
     try:
