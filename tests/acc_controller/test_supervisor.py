@@ -402,3 +402,38 @@ def test_paper_profile_takes_every_reading_as_given() -> None:
     paper = Supervisor()
     results = _drive(paper, [(45.0, 150.0)] * 21, 15.0)
     assert results[-1].status is TickStatus.SOLVED and results[-1].lead is None
+
+
+def test_an_odometry_jump_leaves_the_qp_solvable() -> None:
+    """Two odometry readings 3 ms apart, 0 then 20 m/s (both accepted), made a kinematic
+    acceleration of thousands of m/s^2: the delay compensation planned from 87 m/s and
+    the QP was infeasible (found by the node's property test on a slower machine). The
+    acceleration is now limited to the vehicle's, and the tick solves."""
+    sup = _safe()
+    now = 100 * NS
+    for k in range(20):
+        t = now - 2 * NS + k * NS // 10
+        sup.add_estimate(t, 40.0, 1.0, now_ns=now)
+        sup.set_speed(t, 20.0, now_ns=now)
+    sup.set_speed(now - 3_000_000, 0.0, now_ns=now)
+    sup.set_speed(now, 20.0, now_ns=now)
+    sup.add_estimate(now, 40.0, 1.0, now_ns=now)
+    p = sup.mpc.params
+    assert p.accel_min_mps2 <= sup.ego_accel(now - NS // 10, now) <= p.accel_max_mps2
+    r = sup.tick(now)
+    assert r.status is TickStatus.SOLVED, r.detail
+
+
+def test_a_speed_above_v_max_is_braked_back_not_infeasible() -> None:
+    """Odometry up to 100 m/s is accepted, but v_max is 34 m/s: full braking cannot get
+    there in one step, and the speed rows used to make the QP infeasible. They are now
+    never tighter than full braking reaches, so the plan brakes hard."""
+    from acc_controller.lead_filter import LeadState
+    from acc_controller.mpc import StochasticMpc
+    from acc_controller.profiles import profile_params
+
+    mpc = StochasticMpc(profile_params('safe'))
+    state = LeadState(0, 80.0, 0.0, 1.0, 0.0, 1.0)
+    r = mpc.solve_state(state, 1.0, 0.0, 60.0, 20.0)
+    assert r.ok, r.status
+    assert r.command_mps2 == pytest.approx(mpc.params.accel_min_mps2, abs=1e-3)

@@ -62,3 +62,39 @@ def test_bad_inputs_never_break_the_supervisor(profile: str) -> None:
         if statuses[-1] not in (TickStatus.SOLVED, TickStatus.HISTORY_GAP):
             failures.append((case, statuses))
     assert not failures, failures[:5]
+
+
+@pytest.mark.parametrize('seed', [1, 4])
+def test_fuzz_at_millisecond_spacing_keeps_the_qp_solvable(seed: int) -> None:
+    """The node's property test in simulated time: acc_msgs_py.fuzz's messages (odd but
+    valid values included: a 0 m/s speed, a 0 m gap) 3 ms apart, each followed by
+    valid input (40 m, 20 m/s) and a tick. A tick may brake hard at a_min on an alarming
+    reading, but the QP never fails (it did, after a 0 -> 20 m/s odometry jump, before
+    the ego acceleration was limited; seeds 1 and 4 reproduced it)."""
+    from acc_msgs_py import convert, fuzz
+
+    sup = Supervisor(profile_params('safe'))
+    rng = np.random.default_rng(seed)
+    now, dt = 10**12, 3_000_000
+    for i in range(1000):
+        now += dt
+        which = i % 3
+        msg = (fuzz.bad_headway(rng, now) if which == 0 else
+               fuzz.bad_odometry(rng, now) if which == 1 else fuzz.bad_set_speed(rng)).messages[0]
+        try:
+            if which == 0:
+                sup.add_estimate(convert.stamp_to_ns(msg.header.stamp),
+                                 msg.pose.pose.position.x, msg.pose.covariance[0], now_ns=now)
+            elif which == 1:
+                sup.set_speed(convert.stamp_to_ns(msg.header.stamp), msg.twist.twist.linear.x,
+                              now_ns=now)
+            else:
+                sup.set_set_speed(msg.data)
+        except ControllerError:
+            pass
+        now += dt
+        sup.add_estimate(now, 40.0, 1.0, now_ns=now)
+        sup.set_speed(now, 20.0, now_ns=now)
+        r = sup.tick(now)
+        assert r.status is not TickStatus.SOLVER_FALLBACK or r.accel_mps2 == -6.0, \
+            (i, r.detail, r.lead)

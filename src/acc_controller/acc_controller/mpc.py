@@ -273,6 +273,7 @@ class StochasticMpc:
         self._P_full = self._P.toarray() + np.triu(self._P.toarray(), 1).T
         # constant pieces of q, l, u (the state enters only through a few scalars)
         self._steps = np.arange(1, n + 1, dtype=float)
+        self._brake_reach = p.accel_min_mps2 * p.step_s * self._steps   # v_k - v_0 at a_min
         self._shift = _block_shift(2, n)
         self._shift_y = _block_shift(4, n)
         self._qv = 2.0 * p.q1 * self._Fv.T @ np.ones(n)       # times (v_k - v_s)
@@ -379,7 +380,15 @@ class StochasticMpc:
         if self._unconstrained.size:
             lower[self._unconstrained] = -OSQP_INFTY
         lower[n:2 * n] = p.speed_min_mps - speed_mps
-        upper[n:2 * n] = p.speed_max_mps - speed_mps
+        if self.priority:
+            # slack: priority (the safe profile) keeps the QP feasible for any accepted
+            # input: v_k <= v_max, but never tighter than full braking from the current
+            # speed meets, so above v_max (odometry is accepted up to 100 m/s) it brakes
+            # back. The paper's form keeps the hard bound (infeasible: the fallback)
+            upper[n:2 * n] = (np.maximum(p.speed_max_mps, speed_mps + self._brake_reach)
+                              - speed_mps)
+        else:
+            upper[n:2 * n] = p.speed_max_mps - speed_mps
         np.clip(lower, -OSQP_INFTY, OSQP_INFTY, out=lower)
         np.clip(upper, -OSQP_INFTY, OSQP_INFTY, out=upper)
         return q, lower, upper, pred

@@ -527,12 +527,19 @@ class Supervisor:
 
     def ego_accel(self, t0_ns: int, t1_ns: int) -> float:
         """Mean ego acceleration over [t0, t1]: from the odometry speeds at both ends
-        where the history covers them, else the mean of the commands sent (held)."""
+        where the history covers them, else the mean of the commands sent (held).
+
+        Limited to the vehicle's [accel_min, accel_max]: two odometry readings
+        milliseconds apart that differ by 20 m/s (a bad sensor, a reset) gave thousands
+        of m/s^2, and the delay compensation then planned from 87 m/s, where the QP
+        had no solution."""
         if t1_ns <= t0_ns:
             return 0.0
         v0, v1 = self._speed_at(t0_ns), self._speed_at(t1_ns)
         if v0 is not None and v1 is not None:
-            return (v1 - v0) / ((t1_ns - t0_ns) / NS)
+            p = self.mpc.params
+            accel = (v1 - v0) / ((t1_ns - t0_ns) / NS)
+            return min(max(accel, p.accel_min_mps2), p.accel_max_mps2)
         return _mean_command(self._commands, t0_ns, t1_ns)
 
     def read(self, est: Estimate) -> LeadStatus:
