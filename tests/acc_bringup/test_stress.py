@@ -1,7 +1,8 @@
 """acc stress: every node stops in every state; the camera faster than perception.
 
-CI runs one cycle per node, state and signal (8 per node, 32 in all, about two
-minutes); ``acc stress shutdown`` runs three (24 per node) and its result is in
+The shutdown test runs three cycles per node, state and signal: 24 per node, 96 in
+all, about five minutes (issue #15 asks for 20 per node). ``ACC_STRESS_CYCLES=1`` runs
+one for a quick check; ``acc stress shutdown`` runs the same and writes
 results/reliability/shutdown.json.
 """
 
@@ -19,7 +20,7 @@ from acc_bringup import stress
 from acc_bringup.cli import main as acc_main
 from acc_bringup.errors import BringupError
 
-CYCLES = int(os.environ.get('ACC_STRESS_CYCLES', '1'))
+CYCLES = int(os.environ.get('ACC_STRESS_CYCLES', '3'))
 
 
 def test_every_node_stops_in_every_state(ros_domain: int, tmp_path: Path) -> None:
