@@ -53,6 +53,16 @@ def _feed(sup: Supervisor, t_end_s: float, *, headway: float = 30.0, speed: floa
         sup.set_speed(s, speed)
 
 
+def _feed_until(sup: Supervisor, now_ns: int, seconds: float, *, headway: float,
+                var: float, speed: float) -> None:
+    """Constant estimates and speeds at 10 Hz over the ``seconds`` before ``now_ns``
+    (excluded), checked against the receiver's clock ``now_ns``."""
+    for k in range(int(seconds * 10)):
+        t = now_ns - int(seconds * NS) + k * NS // 10
+        sup.add_estimate(t, headway, var, now_ns=now_ns)
+        sup.set_speed(t, speed, now_ns=now_ns)
+
+
 def test_uses_estimate_dt_earlier() -> None:
     """At t = 2 s the previous estimate is the one at 1 s (gap = Dt)."""
     sup = Supervisor()
@@ -295,10 +305,7 @@ def test_stamps_outside_the_clock_window_are_refused() -> None:
     history and the filter); the next tick solves and no history was reset."""
     sup = _safe()
     now = 100 * NS
-    for k in range(30):
-        t = now - 3 * NS + k * NS // 10
-        sup.add_estimate(t, 30.0, 0.2, now_ns=now)
-        sup.set_speed(t, 15.0, now_ns=now)
+    _feed_until(sup, now, 3.0, headway=30.0, var=0.2, speed=15.0)
     for stamp in (now + 3600 * NS, now - 3600 * NS, 0):
         with pytest.raises(InputError, match='future|past'):
             sup.set_speed(stamp, 15.0, now_ns=now)
@@ -411,10 +418,7 @@ def test_an_odometry_jump_leaves_the_qp_solvable() -> None:
     acceleration is now limited to the vehicle's, and the tick solves."""
     sup = _safe()
     now = 100 * NS
-    for k in range(20):
-        t = now - 2 * NS + k * NS // 10
-        sup.add_estimate(t, 40.0, 1.0, now_ns=now)
-        sup.set_speed(t, 20.0, now_ns=now)
+    _feed_until(sup, now, 2.0, headway=40.0, var=1.0, speed=20.0)
     sup.set_speed(now - 3_000_000, 0.0, now_ns=now)
     sup.set_speed(now, 20.0, now_ns=now)
     sup.add_estimate(now, 40.0, 1.0, now_ns=now)

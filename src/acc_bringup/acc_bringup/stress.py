@@ -22,10 +22,11 @@ import json
 import math
 import os
 import signal
+import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -139,13 +140,18 @@ class _Driver:
 
     def odometry(self, bad: bool = False) -> None:
         """A valid ego odometry (20 m/s) stamped now, or a bad one."""
+        from nav_msgs.msg import Odometry
+
         from acc_msgs_py import contract, convert, fuzz
 
-        case = fuzz.bad_odometry(self.rng, self.next_stamp())
-        msg = case.messages[0]
-        if not bad:
+        stamp = self.next_stamp()
+        if bad:
+            msg = fuzz.bad_odometry(self.rng, stamp).messages[0]
+        else:
+            msg = Odometry()
+            convert.set_stamp(msg.header, stamp)
+            msg.header.frame_id = contract.FRAME_MAP
             msg.twist.twist.linear.x = 20.0
-            convert.set_stamp(msg.header, self.next_stamp())
         self.pubs[contract.EGO_ODOM.name].publish(msg)
 
     def command(self, bad: bool = False) -> None:
@@ -255,7 +261,7 @@ def stop_cycle(graph: Graph, driver: _Driver, node: str, state: str, sig: str,
                 valid()
                 time.sleep(0.01)
             time.sleep(0.3)
-        with _streaming(valid, rate) if rate is not None else _nothing():
+        with _streaming(valid, rate) if rate is not None else nullcontext():
             if rate is not None:
                 time.sleep(1.0)
             if proc.popen.poll() is not None:
@@ -266,7 +272,7 @@ def stop_cycle(graph: Graph, driver: _Driver, node: str, state: str, sig: str,
             try:
                 proc.popen.wait(timeout=STOP_LIMIT_S + 10.0)
                 stop_s = time.monotonic() - start
-            except Exception:   # noqa: BLE001 - subprocess.TimeoutExpired: record it
+            except subprocess.TimeoutExpired:     # recorded as a failed cycle
                 stop_s = math.inf
     finally:
         graph.stop([name], timeout_s=1.0)
@@ -285,11 +291,6 @@ def _bag_complete(path: Path) -> bool:
         return not BagReader(path).truncated
     except (ContractError, OSError):
         return False
-
-
-@contextmanager
-def _nothing() -> Iterator[None]:
-    yield
 
 
 def check_shutdown(log_dir: Path, nodes: tuple[str, ...] = tuple(NODES),
