@@ -33,6 +33,7 @@ setup(
             'report = acc_bringup.report:register',
             'bench = acc_bringup.benchmarks:register',
             'stress = acc_bringup.commands:register_stress',
+            'lead-replay = acc_bringup.commands:register_lead_replay',
         ],
     },
 )

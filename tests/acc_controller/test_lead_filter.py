@@ -39,8 +39,10 @@ def _simulate(rng: np.random.Generator, params: LeadFilterParams, frames: int,
 def test_covariance_matches_monte_carlo() -> None:
     """Over 1500 synthetic leads drawn from the filter's model, the errors of the gap and
     relative speed after 4 s have the covariance the filter reports (within sampling
-    error), and their means are 0."""
-    params = LeadFilterParams(gate_nis=1e9)
+    error), and their means are 0. The leads' acceleration is the quiet model's, so the
+    single quiet filter is checked (the manoeuvring model's mixture is checked against
+    an independent IMM below)."""
+    params = LeadFilterParams(gate_nis=1e9, manoeuvre_accel_std_mps2=0.0)
     sigma, frames, ego_accel = 0.8, 40, -1.5
     rng = np.random.default_rng(42)
     errors, cov = [], None
@@ -162,7 +164,11 @@ def test_horizon_variances_are_the_exact_propagation() -> None:
                                     {'reinit_after_rejections': 0},
                                     {'measurement_correlation_s': math.inf},
                                     {'delay_compensation_s': -0.1},
-                                    {'rel_speed_floor_window_s': -1.0}])
+                                    {'rel_speed_floor_window_s': -1.0},
+                                    {'manoeuvre_accel_std_mps2': 0.5},
+                                    {'manoeuvre_accel_std_mps2': -4.0},
+                                    {'manoeuvre_onset_per_s': 0.0},
+                                    {'manoeuvre_end_per_s': math.nan}])
 def test_parameters_validated(kwargs: dict[str, float]) -> None:
     """Each bad setting is a ParameterError naming it."""
     with pytest.raises(ParameterError, match=next(iter(kwargs))):
@@ -318,3 +324,155 @@ def test_beyond_range_reading_truncates_the_track_and_then_drops_it() -> None:
         else:
             f2.update_beyond(k * NS // 10, 25.0, 0.0)
     assert f2.full is not None and f2.drops == 0
+
+
+IMM = {'manoeuvre_accel_std_mps2': 4.0, 'manoeuvre_onset_per_s': 0.1,
+       'manoeuvre_end_per_s': 0.5}
+
+
+def _reference_imm(params: LeadFilterParams, stamps: list[int], z: list[float],
+                   var: list[float], accel: list[float]) -> list[tuple[np.ndarray, np.ndarray,
+                                                                     np.ndarray]]:
+    """An independent interacting-multiple-model filter in NumPy (matrices, the textbook
+    mixing / model-matched update / combination, scipy's matrix exponential for the
+    switching probabilities): per estimate the combined mean, covariance and model
+    probabilities."""
+    from scipy.linalg import expm
+
+    rates = np.array([[-params.manoeuvre_onset_per_s, params.manoeuvre_onset_per_s],
+                      [params.manoeuvre_end_per_s, -params.manoeuvre_end_per_s]])
+    qs = [params.lead_accel_std_mps2 ** 2, params.manoeuvre_accel_std_mps2 ** 2]
+    w, tau, sr = (params.white_measurement_var_m2, params.measurement_correlation_s,
+                  params.initial_rel_speed_std_mps)
+    h = np.array([1.0, 0.0, 1.0])
+    x0 = np.array([z[0], 0.0, 0.0])
+    p0 = np.array([[var[0] + w, 0.0, -var[0]], [0.0, sr * sr, 0.0], [-var[0], 0.0, var[0]]])
+    stationary = np.array([params.manoeuvre_end_per_s, params.manoeuvre_onset_per_s])
+    mu = stationary / stationary.sum()
+    xs, ps, var_b = [x0.copy(), x0.copy()], [p0.copy(), p0.copy()], var[0]
+    out = [(x0, p0, mu)]
+    for k in range(1, len(z)):
+        t = (stamps[k] - stamps[k - 1]) / NS
+        trans = expm(rates * t)
+        c = trans.T @ mu
+        mixed = []
+        for j in range(2):
+            wts = trans[:, j] * mu / c[j]
+            xm = sum(wts[i] * xs[i] for i in range(2))
+            pm = sum(wts[i] * (ps[i] + np.outer(xs[i] - xm, xs[i] - xm)) for i in range(2))
+            mixed.append((xm, pm))
+        phi = math.exp(-t / tau) * min(1.0, math.sqrt(var[k] / var_b))
+        f = np.array([[1.0, t, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, phi]])
+        u = np.array([-0.5 * t * t * accel[k], -t * accel[k], 0.0])
+        like = np.zeros(2)
+        for j, (xm, pm) in enumerate(mixed):
+            g = np.array([t * t / 2, t, 0.0])
+            q = qs[j] * np.outer(g, g)
+            q[2, 2] = max(var[k] - phi * phi * var_b, 0.0)
+            xp, pp = f @ xm + u, f @ pm @ f.T + q
+            s_var = h @ pp @ h + w
+            gain = pp @ h / s_var
+            innov = z[k] - h @ xp
+            xs[j], ps[j] = xp + gain * innov, pp - np.outer(gain, gain) * s_var
+            like[j] = math.exp(-0.5 * innov * innov / s_var) / math.sqrt(2 * math.pi * s_var)
+        var_b = var[k]
+        mu = c * like / (c * like).sum()
+        xc = sum(mu[j] * xs[j] for j in range(2))
+        pc = sum(mu[j] * (ps[j] + np.outer(xs[j] - xc, xs[j] - xc)) for j in range(2))
+        out.append((xc, pc, mu))
+    return out
+
+
+def test_imm_matches_an_independent_implementation() -> None:
+    """With a manoeuvring model, the filter's combined state, covariance and model
+    probabilities equal a NumPy IMM written from the textbook equations, to 1e-9, over a
+    lead that cruises, accelerates at 2 m/s^2 and cruises again, seen with varying
+    variances and an accelerating ego (gate off, so every estimate is fused)."""
+    params = LeadFilterParams(gate_nis=1e9, **IMM)
+    rng = np.random.default_rng(3)
+    stamps, z, var, accel = [], [], [], []
+    d, r = 20.0, -1.0
+    for k in range(80):
+        a_lead = 2.0 if 30 <= k < 50 else 0.0
+        a_ego = 0.5 * math.sin(k / 7)
+        if k:
+            d += T * r + 0.5 * T * T * (a_lead - a_ego)
+            r += T * (a_lead - a_ego)
+        stamps.append(int(round(k * T * NS)) + (k % 3) * 7_000_000)   # uneven spacing
+        sigma = 0.25 + 0.1 * (k % 5)
+        z.append(d + rng.normal(0.0, sigma))
+        var.append(sigma * sigma)
+        accel.append(a_ego)
+    ref = _reference_imm(params, stamps, z, var, accel)
+    filt = LeadFilter(params)
+    for k in range(80):
+        assert filt.update(stamps[k], z[k], var[k], accel[k])
+        f = filt.full
+        assert f is not None
+        xc, pc, mu = ref[k]
+        np.testing.assert_allclose([f.d, f.r, f.b], xc, atol=1e-9, rtol=0)
+        np.testing.assert_allclose([[f.dd, f.dr, f.db], [f.dr, f.rr, f.rb],
+                                    [f.db, f.rb, f.bb]], pc, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(filt.model_probabilities, mu, atol=1e-9, rtol=0)
+
+
+def _manoeuvre_errors(params: LeadFilterParams, seed: int) -> tuple[float, float, float, float]:
+    """A lead 20 m ahead cruising at the ego's speed, accelerating at 2 m/s^2 from 10 to
+    13 s and cruising again, read with the filter's own error model (sigma 0.3 m): the
+    relative-speed RMSE while it cruises (after 5 s) and from the manoeuvre's start to
+    1 s after its end, and the largest and the last manoeuvre probability."""
+    rng = np.random.default_rng(seed)
+    phi = math.exp(-T / params.measurement_correlation_s)
+    sigma, d, r, b = 0.3, 20.0, 0.0, 0.0
+    filt = LeadFilter(params)
+    cruise, manoeuvre, probs = [], [], []
+    for k in range(250):
+        a_lead = 2.0 if 100 <= k < 130 else 0.0
+        if k:
+            d += T * r + 0.5 * T * T * a_lead
+            r += T * a_lead
+        b = phi * b + rng.normal(0.0, sigma * math.sqrt(1 - phi * phi))
+        filt.update(int(round(k * T * NS)), d + b, sigma * sigma, 0.0)
+        s = filt.state
+        assert s is not None
+        (manoeuvre if 100 <= k < 140 else cruise if k >= 50 else []).append(
+            s.rel_speed_mps - r)
+        probs.append(filt.manoeuvre_probability)
+    def rmse(e: list[float]) -> float:
+        return float(np.sqrt(np.mean(np.square(e))))
+    return rmse(cruise), rmse(manoeuvre), max(probs[100:140]), probs[-1]
+
+
+def test_manoeuvring_model_follows_an_accelerating_lead_without_losing_the_cruise() -> None:
+    """Over 20 seeded leads that accelerate at 2 m/s^2 for 3 s: with the manoeuvring
+    model the relative speed's RMSE over the manoeuvre is well below the single quiet
+    model's, while cruising it stays close to it; the manoeuvre probability rises above
+    0.5 during the manoeuvre and falls back under 0.3 at the end."""
+    single = LeadFilterParams(manoeuvre_accel_std_mps2=0.0)
+    imm = LeadFilterParams(**IMM)
+    one = np.array([_manoeuvre_errors(single, seed) for seed in range(20)])
+    two = np.array([_manoeuvre_errors(imm, seed) for seed in range(20)])
+    assert two[:, 1].mean() < 0.7 * one[:, 1].mean()
+    assert two[:, 0].mean() < 1.3 * one[:, 0].mean()
+    assert np.median(two[:, 2]) > 0.5 and np.median(two[:, 3]) < 0.3
+    assert np.all(one[:, 2:] == 0.0)          # one model: no manoeuvre probability
+
+
+def test_imm_probabilities_stay_a_distribution_through_every_path() -> None:
+    """Outlier rejection, the restart on a much closer reading, beyond-range readings
+    and the drop keep the model probabilities summing to 1 within [0, 1]."""
+    filt = LeadFilter(LeadFilterParams(**IMM))
+    for k in range(20):
+        filt.update(k * NS // 10, 20.0, 0.09, 0.0)
+    filt.update(21 * NS // 10, 40.0, 0.09, 0.0)       # far outlier: rejected
+    assert filt.outliers == 1
+    filt.update(22 * NS // 10, 5.0, 0.09, 0.0)        # much closer: restart
+    assert filt.reinits == 1
+    for k in range(23, 30):
+        filt.update_beyond(k * NS // 10, 25.0, 0.0)
+        mu = filt.model_probabilities
+        assert len(mu) == 2 and sum(mu) == pytest.approx(1.0) and min(mu) >= 0.0
+    pred = filt.predicted(31 * NS // 10, 1.0)
+    assert math.isfinite(pred.gap_m) and pred.p_dd > 0
+    filt.reset()
+    assert filt.full is None and filt.model_probabilities == filt.params.model_prior()

@@ -197,3 +197,23 @@ def register_stress(sub: Any) -> None:
                    help='load, flood: measured window [s]')
     p.add_argument('--camera-hz', type=float, default=100.0, help='load: camera rate')
     p.set_defaults(func=stress_cli)
+
+
+def register_lead_replay(sub: Any) -> None:
+    """Add ``acc lead-replay``."""
+    from acc_bringup.lead_replay import main
+
+    p = sub.add_parser(
+        'lead-replay', help='score the controller\'s lead-state filter on recorded runs',
+        description='Replay the estimates and odometry of recorded runs through the '
+                    'controller\'s lead-state filter with the default settings and any '
+                    '--set overrides (open loop: the recorded trajectory is kept), and print '
+                    'the relative-speed and gap RMSE and the 2-sigma coverage over the '
+                    'frames the filter calls in range, against the truth in the bag, for '
+                    'the recorded /acc/lead and for the replay, per bag and pooled.')
+    p.add_argument('bags', nargs='+', help='bag folders, or folders searched for */bag')
+    p.add_argument('--set', action='append', metavar='KEY=VALUE',
+                   help='a lead-filter setting (repeatable; VALUE is YAML), e.g. '
+                        'manoeuvre_accel_std_mps2=0 measurement_correlation_s=1.0')
+    p.add_argument('--json', type=Path, help='write every score here')
+    p.set_defaults(func=main)

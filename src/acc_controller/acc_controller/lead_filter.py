@@ -66,6 +66,22 @@ covariance with the gap. A track that sees only such readings for
 ``beyond_range_drop_s`` is dropped: the lead has left the range. Without a track a
 beyond-range reading starts none.
 
+A single motion model has to choose between a quiet lead (a small
+``lead_accel_std_mps2``: a steady relative speed, but a lag of seconds when the lead
+brakes or pulls away) and a nervous one. With ``manoeuvre_accel_std_mps2`` set, the
+filter is an interacting multiple model (IMM) of two such filters that differ only in
+their process noise: a quiet one and a manoeuvring one, with a two-state Markov chain
+between them (a quiet lead starts manoeuvring at the rate ``manoeuvre_onset_per_s``, a
+manoeuvre ends at ``manoeuvre_end_per_s``). At each estimate each model starts from the
+mixture of both weighted by how likely each was to turn into it over the interval,
+predicts with its own noise and fuses the estimate; the innovations' likelihoods update
+the models' probabilities, and the filter's state is the moment-matched mixture. The
+outlier gate, the restarts and the beyond-range update act on that mixture as they act
+on the single filter. The horizon's process noise (:func:`horizon_variances`, the MPC's
+chance constraint) stays the quiet model's: the manoeuvring model changes the lead
+state the controller starts from, not how uncertain the lead's future is taken to be.
+``manoeuvre_accel_std_mps2: 0`` is the single quiet filter exactly.
+
 Everything is scalar Python: the 3 x 3 symmetric algebra is written out, which is
 several times faster than NumPy for matrices this small.
 """
@@ -73,6 +89,7 @@ several times faster than NumPy for matrices this small.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -87,7 +104,7 @@ class LeadFilterParams:
 
     lead_accel_std_mps2: float = 1.0
     initial_rel_speed_std_mps: float = 10.0
-    measurement_correlation_s: float = 1.0
+    measurement_correlation_s: float = 0.4
     white_measurement_var_m2: float = 1e-3
     max_measurement_var_m2: float = 1e4
     gate_nis: float = 25.0
@@ -97,6 +114,9 @@ class LeadFilterParams:
     rel_speed_floor_window_s: float = 2.0
     gap_not_above_reading: bool = True
     beyond_range_drop_s: float = 2.0
+    manoeuvre_accel_std_mps2: float = 4.0
+    manoeuvre_onset_per_s: float = 0.1
+    manoeuvre_end_per_s: float = 0.5
 
     def __post_init__(self) -> None:
         """Validate; raise :class:`ParameterError` naming the first bad value."""
@@ -117,6 +137,45 @@ class LeadFilterParams:
             w = getattr(self, name)
             if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
                 raise ParameterError(f'{name} must be >= 0, got {w}')
+        m = self.manoeuvre_accel_std_mps2
+        if not (isinstance(m, (int, float)) and math.isfinite(m)
+                and (m == 0 or m > self.lead_accel_std_mps2)):
+            raise ParameterError(f'manoeuvre_accel_std_mps2 must be 0 (off) or above '
+                                 f'lead_accel_std_mps2 ({self.lead_accel_std_mps2}), got {m}')
+        for name in ('manoeuvre_onset_per_s', 'manoeuvre_end_per_s'):
+            rate = getattr(self, name)
+            if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+                raise ParameterError(f'{name} must be finite and > 0, got {rate}')
+
+    @property
+    def accel_vars(self) -> tuple[float, ...]:
+        """The lead-acceleration variance of each motion model: the quiet one and, where
+        ``manoeuvre_accel_std_mps2`` is set, the manoeuvring one [m^2/s^4]."""
+        quiet = self.lead_accel_std_mps2 ** 2
+        if self.manoeuvre_accel_std_mps2 == 0:
+            return (quiet,)
+        return (quiet, self.manoeuvre_accel_std_mps2 ** 2)
+
+    def model_prior(self) -> tuple[float, ...]:
+        """The models' probabilities at a track's start: the stationary distribution
+        of the switching process (onset / (onset + end) manoeuvring)."""
+        if len(self.accel_vars) == 1:
+            return (1.0,)
+        man = self.manoeuvre_onset_per_s / (self.manoeuvre_onset_per_s
+                                            + self.manoeuvre_end_per_s)
+        return (1.0 - man, man)
+
+    def transition(self, dt_s: float) -> tuple[tuple[float, ...], ...]:
+        """p[i][j], the probability that model i at the start of an interval of
+        ``dt_s`` is model j at its end (the two-state continuous-time Markov chain,
+        exact for any interval)."""
+        if len(self.accel_vars) == 1:
+            return ((1.0,),)
+        total = self.manoeuvre_onset_per_s + self.manoeuvre_end_per_s
+        moved = 1.0 - math.exp(-total * dt_s)
+        to_man = self.manoeuvre_onset_per_s / total * moved
+        to_quiet = self.manoeuvre_end_per_s / total * moved
+        return ((1.0 - to_man, to_man), (to_quiet, 1.0 - to_quiet))
 
 
 FILTER_DOCS: dict[str, str] = {
@@ -147,6 +206,13 @@ FILTER_DOCS: dict[str, str] = {
                                'many consecutive outliers',
     'beyond_range_drop_s': 'drop the track after this long with only beyond-range or '
                            'no-lead estimates (the lead has left the range) [s]',
+    'manoeuvre_accel_std_mps2': 'lead acceleration standard deviation of the second, '
+                                'manoeuvring motion model of the interacting-multiple-model '
+                                'filter (0 = one model, the quiet one) [m/s^2]',
+    'manoeuvre_onset_per_s': 'rate at which a quiet lead starts to manoeuvre (its mean '
+                             'quiet time is the inverse) [1/s]',
+    'manoeuvre_end_per_s': 'rate at which a manoeuvre ends (its mean duration is the '
+                           'inverse) [1/s]',
 }
 
 
@@ -239,8 +305,51 @@ def _joseph(f: _Full, stamp_ns: int, innov: float, k: tuple[float, float, float]
                  q[0][0], q[0][1], q[0][2], q[1][1], q[1][2], q[2][2], f.var_b)
 
 
+def _moments(states: Sequence[_Full], weights: Sequence[float]) -> _Full:
+    """The single Gaussian with the mean and covariance of the mixture sum_i w_i
+    N(x_i, P_i) (weights summing to 1; the states share their stamp and error model):
+    x = sum w_i x_i, P = sum w_i (P_i + (x_i - x)(x_i - x)^T)."""
+    if len(states) == 1:
+        return states[0]
+    means = [(f.d, f.r, f.b) for f in states]
+    covs = [((f.dd, f.dr, f.db), (f.dr, f.rr, f.rb), (f.db, f.rb, f.bb)) for f in states]
+    m = [sum(w * x[i] for x, w in zip(means, weights, strict=True)) for i in range(3)]
+    c = [[sum(w * (p[i][j] + (x[i] - m[i]) * (x[j] - m[j]))
+              for x, p, w in zip(means, covs, weights, strict=True)) for j in range(3)]
+         for i in range(3)]
+    return _Full(states[0].stamp_ns, m[0], m[1], m[2], c[0][0], c[0][1], c[0][2], c[1][1],
+                 c[1][2], c[2][2], states[0].var_b)
+
+
+def _truncate_gap(g: _Full, range_m: float) -> _Full:
+    """``g`` conditioned on a gap above ``range_m``: the gap's marginal truncated
+    (:func:`truncate_below`), the other states moving with it through their covariance,
+    x += K (d+ - d) with K = P[:, d] / P_dd, and P -= K K^T (P_dd - P_dd+)."""
+    mean, var = truncate_below(g.d, g.dd, range_m)
+    if g.dd <= 0.0:
+        return g._replace(d=mean)
+    kr, kb = g.dr / g.dd, g.db / g.dd
+    shift, shrink = mean - g.d, g.dd - var
+    return g._replace(d=mean, r=g.r + kr * shift, b=g.b + kb * shift, dd=var,
+                      dr=g.dr - kr * shrink, db=g.db - kb * shrink,
+                      rr=g.rr - kr * kr * shrink, rb=g.rb - kr * kb * shrink,
+                      bb=g.bb - kb * kb * shrink)
+
+
+def _normalised(weights: Sequence[float], fallback: Sequence[float]) -> tuple[float, ...]:
+    """``weights`` scaled to sum to 1, or ``fallback`` where they cannot be (all zero
+    or not finite: every model found the reading impossible)."""
+    total = sum(weights)
+    if not (math.isfinite(total) and total > 0.0):
+        return tuple(fallback)
+    return tuple(w / total for w in weights)
+
+
 class LeadFilter:
     """The Kalman filter described in the module docstring.
+
+    ``full`` is the filter's state; with a manoeuvring model it is the moment-matched
+    mixture of the models' states (``_models``, probabilities ``model_probabilities``).
 
     Counters: ``updates`` (estimates fused), ``outliers`` (gated), ``reinits`` (restarts
     after repeated outliers), ``late`` (estimates older than the filter's time, which a
@@ -250,6 +359,8 @@ class LeadFilter:
         """Create an empty filter (no state until the first estimate)."""
         self.params = params or LeadFilterParams()
         self.full: _Full | None = None
+        self._models: tuple[_Full, ...] = ()
+        self.model_probabilities: tuple[float, ...] = self.params.model_prior()
         self.last_nis = math.nan
         self.updates = 0
         self.outliers = 0
@@ -267,9 +378,27 @@ class LeadFilter:
         f = self.full
         return None if f is None else LeadState(f.stamp_ns, f.d, f.r, f.dd, f.dr, f.rr)
 
+    @property
+    def manoeuvre_probability(self) -> float:
+        """The probability that the lead manoeuvres (0 with one model) [-]."""
+        return self.model_probabilities[1] if len(self.model_probabilities) > 1 else 0.0
+
+    def _set(self, models: Sequence[_Full], probabilities: Sequence[float]) -> None:
+        """Store the models' states and probabilities, and their mixture as ``full``."""
+        self._models = tuple(models)
+        self.model_probabilities = tuple(probabilities)
+        self.full = _moments(self._models, self.model_probabilities)
+
+    def _set_single(self, state: _Full) -> None:
+        """Every model restarted from one state, with the prior probabilities."""
+        prior = self.params.model_prior()
+        self._set([state] * len(prior), prior)
+
     def reset(self) -> None:
         """Forget the state (counters are kept)."""
         self.full = None
+        self._models = ()
+        self.model_probabilities = self.params.model_prior()
         self._consecutive_outliers = 0
         self._beyond_since_ns = None
 
@@ -277,17 +406,18 @@ class LeadFilter:
         sr = self.params.initial_rel_speed_std_mps
         w = self.params.white_measurement_var_m2
         # z = d + b + v: d = z - b - v, so d and b are perfectly anti-correlated at first
-        self.full = _Full(stamp_ns, mean_m, 0.0, 0.0, var_m2 + w, 0.0, -var_m2, sr * sr, 0.0,
-                          var_m2, var_m2)
+        self._set_single(_Full(stamp_ns, mean_m, 0.0, 0.0, var_m2 + w, 0.0, -var_m2, sr * sr,
+                               0.0, var_m2, var_m2))
         self._consecutive_outliers = 0
         self._excess_m = 0.0
 
-    def _predict(self, f: _Full, stamp_ns: int, ego_accel_mps2: float, var_b_new: float
-                 ) -> _Full:
+    def _predict(self, f: _Full, stamp_ns: int, ego_accel_mps2: float, var_b_new: float,
+                 q: float) -> _Full:
+        """One model's state ``f`` predicted to ``stamp_ns`` with lead-acceleration
+        variance ``q`` and the error process moved to variance ``var_b_new``."""
         t = (stamp_ns - f.stamp_ns) / NS
         if t == 0 and var_b_new == f.var_b:
             return f
-        q = self.params.lead_accel_std_mps2 ** 2
         phi = math.exp(-t / self.params.measurement_correlation_s)
         if var_b_new < f.var_b:
             phi *= math.sqrt(var_b_new / f.var_b)
@@ -302,6 +432,31 @@ class LeadFilter:
             phi * f.rb,
             phi * phi * f.bb + u, var_b_new)
 
+    def _predict_models(self, stamp_ns: int, ego_accel_mps2: float, var_b_new: float
+                        ) -> tuple[list[_Full], tuple[float, ...]]:
+        """The interacting-multiple-model prediction: each model starts from the mixture
+        of the models' states weighted by the chance that it is the one at
+        ``stamp_ns`` (mixing), and is predicted with its own process noise. Returns the
+        predicted states and the models' predicted probabilities. With one model this is
+        the plain Kalman prediction."""
+        qs = self.params.accel_vars
+        if len(qs) == 1:
+            assert self.full is not None
+            return ([self._predict(self.full, stamp_ns, ego_accel_mps2, var_b_new, qs[0])],
+                    (1.0,))
+        t = (stamp_ns - self._models[0].stamp_ns) / NS
+        p = self.params.transition(t)
+        mu = self.model_probabilities
+        n = len(qs)
+        predicted = tuple(sum(p[i][j] * mu[i] for i in range(n)) for j in range(n))
+        out = []
+        for j in range(n):
+            weights = [p[i][j] * mu[i] / predicted[j] if predicted[j] > 0 else mu[i]
+                       for i in range(n)]
+            mixed = _moments(self._models, weights)
+            out.append(self._predict(mixed, stamp_ns, ego_accel_mps2, var_b_new, qs[j]))
+        return out, predicted
+
     def predicted(self, stamp_ns: int, ego_accel_mps2: float) -> LeadState:
         """The (gap, relative speed) state predicted to ``stamp_ns`` (not stored).
 
@@ -313,7 +468,7 @@ class LeadFilter:
             raise InputError('the lead filter has no estimate yet')
         if stamp_ns < f.stamp_ns:
             raise InputError(f'cannot predict {(f.stamp_ns - stamp_ns) / NS:.3f} s backwards')
-        g = self._predict(f, stamp_ns, ego_accel_mps2, f.var_b)
+        g = _moments(*self._predict_models(stamp_ns, ego_accel_mps2, f.var_b))
         return LeadState(stamp_ns, g.d, g.r, g.dd, g.dr, g.rr)
 
     def update(self, stamp_ns: int, mean_m: float, var_m2: float, ego_accel_mps2: float) -> bool:
@@ -336,7 +491,8 @@ class LeadFilter:
             self.late += 1
             return False
         var_m2 = min(var_m2, self.params.max_measurement_var_m2)
-        f = self._predict(self.full, stamp_ns, ego_accel_mps2, var_m2)
+        models, predicted = self._predict_models(stamp_ns, ego_accel_mps2, var_m2)
+        f = _moments(models, predicted)
         w = self.params.white_measurement_var_m2
         innov = mean_m - f.d - f.b
         h_d, h_r, h_b = f.dd + f.db, f.dr + f.rb, f.db + f.bb     # P H^T, H = (1, 0, 1)
@@ -358,10 +514,24 @@ class LeadFilter:
                 self._start(stamp_ns, mean_m, var_m2)
                 return True
             # the prediction stands, with the error model of the estimates it trusts
-            self.full = self._predict(self.full, stamp_ns, ego_accel_mps2, self.full.var_b)
+            self._set(*self._predict_models(stamp_ns, ego_accel_mps2, self.full.var_b))
             return False
         self._consecutive_outliers = 0
-        self.full = _joseph(f, stamp_ns, innov, (h_d / s_var, h_r / s_var, h_b / s_var), w)
+        if len(models) == 1:
+            self._set([_joseph(f, stamp_ns, innov, (h_d / s_var, h_r / s_var, h_b / s_var),
+                               w)], (1.0,))
+        else:
+            updated, likelihood = [], []
+            for g, prob in zip(models, predicted, strict=True):
+                g_innov = mean_m - g.d - g.b
+                gd, gr, gb = g.dd + g.db, g.dr + g.rb, g.db + g.bb
+                g_var = gd + gb + w
+                updated.append(_joseph(g, stamp_ns, g_innov, (gd / g_var, gr / g_var,
+                                                              gb / g_var), w))
+                likelihood.append(prob * math.exp(-0.5 * g_innov * g_innov / g_var)
+                                  / math.sqrt(g_var))
+            self._set(updated, _normalised(likelihood, predicted))
+        assert self.full is not None
         self._excess_m = max(0.0, self.full.d - mean_m)
         self._beyond_since_ns = None
         self.updates += 1
@@ -391,20 +561,13 @@ class LeadFilter:
             self.drops += 1
             self.reset()
             return False
-        g = self._predict(f, stamp_ns, ego_accel_mps2, f.var_b)
-        mean, var = truncate_below(g.d, g.dd, range_m)
-        if g.dd > 0.0:
-            # the other states move with the gap through their covariance: x += K dd with
-            # K = P[:, d] / P_dd, and P -= K K^T (P_dd - P_dd+)
-            kr, kb = g.dr / g.dd, g.db / g.dd
-            shift, shrink = mean - g.d, g.dd - var
-            g = g._replace(d=mean, r=g.r + kr * shift, b=g.b + kb * shift, dd=var,
-                           dr=g.dr - kr * shrink, db=g.db - kb * shrink,
-                           rr=g.rr - kr * kr * shrink, rb=g.rb - kr * kb * shrink,
-                           bb=g.bb - kb * kb * shrink)
-        else:
-            g = g._replace(d=mean)
-        self.full = g
+        models, predicted = self._predict_models(stamp_ns, ego_accel_mps2, f.var_b)
+        # each model's chance of a gap above the range weighs it (its likelihood)
+        above = [prob * (0.5 * math.erfc((range_m - g.d) / math.sqrt(2.0 * g.dd))
+                         if g.dd > 0.0 else float(g.d > range_m))
+                 for g, prob in zip(models, predicted, strict=True)]
+        probabilities = (1.0,) if len(models) == 1 else _normalised(above, predicted)
+        self._set([_truncate_gap(g, range_m) for g in models], probabilities)
         self._excess_m = 0.0
         self.beyond_updates += 1
         return True
@@ -413,8 +576,8 @@ class LeadFilter:
                                f: _Full) -> None:
         sr2 = self.params.initial_rel_speed_std_mps ** 2
         w = self.params.white_measurement_var_m2
-        self.full = _Full(stamp_ns, mean_m, f.r, 0.0, var_m2 + w, 0.0, -var_m2, f.rr + sr2,
-                          0.0, var_m2, var_m2)
+        self._set_single(_Full(stamp_ns, mean_m, f.r, 0.0, var_m2 + w, 0.0, -var_m2,
+                               f.rr + sr2, 0.0, var_m2, var_m2))
         self._consecutive_outliers = 0
         self._excess_m = 0.0
 

@@ -41,7 +41,7 @@ controller_node:
     # lead-state filter (prediction: filter, the safe profile)
     lead_accel_std_mps2: 1.0    # lead acceleration std: process noise of filter and horizon
     initial_rel_speed_std_mps: 10.0
-    measurement_correlation_s: 1.0   # the ensemble's error is a Gauss-Markov state
+    measurement_correlation_s: 0.4   # the ensemble's error is a Gauss-Markov state (measured 0.2-0.45 s)
     white_measurement_var_m2: 0.001
     gate_nis: 25.0              # outlier gate on the normalised innovation squared
     reinit_after_rejections: 3
@@ -50,6 +50,9 @@ controller_node:
     rel_speed_floor_window_s: 2.0   # planned relative-speed variance >= sigma^2 / (2 s)^2
     gap_not_above_reading: true # never plan from a gap above the newest fused estimate
     beyond_range_drop_s: 2.0    # drop a track after this long with only beyond-range readings
+    manoeuvre_accel_std_mps2: 4.0   # IMM: the manoeuvring model's lead accel std (0 = one quiet model)
+    manoeuvre_onset_per_s: 0.1  # a quiet lead starts manoeuvring at this rate (mean 10 s quiet)
+    manoeuvre_end_per_s: 0.5    # a manoeuvre ends at this rate (mean 2 s)
     # profile idm (the Intelligent Driver Model baseline; s0 is stop_distance_m)
     idm_accel_mps2: 1.5
     idm_decel_mps2: 2.0

@@ -1,0 +1,117 @@
+"""acc lead-replay: the recorded estimates replayed through the controller's filter give
+back the recorded /acc/lead with the run's settings, and other settings score apart."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acc_bringup.engine import run_in_process
+from acc_bringup.errors import RunError
+from acc_bringup.lead_replay import (
+    find_bags,
+    pooled,
+    replay_lead,
+    score_bag,
+    supervisor_params_of,
+)
+from acc_bringup.report import read_series
+from acc_controller.lead_filter import LeadFilterParams
+from acc_msgs_py import contract, convert
+from acc_msgs_py.bag import read_messages
+from acc_perception.inference import ModelRange, PairEstimate
+from acc_sim.scenario import scenario_from_dict
+
+
+class _NoisyPerception:
+    """The truth plus a Gauss-Markov error (sigma 0.3 m, 0.3 s), no images: a stand-in
+    for the ensemble whose errors are correlated from frame to frame."""
+
+    names = ('noisy_truth',)
+    needs_images = False
+    range = ModelRange(1.0, 25.0, 75.0, True)
+    path = 'truth with correlated noise'
+
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.error = 0.0
+
+    def __call__(self, frame: object) -> PairEstimate:
+        phi = math.exp(-0.1 / 0.3)
+        self.error = phi * self.error + self.rng.normal(0.0, 0.3 * math.sqrt(1 - phi * phi))
+        mean = float(frame.headway_m) + self.error       # type: ignore[attr-defined]
+        return PairEstimate(mean, 0.09, 0.09, 0.0, (mean,), (0.09,), 0.0)
+
+
+@pytest.fixture(scope='module')
+def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 20 s run behind a lead that accelerates at 2 m/s^2 from 10 s, recorded with the
+    default filter."""
+    scenario = scenario_from_dict({
+        'name': 'replay', 'duration_s': 20.0, 'set_speed_mps': 20.0,
+        'initial_headway_m': 20.0, 'initial_relative_speed_mps': -2.0,
+        'lead': {'profile': 'step', 'speed_mps': 15.0, 'speed_after_mps': 21.0,
+                 'step_time_s': 10.0, 'accel_mps2': 2.0}})
+    out = tmp_path_factory.mktemp('lead_replay') / 'run' / 'bag'
+    run_in_process(scenario, out, perception=_NoisyPerception(5), record_images=False)
+    return out
+
+
+def _recorded(bag: Path) -> list[convert.LeadEstimate]:
+    return [convert.lead_from_msg(m) for _t, _s, m in read_messages(bag, [
+        contract.LEAD_STATE.name])]
+
+
+def test_replay_with_the_runs_settings_gives_back_the_recorded_lead_states(bag: Path) -> None:
+    """Every replayed /acc/lead equals the recorded one (stamp, status, values to 1e-12);
+    the replay reads the range from the bag's controller diagnostics."""
+    sup = supervisor_params_of(read_series(bag))
+    assert (sup.lead_range_max_m, sup.no_lead_min_m) == (25.0, 75.0)
+    got, want = replay_lead(bag, LeadFilterParams(), sup), _recorded(bag)
+    assert len(got) == len(want) == 200
+    assert [(g.stamp_ns, g.status) for g in got] == [(w.stamp_ns, w.status) for w in want]
+    np.testing.assert_allclose(
+        [(g.gap_m, g.gap_var_m2, g.rel_speed_mps, g.rel_speed_var_m2s2) for g in got],
+        [(w.gap_m, w.gap_var_m2, w.rel_speed_mps, w.rel_speed_var_m2s2) for w in want],
+        atol=1e-12, rtol=0)
+
+
+def test_other_settings_score_apart_and_pool(bag: Path) -> None:
+    """The single quiet model with the old 1 s correlation follows the accelerating lead
+    worse than the default filter on the same estimates; the pooled score of one bag is
+    that bag's score."""
+    recorded, default = score_bag(bag, LeadFilterParams())
+    assert recorded == default
+    _, single = score_bag(bag, LeadFilterParams(manoeuvre_accel_std_mps2=0.0,
+                                                measurement_correlation_s=1.0))
+    assert single['in_range_count'] == default['in_range_count'] > 100
+    assert default['rel_speed_rmse_in_range_mps'] < single['rel_speed_rmse_in_range_mps']
+    one = pooled([default])
+    assert one['rel_speed_rmse_in_range_mps'] == pytest.approx(
+        default['rel_speed_rmse_in_range_mps'])
+    assert pooled([]) == {'in_range_count': 0}
+
+
+def test_command_line_writes_the_scores_and_names_bad_input(bag: Path, tmp_path: Path) -> None:
+    """acc lead-replay on a folder finds its bag, writes the JSON; an unknown key and a
+    folder without a bag exit with status 2 and a named error."""
+    out = tmp_path / 'scores.json'
+    acc = [sys.executable, '-m', 'acc_bringup.cli', 'lead-replay']
+    proc = subprocess.run([*acc, str(bag.parent), '--set', 'manoeuvre_accel_std_mps2=0',
+                           '--json', str(out)], capture_output=True, text=True, timeout=300,
+                          check=False)
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(out.read_text())
+    assert data['filter']['manoeuvre_accel_std_mps2'] == 0
+    assert len(data['bags']) == 1 and data['pooled']['replayed']['in_range_count'] > 100
+    bad = subprocess.run([*acc, str(bag), '--set', 'nonsense=1'], capture_output=True,
+                         text=True, timeout=300, check=False)
+    assert bad.returncode == 2 and 'RunError' in bad.stderr
+    with pytest.raises(RunError, match='no bag'):
+        find_bags([tmp_path])
