@@ -36,7 +36,8 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     assert m['torch_threads'] >= 1 and 'torch' in m['libraries']
     s = results['sections']
     assert not [k for k, v in s.items() if 'error' in v]
-    assert {'tick_safe', 'tick_paper', 'osqp_update_solve', 'cvxpy_rebuild',
+    assert {'tick_safe', 'tick_safe_with_update', 'filter_update_safe', 'tick_safe_single_model',
+            'tick_paper', 'osqp_update_solve', 'cvxpy_rebuild',
             'cvxpy_dpp', 'pydrake'} <= set(s['mpc'])
     for model in ('compact_censored', 'compact', 'long_range'):
         paths = s['inference'][model]['pairs_per_s']

@@ -476,3 +476,27 @@ def test_imm_probabilities_stay_a_distribution_through_every_path() -> None:
     assert math.isfinite(pred.gap_m) and pred.p_dd > 0
     filt.reset()
     assert filt.full is None and filt.model_probabilities == filt.params.model_prior()
+
+
+def test_imm_prediction_is_the_mixture_of_the_models_predictions() -> None:
+    """``predicted`` takes the short way, the combined state predicted with the expected
+    process noise sum_j c_j q_j; it equals the long way (mixing, predicting each model
+    with its own noise, combining) to 1e-12, at several horizons and ego accelerations."""
+    from acc_controller.lead_filter import _moments
+
+    filt = LeadFilter(LeadFilterParams(**IMM))
+    rng = np.random.default_rng(11)
+    d, r = 18.0, 0.0
+    for k in range(60):
+        r += T * (2.0 if 20 <= k < 40 else 0.0)
+        d += T * r
+        filt.update(int(round(k * T * NS)), d + rng.normal(0.0, 0.3), 0.09, 0.0)
+    f = filt.full
+    assert f is not None and 0.0 < filt.manoeuvre_probability < 1.0
+    for ahead_s, accel in ((0.05, 0.0), (0.5, -2.0), (3.0, 1.0)):
+        stamp = f.stamp_ns + int(ahead_s * NS)
+        long = _moments(*filt._predict_models(stamp, accel, f.var_b))
+        short = filt.predicted(stamp, accel)
+        np.testing.assert_allclose(
+            [short.gap_m, short.rel_speed_mps, short.p_dd, short.p_dr, short.p_rr],
+            [long.d, long.r, long.dd, long.dr, long.rr], rtol=1e-12, atol=1e-12)

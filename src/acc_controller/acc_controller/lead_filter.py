@@ -306,19 +306,31 @@ def _joseph(f: _Full, stamp_ns: int, innov: float, k: tuple[float, float, float]
 
 
 def _moments(states: Sequence[_Full], weights: Sequence[float]) -> _Full:
-    """The single Gaussian with the mean and covariance of the mixture sum_i w_i
-    N(x_i, P_i) (weights summing to 1; the states share their stamp and error model):
-    x = sum w_i x_i, P = sum w_i (P_i + (x_i - x)(x_i - x)^T)."""
+    """The single Gaussian with the mean and covariance of the mixture of one or two
+    states (weights summing to 1; the states share their stamp and error model):
+    x = sum w_i x_i, P = sum w_i (P_i + (x_i - x)(x_i - x)^T), written out for two.
+
+    Raises:
+        ValueError: for more than two states (the filter has at most two models).
+    """
     if len(states) == 1:
         return states[0]
-    means = [(f.d, f.r, f.b) for f in states]
-    covs = [((f.dd, f.dr, f.db), (f.dr, f.rr, f.rb), (f.db, f.rb, f.bb)) for f in states]
-    m = [sum(w * x[i] for x, w in zip(means, weights, strict=True)) for i in range(3)]
-    c = [[sum(w * (p[i][j] + (x[i] - m[i]) * (x[j] - m[j]))
-              for x, p, w in zip(means, covs, weights, strict=True)) for j in range(3)]
-         for i in range(3)]
-    return _Full(states[0].stamp_ns, m[0], m[1], m[2], c[0][0], c[0][1], c[0][2], c[1][1],
-                 c[1][2], c[2][2], states[0].var_b)
+    if len(states) != 2:
+        raise ValueError(f'mixture of {len(states)} states: the filter has one or two')
+    f, g = states
+    wf, wg = weights
+    d = wf * f.d + wg * g.d
+    r = wf * f.r + wg * g.r
+    b = wf * f.b + wg * g.b
+    fd, fr, fb = f.d - d, f.r - r, f.b - b
+    gd, gr, gb = g.d - d, g.r - r, g.b - b
+    return _Full(f.stamp_ns, d, r, b,
+                 wf * (f.dd + fd * fd) + wg * (g.dd + gd * gd),
+                 wf * (f.dr + fd * fr) + wg * (g.dr + gd * gr),
+                 wf * (f.db + fd * fb) + wg * (g.db + gd * gb),
+                 wf * (f.rr + fr * fr) + wg * (g.rr + gr * gr),
+                 wf * (f.rb + fr * fb) + wg * (g.rb + gr * gb),
+                 wf * (f.bb + fb * fb) + wg * (g.bb + gb * gb), f.var_b)
 
 
 def _truncate_gap(g: _Full, range_m: float) -> _Full:
@@ -432,6 +444,28 @@ class LeadFilter:
             phi * f.rb,
             phi * phi * f.bb + u, var_b_new)
 
+    def _predicted_probabilities(self, dt_s: float) -> tuple[float, ...]:
+        """The models' probabilities ``dt_s`` after the last estimate, before fusing
+        one: c_j = sum_i p_ij mu_i."""
+        mu = self.model_probabilities
+        if len(mu) == 1:
+            return mu
+        p = self.params.transition(dt_s)
+        return (p[0][0] * mu[0] + p[1][0] * mu[1], p[0][1] * mu[0] + p[1][1] * mu[1])
+
+    def _predict_combined(self, stamp_ns: int, ego_accel_mps2: float, var_b_new: float
+                          ) -> _Full:
+        """The moment-matched mixture of the models' predictions, computed as one
+        prediction: the models share the transition and differ only in the process noise,
+        which is linear in the acceleration variance, so mixing, predicting and combining
+        equals predicting the combined state with the expected variance sum_j c_j q_j
+        (exact; :meth:`_predict_models` is needed only to fuse an estimate)."""
+        assert self.full is not None
+        f = self.full
+        c = self._predicted_probabilities((stamp_ns - f.stamp_ns) / NS)
+        q = sum(cj * qj for cj, qj in zip(c, self.params.accel_vars, strict=True))
+        return self._predict(f, stamp_ns, ego_accel_mps2, var_b_new, q)
+
     def _predict_models(self, stamp_ns: int, ego_accel_mps2: float, var_b_new: float
                         ) -> tuple[list[_Full], tuple[float, ...]]:
         """The interacting-multiple-model prediction: each model starts from the mixture
@@ -447,13 +481,12 @@ class LeadFilter:
         t = (stamp_ns - self._models[0].stamp_ns) / NS
         p = self.params.transition(t)
         mu = self.model_probabilities
-        n = len(qs)
-        predicted = tuple(sum(p[i][j] * mu[i] for i in range(n)) for j in range(n))
+        predicted = self._predicted_probabilities(t)
         out = []
-        for j in range(n):
-            weights = [p[i][j] * mu[i] / predicted[j] if predicted[j] > 0 else mu[i]
-                       for i in range(n)]
-            mixed = _moments(self._models, weights)
+        for j in range(2):
+            # the chance that model 0 was the one, given model j now
+            w0 = p[0][j] * mu[0] / predicted[j] if predicted[j] > 0 else mu[0]
+            mixed = _moments(self._models, (w0, 1.0 - w0))
             out.append(self._predict(mixed, stamp_ns, ego_accel_mps2, var_b_new, qs[j]))
         return out, predicted
 
@@ -468,7 +501,7 @@ class LeadFilter:
             raise InputError('the lead filter has no estimate yet')
         if stamp_ns < f.stamp_ns:
             raise InputError(f'cannot predict {(f.stamp_ns - stamp_ns) / NS:.3f} s backwards')
-        g = _moments(*self._predict_models(stamp_ns, ego_accel_mps2, f.var_b))
+        g = self._predict_combined(stamp_ns, ego_accel_mps2, f.var_b)
         return LeadState(stamp_ns, g.d, g.r, g.dd, g.dr, g.rr)
 
     def update(self, stamp_ns: int, mean_m: float, var_m2: float, ego_accel_mps2: float) -> bool:

@@ -7,6 +7,8 @@ from typing import Any
 
 MODELS = ('paper', 'compact_censored', 'compact', 'long_range')
 MPC_ROWS = ('osqp_update_solve', 'osqp_full_step', 'tick_safe', 'tick_safe_private_osqp',
+            'tick_safe_with_update', 'filter_update_safe', 'tick_safe_single_model',
+            'tick_safe_with_update_single_model', 'filter_update_safe_single_model',
             'tick_paper', 'tick_paper_private_osqp', 'cvxpy_rebuild', 'cvxpy_dpp', 'pydrake')
 PATHS = ('fp32_eager', 'fp32_frozen', 'bf16_frozen', 'bf16_eager', 'fp32_ensemble_eager',
          'int8_eager')
@@ -29,8 +31,11 @@ def _mpc(r: dict[str, Any]) -> list[str]:
     base = r['osqp_update_solve']['median_us']
     out = [f'{r["states"]} random states, the slow baselines on the first '
            f'{r["baseline_states"]}; `tick_*`: whole control ticks of each profile on '
-           f'{r["tick_cases"]} closed-loop cases (`*_private_osqp`: osqp\'s private compiled '
-           'object, a baseline the package does not use).', '',
+           f'{r["tick_cases"]} closed-loop cases, the estimates fused as they arrive, as '
+           'in the node (`filter_update_safe`: one estimate\'s fusion; `tick_safe_with_update`: '
+           'a tick plus the fusion before it; `*_private_osqp`: osqp\'s private compiled '
+           'object, a baseline the package does not use; `*_single_model`: the previous '
+           'release\'s one-model filter, the baseline of the interacting multiple model).', '',
            '| MPC | median [us] | p99 [us] | median vs OSQP update+solve |', '|---|---|---|---|']
     for k in MPC_ROWS:
         v = r.get(k)
@@ -180,10 +185,13 @@ def targets(results: dict[str, Any]) -> list[tuple[str, str, str]]:
         rows.append(('DDS + nodes above inference: <= 2 ms median, <= 5 ms p99 '
                      '(image -> command)', f'{dds["median"]:.2f} / {dds["p99"]:.2f} ms',
                      'met' if ok else '**missed**'))
-    tick = s.get('mpc', {}).get('tick_safe', {})
+    mpc = s.get('mpc', {})
+    tick = mpc.get('tick_safe_with_update', mpc.get('tick_safe', {}))
     if 'median_us' in tick:
-        rows.append(('`safe` MPC tick: <= 100 us median', f'{tick["median_us"]:.1f} us',
-                     'met' if tick['median_us'] <= 100 else '**missed**'))
+        rows.append(('`safe` MPC tick (filter update + both solves): <= 100 us median, '
+                     '<= 300 us p99', f'{tick["median_us"]:.1f} / {tick["p99_us"]:.1f} us',
+                     'met' if tick['median_us'] <= 100 and tick['p99_us'] <= 300
+                     else '**missed**'))
     return rows
 
 

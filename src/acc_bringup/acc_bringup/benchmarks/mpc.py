@@ -4,9 +4,15 @@ against other formulations of the same QP.
 Whole control ticks of both profiles in the same run (``tick_safe``, ``tick_paper``):
 ``Supervisor.tick`` on closed-loop car following (the batch's synthetic lead traces, the
 plant without rendering, estimates = truth plus an AR(1) error of 0.3 m), timed per
-tick. A ``safe`` tick is the filter fusing the estimates since the last tick, the
-prediction to the command's time, the closed-form least slack and the QP; a ``paper``
-tick the history selection and the QP.
+tick. The inputs reach the supervisor as they reach the node: each frame's estimate and
+odometry, then ``fuse_ready`` (the node calls it in its message callbacks, so the
+filter fuses every estimate as it arrives, timed per estimate as ``filter_update_safe``).
+A ``safe`` tick is then the prediction to the command's time, the closed-form least
+slack and the QP; a ``paper`` tick the history selection and the QP.
+``tick_safe_with_update`` is each tick plus the fusion of the estimate just before it:
+the issue's "filter update + both solves". ``*_single_model``: the same with the
+previous release's filter (one quiet motion model, the error's 1 s correlation), the
+baseline of the interacting multiple model.
 
 Baselines in the same run, on the same random states: rebuilding the QP with cvxpy every
 step (Clarabel), a parametrized (DPP) cvxpy problem (Clarabel), and pydrake's
@@ -184,21 +190,28 @@ class _PrivateOsqp:
 
 
 def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
-                      private_osqp: bool = False) -> dict[str, float]:
-    """Time ``Supervisor.tick`` of ``profile`` on closed-loop car following
-    (``private_osqp``: the baseline with osqp's private compiled object)."""
+                      private_osqp: bool = False, single_model: bool = False
+                      ) -> dict[str, dict[str, float]]:
+    """Time ``Supervisor.tick`` of ``profile`` on closed-loop car following, and each
+    estimate's fusion (``private_osqp``: the baseline with osqp's private compiled object;
+    ``single_model``: the previous release's filter). Returns the ``tick``, ``update``
+    and ``tick_with_update`` statistics."""
     from acc_bringup.batch import generated_scenarios
+    from acc_controller.lead_filter import LeadFilterParams
     from acc_controller.profiles import profile_params
     from acc_controller.supervisor import Supervisor, SupervisorParams
     from acc_sim.simcore import SimCore
 
     rng = np.random.default_rng(seed)
     scenarios, _ = generated_scenarios(cases, source='synthetic', seed=seed, duration_s=30.0)
-    times, fallbacks = [], 0
+    times, updates, with_update, fallbacks = [], [], [], 0
+    filter_params = (LeadFilterParams(manoeuvre_accel_std_mps2=0.0,
+                                      measurement_correlation_s=1.0)
+                     if single_model else LeadFilterParams())
     for sc in scenarios:
         core = SimCore(sc, None, render=False)
         sup = Supervisor(profile_params(profile),
-                         SupervisorParams(set_speed_mps=sc.set_speed_mps))
+                         SupervisorParams(set_speed_mps=sc.set_speed_mps), filter_params)
         if private_osqp:
             planner = cast(Any, sup.mpc)
             planner._solver = _PrivateOsqp(planner._solver)
@@ -209,16 +222,21 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
             # an estimate is never below 0 (perception's input contract)
             sup.add_estimate(f.stamp_ns, max(f.headway_m + err, 0.05), 0.09)
             sup.set_speed(f.stamp_ns, f.ego.speed_mps)
+            t0 = time.perf_counter()
+            fused = sup.fuse_ready()
+            update_us = (time.perf_counter() - t0) * 1e6
+            if fused:
+                updates.append(update_us)
             if f.is_control_tick:
                 t0 = time.perf_counter()
                 r = sup.tick(f.stamp_ns)
                 times.append((time.perf_counter() - t0) * 1e6)
+                with_update.append(times[-1] + update_us)
                 fallbacks += r.status.fallback
                 core.set_command(r.accel_mps2)
             core.advance()
-    out = stats(times)
-    out['fallback_ticks'] = fallbacks
-    return out
+    tick: dict[str, float] = {**stats(times), 'fallback_ticks': fallbacks}
+    return {'tick': tick, 'update': stats(updates), 'tick_with_update': stats(with_update)}
 
 
 def run(quick: bool = False) -> dict[str, Any]:
@@ -232,9 +250,17 @@ def run(quick: bool = False) -> dict[str, Any]:
                                'tick_cases': n_cases,
                                'osqp_update_solve': ours, 'osqp_full_step': ours_total}
     for profile in ('safe', 'paper'):
-        results[f'tick_{profile}'] = closed_loop_ticks(profile, n_cases)
+        timed = closed_loop_ticks(profile, n_cases)
+        results[f'tick_{profile}'] = timed['tick']
         results[f'tick_{profile}_private_osqp'] = closed_loop_ticks(
-            profile, n_cases, private_osqp=True)
+            profile, n_cases, private_osqp=True)['tick']
+        if profile == 'safe':
+            single = closed_loop_ticks(profile, n_cases, single_model=True)
+            results.update(tick_safe_with_update=timed['tick_with_update'],
+                           filter_update_safe=timed['update'],
+                           tick_safe_single_model=single['tick'],
+                           tick_safe_with_update_single_model=single['tick_with_update'],
+                           filter_update_safe_single_model=single['update'])
     reference = np.array(tight_reference(base, mpc))
     agree: dict[str, float] = {
         'osqp': float(np.max(np.abs(np.array(ours_first[:len(base)]) - reference)))}
