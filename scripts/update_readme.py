@@ -7,7 +7,8 @@ Blocks: <!-- perception:start/end --> from results/perception/metrics.json,
 <!-- long_range:start/end --> from results/perception_long_range/metrics.json,
 <!-- cases:start/end --> from results/RESULTS.md, <!-- batch:start/end --> from
 results/batch_*/results.json and results.md, <!-- bench:start/end --> from
-results/bench/bench.json (``acc bench``).
+results/bench/bench.json (``acc bench``), <!-- bench_avx2:start/end --> from
+results/bench/bench_avx2.json (the same on an AVX2-only CPU).
 """
 
 from __future__ import annotations
@@ -85,23 +86,33 @@ def long_range_block() -> str:
     return '\n'.join(_model_rows(m))
 
 
-def bench_block() -> str:
-    """The targets, MPC and inference tables of ``make bench``'s results (the whole page
-    is docs/benchmarks.md)."""
+def _bench(result: str, page: str, command: str) -> str:
+    """The targets, MPC and inference tables of one ``acc bench`` result file (the whole
+    page is ``page``)."""
     from acc_bringup.benchmarks.markdown import section, targets_table
 
-    r = json.loads((ROOT / 'results/bench/bench.json').read_text())
+    r = json.loads((ROOT / result).read_text())
     m = r['machine']
     isa = ', '.join(k for k, v in m['isa'].items() if v) or 'no AVX2'
-    out = [f'Measured by `make bench` (`acc bench`, {r["started"]}) on {m["cpu"]} ({isa}), '
+    out = [f'Measured by `{command}` ({r["started"]}) on {m["cpu"]} ({isa}), '
            f'{m["cores"]} cores, {m["torch_threads"]} torch threads; every section, the '
-           'machine and the library versions: [docs/benchmarks.md](docs/benchmarks.md), '
-           'JSON: `results/bench/bench.json`.', '']
+           f'machine and the library versions: [{page}]({page}), JSON: `{result}`.', '']
     out += targets_table(r)
     for name in ('mpc', 'inference'):
         if name in r['sections']:
             out += section(name, r['sections'][name])
     return '\n'.join(out).rstrip()
+
+
+def bench_block() -> str:
+    """``make bench``'s results (docs/benchmarks.md)."""
+    return _bench('results/bench/bench.json', 'docs/benchmarks.md', 'make bench')
+
+
+def bench_avx2_block() -> str:
+    """The same benchmark on an AVX2-only CPU (docs/benchmarks_avx2.md)."""
+    return _bench('results/bench/bench_avx2.json', 'docs/benchmarks_avx2.md',
+                  'acc bench --out results/bench/bench_avx2.json --docs docs/benchmarks_avx2.md')
 
 
 def cases_block() -> str:
@@ -137,7 +148,7 @@ def main() -> int:
     text = (ROOT / 'README.md').read_text()
     blocks = {'perception': perception_block, 'censored': censored_block,
               'long_range': long_range_block,
-              'bench': bench_block,
+              'bench': bench_block, 'bench_avx2': bench_avx2_block,
               'cases': cases_block, 'batch': batch_block}
     for name, fn in blocks.items():
         try:

@@ -35,7 +35,7 @@ class _NoisyPerception:
 
     names = ('noisy_truth',)
     needs_images = False
-    range = ModelRange(1.0, 25.0, 75.0, True)
+    range = ModelRange(1.0, 25.0, 60.0, True)     # no-lead distance not 3 R: read, not assumed
     path = 'truth with correlated noise'
 
     def __init__(self, seed: int) -> None:
@@ -70,9 +70,15 @@ def _recorded(bag: Path) -> list[convert.LeadEstimate]:
 
 def test_replay_with_the_runs_settings_gives_back_the_recorded_lead_states(bag: Path) -> None:
     """Every replayed /acc/lead equals the recorded one (stamp, status, values to 1e-12);
-    the replay reads the range from the bag's controller diagnostics."""
-    sup = supervisor_params_of(read_series(bag))
-    assert (sup.lead_range_max_m, sup.no_lead_min_m) == (25.0, 75.0)
+    the replay reads the range and the no-lead distance from the bag's controller
+    diagnostics."""
+    series = read_series(bag)
+    sup = supervisor_params_of(series)
+    assert (sup.lead_range_max_m, sup.no_lead_min_m) == (25.0, 60.0)
+    # the controller's diagnostics carry the manoeuvre probability of the filter
+    probs = [float(d['filter_manoeuvre_probability'])
+             for d in series.diagnostics[contract.DIAG_CONTROLLER]]
+    assert len(probs) == 40 and all(0.0 <= x <= 1.0 for x in probs) and max(probs) > 0.5
     got, want = replay_lead(bag, LeadFilterParams(), sup), _recorded(bag)
     assert len(got) == len(want) == 200
     assert [(g.stamp_ns, g.status) for g in got] == [(w.stamp_ns, w.status) for w in want]
@@ -96,6 +102,9 @@ def test_other_settings_score_apart_and_pool(bag: Path) -> None:
     assert one['rel_speed_rmse_in_range_mps'] == pytest.approx(
         default['rel_speed_rmse_in_range_mps'])
     assert pooled([]) == {'in_range_count': 0}
+    # without the first 5 s (the filter acquiring the lead) fewer frames are scored
+    _, late = score_bag(bag, LeadFilterParams(), start_s=5.0)
+    assert 0 < late['in_range_count'] <= default['in_range_count'] - 49
 
 
 def test_command_line_writes_the_scores_and_names_bad_input(bag: Path, tmp_path: Path) -> None:
@@ -104,11 +113,11 @@ def test_command_line_writes_the_scores_and_names_bad_input(bag: Path, tmp_path:
     out = tmp_path / 'scores.json'
     acc = [sys.executable, '-m', 'acc_bringup.cli', 'lead-replay']
     proc = subprocess.run([*acc, str(bag.parent), '--set', 'manoeuvre_accel_std_mps2=0',
-                           '--json', str(out)], capture_output=True, text=True, timeout=300,
-                          check=False)
+                           '--skip-first', '2', '--json', str(out)], capture_output=True,
+                          text=True, timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr
     data = json.loads(out.read_text())
-    assert data['filter']['manoeuvre_accel_std_mps2'] == 0
+    assert data['filter']['manoeuvre_accel_std_mps2'] == 0 and data['skip_first_s'] == 2
     assert len(data['bags']) == 1 and data['pooled']['replayed']['in_range_count'] > 100
     bad = subprocess.run([*acc, str(bag), '--set', 'nonsense=1'], capture_output=True,
                          text=True, timeout=300, check=False)

@@ -215,5 +215,7 @@ def register_lead_replay(sub: Any) -> None:
     p.add_argument('--set', action='append', metavar='KEY=VALUE',
                    help='a lead-filter setting (repeatable; VALUE is YAML), e.g. '
                         'manoeuvre_accel_std_mps2=0 measurement_correlation_s=1.0')
+    p.add_argument('--skip-first', type=float, default=0.0, metavar='SECONDS',
+                   help='score only the states from this scenario time on (0: all)')
     p.add_argument('--json', type=Path, help='write every score here')
     p.set_defaults(func=main)

@@ -111,15 +111,25 @@ def with_lead_states(series: RunSeries, states: list[convert.LeadEstimate],
                    lead_est_in_range=[s.in_range for s in states])
 
 
+def lead_states_from(series: RunSeries, start_s: float) -> RunSeries:
+    """``series`` with only the ``/acc/lead`` states at or after ``start_s`` (scenario
+    time): a score without the filter's first seconds, while it acquires the lead."""
+    keep = [i for i, t in enumerate(series.lead_est_t) if t >= start_s]
+    return replace(series, **{name: [getattr(series, name)[i] for i in keep] for name in (
+        'lead_est_t', 'lead_est_gap', 'lead_est_gap_var', 'lead_est_rel',
+        'lead_est_rel_var', 'lead_est_in_range')})
+
+
 def _first_truth_ns(bag: Path | str) -> int:
     for _topic, _log_ns, msg in read_messages(bag, [contract.GT_HEADWAY.name]):
         return int(convert.stamp_to_ns(msg.header.stamp))
     raise RunError(f'{bag}: no ground truth ({contract.GT_HEADWAY.name}) to score against')
 
 
-def score_bag(bag: Path | str, filter_params: LeadFilterParams
+def score_bag(bag: Path | str, filter_params: LeadFilterParams, start_s: float = 0.0
               ) -> tuple[LeadStateMetrics, LeadStateMetrics]:
-    """(the recorded ``/acc/lead``'s metrics, the replay's with ``filter_params``).
+    """(the recorded ``/acc/lead``'s metrics, the replay's with ``filter_params``), over
+    the states from ``start_s`` of scenario time on.
 
     Raises:
         RunError: for a bag without controller diagnostics or ground truth.
@@ -130,8 +140,9 @@ def score_bag(bag: Path | str, filter_params: LeadFilterParams
                        time_headway_s=rp.time_headway_s)
     states = replay_lead(bag, filter_params, supervisor_params_of(series))
     replayed = with_lead_states(series, states, _first_truth_ns(bag))
-    return (lead_state_metrics(series, fm, rp.trained_range_m[1]),
-            lead_state_metrics(replayed, fm, rp.trained_range_m[1]))
+    return (lead_state_metrics(lead_states_from(series, start_s), fm, rp.trained_range_m[1]),
+            lead_state_metrics(lead_states_from(replayed, start_s), fm,
+                               rp.trained_range_m[1]))
 
 
 def pooled(scores: list[LeadStateMetrics]) -> dict[str, float]:
@@ -195,7 +206,7 @@ def main(args: argparse.Namespace) -> int:
     recorded: list[LeadStateMetrics] = []
     replayed: list[LeadStateMetrics] = []
     for bag in bags:
-        rec, rep = score_bag(bag, params)
+        rec, rep = score_bag(bag, params, args.skip_first)
         recorded.append(rec)
         replayed.append(rep)
         rows.append({'bag': str(bag), 'recorded': rec, 'replayed': rep})
@@ -203,7 +214,8 @@ def main(args: argparse.Namespace) -> int:
               f'RMSE recorded {rec.get("rel_speed_rmse_in_range_mps", math.nan):.3f}, '
               f'replayed {rep.get("rel_speed_rmse_in_range_mps", math.nan):.3f} m/s')
     pools = {'recorded': pooled(recorded), 'replayed': pooled(replayed)}
-    out = {'filter': asdict(params), 'bags': rows, 'pooled': pools}
+    out = {'filter': asdict(params), 'skip_first_s': args.skip_first, 'bags': rows,
+           'pooled': pools}
     for what, p in pools.items():
         if p['in_range_count']:
             print(f'pooled, {what}: relative-speed RMSE {p["rel_speed_rmse_in_range_mps"]:.3f}'

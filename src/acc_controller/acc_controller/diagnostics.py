@@ -42,10 +42,12 @@ def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rej
             values.update(filter_updates=filt.updates, filter_outliers=filt.outliers,
                           filter_reinits=filt.reinits, late_estimates=filt.late,
                           filter_beyond_range_updates=filt.beyond_updates,
-                          filter_track_drops=filt.drops)
+                          filter_track_drops=filt.drops,
+                          filter_manoeuvre_probability=filt.manoeuvre_probability)
         values.update(lead_status=supervisor.lead_status.value,
                       beyond_range_estimates=supervisor.beyond_range_estimates,
-                      lead_range_max_m=supervisor.params.lead_range_max_m)
+                      lead_range_max_m=supervisor.params.lead_range_max_m,
+                      no_lead_min_m=supervisor.params.no_lead_min_m)
     if r.lead is not None:
         values.update(lead_gap_m=r.lead.gap_m, lead_gap_std_m=math.sqrt(r.lead.p_dd),
                       lead_rel_speed_mps=r.lead.rel_speed_mps,

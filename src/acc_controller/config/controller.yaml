@@ -41,7 +41,7 @@ controller_node:
     # lead-state filter (prediction: filter, the safe profile)
     lead_accel_std_mps2: 1.0    # lead acceleration std: process noise of filter and horizon
     initial_rel_speed_std_mps: 10.0
-    measurement_correlation_s: 0.4   # the ensemble's error is a Gauss-Markov state (measured 0.2-0.45 s)
+    measurement_correlation_s: 0.4   # the ensemble's error is a Gauss-Markov state (README: how it was chosen)
     white_measurement_var_m2: 0.001
     gate_nis: 25.0              # outlier gate on the normalised innovation squared
     reinit_after_rejections: 3
