@@ -99,3 +99,15 @@ def test_summaries_match_their_types_and_round_trip(tmp_path: Path) -> None:
     _check_keys(dict(empty), RunSummary)
     write_summary(tmp_path / 'summary.json', full)
     assert read_summary(tmp_path / 'summary.json') == full
+
+
+def test_lead_state_metrics_of_a_run_without_lead_states() -> None:
+    """A run (or a window of one) with ground truth but no /acc/lead state scores zero
+    frames instead of failing (the empty in-range flags are booleans, not floats)."""
+    from acc_bringup.report import frame_metrics, lead_state_metrics
+
+    series = RunSeries(gt_t=[0.0, 0.1, 0.2], gt_d=[20.0, 19.9, 19.8], ego_t=[0.0, 0.1, 0.2],
+                       ego_v=[10.0, 10.0, 10.0], lead_t=[0.0, 0.1, 0.2],
+                       lead_v=[9.0, 9.0, 9.0])
+    assert lead_state_metrics(series, frame_metrics(series)) == {'count': 0,
+                                                                  'in_range_count': 0}

@@ -1,7 +1,7 @@
 # lead trace: synthetic:100018
 name: batch_07
 duration_s: 30.0
-set_speed_mps: 12.726377630371529
+set_speed_mps: 12.726377630371525
 initial_headway_m: 5.0
 initial_relative_speed_mps: -5.0
 lead:

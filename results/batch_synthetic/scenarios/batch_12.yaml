@@ -1,7 +1,7 @@
 # lead trace: synthetic:100036
 name: batch_12
 duration_s: 30.0
-set_speed_mps: 17.85144808295042
+set_speed_mps: 17.851448082950416
 initial_headway_m: 5.0
 initial_relative_speed_mps: -5.0
 lead:

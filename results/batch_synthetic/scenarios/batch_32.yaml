@@ -1,7 +1,7 @@
 # lead trace: synthetic:100101
 name: batch_32
 duration_s: 30.0
-set_speed_mps: 15.216492512389422
+set_speed_mps: 15.216492512389426
 initial_headway_m: 5.0
 initial_relative_speed_mps: -5.0
 lead:

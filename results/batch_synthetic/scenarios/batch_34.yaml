@@ -1,7 +1,7 @@
 # lead trace: synthetic:100107
 name: batch_34
 duration_s: 30.0
-set_speed_mps: 18.508408336916066
+set_speed_mps: 18.50840833691607
 initial_headway_m: 5.0
 initial_relative_speed_mps: -5.0
 lead:

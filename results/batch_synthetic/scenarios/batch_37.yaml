@@ -1,7 +1,7 @@
 # lead trace: synthetic:100116
 name: batch_37
 duration_s: 30.0
-set_speed_mps: 16.977903822709024
+set_speed_mps: 16.97790382270902
 initial_headway_m: 5.0
 initial_relative_speed_mps: -5.0
 lead:

@@ -1,7 +1,7 @@
 # lead trace: synthetic:100144
 name: batch_44
 duration_s: 30.0
-set_speed_mps: 19.62123503740811
+set_speed_mps: 19.621235037408113
 initial_headway_m: 5.0
 initial_relative_speed_mps: -5.0
 lead:

@@ -1,7 +1,7 @@
 # lead trace: synthetic:100152
 name: batch_48
 duration_s: 30.0
-set_speed_mps: 15.922379513238097
+set_speed_mps: 15.922379513238093
 initial_headway_m: 5.0
 initial_relative_speed_mps: -5.0
 lead:

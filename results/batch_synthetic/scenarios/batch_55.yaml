@@ -1,7 +1,7 @@
 # lead trace: synthetic:100173
 name: batch_55
 duration_s: 30.0
-set_speed_mps: 16.453404961868912
+set_speed_mps: 16.45340496186892
 initial_headway_m: 5.0
 initial_relative_speed_mps: -5.0
 lead:

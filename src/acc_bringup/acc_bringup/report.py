@@ -229,7 +229,7 @@ def lead_state_metrics(s: RunSeries, fm: FrameMetrics,
     gap_err = np.array(s.lead_est_gap) - gap_true
     rel_err = np.array(s.lead_est_rel) - rel_true
     rel_sd = np.sqrt(np.maximum(np.array(s.lead_est_rel_var), 0.0))
-    inside = np.array(s.lead_est_in_range) & (gap_true <= range_max_m)
+    inside = np.array(s.lead_est_in_range, dtype=bool) & (gap_true <= range_max_m)
     out: LeadStateMetrics = {'count': int(t.size), 'in_range_count': int(inside.sum())}
     if inside.any():
         out['gap_rmse_in_range_m'] = float(np.sqrt(np.mean(gap_err[inside] ** 2)))

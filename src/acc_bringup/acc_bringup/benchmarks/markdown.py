@@ -31,11 +31,16 @@ def _mpc(r: dict[str, Any]) -> list[str]:
     base = r['osqp_update_solve']['median_us']
     out = [f'{r["states"]} random states, the slow baselines on the first '
            f'{r["baseline_states"]}; `tick_*`: whole control ticks of each profile on '
-           f'{r["tick_cases"]} closed-loop cases, the estimates fused as they arrive, as '
-           'in the node (`filter_update_safe`: one estimate\'s fusion; `tick_safe_with_update`: '
-           'a tick plus the fusion before it; `*_private_osqp`: osqp\'s private compiled '
-           'object, a baseline the package does not use; `*_single_model`: the previous '
-           'release\'s one-model filter, the baseline of the interacting multiple model).', '',
+           f'{r["tick_cases"]} closed-loop cases' + (
+               ', the estimates fused as they arrive, as in the node (`filter_update_safe`: '
+               'the fusion of one in-range estimate; `tick_safe_with_update`: a '
+               'tick plus the fusion before it; `*_single_model`: the previous release\'s '
+               'one-model filter, the baseline of the interacting multiple model'
+               if 'tick_safe_with_update' in r else
+               ', each `safe` tick also fusing the estimates since the previous one (results '
+               'of a release before the interacting multiple model') +
+           '; `*_private_osqp`: osqp\'s private compiled object, a baseline the package '
+           'does not use).', '',
            '| MPC | median [us] | p99 [us] | median vs OSQP update+solve |', '|---|---|---|---|']
     for k in MPC_ROWS:
         v = r.get(k)

@@ -6,7 +6,8 @@ Whole control ticks of both profiles in the same run (``tick_safe``, ``tick_pape
 plant without rendering, estimates = truth plus an AR(1) error of 0.3 m), timed per
 tick. The inputs reach the supervisor as they reach the node: each frame's estimate and
 odometry, then ``fuse_ready`` (the node calls it in its message callbacks, so the
-filter fuses every estimate as it arrives, timed per estimate as ``filter_update_safe``).
+filter fuses every estimate as it arrives; ``filter_update_safe`` times those that fuse
+a distance, an in-range estimate).
 A ``safe`` tick is then the prediction to the command's time, the closed-form least
 slack and the QP; a ``paper`` tick the history selection and the QP.
 ``tick_safe_with_update`` is each tick plus the fusion of the estimate just before it:
@@ -200,6 +201,7 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
     from acc_controller.lead_filter import LeadFilterParams
     from acc_controller.profiles import profile_params
     from acc_controller.supervisor import Supervisor, SupervisorParams
+    from acc_msgs_py.lead_status import LeadStatus
     from acc_sim.simcore import SimCore
 
     rng = np.random.default_rng(seed)
@@ -225,8 +227,8 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
             t0 = time.perf_counter()
             fused = sup.fuse_ready()
             update_us = (time.perf_counter() - t0) * 1e6
-            if fused:
-                updates.append(update_us)
+            if any(r.status is LeadStatus.IN_RANGE for r in fused):
+                updates.append(update_us)    # a distance fused (beyond-range reads cost less)
             if f.is_control_tick:
                 t0 = time.perf_counter()
                 r = sup.tick(f.stamp_ns)
