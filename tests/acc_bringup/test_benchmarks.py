@@ -5,6 +5,7 @@ verdicts are also checked on hand-made results."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -43,7 +44,10 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
         paths = s['inference'][model]['pairs_per_s']
         assert set(paths) >= {'fp32_eager', 'fp32_frozen', 'bf16_frozen', 'bf16_eager',
                               'int8_eager'}
-        assert paths['fp32_frozen'] > 0 and 'auto' in s['inference'][model]['auto_path']
+        # the path precision: auto takes, and why (the reason depends on the CPU: the
+        # model's size where bf16 is native, the missing bf16 units elsewhere)
+        assert paths['fp32_frozen'] > 0 and re.fullmatch(
+            r'(frozen|eager|compiled) (fp32|bf16) \(.+\)', s['inference'][model]['auto_path'])
     assert s['inference']['paper'] == 'skipped with --quick'
     assert s['render']['default'] and s['render']['long_range']
     assert s['dataset']['samples_per_s'] > 0

@@ -115,9 +115,13 @@ def lead_states_from(series: RunSeries, start_s: float) -> RunSeries:
     """``series`` with only the ``/acc/lead`` states at or after ``start_s`` (scenario
     time): a score without the filter's first seconds, while it acquires the lead."""
     keep = [i for i, t in enumerate(series.lead_est_t) if t >= start_s]
-    return replace(series, **{name: [getattr(series, name)[i] for i in keep] for name in (
-        'lead_est_t', 'lead_est_gap', 'lead_est_gap_var', 'lead_est_rel',
-        'lead_est_rel_var', 'lead_est_in_range')})
+    s = series
+    return replace(s, lead_est_t=[s.lead_est_t[i] for i in keep],
+                   lead_est_gap=[s.lead_est_gap[i] for i in keep],
+                   lead_est_gap_var=[s.lead_est_gap_var[i] for i in keep],
+                   lead_est_rel=[s.lead_est_rel[i] for i in keep],
+                   lead_est_rel_var=[s.lead_est_rel_var[i] for i in keep],
+                   lead_est_in_range=[s.lead_est_in_range[i] for i in keep])
 
 
 def _first_truth_ns(bag: Path | str) -> int:
