@@ -15,7 +15,9 @@ window and takes its slope as the relative speed:
   they say what the estimates hold, not what a controller could know in time.
 
 Prints the RMSE of each against the truth (lead speed minus ego speed), pooled over the
-bags. None of this shares code with the lead filter.
+bags, and the autocorrelation of the estimates' errors over the scored frames (each
+run's mean error removed first) at lags of 1-10 frames: the correlation time the lead
+filter's error state models. None of this shares code with the lead filter.
 """
 
 from __future__ import annotations
@@ -61,6 +63,7 @@ def _frames(bag: Path) -> dict[str, np.ndarray]:
     inside = np.array([lead_status(*est[s], rng, 3.0 * rng) is LeadStatus.IN_RANGE
                        for s in stamps])
     return {'t': t, 'z': np.array([est[s][0] for s in stamps]), 'v': v,
+            'error': np.array([est[s][0] - gap[s] for s in stamps]),
             'x': travelled, 'truth': np.array([lead[s] - ego[s] for s in stamps]),
             'inside': inside, 'scored': inside & (np.array([gap[s] for s in stamps]) <= rng)}
 
@@ -89,6 +92,13 @@ def main(argv: list[str]) -> int:
         err = np.concatenate([_errors(f, before, after, lead) for f in frames])
         print(f'{name:40s} relative-speed RMSE {np.sqrt(np.mean(err ** 2)):.3f} m/s '
               f'over {err.size} frames')
+    # the errors of the scored frames, each run's mean removed; NaN elsewhere
+    resid = [np.where(f['scored'], f['error'] - f['error'][f['scored']].mean(), np.nan)
+             for f in frames if f['scored'].any()]
+    var = np.nanmean(np.concatenate(resid) ** 2)
+    for lag in (1, 2, 3, 5, 10):
+        prods = np.concatenate([r[:-lag] * r[lag:] for r in resid if r.size > lag])
+        print(f'error autocorrelation at {lag * 0.1:.1f} s: {np.nanmean(prods) / var:.3f}')
     return 0
 
 
