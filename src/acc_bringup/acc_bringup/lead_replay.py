@@ -29,6 +29,7 @@ from acc_bringup.errors import RunError
 from acc_bringup.report import (
     RunSeries,
     frame_metrics,
+    last_diagnostic_value,
     lead_state_metrics,
     read_series,
     run_params,
@@ -46,15 +47,6 @@ NO_LEAD_PER_RANGE = 3.0
 no-lead distance is taken as this many ranges, the rule of every shipped model."""
 
 
-def _diag_float(series: RunSeries, key: str) -> float | None:
-    for row in reversed(series.diagnostics.get(contract.DIAG_CONTROLLER, [])):
-        try:
-            return float(row[key])
-        except (KeyError, ValueError):
-            continue
-    return None
-
-
 def supervisor_params_of(series: RunSeries) -> SupervisorParams:
     """The supervisor settings that decide how a run's estimates were read: its
     perception range and no-lead distance, from the controller's diagnostics.
@@ -62,11 +54,11 @@ def supervisor_params_of(series: RunSeries) -> SupervisorParams:
     Raises:
         RunError: when the bag has no controller diagnostics naming the range.
     """
-    range_m = _diag_float(series, 'lead_range_max_m')
+    range_m = last_diagnostic_value(series, contract.DIAG_CONTROLLER, 'lead_range_max_m')
     if range_m is None:
         raise RunError('the bag has no controller diagnostics with lead_range_max_m: '
                        'record the controller, or it is not a run of this stack')
-    no_lead = _diag_float(series, 'no_lead_min_m')
+    no_lead = last_diagnostic_value(series, contract.DIAG_CONTROLLER, 'no_lead_min_m')
     return SupervisorParams(lead_range_max_m=range_m,
                             no_lead_min_m=no_lead if no_lead is not None
                             else NO_LEAD_PER_RANGE * range_m)

@@ -144,7 +144,8 @@ class RunParams:
     trained_range_from: str     # 'bag' (perception diagnostics) or 'default'
 
 
-def _last_value(s: RunSeries, name: str, key: str) -> float | None:
+def last_diagnostic_value(s: RunSeries, name: str, key: str) -> float | None:
+    """The newest finite value of ``key`` in the diagnostics of ``name``, or None."""
     values = [v for v in _diag_values(s, name, key) if math.isfinite(v)]
     return values[-1] if values else None
 
@@ -154,8 +155,8 @@ def run_params(series: RunSeries, *, stop_distance_m: float | None = None,
     """d_s, T_s and the trained range of the run in ``series``: given arguments win,
     then what the controller's and perception's diagnostics in the bag say, then the
     defaults above (and the result says which)."""
-    ds = _last_value(series, contract.DIAG_CONTROLLER, 'stop_distance_m')
-    ts = _last_value(series, contract.DIAG_CONTROLLER, 'time_headway_s')
+    ds = last_diagnostic_value(series, contract.DIAG_CONTROLLER, 'stop_distance_m')
+    ts = last_diagnostic_value(series, contract.DIAG_CONTROLLER, 'time_headway_s')
     spacing_from = 'bag' if ds is not None and ts is not None else 'default'
     if stop_distance_m is not None or time_headway_s is not None:
         spacing_from = 'argument'
@@ -163,8 +164,8 @@ def run_params(series: RunSeries, *, stop_distance_m: float | None = None,
         ds if ds is not None else DEFAULT_STOP_DISTANCE_M)
     ts = time_headway_s if time_headway_s is not None else (
         ts if ts is not None else DEFAULT_TIME_HEADWAY_S)
-    lo = _last_value(series, contract.DIAG_PERCEPTION, 'trained_min_m')
-    hi = _last_value(series, contract.DIAG_PERCEPTION, 'trained_max_m')
+    lo = last_diagnostic_value(series, contract.DIAG_PERCEPTION, 'trained_min_m')
+    hi = last_diagnostic_value(series, contract.DIAG_PERCEPTION, 'trained_max_m')
     if lo is not None and hi is not None and lo < hi:
         return RunParams(ds, ts, (lo, hi), spacing_from, 'bag')
     return RunParams(ds, ts, DEFAULT_TRAINED_RANGE_M, spacing_from, 'default')
