@@ -19,7 +19,9 @@ from acc_msgs_py.validate import accel_problem, gaussian_problem
 
 RgbImage = npt.NDArray[np.uint8]
 
-# encoding -> (channels, order of R, G, B in the pixel)
+# encoding -> (channels, where R, G, B sit in the pixel). The conversions copy one colour
+# plane at a time: a permutation by fancy indexing of a message's strided buffer cost
+# about 20x as much (0.4 ms of a 224 x 224 image)
 _ENCODINGS: dict[str, tuple[int, tuple[int, int, int]]] = {
     'rgb8': (3, (0, 1, 2)),
     'bgr8': (3, (2, 1, 0)),
@@ -102,9 +104,12 @@ def image_to_rgb(msg: Any) -> RgbImage:
     rows = np.lib.stride_tricks.as_strided(
         buf, shape=(height, row_bytes), strides=(step, 1), writeable=False)
     pixels = rows.reshape(height, width, channels)
-    if channels == 1:
-        return np.ascontiguousarray(np.repeat(pixels, 3, axis=2))
-    return np.ascontiguousarray(pixels[:, :, list(order)])
+    if channels == 3 and order == (0, 1, 2):
+        return pixels.copy()
+    out = np.empty((height, width, 3), np.uint8)
+    for colour, src in enumerate(order):      # one plane at a time (see _ENCODINGS)
+        out[:, :, colour] = pixels[:, :, src]
+    return out
 
 
 def rgb_to_image(rgb: RgbImage, *, stamp_ns: int, frame_id: str, encoding: str = 'rgb8',
@@ -133,10 +138,14 @@ def rgb_to_image(rgb: RgbImage, *, stamp_ns: int, frame_id: str, encoding: str =
     if channels == 1:
         gray = np.round(rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32))
         pix = gray.astype(np.uint8)[:, :, None]
+    elif channels == 3 and order == (0, 1, 2):
+        pix = rgb
     else:
-        pix = rgb[:, :, list(order)]
+        pix = np.empty((height, width, channels), np.uint8)
+        for colour, dst in enumerate(order):
+            pix[:, :, dst] = rgb[:, :, colour]
         if channels == 4:
-            pix = np.concatenate([pix, np.full((height, width, 1), 255, np.uint8)], axis=2)
+            pix[:, :, 3] = 255
     rows = pix.reshape(height, width * channels)
     if row_padding:
         rows = np.concatenate([rows, np.zeros((height, row_padding), np.uint8)], axis=1)
