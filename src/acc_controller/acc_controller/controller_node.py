@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock
@@ -281,11 +281,11 @@ class ControllerNode(Node):
             rejected=self.rejections.total, ticks=self.ticks, supervisor=self.supervisor))
 
 
-def main(args: list[str] | None = None) -> int:
+def main(args: list[str] | None = None) -> NoReturn:
     """Run the controller node."""
-    return run_node(ControllerNode, 'Chance-constrained stochastic MPC adaptive cruise '
-                                    'controller (publishes /control/accel_cmd).', args)
+    run_node(ControllerNode, 'Chance-constrained stochastic MPC adaptive cruise '
+                             'controller (publishes /control/accel_cmd).', args)
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    main()

@@ -13,7 +13,7 @@ import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
 
 from acc_msgs_py import contract
 
@@ -263,18 +263,22 @@ def spin_until_stopped(node: Any, stop: StopRequest) -> None:
 
 
 def run_node(factory: Callable[[], Any], description: str,
-             argv: Sequence[str] | None = None) -> int:
-    """The Jazzy main idiom with a ``--help`` that works without starting ROS, and a
-    shutdown that always ends (:class:`StopRequest`).
+             argv: Sequence[str] | None = None, *,
+             final_status: Callable[[Any], int] | None = None) -> NoReturn:
+    """The Jazzy main idiom with a ``--help`` that works without starting ROS, a
+    shutdown that always ends (:class:`StopRequest`), and an exit that skips the native
+    libraries' teardown (:func:`exit_process`).
 
     A node that cannot start (a bad parameter, a missing checkpoint, an unknown
     parameter with ``strict_parameters``) exits with status 1 after one line naming the
     error; the traceback follows only with ``ACC_DEBUG=1`` or ``--log-level debug``.
-    Unknown parameters are warned about once the node is built."""
+    Unknown parameters are warned about once the node is built. A node that ran exits
+    with status 0, or ``final_status(node)`` where given (the simulator: 1 for an aborted
+    run); an exception escaping the spin prints its traceback and exits with 1."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
-    from rclpy.utilities import remove_ros_args, try_shutdown
+    from rclpy.utilities import get_default_context, remove_ros_args, try_shutdown
 
     args = list(sys.argv if argv is None else argv)
     parser = argparse.ArgumentParser(
@@ -283,8 +287,12 @@ def run_node(factory: Callable[[], Any], description: str,
                'sets a parameter, --params-file f.yaml loads parameters.')
     parser.parse_args(remove_ros_args(args)[1:])
     stop = StopRequest()
+    # a crash in native code (SIGSEGV, SIGABRT, SIGFPE, SIGBUS) still names the Python
+    # frames of every thread on stderr, so the node's log says where it died
+    faulthandler.enable(all_threads=True)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    status = 0
     name = args[0].rsplit('/', 1)[-1]
     try:
         try:
@@ -298,10 +306,14 @@ def run_node(factory: Callable[[], Any], description: str,
                 traceback.print_exc()
             print(f'{name}: error: {exc} ({type(exc).__name__})'
                   + ('' if debug else f'; {DEBUG_ENV}=1 for the traceback'), file=sys.stderr)
-            return 1
-        spin_until_stopped(node, stop)
+            status = 1
+        else:
+            spin_until_stopped(node, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: BLE001 - reported, then the same orderly shutdown
+        traceback.print_exc()
+        status = 1
     finally:
         stop.begin_shutdown()
         if node is not None:
@@ -310,7 +322,37 @@ def run_node(factory: Callable[[], Any], description: str,
                 close()
             node.destroy_node()
         try_shutdown()
-    return 0
+        # release the rcl context (and the middleware with it) here, in order, rather
+        # than whenever the interpreter's teardown collects it
+        get_default_context().destroy()
+    if status == 0 and node is not None and final_status is not None:
+        status = final_status(node)
+    exit_process(status)
+
+
+def exit_process(status: int) -> NoReturn:
+    """End a node's process once everything it owns is closed: flush Python's and C's
+    standard streams, then ``os._exit`` without the interpreter's teardown.
+
+    What that skips is the teardown of the native libraries (torch, the middleware):
+    in 2 of about 230 SIGTERM cycles of a perception node under load, measured with
+    ``acc stress shutdown``, it aborted (SIGABRT, "terminate called without an active
+    exception") after the node had shut down and with no Python frame left, and it
+    takes about a second even when it succeeds. Nothing of the node's is left to it:
+    worker threads are joined, the recorder's bag is closed and the rcl context
+    destroyed before this is called."""
+    import ctypes
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError, AttributeError):
+            pass       # a closed or absent stream: nothing to flush
+    try:
+        ctypes.CDLL(None).fflush(None)       # C stdio (rcutils' log lines)
+    except (OSError, AttributeError):
+        pass
+    os._exit(status)
 
 
 def _log_level_debug(args: Sequence[str]) -> bool:

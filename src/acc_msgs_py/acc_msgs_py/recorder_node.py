@@ -15,7 +15,7 @@ from __future__ import annotations
 import functools
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock
@@ -129,11 +129,11 @@ class RecorderNode(Node):
             self.get_logger().info(f'closed {self.path} with {self.received} messages')
 
 
-def main(args: list[str] | None = None) -> int:
+def main(args: list[str] | None = None) -> NoReturn:
     """Run the recorder until SIGINT/SIGTERM."""
-    return run_node(RecorderNode, 'Record every ACC contract topic to a rosbag2 MCAP bag.',
-                    args)
+    run_node(RecorderNode, 'Record every ACC contract topic to a rosbag2 MCAP bag.',
+             args)
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    main()

@@ -12,7 +12,7 @@ import functools
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
@@ -204,11 +204,11 @@ class PerceptionNode(Node):
         self._worker.join(timeout=5.0)
 
 
-def main(args: list[str] | None = None) -> int:
+def main(args: list[str] | None = None) -> NoReturn:
     """Run the perception node."""
-    return run_node(PerceptionNode, 'Deep-ensemble stereo headway estimator (publishes '
-                                    '/perception/headway with its variance).', args)
+    run_node(PerceptionNode, 'Deep-ensemble stereo headway estimator (publishes '
+                             '/perception/headway with its variance).', args)
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    main()

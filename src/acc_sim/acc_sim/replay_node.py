@@ -14,7 +14,7 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NoReturn
 
 from rclpy.node import Node
 
@@ -171,16 +171,16 @@ class _ReplayHooks:
         pass
 
 
-def main(args: list[str] | None = None) -> int:
+def main(args: list[str] | None = None) -> NoReturn:
     """Run the replay node; it exits when the bag has been played."""
     def factory() -> ReplayNode:
         node = ReplayNode()
         shut_down_when(node.finished)
         return node
 
-    return run_node(factory, 'Replay a bag\'s sensor topics (with /clock) for the perception '
-                             'node.', args)
+    run_node(factory, 'Replay a bag\'s sensor topics (with /clock) for the perception '
+                      'node.', args)
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    main()

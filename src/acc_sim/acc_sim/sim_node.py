@@ -22,7 +22,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from rclpy.node import Node
 
@@ -290,22 +290,20 @@ class _NodeHooks:
                                    f'({n.params.deadline_s:g} s wall without it)')
 
 
-def main(args: list[str] | None = None) -> int:
+def main(args: list[str] | None = None) -> NoReturn:
     """Run the simulator node (exits when the scenario ends, if ``exit_on_finish``)."""
-    holder: list[SimNode] = []
 
     def factory() -> SimNode:
         node = SimNode()
-        holder.append(node)
         if node.params.exit_on_finish:
             shut_down_when(node.finished)
         return node
 
-    status = run_node(factory, 'Car-following simulator with stereo cameras (publishes the '
-                               'contract topics; lockstep or real time).', args)
     # an aborted run (peers never ready, a strict lockstep deadline missed) is a failure
-    return 1 if holder and holder[0].error is not None else status
+    run_node(factory, 'Car-following simulator with stereo cameras (publishes the '
+                      'contract topics; lockstep or real time).', args,
+             final_status=lambda node: 1 if node.error is not None else 0)
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    main()
