@@ -54,6 +54,8 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     assert s['bag']['bag_mb_per_s'] > 0 and s['bag']['raw_file_mb_per_s'] > 0
     assert s['dds']['estimate_above_inference_ms']['count'] > 0
     assert s['dds']['command_above_inference_ms']['count'] > 0
+    assert s['dds']['executor'] == 'single_threaded'
+    assert s['dds']['events']['command_above_inference_ms']['count'] > 0
     assert s['batch']['cases'] == 4 and s['batch']['wall_s'] > 0
 
 

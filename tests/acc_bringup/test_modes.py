@@ -25,3 +25,13 @@ def test_lockstep_and_realtime_parameters() -> None:
         graph_parameters('fast')
     with pytest.raises(ValueError, match='deadline_s'):
         graph_parameters('lockstep', 0.0)
+
+
+def test_executor_reaches_every_node() -> None:
+    """``acc run --executor``: every node gets the parameter; none by default; an unknown
+    executor is a named error before anything starts."""
+    events = graph_parameters('lockstep', executor='events')
+    assert {p.get('executor') for p in events.values()} == {'events'}
+    assert all('executor' not in p for p in graph_parameters('realtime').values())
+    with pytest.raises(ValueError, match='executor'):
+        graph_parameters('lockstep', executor='fastest')

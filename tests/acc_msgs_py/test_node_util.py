@@ -16,6 +16,7 @@ import rclpy
 from rclpy.parameter import Parameter
 
 from acc_msgs_py.node_util import (
+    EXECUTORS,
     SHUTDOWN_DEADLINE_S,
     UnknownParameterError,
     check_parameters,
@@ -62,6 +63,10 @@ def test_a_start_up_error_is_one_line_and_status_1() -> None:
     strict = _start(['-p', 'no_such_param:=1', '-p', 'strict_parameters:=true'], env, 221)
     assert strict.returncode == 1
     assert 'unknown parameter(s) for controller_node: no_such_param' in strict.stderr
+    executor = _start(['-p', 'executor:=fastest'], env, 221)
+    assert executor.returncode == 1
+    assert "controller_node: error: unknown executor 'fastest'" in executor.stderr
+    assert 'ExecutorChoiceError' in executor.stderr
 
 
 _STUCK_NODE = '''
@@ -114,10 +119,15 @@ def test_a_node_stuck_in_its_clean_up_still_exits(sig: signal.Signals) -> None:
     assert 'Timeout' in err and 'in close' in err     # faulthandler's dump names the frame
 
 
-def test_sigterm_stops_a_node_like_sigint() -> None:
-    """SIGTERM stops a node as SIGINT does (node_util.StopRequest): the spin loop ends,
-    the node's close() runs, status 0, no traceback."""
+@pytest.mark.parametrize('executor', EXECUTORS)
+def test_sigterm_stops_a_node_like_sigint(executor: str) -> None:
+    """SIGTERM stops a node as SIGINT does (node_util.StopRequest), in either executor
+    (its timer ran): the spin loop ends, the node's close() runs, status 0, no
+    traceback."""
     code = _STUCK_NODE.replace('self.lock.acquire()       #', 'print("closed", flush=True)  #')
+    code = code.replace("['stuck_node']", f"['stuck_node', '--ros-args', '-p', "
+                                          f"'executor:={executor}']")
+    code = code.replace('lambda: None', 'lambda: print("spun", flush=True)')   # it spins
     proc = _started(code, 223)
     try:
         time.sleep(0.3)
@@ -128,3 +138,4 @@ def test_sigterm_stops_a_node_like_sigint() -> None:
             proc.kill()
             proc.wait()
     assert proc.returncode == 0 and 'closed' in out and 'Traceback' not in err
+    assert 'spun' in out

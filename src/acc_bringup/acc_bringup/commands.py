@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from acc_msgs_py.node_util import EXECUTORS
 from acc_perception.shipped import DEFAULT_CHECKPOINT_NAME, checkpoint_help
 
 
@@ -47,6 +48,10 @@ def register_run(sub: Any) -> None:
                         'perception_node or controller_node that many seconds into the '
                         'simulation (repeatable); the run goes on and DIR/faults.json '
                         'records when each was applied')
+    p.add_argument('--executor', choices=list(EXECUTORS), default=None,
+                   help='the executor every node spins in (default: each node\'s own, '
+                        'single_threaded); events is rclpy\'s experimental EventsExecutor, '
+                        'measured faster (README, benchmarks)')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')
     p.add_argument('--external', action='append', metavar='NODE', default=[],
                    choices=['perception_node', 'controller_node'],

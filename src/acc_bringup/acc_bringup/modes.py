@@ -15,13 +15,19 @@ DEFAULT_DEADLINE_S = 30.0
 """Lockstep wall-clock wait for an estimate or a command [s]."""
 
 
-def graph_parameters(mode: str, deadline_s: float = DEFAULT_DEADLINE_S
-                     ) -> dict[str, dict[str, Any]]:
-    """Per-node parameter overrides for ``mode`` (lockstep | realtime).
+def graph_parameters(mode: str, deadline_s: float = DEFAULT_DEADLINE_S,
+                     executor: str | None = None) -> dict[str, dict[str, Any]]:
+    """Per-node parameter overrides for ``mode`` (lockstep | realtime), and every
+    node's ``executor`` where one is named (``node_util.EXECUTORS``; None: each node's
+    default).
 
     Raises:
-        ValueError: for another mode or a deadline that is not > 0.
+        ValueError: for another mode, a deadline that is not > 0 or an unknown executor.
     """
+    from acc_msgs_py.node_util import EXECUTORS
+
+    if executor is not None and executor not in EXECUTORS:
+        raise ValueError(f'executor must be one of {", ".join(EXECUTORS)}, got {executor!r}')
     if mode not in ('lockstep', 'realtime'):
         raise ValueError(f'mode must be lockstep or realtime, got {mode!r}')
     if not deadline_s > 0:
@@ -32,10 +38,15 @@ def graph_parameters(mode: str, deadline_s: float = DEFAULT_DEADLINE_S
                                   'lockstep_await_s': deadline_s if lockstep else 0.0}
     if lockstep:
         controller['command_rate_hz'] = 0.0
-    return {'perception_node': {'image_qos': qos},
-            'controller_node': controller,
-            'sim_node': {'mode': mode, 'deadline_s': deadline_s},
-            'recorder_node': {'use_sim_time': True}}
+    nodes: dict[str, dict[str, Any]] = {
+        'perception_node': {'image_qos': qos},
+        'controller_node': controller,
+        'sim_node': {'mode': mode, 'deadline_s': deadline_s},
+        'recorder_node': {'use_sim_time': True}}
+    if executor is not None:
+        for params in nodes.values():
+            params['executor'] = executor
+    return nodes
 
 
 def ros_args(params: dict[str, Any]) -> list[str]:

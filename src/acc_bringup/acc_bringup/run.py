@@ -131,7 +131,7 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
             mode: str, startup_timeout_s: float = 120.0, deadline_s: float = 30.0,
             echo: bool = True, remaps: list[str] | None = None,
             faults: list[str] | None = None,
-            external: tuple[str, ...] = ()) -> RunSummary:
+            external: tuple[str, ...] = (), executor: str | None = None) -> RunSummary:
     """Run the graph over DDS; return the summary. ``scenario_file`` is ``scenario``
     written as YAML (:meth:`Scenario.to_dict`): the simulator node loads it. ``remaps``
     (``FROM:=TO``) rename topics for every node alike, as a vehicle stack with other names
@@ -141,7 +141,8 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
     ``DIR/faults.json``; the faulted nodes may die without ending the run. ``external``
     names nodes (perception_node, controller_node) this call does not start: it prints
     the command that starts each with the run's parameters (to run on another host, on
-    the run's domain) and waits for them as for its own.
+    the run's domain) and waits for them as for its own. ``executor`` names the executor
+    every node spins in (``node_util.EXECUTORS``; None: the nodes' default).
 
     Raises:
         RunError: if a node dies or does not come up (everything is stopped first), for a
@@ -162,7 +163,10 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
     out.mkdir(parents=True, exist_ok=True)
     (out / LATENCY_LOG).unlink(missing_ok=True)     # never report an earlier run's waits
     graph = Graph(out / 'logs')
-    modes = graph_parameters(mode, deadline_s)
+    try:
+        modes = graph_parameters(mode, deadline_s, executor)
+    except ValueError as exc:
+        raise RunError(str(exc)) from exc
     say = print if echo else (lambda *_a, **_k: None)
     try:
         graph.start('recorder_node', 'acc_msgs_py', 'recorder_node',
@@ -318,7 +322,8 @@ def run_cli(args: Any) -> int:
                               mode=args.mode, deadline_s=args.deadline,
                               remaps=list(getattr(args, 'remap', None) or []),
                               faults=list(getattr(args, 'fault', None) or []),
-                              external=tuple(getattr(args, 'external', None) or ()))
+                              external=tuple(getattr(args, 'external', None) or ()),
+                              executor=getattr(args, 'executor', None))
     except RunError as exc:
         print(f'[acc run] FAILED: {exc}')
         (out / 'error.txt').write_text(str(exc))

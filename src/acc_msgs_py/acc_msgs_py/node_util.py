@@ -238,18 +238,50 @@ class StopRequest:
         self.arm_deadline()
 
 
-def spin_until_stopped(node: Any, stop: StopRequest) -> None:
-    """Spin ``node`` in a single-threaded executor until ``stop`` is requested or its
-    context is shut down (``shut_down_when``, a test)."""
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+EXECUTORS = ('single_threaded', 'events')
+"""The executors a node can spin in (its ``executor`` parameter): ``single_threaded``
+(rclpy's SingleThreadedExecutor, the default) or ``events`` (rclpy's EventsExecutor,
+``rclpy.experimental`` in Jazzy: its wait-set handling is C++, so a message reaches its
+callback sooner; the README's benchmark table has the measured difference)."""
 
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
+
+class ExecutorChoiceError(ValueError):
+    """The ``executor`` parameter names no known executor."""
+
+
+def executor_choice(node: Any) -> str:
+    """Declare and validate ``node``'s ``executor`` parameter (one of :data:`EXECUTORS`).
+
+    Raises:
+        ExecutorChoiceError: for any other value.
+    """
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    value = str(node.declare_parameter('executor', EXECUTORS[0], ParameterDescriptor(
+        description='executor to spin in: single_threaded (default) or events (rclpy\'s '
+                    'experimental EventsExecutor: lower latency)')).value)
+    if value not in EXECUTORS:
+        raise ExecutorChoiceError(f'unknown executor {value!r}; known: {", ".join(EXECUTORS)}')
+    return value
+
+
+def spin_until_stopped(node: Any, stop: StopRequest, executor: str = EXECUTORS[0]) -> None:
+    """Spin ``node`` in ``executor`` (one of :data:`EXECUTORS`) until ``stop`` is
+    requested or its context is shut down (``shut_down_when``, a test)."""
+    from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+
+    spinner: Executor
+    if executor == 'events':
+        from rclpy.experimental.events_executor import EventsExecutor
+        spinner = EventsExecutor(context=node.context)
+    else:
+        spinner = SingleThreadedExecutor(context=node.context)
+    spinner.add_node(node)
     stop.spinning = True
     try:
         while not stop.requested and node.context.ok():
             try:
-                executor.spin_once(timeout_sec=SPIN_POLL_S)
+                spinner.spin_once(timeout_sec=SPIN_POLL_S)
             except ExternalShutdownException:
                 break
             except Exception:
@@ -258,8 +290,8 @@ def spin_until_stopped(node: Any, stop: StopRequest) -> None:
                 break      # the context went down under the wait: the end, not an error
     finally:
         stop.spinning = False
-        executor.remove_node(node)
-        executor.shutdown(timeout_sec=0.0)
+        spinner.remove_node(node)
+        spinner.shutdown(timeout_sec=0.0)
 
 
 def run_node(factory: Callable[[], Any], description: str,
@@ -297,6 +329,7 @@ def run_node(factory: Callable[[], Any], description: str,
     try:
         try:
             node = factory()
+            executor = executor_choice(node)
             check_parameters(node)
         except (KeyboardInterrupt, ExternalShutdownException):
             raise
@@ -308,7 +341,7 @@ def run_node(factory: Callable[[], Any], description: str,
                   + ('' if debug else f'; {DEBUG_ENV}=1 for the traceback'), file=sys.stderr)
             status = 1
         else:
-            spin_until_stopped(node, stop)
+            spin_until_stopped(node, stop, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:  # noqa: BLE001 - reported, then the same orderly shutdown

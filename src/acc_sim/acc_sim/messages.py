@@ -82,20 +82,24 @@ def set_speed(speed_mps: float) -> Any:
 
 def frame_messages(frame: Frame, rig: StereoRig, *, images: bool = True
                    ) -> list[tuple[contract.Topic, Any]]:
-    """Every message the simulator sends for a frame, in publishing order."""
+    """Every message the simulator sends for a frame, in publishing order: the images
+    first, since perception's estimate is what a lockstep frame waits for (each
+    publish takes a few hundred microseconds), then odometry, the truth and the
+    camera infos."""
     s = frame.stamp_ns
-    out = [
-        (contract.LEFT_INFO, camera_info(rig, Side.LEFT, s)),
-        (contract.RIGHT_INFO, camera_info(rig, Side.RIGHT, s)),
-        (contract.EGO_ODOM, odometry(frame.ego, s, contract.FRAME_EGO)),
-        (contract.GT_LEAD_ODOM, odometry(frame.lead, s, contract.FRAME_LEAD)),
-        (contract.GT_HEADWAY, headway_range(frame.headway_m, s)),
-    ]
+    out: list[tuple[contract.Topic, Any]] = []
     if images:
         out += [(contract.LEFT_IMAGE, convert.rgb_to_image(
                     frame.left, stamp_ns=s, frame_id=contract.FRAME_LEFT_CAMERA)),
                 (contract.RIGHT_IMAGE, convert.rgb_to_image(
                     frame.right, stamp_ns=s, frame_id=contract.FRAME_RIGHT_CAMERA))]
+    out += [
+        (contract.EGO_ODOM, odometry(frame.ego, s, contract.FRAME_EGO)),
+        (contract.GT_LEAD_ODOM, odometry(frame.lead, s, contract.FRAME_LEAD)),
+        (contract.GT_HEADWAY, headway_range(frame.headway_m, s)),
+        (contract.LEFT_INFO, camera_info(rig, Side.LEFT, s)),
+        (contract.RIGHT_INFO, camera_info(rig, Side.RIGHT, s)),
+    ]
     return out
 
 

@@ -128,22 +128,33 @@ def _bag(r: dict[str, Any]) -> list[str]:
             '', f'BagWriter runs at {r["bag_vs_raw"]:.2f}x the plain write.', '']
 
 
-def _dds(r: dict[str, Any]) -> list[str]:
+def _dds_rows(r: dict[str, Any], executor: str) -> list[str]:
     est, cmd = r.get('estimate_above_inference_ms', {}), r.get('command_above_inference_ms', {})
     inf = r.get('inference_ms', {})
     if not est.get('count'):
-        return ['No frames joined: see the JSON.', '']
-    return [f'Lockstep run of `{r["scenario"]}` over DDS, {", ".join(r["processes"])} as '
-            f'separate processes; {r["frames_joined"]} frames. Wall time from the simulator '
+        return [f'| {executor} | no frames joined: see the JSON | | |']
+    nan = float('nan')
+    return [f'| {executor} | image -> estimate, above inference | {est["median"]:.2f} | '
+            f'{est["p99"]:.2f} | {est["max"]:.2f} |',
+            f'| {executor} | image -> command, above inference | {cmd.get("median", nan):.2f} | '
+            f'{cmd.get("p99", nan):.2f} | {cmd.get("max", nan):.2f} |',
+            f'| {executor} | inference (perception\'s own figure) | {inf["median"]:.2f} | '
+            f'{inf["p99"]:.2f} | {inf["max"]:.2f} |']
+
+
+def _dds(r: dict[str, Any]) -> list[str]:
+    if 'scenario' not in r:
+        return ['No run: see the JSON.', '']
+    runs = [(r.get('executor', 'single_threaded') + ' (default)', r)]
+    if isinstance(r.get('events'), dict):
+        runs.append(('events', r['events']))
+    return [f'Lockstep runs of `{r["scenario"]}` over DDS, {", ".join(r["processes"])} as '
+            f'separate processes, one run per executor (the nodes\' `executor` parameter; '
+            '`acc run --executor`), one after the other. Wall time from the simulator '
             'starting to publish a frame to its estimate (and, on control ticks, its command) '
             'arriving back, minus that frame\'s inference time.', '',
-            '| | median [ms] | p99 [ms] | max [ms] |', '|---|---|---|---|',
-            f'| image -> estimate, above inference | {est["median"]:.2f} | '
-            f'{est["p99"]:.2f} | {est["max"]:.2f} |',
-            f'| image -> command, above inference | {cmd.get("median", float("nan")):.2f} | '
-            f'{cmd.get("p99", float("nan")):.2f} | {cmd.get("max", float("nan")):.2f} |',
-            f'| inference (perception\'s own figure) | {inf["median"]:.2f} | '
-            f'{inf["p99"]:.2f} | {inf["max"]:.2f} |', '']
+            '| executor | | median [ms] | p99 [ms] | max [ms] |', '|---|---|---|---|---|',
+            *[row for name, run in runs for row in _dds_rows(run, name)], '']
 
 
 def _batch(r: dict[str, Any]) -> list[str]:
@@ -184,12 +195,17 @@ def targets(results: dict[str, Any]) -> list[tuple[str, str, str]]:
     if lr is not None:
         rows.append(('long_range: >= 20 pairs/s', f'{lr:.1f} pairs/s',
                      'met' if lr >= 20 else '**missed**'))
-    dds = s.get('dds', {}).get('command_above_inference_ms', {})
-    if dds.get('count'):
-        ok = dds['median'] <= 2.0 and dds['p99'] <= 5.0
-        rows.append(('DDS + nodes above inference: <= 2 ms median, <= 5 ms p99 '
-                     '(image -> command)', f'{dds["median"]:.2f} / {dds["p99"]:.2f} ms',
-                     'met' if ok else '**missed**'))
+    runs = [('', s.get('dds', {}))]
+    if isinstance(s.get('dds', {}).get('events'), dict):
+        runs.append((', events executor', s['dds']['events']))
+    for label, run in runs:
+        dds = run.get('command_above_inference_ms', {})
+        if dds.get('count'):
+            ok = dds['median'] <= 2.0 and dds['p99'] <= 5.0
+            rows.append((f'DDS + nodes above inference: <= 2 ms median, <= 5 ms p99 '
+                         f'(image -> command{label})',
+                         f'{dds["median"]:.2f} / {dds["p99"]:.2f} ms',
+                         'met' if ok else '**missed**'))
     mpc = s.get('mpc', {})
     tick = mpc.get('tick_safe_with_update', mpc.get('tick_safe', {}))
     if 'median_us' in tick:

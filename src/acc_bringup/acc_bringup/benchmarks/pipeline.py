@@ -106,8 +106,8 @@ def bench_bag(quick: bool) -> dict[str, Any]:
             'raw_file_mb_per_s': mb / raw_s, 'bag_vs_raw': raw_s / bag_s}
 
 
-def bench_dds() -> dict[str, Any]:
-    """A lockstep DDS run of ``short``: the summary's overhead above inference."""
+def _dds_run(executor: str | None) -> dict[str, Any]:
+    """One lockstep DDS run of ``short``: the summary's overhead above inference."""
     from acc_bringup.run import run_dds, write_scenario_file
     from acc_sim.scenario import load_scenario
 
@@ -117,12 +117,22 @@ def bench_dds() -> dict[str, Any]:
         scenario_file = write_scenario_file(scenario, out)
         t0 = time.perf_counter()
         summary = run_dds(scenario, scenario_file, out, checkpoint=None, mode='lockstep',
-                          echo=False)
+                          echo=False, executor=executor)
         wall = time.perf_counter() - t0
     overhead = dict(summary.get('dds_overhead', {}))
     overhead.update(scenario='short', frames=summary['samples'], wall_s=wall,
                     processes=['sim_node', 'perception_node', 'controller_node',
                                'recorder_node'])
+    return overhead
+
+
+def bench_dds() -> dict[str, Any]:
+    """The nodes with their default executor, and (``events``) the same run with every
+    node in rclpy's EventsExecutor, one after the other in the same call."""
+    from acc_msgs_py.node_util import EXECUTORS
+
+    overhead = _dds_run(None)
+    overhead.update(executor=EXECUTORS[0], events=_dds_run('events'))
     return overhead
 
 
