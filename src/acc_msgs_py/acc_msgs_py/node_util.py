@@ -368,7 +368,7 @@ def exit_process(status: int) -> NoReturn:
     standard streams, then ``os._exit`` without the interpreter's teardown.
 
     What that skips is the teardown of the native libraries (torch, the middleware):
-    in 2 of about 230 SIGTERM cycles of a perception node under load, measured with
+    in 2 of 210 SIGTERM cycles of a perception node under load, measured with
     ``acc stress shutdown``, it aborted (SIGABRT, "terminate called without an active
     exception") after the node had shut down and with no Python frame left, and it
     takes about a second even when it succeeds. Nothing of the node's is left to it:
