@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -168,3 +171,15 @@ def test_realtime_command_timeout_brakes(rclpy_context: Any) -> None:
         exe.shutdown()
         node.destroy_node()
         peer.destroy_node()
+
+
+def test_an_aborted_run_exits_with_status_1(ros_domain: int) -> None:
+    """The process: peers that never come up end the run with the error logged and exit
+    status 1 (run_node's final_status), not the 0 of a finished scenario."""
+    proc = subprocess.run(
+        [str(Path(sys.executable).parent / 'sim_node'), '--ros-args', '-p', 'scenario:=short',
+         '-p', 'wait_for_nodes:=[nobody]', '-p', 'startup_timeout_s:=1.0'],
+        capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert 'peers not ready after 1 s' in proc.stderr and 'nobody' in proc.stderr
+    assert 'Traceback' not in proc.stderr
