@@ -9,6 +9,7 @@ from pathlib import Path
 
 import cvxpy as cp
 import numpy as np
+import osqp
 import pytest
 from scipy.special import erfinv
 
@@ -440,3 +441,33 @@ def test_approach_speed_cap() -> None:
         if v < 12.5:
             break
     assert np.median(accels) == pytest.approx(-1.0, abs=0.02)
+
+
+def test_priority_stage_with_a_fixed_action_converges() -> None:
+    """A second-stage QP of the ``safe`` profile recorded in closed loop: the least-slack
+    stage fixed a_0 at a_min (l = u on its row), warm start from the previous plan.
+    With OSQP's fixed rho it ran to the 20,000-iteration limit (and was then retried
+    cold); with the profile's adaptive rho it is solved well within 2,000 iterations,
+    to the plan Clarabel gives for the same QP at tight tolerances."""
+    data = json.loads((DATA / 'priority_fixed_action_qp.json').read_text())
+    q, lower, upper = (np.array(data[k]) for k in ('q', 'l', 'u'))
+    mpc = StochasticMpc(profile_params('safe'))
+    mpc._solver.update(q, lower, upper)
+    mpc._solver.warm_start(np.array(data['x']), np.array(data['y']))
+    status, x, _y, _obj = mpc._solver.solve()
+    assert status == 'solved' and mpc._solver.api._solver.info.iter < 2000
+    fixed = dict(mpc._settings, adaptive_rho=False)
+    fixed.pop('adaptive_rho_interval')
+    old = osqp.OSQP()
+    old.setup(mpc._P, q, mpc._A, lower, upper, **fixed)
+    old.warm_start(x=np.array(data['x']), y=np.array(data['y']))
+    assert old.solve(raise_error=False).info.status != 'solved'   # the failure it fixes
+    z = cp.Variable(q.size)
+    P = mpc._P.toarray()
+    P = P + np.triu(P, 1).T
+    finite = upper < 1e29
+    cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(P)) + q @ z),
+               [mpc._A.toarray() @ z >= lower,
+                mpc._A.toarray()[finite] @ z <= upper[finite]]).solve(
+        solver=cp.CLARABEL, tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10)
+    np.testing.assert_allclose(x[:3], z.value[:3], atol=1e-5)

@@ -155,6 +155,9 @@ def safety_margins(params: MpcParams, var_p: FloatArray) -> FloatArray:
 OSQP_INFTY = 1e30
 """OSQP's infinity: a bound at or beyond it is treated as absent."""
 
+ADAPTIVE_RHO_INTERVAL = 50
+"""``slack: priority``: OSQP iterations between adaptations of its step size rho."""
+
 
 class _Osqp:
     """One OSQP workspace behind OSQP's public API (update, warm_start, solve).
@@ -210,11 +213,13 @@ class StochasticMpc:
 
     Solver settings (chosen on random states with ``acc bench`` and a grid over
     OSQP's settings): no Ruiz scaling (P and A are small and already well scaled;
-    scaling doubled the iteration count and its tail), rho fixed at 10 (adaptive rho
-    off), no over-relaxation (alpha 1), termination checked every 10 iterations,
-    tolerance ``solver_eps`` (1e-6), then solution polishing, which recovers the
-    active-set solution (first action within about 3e-6 of Clarabel at tight
-    tolerances); without polishing it would still be within about 6e-5.
+    scaling doubled the iteration count and its tail), rho 10 (fixed for ``slack:
+    paper``; adapted every :data:`ADAPTIVE_RHO_INTERVAL` iterations for ``priority``,
+    whose second stage fixes actions), no over-relaxation (alpha 1), termination
+    checked every 10 iterations, tolerance ``solver_eps`` (1e-6), then solution
+    polishing, which recovers the active-set solution (first action within about 3e-6
+    of Clarabel at tight tolerances); without polishing it would still be within about
+    6e-5.
 
     ``slack: priority`` (the ``safe`` profile) solves lexicographically. The first stage,
     the least slack any admissible plan can reach, has a closed form: every entry of the
@@ -262,6 +267,14 @@ class StochasticMpc:
             verbose=False, eps_abs=p.solver_eps, eps_rel=p.solver_eps,
             max_iter=p.solver_max_iter, polishing=True, warm_starting=True, scaling=0,
             check_termination=10, rho=10.0, alpha=1.0, adaptive_rho=False)
+        if self.priority:
+            # the second stage fixes actions through l = u on their rows, which a fixed
+            # rho treats as inequalities: with a_0 fixed, some solves ran to max_iter
+            # and were retried cold. rho adapted every ADAPTIVE_RHO_INTERVAL iterations
+            # (a count, not OSQP's timing-based default, so runs stay deterministic)
+            # converges on them and leaves the usual solve as it was
+            self._settings.update(adaptive_rho=True,
+                                  adaptive_rho_interval=ADAPTIVE_RHO_INTERVAL)
         self._solver = _Osqp(self._P, self._A, self._settings)
         self.rebuilds = 0
         self._warm: tuple[FloatArray, FloatArray] | None = None
