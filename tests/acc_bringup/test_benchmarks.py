@@ -56,6 +56,9 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     assert s['dds']['command_above_inference_ms']['count'] > 0
     assert s['dds']['executor'] == 'single_threaded'
     assert s['dds']['events']['command_above_inference_ms']['count'] > 0
+    for executor in ('single_threaded', 'events'):     # the bare-process baseline
+        floor = s['dds']['floor'][executor]
+        assert floor['round_trip_ms']['count'] > 0 and floor['processes'] == 3
     assert s['batch']['cases'] == 4 and s['batch']['wall_s'] > 0
 
 
@@ -80,6 +83,14 @@ def _fake(amx: bool, paper_rate: float) -> dict[str, Any]:
                                        'paper': model, 'section_wall_s': 1.0},
                          'dds': {'command_above_inference_ms': {'count': 3, 'median': 1.5,
                                                                 'p99': 6.0},
+                                 'estimate_above_inference_ms': {'count': 3, 'median': 4.0,
+                                                                 'p99': 5.0, 'max': 5.0},
+                                 'inference_ms': {'count': 3, 'median': 9.0, 'p99': 9.5,
+                                                  'max': 9.5},
+                                 'scenario': 'short', 'processes': ['a', 'b'],
+                                 'executor': 'single_threaded',
+                                 'floor': {'single_threaded': {'round_trip_ms': {
+                                     'count': 5, 'median': 2.75, 'p99': 3.0}}},
                                  'section_wall_s': 1.0},
                          'batch': {'error': 'BatchError: boom', 'section_wall_s': 0.0}}}
 
@@ -94,6 +105,9 @@ def test_target_verdicts_and_failed_sections() -> None:
     assert any(v == 'reported' for k, v in elsewhere.items() if k.startswith('paper'))
     text = page(_fake(True, 9.0))
     assert 'Failed: `BatchError: boom`' in text and '| 9.00 (9.00x)' in text
+    # the bare-process baseline: its round trip, and the graph's excess above it
+    assert '| single_threaded | 2.75 | 3.00 | 1.25 |' in text
+    assert 'bare rclpy processes: 2.75 ms median round trip' in text
     assert 'Test CPU' in text
 
 

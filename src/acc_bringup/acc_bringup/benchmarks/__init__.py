@@ -64,7 +64,7 @@ def _runners(quick: bool) -> dict[str, Callable[[], dict[str, Any]]]:
     return {'mpc': lambda: mpc.run(quick), 'inference': lambda: inference.run(quick),
             'render': lambda: pipeline.bench_render(quick),
             'dataset': lambda: pipeline.bench_dataset(quick),
-            'bag': lambda: pipeline.bench_bag(quick), 'dds': pipeline.bench_dds,
+            'bag': lambda: pipeline.bench_bag(quick), 'dds': lambda: pipeline.bench_dds(quick),
             'batch': lambda: pipeline.bench_batch(quick)}
 
 
@@ -124,7 +124,7 @@ def write_outputs(results: dict[str, Any], json_path: Path | None,
 def register(sub: Any) -> None:
     """Add ``acc bench``."""
     p = sub.add_parser('bench', help='measure every hot path on this machine',
-                       description=__doc__.splitlines()[0] if __doc__ else None)
+                       description=__doc__.split('\n\n')[0] if __doc__ else None)
     p.add_argument('--quick', action='store_true',
                    help='every section smaller (under 2 minutes; for tests, not for quoting)')
     p.add_argument('--out', type=Path, default=Path('results/bench/bench.json'),

@@ -154,7 +154,32 @@ def _dds(r: dict[str, Any]) -> list[str]:
             'starting to publish a frame to its estimate (and, on control ticks, its command) '
             'arriving back, minus that frame\'s inference time.', '',
             '| executor | | median [ms] | p99 [ms] | max [ms] |', '|---|---|---|---|---|',
-            *[row for name, run in runs for row in _dds_rows(run, name)], '']
+            *[row for name, run in runs for row in _dds_rows(run, name)], '',
+            *_dds_floor(r.get('floor', {}), dict(runs)), '']
+
+
+def _dds_floor(floor: dict[str, Any], runs: dict[str, dict[str, Any]]) -> list[str]:
+    """The bare-process baseline's rows, and what the graph adds above it."""
+    if not floor:
+        return []
+    rows = ['Baseline in the same call (`acc_bringup.benchmarks.dds_floor`): the same '
+            'stereo pair over the contract\'s image topics between bare rclpy processes, '
+            'one converting both images and replying with an estimate, a third only '
+            'reading them (as the recorder does), each in the executor named; the round '
+            'trip from publishing the pair to the reply: what rclpy and DDS cost on this '
+            'machine before any of this stack\'s node code runs.', '',
+            '| executor | round trip [ms] median | p99 | the graph\'s image -> estimate '
+            'above inference, minus the median round trip [ms] |', '|---|---|---|---|']
+    for name, f in floor.items():
+        trip = f.get('round_trip_ms', {})
+        if not trip.get('count'):
+            rows.append(f'| {name} | no round trip: see the JSON | | |')
+            continue
+        run = next((v for k, v in runs.items() if k.split(' ')[0] == name), {})
+        est = run.get('estimate_above_inference_ms', {})
+        above = f'{est["median"] - trip["median"]:.2f}' if est.get('count') else '-'
+        rows.append(f'| {name} | {trip["median"]:.2f} | {trip["p99"]:.2f} | {above} |')
+    return rows
 
 
 def _batch(r: dict[str, Any]) -> list[str]:
@@ -195,16 +220,20 @@ def targets(results: dict[str, Any]) -> list[tuple[str, str, str]]:
     if lr is not None:
         rows.append(('long_range: >= 20 pairs/s', f'{lr:.1f} pairs/s',
                      'met' if lr >= 20 else '**missed**'))
-    runs = [('', s.get('dds', {}))]
-    if isinstance(s.get('dds', {}).get('events'), dict):
-        runs.append((', events executor', s['dds']['events']))
-    for label, run in runs:
+    graph = s.get('dds', {})
+    runs = [('', graph.get('executor', 'single_threaded'), graph)]
+    if isinstance(graph.get('events'), dict):
+        runs.append((', events executor', 'events', graph['events']))
+    for label, executor, run in runs:
         dds = run.get('command_above_inference_ms', {})
         if dds.get('count'):
             ok = dds['median'] <= 2.0 and dds['p99'] <= 5.0
+            trip = graph.get('floor', {}).get(executor, {}).get('round_trip_ms', {})
+            floor = (f' (bare rclpy processes: {trip["median"]:.2f} ms median round trip)'
+                     if trip.get('count') else '')
             rows.append((f'DDS + nodes above inference: <= 2 ms median, <= 5 ms p99 '
                          f'(image -> command{label})',
-                         f'{dds["median"]:.2f} / {dds["p99"]:.2f} ms',
+                         f'{dds["median"]:.2f} / {dds["p99"]:.2f} ms{floor}',
                          'met' if ok else '**missed**'))
     mpc = s.get('mpc', {})
     tick = mpc.get('tick_safe_with_update', mpc.get('tick_safe', {}))

@@ -10,7 +10,8 @@ generation, bag writing, the DDS graph's overhead and the batch.
   bytes to a plain file: the baseline in the same run.
 * ``dds``: a lockstep run of the ``short`` scenario over DDS (simulator, perception and
   controller as separate processes, and the recorder): what the graph adds above
-  inference (:mod:`acc_bringup.latency`).
+  inference (:mod:`acc_bringup.latency`); the baseline in the same run is the round
+  trip of the same image pair between bare rclpy processes (:mod:`.dds_floor`).
 * ``batch``: wall time of ``acc batch`` for one controller and condition (56 WLTC cases
   of 30 s; ``--quick``: 4).
 """
@@ -126,13 +127,18 @@ def _dds_run(executor: str | None) -> dict[str, Any]:
     return overhead
 
 
-def bench_dds() -> dict[str, Any]:
+def bench_dds(quick: bool) -> dict[str, Any]:
     """The nodes with their default executor, and (``events``) the same run with every
-    node in rclpy's EventsExecutor, one after the other in the same call."""
+    node in rclpy's EventsExecutor, one after the other in the same call; ``floor``: the
+    baseline of bare rclpy processes (:mod:`.dds_floor`, a third reading the images as
+    the recorder does) per executor, in the same call."""
+    from acc_bringup.benchmarks.dds_floor import bench_dds_floor
     from acc_msgs_py.node_util import EXECUTORS
 
     overhead = _dds_run(None)
     overhead.update(executor=EXECUTORS[0], events=_dds_run('events'))
+    frames = 50 if quick else 200
+    overhead['floor'] = {ex: bench_dds_floor(ex, frames, listeners=1) for ex in EXECUTORS}
     return overhead
 
 
