@@ -58,7 +58,7 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     assert s['dds']['events']['command_above_inference_ms']['count'] > 0
     for executor in ('single_threaded', 'events'):     # the bare-process baseline
         floor = s['dds']['floor'][executor]
-        assert floor['round_trip_ms']['count'] > 0 and floor['processes'] == 3
+        assert floor['round_trip_ms']['count'] > 0 and floor['lost'] == 0
     assert s['batch']['cases'] == 4 and s['batch']['wall_s'] > 0
 
 
@@ -90,7 +90,8 @@ def _fake(amx: bool, paper_rate: float) -> dict[str, Any]:
                                  'scenario': 'short', 'processes': ['a', 'b'],
                                  'executor': 'single_threaded',
                                  'floor': {'single_threaded': {'round_trip_ms': {
-                                     'count': 5, 'median': 2.75, 'p99': 3.0}}},
+                                     'count': 5, 'median': 2.75, 'p99': 3.0}, 'lost': 0},
+                                           'events': {'error': 'RunError: echo\ngone'}},
                                  'section_wall_s': 1.0},
                          'batch': {'error': 'BatchError: boom', 'section_wall_s': 0.0}}}
 
@@ -106,8 +107,9 @@ def test_target_verdicts_and_failed_sections() -> None:
     text = page(_fake(True, 9.0))
     assert 'Failed: `BatchError: boom`' in text and '| 9.00 (9.00x)' in text
     # the bare-process baseline: its round trip, and the graph's excess above it
-    assert '| single_threaded | 2.75 | 3.00 | 1.25 |' in text
-    assert 'bare rclpy processes: 2.75 ms median round trip' in text
+    assert '| single_threaded | 2.75 | 3.00 | 0 | 1.25 |' in text
+    assert 'bare rclpy processes, image -> reply: 2.75 ms median round trip' in text
+    assert '| events | failed: `RunError: echo gone` |' in text    # a failed baseline
     assert 'Test CPU' in text
 
 

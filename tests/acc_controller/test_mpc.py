@@ -454,8 +454,9 @@ def test_priority_stage_with_a_fixed_action_converges() -> None:
     mpc = StochasticMpc(profile_params('safe'))
     mpc._solver.update(q, lower, upper)
     mpc._solver.warm_start(np.array(data['x']), np.array(data['y']))
-    status, x, _y, _obj = mpc._solver.solve()
-    assert status == 'solved' and mpc._solver.api._solver.info.iter < 2000
+    res = mpc._solver.api.solve(raise_error=False)
+    x = res.x
+    assert res.info.status == 'solved' and res.info.iter < 2000
     fixed = dict(mpc._settings, adaptive_rho=False)
     fixed.pop('adaptive_rho_interval')
     old = osqp.OSQP()

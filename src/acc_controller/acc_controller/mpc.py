@@ -156,7 +156,9 @@ OSQP_INFTY = 1e30
 """OSQP's infinity: a bound at or beyond it is treated as absent."""
 
 ADAPTIVE_RHO_INTERVAL = 50
-"""``slack: priority``: OSQP iterations between adaptations of its step size rho."""
+"""``slack: priority``: OSQP iterations between adaptations of its step size rho (osqp
+1.x's own default, pinned here: adaptation by iteration count, so runs are
+deterministic)."""
 
 
 class _Osqp:
@@ -214,9 +216,9 @@ class StochasticMpc:
     Solver settings (chosen on random states with ``acc bench`` and a grid over
     OSQP's settings): no Ruiz scaling (P and A are small and already well scaled;
     scaling doubled the iteration count and its tail), rho 10 (fixed for ``slack:
-    paper``; adapted every :data:`ADAPTIVE_RHO_INTERVAL` iterations for ``priority``,
-    whose second stage fixes actions), no over-relaxation (alpha 1), termination
-    checked every 10 iterations, tolerance ``solver_eps`` (1e-6), then solution
+    paper``; for ``priority``, whose second stage fixes actions, the starting value,
+    adapted every :data:`ADAPTIVE_RHO_INTERVAL` iterations), no over-relaxation (alpha
+    1), termination checked every 10 iterations, tolerance ``solver_eps`` (1e-6), then solution
     polishing, which recovers the active-set solution (first action within about 3e-6
     of Clarabel at tight tolerances); without polishing it would still be within about
     6e-5.
@@ -268,11 +270,13 @@ class StochasticMpc:
             max_iter=p.solver_max_iter, polishing=True, warm_starting=True, scaling=0,
             check_termination=10, rho=10.0, alpha=1.0, adaptive_rho=False)
         if self.priority:
-            # the second stage fixes actions through l = u on their rows, which a fixed
-            # rho treats as inequalities: with a_0 fixed, some solves ran to max_iter
-            # and were retried cold. rho adapted every ADAPTIVE_RHO_INTERVAL iterations
-            # (a count, not OSQP's timing-based default, so runs stay deterministic)
-            # converges on them and leaves the usual solve as it was
+            # rho 10 is sized for the usual solve. When the least-slack stage fixes a_0
+            # (l = u on its row), some second stages with rho fixed at 10 ran to
+            # max_iter and were retried cold; adapted (it grows by orders of magnitude
+            # on those), rho converges on them in a few hundred iterations. The adapted
+            # rho stays in the workspace from one solve to the next, as the iterate
+            # does, until a rebuild: a plan depends on the inputs before it, the same
+            # way for the same sequence
             self._settings.update(adaptive_rho=True,
                                   adaptive_rho_interval=ADAPTIVE_RHO_INTERVAL)
         self._solver = _Osqp(self._P, self._A, self._settings)
@@ -301,7 +305,9 @@ class StochasticMpc:
                                       p.accel_max_mps2 * np.ones(n), OSQP_INFTY * np.ones(n)])
 
     def reset(self) -> None:
-        """Forget the warm start (e.g. after a fallback or a scenario restart)."""
+        """Forget the warm start (e.g. after a fallback or a scenario restart). An
+        adapted rho (``slack: priority``) is kept: only a rebuild of the workspace
+        starts it from 10 again."""
         self._warm = None
 
     def _check(self, inp: MpcInput) -> float:

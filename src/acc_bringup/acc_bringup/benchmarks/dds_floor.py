@@ -19,18 +19,20 @@ The figure is the round trip [ms], median and p99, per executor: the graph's
 
 from __future__ import annotations
 
-import argparse
+import functools
 import json
+import subprocess
 import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
-from acc_msgs_py.node_util import EXECUTORS, StopRequest, spin_until_stopped
+from acc_bringup.errors import RunError
 
 ROLES = ('ping', 'echo', 'listen')
 WARMUP_FRAMES = 5
@@ -38,149 +40,210 @@ WARMUP_FRAMES = 5
 FRAME_PERIOD_S = 0.02
 """Pause between frames, so each round trip starts from idle processes."""
 REPLY_TIMEOUT_S = 2.0
+"""How long the ping waits for one frame's reply before counting it lost."""
+DISCOVERY_TIMEOUT_S = 30.0
+"""How long the ping waits for its readers and the echo to match."""
+POLL_S = 0.01
+"""How often the ping's discovery wait looks at the match counts (and a stop request);
+a frame's reply is waited for on an event, not polled."""
 
 
-def _echo(node: Any) -> None:
+def _make_node() -> Any:
+    """The benchmark's node (rclpy's Node, imported only in the child processes)."""
+    from rclpy.node import Node
+
     from acc_msgs_py import contract
-    from acc_msgs_py.convert import HeadwayEstimate, headway_to_msg, image_to_rgb, stamp_to_ns
+    from acc_msgs_py.convert import (
+        HeadwayEstimate,
+        headway_to_msg,
+        image_to_rgb,
+        rgb_to_image,
+        stamp_to_ns,
+    )
 
-    pub = node.create_publisher(contract.HEADWAY.python_type(), contract.HEADWAY.name,
-                                contract.HEADWAY.qos.to_rclpy())
-    held: dict[int, set[str]] = {}
+    class FloorNode(Node):
+        """One role: ``ping``, ``echo`` or ``listen`` (parameter ``role``)."""
 
-    def on_image(msg: Any, side: str) -> None:
-        image_to_rgb(msg)
-        stamp = stamp_to_ns(msg.header.stamp)
-        sides = held.setdefault(stamp, set())
-        sides.add(side)
-        if len(sides) == 2:
-            del held[stamp]
-            pub.publish(headway_to_msg(HeadwayEstimate(stamp, 10.0, 0.1)))
+        def __init__(self) -> None:
+            super().__init__('acc_bench_floor')
+            self.role = str(self.declare_parameter('role', 'echo').value)
+            if self.role not in ROLES:
+                raise RunError(f'dds_floor: role must be one of {", ".join(ROLES)}, '
+                               f'got {self.role!r}')
+            self.frames = int(self.declare_parameter('frames', 200).value)
+            self.readers = int(self.declare_parameter('readers', 1).value)
+            self.out = Path(str(self.declare_parameter('out', 'dds_floor.json').value))
+            self.finished = threading.Event()
+            self.error: str | None = None
+            self._closing = threading.Event()
+            self._worker: threading.Thread | None = None
+            images = (contract.LEFT_IMAGE, contract.RIGHT_IMAGE)
+            reply = contract.HEADWAY
+            if self.role == 'echo':
+                self._reply_pub = self.create_publisher(reply.python_type(), reply.name,
+                                                        reply.qos.to_rclpy())
+                self._held: dict[int, set[str]] = {}
+                for topic in images:
+                    self.create_subscription(topic.python_type(), topic.name,
+                                             functools.partial(self._on_image,
+                                                               topic=topic.name),
+                                             topic.qos.to_rclpy())
+            elif self.role == 'listen':
+                for topic in images:
+                    self.create_subscription(topic.python_type(), topic.name,
+                                             lambda _m: None, topic.qos.to_rclpy())
+            else:
+                self._got = threading.Event()
+                self._waiting = 0
+                self._reply_sub = self.create_subscription(
+                    reply.python_type(), reply.name, self._on_reply, reply.qos.to_rclpy())
+                self._image_pubs = [self.create_publisher(t.python_type(), t.name,
+                                                          t.qos.to_rclpy()) for t in images]
+                self._worker = threading.Thread(target=self._ping, name='dds_floor_ping',
+                                                daemon=True)
+                self._worker.start()
 
-    for topic, side in ((contract.LEFT_IMAGE, 'left'), (contract.RIGHT_IMAGE, 'right')):
-        node.create_subscription(topic.python_type(), topic.name,
-                                 lambda m, s=side: on_image(m, s), topic.qos.to_rclpy())
+        def _on_image(self, msg: Any, topic: str) -> None:
+            image_to_rgb(msg)           # as perception converts each image
+            stamp = stamp_to_ns(msg.header.stamp)
+            topics = self._held.setdefault(stamp, set())
+            topics.add(topic)
+            if len(topics) == 2:
+                del self._held[stamp]
+                self._reply_pub.publish(headway_to_msg(HeadwayEstimate(stamp, 10.0, 0.1)))
 
+        def _on_reply(self, msg: Any) -> None:
+            if stamp_to_ns(msg.header.stamp) == self._waiting:
+                self._got.set()
 
-def _listen(node: Any) -> None:
-    from acc_msgs_py import contract
-
-    for topic in (contract.LEFT_IMAGE, contract.RIGHT_IMAGE):
-        node.create_subscription(topic.python_type(), topic.name, lambda _m: None,
-                                 topic.qos.to_rclpy())
-
-
-def _ping(node: Any, frames: int, readers: int, out: Path, stop: Any) -> threading.Thread:
-    """Start the timing thread (the main thread spins, as the simulator's does); it
-    writes ``out`` and then requests the stop."""
-    from acc_bringup.summary import describe
-    from acc_msgs_py import contract
-    from acc_msgs_py.convert import rgb_to_image, stamp_to_ns
-
-    got = threading.Event()
-    waiting = [0]
-
-    def on_reply(msg: Any) -> None:
-        if stamp_to_ns(msg.header.stamp) == waiting[0]:
-            got.set()
-
-    node.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name,
-                             on_reply, contract.HEADWAY.qos.to_rclpy())
-    pubs = [node.create_publisher(t.python_type(), t.name, t.qos.to_rclpy())
-            for t in (contract.LEFT_IMAGE, contract.RIGHT_IMAGE)]
-
-    def run() -> None:
-        try:
-            deadline = time.monotonic() + 30.0
-            while (min(p.get_subscription_count() for p in pubs) < readers
-                   or node.count_publishers(contract.HEADWAY.name) < 1):
+        def _wait(self, ready: Callable[[], bool], timeout_s: float) -> bool:
+            """Wait until ``ready()``, in slices; False on a timeout or a stop."""
+            deadline = time.monotonic() + timeout_s
+            while not self._closing.is_set():
+                if ready():
+                    return True
                 if time.monotonic() > deadline:
-                    out.write_text(json.dumps({'error': 'the echo process did not appear'}))
+                    return False
+                time.sleep(POLL_S)
+            return False
+
+        def _ping(self) -> None:
+            try:
+                self._ping_frames()
+            except Exception as exc:  # noqa: BLE001 - reported in the output file
+                self.error = f'{type(exc).__name__}: {exc}'
+                self.out.write_text(json.dumps({'error': self.error}))
+            finally:
+                self.finished.set()
+
+        def _ping_frames(self) -> None:
+            from acc_bringup.summary import describe
+
+            pubs = self._image_pubs
+
+            def matched() -> bool:
+                return (min(p.get_subscription_count() for p in pubs) >= self.readers
+                        and self._reply_sub.get_publisher_count() >= 1)
+
+            if not self._wait(matched, DISCOVERY_TIMEOUT_S):
+                if self._closing.is_set():
                     return
-                time.sleep(0.05)
+                counts = [p.get_subscription_count() for p in pubs]
+                raise RunError(f'not matched within {DISCOVERY_TIMEOUT_S:g} s: image readers '
+                               f'{counts} of {self.readers}, echo replies '
+                               f'{self._reply_sub.get_publisher_count()} of 1')
             rgb = np.random.default_rng(0).integers(0, 256, (224, 224, 3), dtype=np.uint8)
             trips: list[float] = []
             lost = 0
-            for i in range(frames + WARMUP_FRAMES):
+            for i in range(self.frames + WARMUP_FRAMES):
                 stamp = (i + 1) * 100_000_000
                 msgs = [rgb_to_image(rgb, stamp_ns=stamp, frame_id=f) for f in ('l', 'r')]
-                waiting[0] = stamp
-                got.clear()
+                self._waiting = stamp
+                self._got.clear()
                 t0 = time.perf_counter()
                 for pub, msg in zip(pubs, msgs, strict=True):
                     pub.publish(msg)
-                if not got.wait(REPLY_TIMEOUT_S):
+                if not self._got.wait(REPLY_TIMEOUT_S):
                     lost += 1
+                    if self._closing.is_set():
+                        return
                     continue
                 if i >= WARMUP_FRAMES:
                     trips.append((time.perf_counter() - t0) * 1e3)
-                time.sleep(FRAME_PERIOD_S)
-            out.write_text(json.dumps({'round_trip_ms': describe(trips), 'lost': lost}))
-        finally:
-            stop.requested = True
+                if self._closing.wait(FRAME_PERIOD_S):
+                    return
+            self.out.write_text(json.dumps({'round_trip_ms': describe(trips), 'lost': lost}))
 
-    worker = threading.Thread(target=run, name='dds_floor_ping', daemon=True)
-    worker.start()
-    return worker
+        def close(self) -> None:
+            """Stop the ping's thread before rclpy shuts down."""
+            self._closing.set()
+            if self._worker is not None:
+                self._worker.join()
+
+    return FloorNode()
 
 
-def main(argv: list[str] | None = None) -> None:
-    """One role of the floor benchmark (started by :func:`bench_dds_floor`); every
-    role spins in :func:`acc_msgs_py.node_util.spin_until_stopped`, as the nodes do."""
-    ap = argparse.ArgumentParser(prog='python -m acc_bringup.benchmarks.dds_floor')
-    ap.add_argument('role', choices=ROLES)
-    ap.add_argument('--executor', choices=EXECUTORS, default=EXECUTORS[0])
-    ap.add_argument('--frames', type=int, default=200)
-    ap.add_argument('--readers', type=int, default=1)
-    ap.add_argument('--out', type=Path, default=Path('dds_floor.json'))
-    a = ap.parse_args(argv)
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-    from rclpy.utilities import try_shutdown
+def main(argv: list[str] | None = None) -> NoReturn:
+    """One role of the floor benchmark (started by :func:`bench_dds_floor`), as a node
+    under :func:`acc_msgs_py.node_util.run_node`: parameters ``role``, ``frames``,
+    ``readers``, ``out`` and ``executor``. The ping exits when its frames are done
+    (status 1 if it failed)."""
+    from acc_msgs_py.node_util import run_node
+    from acc_sim.peers import shut_down_when
 
-    stop = StopRequest()
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(f'acc_bench_floor_{a.role}')
-    worker = None
-    if a.role == 'echo':
-        _echo(node)
-    elif a.role == 'listen':
-        _listen(node)
-    else:
-        worker = _ping(node, a.frames, a.readers, a.out, stop)
-    try:
-        spin_until_stopped(node, stop, a.executor)
-    finally:
-        if worker is not None:
-            worker.join(timeout=REPLY_TIMEOUT_S + 1.0)
-        node.destroy_node()
-        try_shutdown()
+    def factory() -> Any:
+        node = _make_node()
+        if node.role == 'ping':
+            shut_down_when(node.finished, linger_s=0.0)
+        return node
+
+    run_node(factory, 'acc bench: the DDS floor baseline (one role)', argv,
+             final_status=lambda node: 1 if node.error is not None else 0)
 
 
 def bench_dds_floor(executor: str, frames: int, listeners: int = 0) -> dict[str, Any]:
     """Round trips of ``frames`` stereo pairs between bare processes (``listeners``
-    extra image readers), with every process in ``executor``."""
+    extra image readers), with every process in ``executor``.
+
+    Raises:
+        RunError: when the ping fails, a process dies or the run overruns its bound.
+    """
     from acc_bringup.launcher import Graph
 
+    bound_s = (DISCOVERY_TIMEOUT_S + 30.0
+               + (frames + WARMUP_FRAMES) * (REPLY_TIMEOUT_S + FRAME_PERIOD_S))
     with tempfile.TemporaryDirectory() as tmp:
         graph = Graph(Path(tmp))
         out = Path(tmp) / 'ping.json'
+
+        def role(name: str, *params: str) -> list[str]:
+            return ['--ros-args', '-p', f'role:={name}', '-p', f'executor:={executor}',
+                    *[a for p in params for a in ('-p', p)]]
+
         try:
-            graph.start_module('echo', __name__, ['echo', '--executor', executor])
+            graph.start_module('echo', __name__, role('echo'))
             for k in range(listeners):
-                graph.start_module(f'listen{k}', __name__, ['listen', '--executor', executor])
-            ping = graph.start_module('ping', __name__, [
-                'ping', '--executor', executor, '--frames', str(frames),
-                '--readers', str(1 + listeners), '--out', str(out)])
-            ping.popen.wait(timeout=60.0 + frames * (REPLY_TIMEOUT_S + FRAME_PERIOD_S))
-            if ping.popen.returncode != 0 or not out.exists():
-                from acc_bringup.errors import RunError
-                raise RunError(f'dds_floor ping exited with status {ping.popen.returncode}:'
-                               f'\n{ping.tail()}')
-            result: dict[str, Any] = json.loads(out.read_text())
-            if 'error' in result:
-                from acc_bringup.errors import RunError
-                raise RunError(f'dds_floor: {result["error"]}')
+                graph.start_module(f'listen{k}', __name__, role('listen'))
+            ping = graph.start_module('ping', __name__, role(
+                'ping', f'frames:={frames}', f'readers:={1 + listeners}', f'out:={out}'))
+            deadline = time.monotonic() + bound_s
+            while ping.popen.poll() is None:
+                dead = graph.dead(exclude=('ping',))
+                if dead is not None:
+                    raise RunError(f'dds_floor: {dead.name} exited with status '
+                                   f'{dead.popen.returncode}:\n{dead.tail()}')
+                if time.monotonic() > deadline:
+                    raise RunError(f'dds_floor: the ping overran {bound_s:.0f} s:\n'
+                                   f'{ping.tail()}')
+                try:
+                    ping.popen.wait(timeout=0.2)
+                except subprocess.TimeoutExpired:
+                    pass
+            result: dict[str, Any] = json.loads(out.read_text()) if out.exists() else {}
+            if ping.popen.returncode != 0 or 'round_trip_ms' not in result:
+                raise RunError(f'dds_floor: the ping exited with status '
+                               f'{ping.popen.returncode} ({result.get("error", "no result")})'
+                               f':\n{ping.tail()}')
         finally:
             graph.stop()
     result.update(executor=executor, frames=frames, processes=2 + listeners)
@@ -188,4 +251,4 @@ def bench_dds_floor(executor: str, frames: int, listeners: int = 0) -> dict[str,
 
 
 if __name__ == '__main__':
-    main(sys.argv[1:])
+    main(sys.argv)

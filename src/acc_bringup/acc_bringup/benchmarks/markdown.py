@@ -142,19 +142,27 @@ def _dds_rows(r: dict[str, Any], executor: str) -> list[str]:
             f'{inf["p99"]:.2f} | {inf["max"]:.2f} |']
 
 
+def _dds_runs(r: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """(executor, run) of the DDS section's graph runs: the default executor's, then
+    the ``events`` run where there is one."""
+    runs = [(str(r.get('executor', 'single_threaded')), r)]
+    if isinstance(r.get('events'), dict):
+        runs.append(('events', r['events']))
+    return runs
+
+
 def _dds(r: dict[str, Any]) -> list[str]:
     if 'scenario' not in r:
         return ['No run: see the JSON.', '']
-    runs = [(r.get('executor', 'single_threaded') + ' (default)', r)]
-    if isinstance(r.get('events'), dict):
-        runs.append(('events', r['events']))
+    runs = _dds_runs(r)
     return [f'Lockstep runs of `{r["scenario"]}` over DDS, {", ".join(r["processes"])} as '
             f'separate processes, one run per executor (the nodes\' `executor` parameter; '
             '`acc run --executor`), one after the other. Wall time from the simulator '
             'starting to publish a frame to its estimate (and, on control ticks, its command) '
             'arriving back, minus that frame\'s inference time.', '',
             '| executor | | median [ms] | p99 [ms] | max [ms] |', '|---|---|---|---|---|',
-            *[row for name, run in runs for row in _dds_rows(run, name)], '',
+            *[row for i, (name, run) in enumerate(runs)
+              for row in _dds_rows(run, name + (' (default)' if i == 0 else ''))], '',
             *_dds_floor(r.get('floor', {}), dict(runs)), '']
 
 
@@ -166,19 +174,22 @@ def _dds_floor(floor: dict[str, Any], runs: dict[str, dict[str, Any]]) -> list[s
             'stereo pair over the contract\'s image topics between bare rclpy processes, '
             'one converting both images and replying with an estimate, a third only '
             'reading them (as the recorder does), each in the executor named; the round '
-            'trip from publishing the pair to the reply: what rclpy and DDS cost on this '
-            'machine before any of this stack\'s node code runs.', '',
-            '| executor | round trip [ms] median | p99 | the graph\'s image -> estimate '
-            'above inference, minus the median round trip [ms] |', '|---|---|---|---|']
+            'trip from publishing the pair (built beforehand) to the reply: what rclpy and '
+            'DDS cost on this machine around the same conversions, with none of the '
+            'nodes\' other work.', '',
+            '| executor | round trip [ms] median | p99 | replies lost | the graph\'s image '
+            '-> estimate above inference, minus the median round trip [ms] |',
+            '|---|---|---|---|---|']
     for name, f in floor.items():
         trip = f.get('round_trip_ms', {})
         if not trip.get('count'):
-            rows.append(f'| {name} | no round trip: see the JSON | | |')
+            rows.append(f'| {name} | failed: `{f.get("error", "no round trip")}` | | | |'
+                        .replace('\n', ' '))
             continue
-        run = next((v for k, v in runs.items() if k.split(' ')[0] == name), {})
-        est = run.get('estimate_above_inference_ms', {})
+        est = runs.get(name, {}).get('estimate_above_inference_ms', {})
         above = f'{est["median"] - trip["median"]:.2f}' if est.get('count') else '-'
-        rows.append(f'| {name} | {trip["median"]:.2f} | {trip["p99"]:.2f} | {above} |')
+        rows.append(f'| {name} | {trip["median"]:.2f} | {trip["p99"]:.2f} | '
+                    f'{f.get("lost", 0)} | {above} |')
     return rows
 
 
@@ -221,16 +232,14 @@ def targets(results: dict[str, Any]) -> list[tuple[str, str, str]]:
         rows.append(('long_range: >= 20 pairs/s', f'{lr:.1f} pairs/s',
                      'met' if lr >= 20 else '**missed**'))
     graph = s.get('dds', {})
-    runs = [('', graph.get('executor', 'single_threaded'), graph)]
-    if isinstance(graph.get('events'), dict):
-        runs.append((', events executor', 'events', graph['events']))
-    for label, executor, run in runs:
+    for i, (executor, run) in enumerate(_dds_runs(graph)):
+        label = '' if i == 0 else f', {executor} executor'
         dds = run.get('command_above_inference_ms', {})
         if dds.get('count'):
             ok = dds['median'] <= 2.0 and dds['p99'] <= 5.0
             trip = graph.get('floor', {}).get(executor, {}).get('round_trip_ms', {})
-            floor = (f' (bare rclpy processes: {trip["median"]:.2f} ms median round trip)'
-                     if trip.get('count') else '')
+            floor = (f' (bare rclpy processes, image -> reply: {trip["median"]:.2f} ms '
+                     'median round trip)' if trip.get('count') else '')
             rows.append((f'DDS + nodes above inference: <= 2 ms median, <= 5 ms p99 '
                          f'(image -> command{label})',
                          f'{dds["median"]:.2f} / {dds["p99"]:.2f} ms{floor}',

@@ -133,12 +133,19 @@ def bench_dds(quick: bool) -> dict[str, Any]:
     baseline of bare rclpy processes (:mod:`.dds_floor`, a third reading the images as
     the recorder does) per executor, in the same call."""
     from acc_bringup.benchmarks.dds_floor import bench_dds_floor
+    from acc_bringup.errors import RunError
     from acc_msgs_py.node_util import EXECUTORS
 
     overhead = _dds_run(None)
     overhead.update(executor=EXECUTORS[0], events=_dds_run('events'))
     frames = 50 if quick else 200
-    overhead['floor'] = {ex: bench_dds_floor(ex, frames, listeners=1) for ex in EXECUTORS}
+    floor: dict[str, Any] = {}
+    for executor in EXECUTORS:
+        try:
+            floor[executor] = bench_dds_floor(executor, frames, listeners=1)
+        except RunError as exc:     # the graph's runs above are kept
+            floor[executor] = {'error': str(exc)}
+    overhead['floor'] = floor
     return overhead
 
 
