@@ -111,17 +111,19 @@ class Graph:
 
     def start(self, name: str, package: str, executable: str, ros_args: list[str]) -> Proc:
         """Start ``executable`` with ``--ros-args ...``; output goes to ``<log_dir>/<name>.log``."""
-        self.log_dir.mkdir(parents=True, exist_ok=True)
-        path = self.log_dir / f'{name}.log'
         cmd = [str(find_executable(package, executable)), '--ros-args', *ros_args]
-        return self._spawn(name, tuple(cmd), path.open('wb'), path)
+        return self._spawn_logged(name, tuple(cmd))
 
     def start_module(self, name: str, module: str, args: list[str]) -> Proc:
         """Start ``python -m module args`` (this interpreter) in the graph's environment
         (a benchmark's bare processes); output goes to ``<log_dir>/<name>.log``."""
+        return self._spawn_logged(name, (sys.executable, '-m', module, *args))
+
+    def _spawn_logged(self, name: str, cmd: tuple[str, ...]) -> Proc:
+        """Start ``cmd`` with its output in a new ``<log_dir>/<name>.log``."""
         self.log_dir.mkdir(parents=True, exist_ok=True)
         path = self.log_dir / f'{name}.log'
-        return self._spawn(name, (sys.executable, '-m', module, *args), path.open('wb'), path)
+        return self._spawn(name, cmd, path.open('wb'), path)
 
     def _spawn(self, name: str, cmd: tuple[str, ...], log: IO[bytes], path: Path) -> Proc:
         log.write((' '.join(cmd) + '\n').encode())
