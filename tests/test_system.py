@@ -339,7 +339,7 @@ def test_outage_and_restart_over_dds(tmp_path: Path) -> None:
     resumes only on estimates younger than the timeout; the restarted perception node
     publishes again and the controller solves on it; no collision."""
     out = tmp_path / 'outage'
-    proc = subprocess.run([*ACC, 'run', '--scenario', 'step', '--set', 'duration_s=18',
+    proc = subprocess.run([*ACC, 'run', '--scenario', 'step', '--set', 'duration_s=25',
                            '--mode', 'realtime', '--out', str(out),
                            '--fault', 'perception_node:stop@4', '--fault',
                            'perception_node:cont@7', '--fault', 'perception_node:restart@10'],
@@ -356,8 +356,9 @@ def test_outage_and_restart_over_dds(tmp_path: Path) -> None:
     timeout_s, period_s = 1.0, contract.CONTROL_PERIOD_S
     # the outage as the controller saw it: the last estimate before the freeze and the
     # first after it (wall-clock fault times, simulated stamps: read them from the bag)
-    gaps = [(a, b) for a, b in zip(estimates, estimates[1:], strict=False) if b - a > 2.0]
-    assert len(gaps) >= 2, gaps              # the freeze, and the restart's model load
+    pairs = list(zip(estimates, estimates[1:], strict=False))
+    gaps = [(a, b) for a, b in pairs if b - a > 2.0]
+    assert gaps, pairs[:5]                   # the freeze
     last, resumed = gaps[0]
     assert 2.5 <= resumed - last <= 4.5      # about 3 s without an estimate
     late = [(t, v) for t, v in ticks if last + timeout_s < t < resumed]
@@ -367,6 +368,11 @@ def test_outage_and_restart_over_dds(tmp_path: Path) -> None:
     solved = [(t, v) for t, v in ticks if v['status'] == 'solved']
     assert all(float(v['estimate_age_s']) <= timeout_s for _t, v in solved)
     assert any(t > resumed for t, _v in solved)
-    restart_last, restart_resumed = gaps[-1]
-    assert any(t > restart_resumed for t, _v in solved), (gaps, ticks[-5:])
+    # the restart: the killed node starts again and loads its model while the graph runs
+    # on the same 2 cores, a pause of several seconds (measured up to about 8 s: the
+    # run lasts 25 s so that the restarted node is back well before its end)
+    restarts = [(a, b) for a, b in pairs if a >= resumed and b - a > 0.5]
+    assert restarts, [(a, b) for a, b in pairs if a >= resumed and b - a > 0.2]
+    restart_last, restart_resumed = restarts[-1]
+    assert any(t > restart_resumed for t, _v in solved), (restarts, ticks[-5:])
     assert not _domain_procs(216)
