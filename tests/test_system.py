@@ -334,15 +334,15 @@ def test_faults_in_a_realtime_run(tiny_checkpoint: Path, tmp_path: Path) -> None
 def test_outage_and_restart_over_dds(tmp_path: Path) -> None:
     """The step scenario's approach (ego 20 m/s, lead 15 m/s, 25 m apart) in real time
     with the shipped ensemble: perception frozen for 3 s (4-7 s), then killed and
-    started again (10 s). The controller's stale-estimate fallback engages within one
+    started again (9 s). The controller's stale-estimate fallback engages within one
     control period of the estimate timeout, holds through the outage, and control
     resumes only on estimates younger than the timeout; the restarted perception node
     publishes again and the controller solves on it; no collision."""
     out = tmp_path / 'outage'
-    proc = subprocess.run([*ACC, 'run', '--scenario', 'step', '--set', 'duration_s=25',
+    proc = subprocess.run([*ACC, 'run', '--scenario', 'step', '--set', 'duration_s=32',
                            '--mode', 'realtime', '--out', str(out),
                            '--fault', 'perception_node:stop@4', '--fault',
-                           'perception_node:cont@7', '--fault', 'perception_node:restart@10'],
+                           'perception_node:cont@7', '--fault', 'perception_node:restart@9'],
                           env=_env(216), capture_output=True, text=True, timeout=600,
                           check=False)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -369,8 +369,9 @@ def test_outage_and_restart_over_dds(tmp_path: Path) -> None:
     assert all(float(v['estimate_age_s']) <= timeout_s for _t, v in solved)
     assert any(t > resumed for t, _v in solved)
     # the restart: the killed node starts again and loads its model while the graph runs
-    # on the same 2 cores, a pause of several seconds (measured up to about 8 s: the
-    # run lasts 25 s so that the restarted node is back well before its end)
+    # on the same 2 cores, a pause of several seconds (importing torch and preparing the
+    # model: up to about 8 s on the developers' machine, 14 s on a CI machine under the
+    # suite's load; the run lasts 32 s so that the node is back well before its end)
     restarts = [(a, b) for a, b in pairs if a >= resumed and b - a > 0.5]
     assert restarts, [(a, b) for a, b in pairs if a >= resumed and b - a > 0.2]
     restart_last, restart_resumed = restarts[-1]

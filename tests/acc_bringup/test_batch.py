@@ -251,13 +251,15 @@ def test_two_case_batch_end_to_end_with_every_controller(tmp_path: Path) -> None
     """``acc batch`` on 2 short cases with every controller in both conditions: the
     JSON has one record per run with the documented fields, the table a row per
     controller and condition, a Fig. 8 plot each; a rerun simulates nothing (resumed)
-    and gives the same results; a second folder gives the same records
-    (deterministic)."""
-    def batch(out: Path) -> subprocess.CompletedProcess[str]:
+    and gives the same results; a second folder gives the same records for the
+    ``safe`` controller, the one that reads the camera through the ensemble and plans
+    with the filter and the supervisor (deterministic; the others would only add time)."""
+    def batch(out: Path, controllers: tuple[str, ...] = EVERY_CONTROLLER
+              ) -> subprocess.CompletedProcess[str]:
         cmd = [sys.executable, '-m', 'acc_bringup.cli', 'batch', '--cases', '2',
                '--source', 'synthetic', '--duration', '4', '--min-std', '0', '--workers', '2',
                '--out', str(out)]
-        for c in EVERY_CONTROLLER:
+        for c in controllers:
             cmd += ['--controller', c]
         return subprocess.run(cmd, capture_output=True, text=True, timeout=900, check=False)
 
@@ -288,10 +290,11 @@ def test_two_case_batch_end_to_end_with_every_controller(tmp_path: Path) -> None
     assert again.returncode == 0, again.stderr[-3000:]
     assert {p: p.stat().st_mtime_ns for p in (out / 'runs').rglob('case.json')} == stamps
     assert _public(json.loads((out / 'results.json').read_text())) == _public(results)
-    other = batch(tmp_path / 'c')
+    other = batch(tmp_path / 'c', ('safe',))
     assert other.returncode == 0, other.stderr[-3000:]
-    assert _public(json.loads((tmp_path / 'c' / 'results.json').read_text())) == \
-        _public(results)
+    safe = [r for r in _public(results) if r['controller'] == 'safe']
+    assert len(safe) == 4
+    assert _public(json.loads((tmp_path / 'c' / 'results.json').read_text())) == safe
 
 
 def test_dask_executor_gives_the_local_results(tmp_path: Path) -> None:

@@ -59,7 +59,7 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     for executor in ('single_threaded', 'events'):     # the bare-process baseline
         floor = s['dds']['floor'][executor]
         assert floor['round_trip_ms']['count'] > 0 and floor['lost'] == 0
-    assert s['batch']['cases'] == 4 and s['batch']['wall_s'] > 0
+    assert s['batch']['cases'] == 2 and s['batch']['wall_s'] > 0
 
 
 def test_quick_page_names_machine_and_sections(quick: tuple[dict[str, Any], str]) -> None:

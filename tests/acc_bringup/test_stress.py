@@ -1,9 +1,11 @@
 """acc stress: every node stops in every state; the camera faster than perception.
 
-The shutdown test runs three cycles per node, state and signal: 24 per node, 96 in
-all, about five minutes (issue #15 asks for 20 per node). ``ACC_STRESS_CYCLES=1`` runs
-one for a quick check; ``acc stress shutdown`` runs the same and writes
-results/reliability/shutdown.json.
+The shutdown test runs each node in each state once, the signals taken in turn (16
+cycles, about 70 s): every node and every state meets SIGINT and SIGTERM. The full check,
+three cycles of every node, state and signal (96 cycles, about seven minutes, issue #15),
+is ``acc stress shutdown`` (three cycles by default), which writes results/reliability/shutdown.json;
+``ACC_STRESS_FULL=1`` makes this test run it. The load test runs 30 s of the 60 s that
+``acc stress load`` runs.
 """
 
 from __future__ import annotations
@@ -20,21 +22,37 @@ from acc_bringup import stress
 from acc_bringup.cli import main as acc_main
 from acc_bringup.errors import BringupError
 
-CYCLES = int(os.environ.get('ACC_STRESS_CYCLES', '3'))
+FULL = os.environ.get('ACC_STRESS_FULL', '') == '1'
 
 
 def test_every_node_stops_in_every_state(ros_domain: int, tmp_path: Path) -> None:
     """perception, controller, simulator and recorder, each idle, busy, after a burst of
     bad input and under load, stopped with SIGINT and with SIGTERM: each exits within
     5 s with status 0 and no traceback, and the recorder's bag is closed."""
-    results = stress.check_shutdown(tmp_path / 'logs', cycles=CYCLES)
-    assert len(results) == len(stress.NODES) * len(stress.STATES) * len(stress.SIGNALS) * CYCLES
+    plan = stress.full_plan(cycles=3) if FULL else stress.sampled_plan()
+    results = stress.check_shutdown(tmp_path / 'logs', plan)
+    assert [(r.node, r.cycle, r.state, r.signal) for r in results] == plan
     failed = [r for r in results if not r.ok]
     assert not failed, failed
     summary = stress.summarize(results)
     assert all(s['max_stop_s'] <= stress.STOP_LIMIT_S for s in summary.values())
     stress.write_results(tmp_path / 'shutdown.json', results)
     assert json.loads((tmp_path / 'shutdown.json').read_text())['summary'] == summary
+
+
+def test_the_sampled_plan_meets_every_signal_in_every_node_and_state() -> None:
+    """The tests' share of the shutdown check leaves no node, state or signal out, and no
+    node without both signals, nor any state; the full plan is every combination."""
+    plan = stress.sampled_plan()
+    assert len(plan) == len(stress.NODES) * len(stress.STATES)
+    for node in stress.NODES:
+        assert {p[3] for p in plan if p[0] == node} == set(stress.SIGNALS)
+        assert {p[2] for p in plan if p[0] == node} == set(stress.STATES)
+    for state in stress.STATES:
+        assert {p[3] for p in plan if p[2] == state} == set(stress.SIGNALS)
+    full = stress.full_plan(cycles=3)
+    assert len(set(full)) == len(full) == 3 * len(plan) * len(stress.SIGNALS)
+    assert set(plan) <= set(full)
 
 
 def test_a_result_fails_on_each_bound() -> None:
@@ -48,13 +66,14 @@ def test_a_result_fails_on_each_bound() -> None:
 
 
 def test_load_camera_faster_than_perception(ros_domain: int, tmp_path: Path) -> None:
-    """Camera at 100 Hz for 60 s, 320x240 images, perception on one thread: perception
-    takes fewer pairs than arrive (it skips, it does not queue), its resident memory
-    grows by less than 50 MB, the stamp-to-estimate delay stays below 0.5 s, and the
-    controller ticks every period without a fallback."""
-    result = stress.check_load(tmp_path / 'logs', seconds=60.0, camera_hz=100.0)
+    """Camera at 100 Hz for 30 s (60 s with ACC_STRESS_FULL=1), 320x240 images,
+    perception on one thread: perception takes fewer pairs than arrive (it skips, it
+    does not queue), its resident memory grows by less than 50 MB, the stamp-to-estimate
+    delay stays below 0.5 s, and the controller ticks every period without a fallback."""
+    seconds = 60.0 if FULL else 30.0
+    result = stress.check_load(tmp_path / 'logs', seconds=seconds, camera_hz=100.0)
     assert result.problems == [], result
-    assert result.image_pairs_sent > 0.9 * 60 * 100
+    assert result.image_pairs_sent > 0.9 * seconds * 100
     assert 0 < result.estimate_hz < 100.0
 
 

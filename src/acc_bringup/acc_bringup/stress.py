@@ -293,23 +293,37 @@ def _bag_complete(path: Path) -> bool:
         return False
 
 
-def check_shutdown(log_dir: Path, nodes: tuple[str, ...] = tuple(NODES),
-                   states: tuple[str, ...] = STATES, signals: tuple[str, ...] = SIGNALS,
-                   cycles: int = 1,
+def full_plan(nodes: tuple[str, ...] = tuple(NODES), states: tuple[str, ...] = STATES,
+              signals: tuple[str, ...] = SIGNALS, cycles: int = 1
+              ) -> list[tuple[str, int, str, str]]:
+    """Every (node, cycle, state, signal): what ``acc stress shutdown`` runs."""
+    return [(node, cycle, state, sig) for node in nodes for cycle in range(cycles)
+            for state in states for sig in signals]
+
+
+def sampled_plan(nodes: tuple[str, ...] = tuple(NODES), states: tuple[str, ...] = STATES,
+                 signals: tuple[str, ...] = SIGNALS) -> list[tuple[str, int, str, str]]:
+    """Each node in each state once, the signal taken in turn along both: with as many
+    states as a multiple of the signals, every node meets every signal and so does every
+    state, in ``len(signals)`` times fewer cycles than :func:`full_plan` (the tests' share
+    of the full check, which stays a command)."""
+    return [(node, 0, state, signals[(i + j) % len(signals)])
+            for i, node in enumerate(nodes) for j, state in enumerate(states)]
+
+
+def check_shutdown(log_dir: Path, plan: list[tuple[str, int, str, str]] | None = None,
                    progress: Callable[[StopResult], None] | None = None) -> list[StopResult]:
-    """Run ``cycles`` start/stop cycles of each node in each state with each signal."""
+    """Run one start/stop cycle per (node, cycle, state, signal) of ``plan`` (default:
+    :func:`full_plan`, one cycle)."""
     graph = Graph(log_dir)
     driver = _Driver(graph.domain_id)
     results: list[StopResult] = []
     try:
-        for node in nodes:
-            for cycle in range(cycles):
-                for state in states:
-                    for sig in signals:
-                        result = stop_cycle(graph, driver, node, state, sig, cycle)
-                        results.append(result)
-                        if progress is not None:
-                            progress(result)
+        for node, cycle, state, sig in full_plan() if plan is None else plan:
+            result = stop_cycle(graph, driver, node, state, sig, cycle)
+            results.append(result)
+            if progress is not None:
+                progress(result)
     finally:
         driver.close()
         graph.stop()
@@ -632,10 +646,11 @@ def stress_cli(args: Any) -> int:
     if args.check == 'shutdown':
         if args.cycles < 1:
             raise BringupError('--cycles must be >= 1')
+        plan = full_plan(_split(args.nodes, tuple(NODES), '--nodes'),
+                         _split(args.states, STATES, '--states'),
+                         _split(args.signals, SIGNALS, '--signals'), args.cycles)
         results = check_shutdown(
-            out / 'logs' / 'shutdown', _split(args.nodes, tuple(NODES), '--nodes'),
-            _split(args.states, STATES, '--states'),
-            _split(args.signals, SIGNALS, '--signals'), args.cycles,
+            out / 'logs' / 'shutdown', plan,
             progress=lambda r: print(f'{r.node:16s} {r.state:10s} {r.signal:8s} '
                                      f'#{r.cycle}: {r.stop_s:6.2f} s, status '
                                      f'{r.returncode}{"" if r.ok else "  FAILED"}',

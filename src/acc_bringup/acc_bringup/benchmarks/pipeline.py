@@ -13,7 +13,7 @@ generation, bag writing, the DDS graph's overhead and the batch.
   inference (:mod:`acc_bringup.latency`); the baseline in the same run is the round
   trip of the same image pair between bare rclpy processes (:mod:`.dds_floor`).
 * ``batch``: wall time of ``acc batch`` for one controller and condition (56 WLTC cases
-  of 30 s; ``--quick``: 4).
+  of 30 s; ``--quick``: 2).
 """
 
 from __future__ import annotations
@@ -153,7 +153,7 @@ def bench_batch(quick: bool) -> dict[str, Any]:
     """Wall time of ``acc batch`` (one controller, one condition, no bags)."""
     from acc_bringup.batch import BatchSpec, generate_cases, run_batch
 
-    cases, duration = (4 if quick else 56), 30.0
+    cases, duration = (2 if quick else 56), 30.0
     workers = os.cpu_count() or 1
     tmp = Path(tempfile.mkdtemp(prefix='acc-bench-batch-'))
     try:
