@@ -21,11 +21,10 @@ import csv
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
-import torch
 
 from acc_msgs_py.dataset import (
     LABEL_BEYOND_RANGE,
@@ -37,8 +36,9 @@ from acc_msgs_py.dataset import (
 )
 from acc_msgs_py.lead_status import LeadStatus, lead_status, prob_beyond
 from acc_perception.calibration import distance_bins
-from acc_perception.inference import HeadwayEstimator
-from acc_perception.model import mixture
+
+if TYPE_CHECKING:       # torch is imported where a model runs: the metrics stay light
+    from acc_perception.inference import HeadwayEstimator
 
 BINS_M: tuple[tuple[float, float], ...] = distance_bins(1.0, 25.0)
 """The default camera's bins."""
@@ -129,6 +129,10 @@ def predict_dataset(estimator: HeadwayEstimator, ds: Dataset, *, batch: int = 64
 def evaluate(estimator: HeadwayEstimator,
              ds: Dataset) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Metrics of the ensemble and each member on ``ds``, and the raw predictions."""
+    import torch
+
+    from acc_perception.model import mixture
+
     means, variances = predict_dataset(estimator, ds)
     mix = mixture(torch.from_numpy(means), torch.from_numpy(variances))
     truth = np.asarray(ds.headway_m, np.float64)
@@ -233,6 +237,8 @@ def plot_evaluation(path: Path, traj: dict[str, np.ndarray] | None, names: tuple
 
 def evaluate_cli(args: Any) -> int:
     """``acc evaluate``."""
+    from acc_perception.inference import HeadwayEstimator
+
     estimator = HeadwayEstimator(args.checkpoint)
     ds = load_dataset(args.data)
     metrics, preds = evaluate(estimator, ds)
