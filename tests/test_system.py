@@ -299,55 +299,29 @@ def _statuses(bag: Path, name: str) -> list[tuple[int, dict[str, str]]]:
             for st in m.status if st.name == name]
 
 
-def test_faults_in_a_realtime_run(tiny_checkpoint: Path, tmp_path: Path) -> None:
-    """acc run --fault, real time: perception frozen for 1.5 s, then the controller
-    killed. The run goes on; the controller's stale-estimate fallback engages during the
-    outage and it solves again on fresh estimates after it; once the controller is dead,
-    the simulated vehicle interface brakes on its command timeout; faults.json says when
-    each fault was applied; lockstep refuses faults."""
-    out = tmp_path / 'faults'
-    proc = subprocess.run([*ACC, 'run', '--scenario', 'short', '--set', 'duration_s=6',
-                           '--mode', 'realtime', '--out', str(out), '--checkpoint',
-                           str(tiny_checkpoint), '--fault', 'perception_node:stop@0.8',
-                           '--fault', 'perception_node:cont@2.3',
-                           '--fault', 'controller_node:kill@3.5'],
-                          env=_env(215), capture_output=True, text=True, timeout=600,
+def test_outage_and_restart_over_dds(tmp_path: Path) -> None:
+    """acc run --fault: the step scenario's approach (ego 20 m/s, lead 15 m/s, 25 m
+    apart) in real time with the shipped ensemble: perception frozen for 3 s (4-7 s),
+    then killed and started again (9 s), then the controller killed (30 s). The run goes
+    on; the controller's stale-estimate fallback engages within one control period of
+    the estimate timeout, holds through the outage, and control resumes only on
+    estimates younger than the timeout; the restarted perception node publishes again
+    and the controller solves on it; once the controller is dead, the simulated vehicle
+    interface brakes on its command timeout; no collision; faults.json says when each
+    fault was applied; lockstep refuses faults."""
+    out = tmp_path / 'outage'
+    proc = subprocess.run([*ACC, 'run', '--scenario', 'step', '--set', 'duration_s=33',
+                           '--mode', 'realtime', '--out', str(out),
+                           '--fault', 'perception_node:stop@4', '--fault',
+                           'perception_node:cont@7', '--fault', 'perception_node:restart@9',
+                           '--fault', 'controller_node:kill@30'],
+                          env=_env(216), capture_output=True, text=True, timeout=600,
                           check=False)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     applied = json.loads((out / 'faults.json').read_text())['applied']
     assert [(a['node'], a['outcome']) for a in applied] == [
         ('perception_node', 'stopped'), ('perception_node', 'continued'),
-        ('controller_node', 'killed')]
-    ticks = [(s / 1e9, v['status']) for s, v in _statuses(out / 'bag', contract.DIAG_CONTROLLER)]
-    stale = [t for t, st in ticks if st == 'stale_estimate']
-    assert stale, ticks
-    assert any(st == 'solved' and t > max(stale) for t, st in ticks), ticks
-    sim = _statuses(out / 'bag', contract.DIAG_SIM)
-    assert sim[-1][1]['command_timeouts'] == '1'
-    assert not _domain_procs(215)
-    refused = subprocess.run([*ACC, 'run', '--scenario', 'short', '--out', str(tmp_path / 'x'),
-                              '--fault', 'perception_node:kill@1'], env=_env(215),
-                             capture_output=True, text=True, timeout=120, check=False)
-    assert refused.returncode == 1 and '--fault needs --mode realtime' in refused.stdout
-
-
-def test_outage_and_restart_over_dds(tmp_path: Path) -> None:
-    """The step scenario's approach (ego 20 m/s, lead 15 m/s, 25 m apart) in real time
-    with the shipped ensemble: perception frozen for 3 s (4-7 s), then killed and
-    started again (9 s). The controller's stale-estimate fallback engages within one
-    control period of the estimate timeout, holds through the outage, and control
-    resumes only on estimates younger than the timeout; the restarted perception node
-    publishes again and the controller solves on it; no collision."""
-    out = tmp_path / 'outage'
-    proc = subprocess.run([*ACC, 'run', '--scenario', 'step', '--set', 'duration_s=32',
-                           '--mode', 'realtime', '--out', str(out),
-                           '--fault', 'perception_node:stop@4', '--fault',
-                           'perception_node:cont@7', '--fault', 'perception_node:restart@9'],
-                          env=_env(216), capture_output=True, text=True, timeout=600,
-                          check=False)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    applied = json.loads((out / 'faults.json').read_text())['applied']
-    assert [a['outcome'] for a in applied] == ['stopped', 'continued', 'restarted']
+        ('perception_node', 'restarted'), ('controller_node', 'killed')]
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['collision'] is False
     bag = out / 'bag'
@@ -371,9 +345,16 @@ def test_outage_and_restart_over_dds(tmp_path: Path) -> None:
     # the restart: the killed node starts again and loads its model while the graph runs
     # on the same 2 cores, a pause of several seconds (importing torch and preparing the
     # model: up to about 8 s on the developers' machine, 14 s on a CI machine under the
-    # suite's load; the run lasts 32 s so that the node is back well before its end)
+    # suite's load; the controller is killed at 30 s, well after the node is back)
     restarts = [(a, b) for a, b in pairs if a >= resumed and b - a > 0.5]
     assert restarts, [(a, b) for a, b in pairs if a >= resumed and b - a > 0.2]
     restart_last, restart_resumed = restarts[-1]
     assert any(t > restart_resumed for t, _v in solved), (restarts, ticks[-5:])
+    # the controller's death: the simulator's command timeout brakes
+    sim = _statuses(bag, contract.DIAG_SIM)
+    assert sim[-1][1]['command_timeouts'] == '1', sim[-3:]
     assert not _domain_procs(216)
+    refused = subprocess.run([*ACC, 'run', '--scenario', 'short', '--out', str(tmp_path / 'x'),
+                              '--fault', 'perception_node:kill@1'], env=_env(216),
+                             capture_output=True, text=True, timeout=120, check=False)
+    assert refused.returncode == 1 and '--fault needs --mode realtime' in refused.stdout

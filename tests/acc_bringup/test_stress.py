@@ -1,11 +1,11 @@
 """acc stress: every node stops in every state; the camera faster than perception.
 
 The shutdown test runs each node in each state once, the signals taken in turn (16
-cycles, about 70 s): every node and every state meets SIGINT and SIGTERM. The full check,
-three cycles of every node, state and signal (96 cycles, about seven minutes, issue #15),
-is ``acc stress shutdown`` (three cycles by default), which writes results/reliability/shutdown.json;
-``ACC_STRESS_FULL=1`` makes this test run it. The load test runs 30 s of the 60 s that
-``acc stress load`` runs.
+cycles, about 70 s): every node and every state meets SIGINT and SIGTERM. The full
+check, three cycles of every node, state and signal (96 cycles, about seven minutes,
+issue #15), is ``acc stress shutdown`` (three cycles by default), which writes
+results/reliability/shutdown.json; ``ACC_STRESS_FULL=1`` makes this test run it. The
+load test runs 30 s of the 60 s that ``acc stress load`` runs.
 """
 
 from __future__ import annotations

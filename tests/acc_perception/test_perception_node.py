@@ -134,10 +134,12 @@ def _estimates_from(ctx: Any, checkpoint: Path, image_qos: str, publisher_qos: A
         spin(3.0, lambda: node.count_publishers(contract.LEFT_IMAGE.name) > 0
              and left.get_subscription_count() > 0)
         img = np.random.default_rng(1).integers(0, 255, (224, 224, 3), dtype=np.uint8)
+        # unmatched after 3 s (incompatible QoS): a short wait per pair shows none arrives
+        wait_s = 5.0 if left.get_subscription_count() > 0 else 0.5
         for k in range(3):
             left.publish(convert.rgb_to_image(img, stamp_ns=1000 + k, frame_id='l'))
             right.publish(convert.rgb_to_image(img, stamp_ns=1000 + k, frame_id='r'))
-            spin(5.0, lambda: len(got) > k)
+            spin(wait_s, lambda: len(got) > k)
         spin(2.0, lambda: len(got) >= 3)
         return len(got)
     finally:
