@@ -55,7 +55,7 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     assert s['dds']['estimate_above_inference_ms']['count'] > 0
     assert s['dds']['command_above_inference_ms']['count'] > 0
     assert s['dds']['executor'] == 'single_threaded'
-    assert s['dds']['events']['command_above_inference_ms']['count'] > 0
+    assert s['dds']['events'] == 'skipped with --quick'     # a second graph run
     for executor in ('single_threaded', 'events'):     # the bare-process baseline
         floor = s['dds']['floor'][executor]
         assert floor['round_trip_ms']['count'] > 0 and floor['lost'] == 0

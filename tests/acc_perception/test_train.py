@@ -16,8 +16,9 @@ from acc_perception.train import config_for, member_split, train_ensemble, train
 
 
 def test_paper_preset_runs_one_step(tiny_dataset: Path, tmp_path: Path) -> None:
-    """The paper's six torchvision members train one step and give a loadable checkpoint."""
-    cfg = config_for('paper', epochs=1, max_steps_per_epoch=1,
+    """The paper's six torchvision members train one step and give a loadable checkpoint
+    (validated on 2 of the 48 samples: the validation pass at 224 px is most of the time)."""
+    cfg = config_for('paper', epochs=1, max_steps_per_epoch=1, val_fraction=0.05,
                      batch_sizes={a: 2 for a in ('resnet50', 'googlenet', 'alexnet',
                                                  'mobilenet_v2', 'efficientnet_b0', 'vgg16')})
     out = train_ensemble(tiny_dataset, tmp_path / 'paper', cfg)

@@ -128,16 +128,17 @@ def _dds_run(executor: str | None) -> dict[str, Any]:
 
 
 def bench_dds(quick: bool) -> dict[str, Any]:
-    """The nodes with their default executor, and (``events``) the same run with every
-    node in rclpy's EventsExecutor, one after the other in the same call; ``floor``: the
-    baseline of bare rclpy processes (:mod:`.dds_floor`, a third reading the images as
-    the recorder does) per executor, in the same call."""
+    """The nodes with their default executor, and (``events``, left out with ``quick``)
+    the same run with every node in rclpy's EventsExecutor, one after the other in the
+    same call; ``floor``: the baseline of bare rclpy processes (:mod:`.dds_floor`, a third
+    reading the images as the recorder does) per executor, in the same call."""
     from acc_bringup.benchmarks.dds_floor import bench_dds_floor
     from acc_bringup.errors import RunError
     from acc_msgs_py.node_util import EXECUTORS
 
     overhead = _dds_run(None)
-    overhead.update(executor=EXECUTORS[0], events=_dds_run('events'))
+    overhead.update(executor=EXECUTORS[0],
+                    events='skipped with --quick' if quick else _dds_run('events'))
     frames = 50 if quick else 200
     floor: dict[str, Any] = {}
     for executor in EXECUTORS:
