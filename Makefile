@@ -22,7 +22,7 @@ demo: setup
 	$(VENV)/bin/acc run
 
 test: setup
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q --durations=25 tests
 
 bench: setup
 	$(PY) -m pip install --quiet -r requirements-bench.txt
