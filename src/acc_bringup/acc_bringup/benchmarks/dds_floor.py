@@ -8,8 +8,9 @@ message conversions as the graph (:mod:`acc_msgs_py.convert`).
 * ``ping`` publishes a frame's stereo pair (224x224 rgb8, as the simulator does) and
   waits for the reply, with its executor spinning in a second thread as the simulator's
   does; it times publish -> reply received.
-* ``echo`` converts both images to arrays as perception does and, once it holds the
-  pair, publishes a headway estimate on the contract's estimate topic.
+* ``echo`` converts both images to arrays and pairs them by stamp as perception does
+  (its :class:`~acc_perception.pairing.StereoPairer`) and, once it holds the pair,
+  publishes a headway estimate on the contract's estimate topic.
 * ``listen`` (optional) subscribes to the images and drops them, as a third reader
   such as the recorder would.
 
@@ -60,6 +61,7 @@ def _make_node() -> Any:
         rgb_to_image,
         stamp_to_ns,
     )
+    from acc_perception.pairing import StereoPairer
 
     class FloorNode(Node):
         """One role: ``ping``, ``echo`` or ``listen`` (parameter ``role``)."""
@@ -82,11 +84,10 @@ def _make_node() -> Any:
             if self.role == 'echo':
                 self._reply_pub = self.create_publisher(reply.python_type(), reply.name,
                                                         reply.qos.to_rclpy())
-                self._held: dict[int, set[str]] = {}
-                for topic in images:
+                self._pairer: StereoPairer[Any] = StereoPairer()
+                for topic, side in zip(images, ('left', 'right'), strict=True):
                     self.create_subscription(topic.python_type(), topic.name,
-                                             functools.partial(self._on_image,
-                                                               topic=topic.name),
+                                             functools.partial(self._on_image, side=side),
                                              topic.qos.to_rclpy())
             elif self.role == 'listen':
                 for topic in images:
@@ -103,14 +104,13 @@ def _make_node() -> Any:
                                                 daemon=True)
                 self._worker.start()
 
-        def _on_image(self, msg: Any, topic: str) -> None:
-            image_to_rgb(msg)           # as perception converts each image
-            stamp = stamp_to_ns(msg.header.stamp)
-            topics = self._held.setdefault(stamp, set())
-            topics.add(topic)
-            if len(topics) == 2:
-                del self._held[stamp]
-                self._reply_pub.publish(headway_to_msg(HeadwayEstimate(stamp, 10.0, 0.1)))
+        def _on_image(self, msg: Any, side: str) -> None:
+            # as perception converts and pairs each image (its worker takes the pair)
+            self._pairer.add(side, stamp_to_ns(msg.header.stamp), image_to_rgb(msg))
+            pair = self._pairer.take(timeout_s=0.0)
+            if pair is not None:
+                self._reply_pub.publish(headway_to_msg(HeadwayEstimate(pair.stamp_ns, 10.0,
+                                                                       0.1)))
 
         def _on_reply(self, msg: Any) -> None:
             if stamp_to_ns(msg.header.stamp) == self._waiting:
