@@ -167,15 +167,16 @@ def test_in_process_gives_the_same_commands(dds_run: dict[str, Any], tmp_path: P
 
 def test_every_input_topic_remapped(dds_run: dict[str, Any], tmp_path: Path) -> None:
     """The graph with every input topic renamed (as a vehicle stack would name them),
-    through acc run --remap: the same commands as the plain run, and the bag keeps the
-    contract names."""
+    through acc run --remap, and every node on rclpy's EventsExecutor (acc run
+    --executor events): the same commands as the plain run (default executor), and the
+    bag keeps the contract names."""
     out = tmp_path / 'remapped'
     remaps = [f'{t.name}:=/stack{t.name}' for t in (
         contract.LEFT_IMAGE, contract.RIGHT_IMAGE, contract.EGO_ODOM, contract.SET_SPEED,
         contract.HEADWAY, contract.ACCEL_CMD)]
     proc = subprocess.run([*ACC, 'run', '--scenario', 'short', '--set', 'name=short_dds',
                            '--out', str(out), '--checkpoint', str(dds_run['checkpoint']),
-                           *[x for r in remaps for x in ('--remap', r)]],
+                           '--executor', 'events', *[x for r in remaps for x in ('--remap', r)]],
                           env=_env(212), capture_output=True, text=True, timeout=600,
                           check=False)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -350,8 +351,11 @@ def test_outage_and_restart_over_dds(tmp_path: Path) -> None:
     assert restarts, [(a, b) for a, b in pairs if a >= resumed and b - a > 0.2]
     restart_last, restart_resumed = restarts[-1]
     assert any(t > restart_resumed for t, _v in solved), (restarts, ticks[-5:])
-    # the controller's death: the simulator's command timeout brakes
-    sim = _statuses(bag, contract.DIAG_SIM)
+    # the controller's death (at most 30.2 s of simulated time: the fault clock starts at
+    # the simulator's first frame and the simulation never runs ahead of the wall clock):
+    # no command timeout before it, through the restart too, and one after it
+    sim = [(s / 1e9, v) for s, v in _statuses(bag, contract.DIAG_SIM)]
+    assert all(v['command_timeouts'] == '0' for t, v in sim if t < 29.5), sim
     assert sim[-1][1]['command_timeouts'] == '1', sim[-3:]
     assert not _domain_procs(216)
     refused = subprocess.run([*ACC, 'run', '--scenario', 'short', '--out', str(tmp_path / 'x'),

@@ -298,9 +298,9 @@ def test_two_case_batch_end_to_end_with_every_controller(tmp_path: Path) -> None
 
 
 def test_dask_executor_gives_the_local_results(tmp_path: Path) -> None:
-    """The same jobs (one case, two controllers: one job per worker) on a Dask
-    LocalCluster of two worker processes give the records of the local path (one worker
-    process), value for value."""
+    """The same jobs (one case, two controllers: two jobs for the two workers) on a
+    Dask LocalCluster of two worker processes give the records of the local path (one
+    worker process), value for value."""
     files, label = generate_cases(tmp_path / 'cases', count=1, source='wltc', seed=2,
                                   duration_s=4.0, min_std_mps=0.0)
     spec = BatchSpec(tuple(files), ('safe', 'oracle'), ('in_distribution',), source=label,

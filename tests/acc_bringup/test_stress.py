@@ -27,8 +27,9 @@ FULL = os.environ.get('ACC_STRESS_FULL', '') == '1'
 
 def test_every_node_stops_in_every_state(ros_domain: int, tmp_path: Path) -> None:
     """perception, controller, simulator and recorder, each idle, busy, after a burst of
-    bad input and under load, stopped with SIGINT and with SIGTERM: each exits within
-    5 s with status 0 and no traceback, and the recorder's bag is closed."""
+    bad input and under load, stopped with SIGINT or SIGTERM (each node and each state
+    meets both; every combination with ACC_STRESS_FULL=1): each exits within 5 s with
+    status 0 and no traceback, and the recorder's bag is closed."""
     plan = stress.full_plan(cycles=3) if FULL else stress.sampled_plan()
     results = stress.check_shutdown(tmp_path / 'logs', plan)
     assert [(r.node, r.cycle, r.state, r.signal) for r in results] == plan

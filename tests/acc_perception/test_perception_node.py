@@ -110,7 +110,8 @@ def test_pairs_skips_and_rejects(rclpy_context: Any, tiny_checkpoint: Path) -> N
 
 def _estimates_from(ctx: Any, checkpoint: Path, image_qos: str, publisher_qos: Any) -> int:
     """Start perception with ``image_qos``, publish 3 pairs with ``publisher_qos`` and
-    count the estimates that come back within 20 s."""
+    count the estimates that come back: up to 5 s per pair once matched, 0.5 s per pair
+    when neither image publisher has matched within 3 s."""
     node = PerceptionNode(context=ctx, parameter_overrides=[
         Parameter('checkpoint', value=str(checkpoint)), Parameter('image_qos', value=image_qos)])
     peer = rclpy.create_node('test_driver', context=ctx)
@@ -135,7 +136,8 @@ def _estimates_from(ctx: Any, checkpoint: Path, image_qos: str, publisher_qos: A
              and left.get_subscription_count() > 0)
         img = np.random.default_rng(1).integers(0, 255, (224, 224, 3), dtype=np.uint8)
         # unmatched after 3 s (incompatible QoS): a short wait per pair shows none arrives
-        wait_s = 5.0 if left.get_subscription_count() > 0 else 0.5
+        matched = left.get_subscription_count() > 0 or right.get_subscription_count() > 0
+        wait_s = 5.0 if matched else 0.5
         for k in range(3):
             left.publish(convert.rgb_to_image(img, stamp_ns=1000 + k, frame_id='l'))
             right.publish(convert.rgb_to_image(img, stamp_ns=1000 + k, frame_id='r'))

@@ -303,10 +303,10 @@ def full_plan(nodes: tuple[str, ...] = tuple(NODES), states: tuple[str, ...] = S
 
 def sampled_plan(nodes: tuple[str, ...] = tuple(NODES), states: tuple[str, ...] = STATES,
                  signals: tuple[str, ...] = SIGNALS) -> list[tuple[str, int, str, str]]:
-    """Each node in each state once, the signal taken in turn along both: with as many
-    states as a multiple of the signals, every node meets every signal and so does every
-    state, in ``len(signals)`` times fewer cycles than :func:`full_plan` (the tests' share
-    of the full check, which stays a command)."""
+    """Each node in each state once, the signal taken in turn along both: with at least
+    as many states and as many nodes as signals, every node meets every signal and so
+    does every state, in ``len(signals)`` times fewer cycles than :func:`full_plan` (the
+    tests' share of the full check, which stays a command)."""
     return [(node, 0, state, signals[(i + j) % len(signals)])
             for i, node in enumerate(nodes) for j, state in enumerate(states)]
 

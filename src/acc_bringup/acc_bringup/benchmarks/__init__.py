@@ -7,8 +7,9 @@ Sections (each a module of this package): ``mpc`` (:mod:`.mpc`), ``inference``
 ISA flags (AVX2, AVX512, AMX), the torch thread count and the library versions head the
 JSON and the page. A section that fails is recorded with its error and the others still
 run; the command then exits non-zero. ``--quick`` runs every section smaller (under two
-minutes on a 2-core CPU; the paper preset is left out) so a test can check that the
-output is complete; its figures are not the ones to quote.
+minutes on a 2-core CPU; the paper preset and the EventsExecutor graph run are left
+out) so a test can check that the output is complete; its figures are not the ones to
+quote.
 """
 
 from __future__ import annotations

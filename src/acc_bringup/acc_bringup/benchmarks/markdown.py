@@ -156,8 +156,9 @@ def _dds(r: dict[str, Any]) -> list[str]:
         return ['No run: see the JSON.', '']
     runs = _dds_runs(r)
     return [f'Lockstep runs of `{r["scenario"]}` over DDS, {", ".join(r["processes"])} as '
-            f'separate processes, one run per executor (the nodes\' `executor` parameter; '
-            '`acc run --executor`), one after the other. Wall time from the simulator '
+            f'separate processes, one run per executor measured (the nodes\' `executor` '
+            'parameter; `acc run --executor`; `--quick` runs the default only), '
+            'one after the other. Wall time from the simulator '
             'starting to publish a frame to its estimate (and, on control ticks, its command) '
             'arriving back, minus that frame\'s inference time.', '',
             '| executor | | median [ms] | p99 [ms] | max [ms] |', '|---|---|---|---|---|',
