@@ -3,6 +3,8 @@ and status 2."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -75,3 +77,20 @@ def test_only_perception_and_controller_run_elsewhere(capsys: pytest.CaptureFixt
     with pytest.raises(SystemExit):
         main(['run', '--external', 'sim_node'])
     assert "invalid choice: 'sim_node'" in capsys.readouterr().err
+
+
+def test_the_parser_does_not_import_torch() -> None:
+    """Building every subcommand's parser (``acc --help``) leaves torch unimported: a
+    command that needs no model, an error in the arguments included, starts in about a
+    second instead of the seven that importing torch and torchvision takes."""
+    code = ('import sys\n'
+            'from acc_bringup.cli import main\n'
+            'try:\n'
+            '    main(["--help"])\n'
+            'except SystemExit:\n'
+            '    pass\n'
+            'assert "torch" not in sys.modules, "torch imported"\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120, check=False)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert 'lead-replay' in out.stdout
