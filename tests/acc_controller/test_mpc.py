@@ -472,3 +472,58 @@ def test_priority_stage_with_a_fixed_action_converges() -> None:
                 mpc._A.toarray()[finite] @ z <= upper[finite]]).solve(
         solver=cp.CLARABEL, tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10)
     np.testing.assert_allclose(x[:3], z.value[:3], atol=1e-5)
+
+
+def _replay(mpc: StochasticMpc, case: dict[str, object]) -> object:
+    """One recorded solve of ``safe_replay.json`` on ``mpc``."""
+    if 'state' in case:
+        state = LeadState(*case['state'])  # type: ignore[misc]
+        return mpc.solve_state(state, *case['args'])  # type: ignore[misc]
+    prev, cur, a_prev, speed, set_speed = case['input']  # type: ignore[misc]
+    return mpc.solve(MpcInput(Estimate(*prev), Estimate(*cur), a_prev, speed, set_speed))
+
+
+REPLAY_FIELDS = ('accel_mps2', 'slack_m', 'speed_mps', 'headway_mean_m', 'headway_var_m2',
+                 'rel_speed_mean_mps')
+
+
+def test_safe_profile_replays_the_previous_release() -> None:
+    """The ``slack: priority`` solves recorded at f4d24a5, before the QP's vectors were
+    built with scalar loops (scripts/mpc_replay_fixture.py), solved again in the same
+    order: the same status, least slack and forced actions, and the same plans and
+    predictions. On the machine that made the change they agreed to the bit; the bound
+    allows for BLAS kernels of other CPUs rounding the 3x3 products differently."""
+    data = json.loads((DATA / 'safe_replay.json').read_text())
+    forced_seen = set()
+    for name, prediction in (('closed_loop', 'filter'), ('lead_states', 'filter'),
+                             ('two_point', 'exact')):
+        mpc = StochasticMpc(replace(profile_params('safe'), prediction=prediction))
+        assert data[name]
+        for case in data[name]:
+            res = _replay(mpc, case)
+            assert res.status == case['status']   # type: ignore[attr-defined]
+            assert mpc.last_forced_steps == case['forced_steps']
+            forced_seen.add(case['forced_steps'])
+            assert mpc.last_minimal_slack_m == pytest.approx(case['least_slack_m'], abs=1e-9)
+            for field in REPLAY_FIELDS:
+                np.testing.assert_allclose(getattr(res, field), case[field], rtol=1e-12,
+                                           atol=1e-9, err_msg=f'{name}: {field}')
+            assert res.cost == pytest.approx(case['cost'], rel=1e-9, abs=1e-9)  # type: ignore[attr-defined]
+    assert forced_seen == {0, 1, 2, 3}    # every branch: free, partly and wholly forced
+
+
+def test_direct_osqp_calls_give_the_public_api_plans() -> None:
+    """The installed osqp (pinned in requirements.txt) is one whose compiled workspace
+    the MPC drives directly, and that gives exactly the plans of osqp's public wrapper
+    on the same sequence of solves."""
+    from acc_controller.mpc import DIRECT_OSQP_VERSIONS
+
+    assert osqp.__version__ in DIRECT_OSQP_VERSIONS
+    data = json.loads((DATA / 'safe_replay.json').read_text())
+    direct = StochasticMpc(profile_params('safe'))
+    public = StochasticMpc(profile_params('safe'))
+    public.use_public_osqp()
+    assert direct.direct_osqp and not public.direct_osqp
+    for case in data['closed_loop'] + data['lead_states']:
+        a, b = _replay(direct, case), _replay(public, case)
+        assert replace(a, solve_time_us=0.0) == replace(b, solve_time_us=0.0)  # type: ignore[type-var]

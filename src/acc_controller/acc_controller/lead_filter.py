@@ -251,11 +251,17 @@ def predict_state(s: LeadState, dt_s: float, ego_accel_mps2: float, accel_std_mp
     t = dt_s
     d = s.gap_m + t * s.rel_speed_mps - 0.5 * t * t * ego_accel_mps2
     r = s.rel_speed_mps - t * ego_accel_mps2
+    return (d, r) + _propagate_covariance(s.p_dd, s.p_dr, s.p_rr, t, accel_std_mps2)
+
+
+def _propagate_covariance(p_dd: float, p_dr: float, p_rr: float, t: float,
+                          accel_std_mps2: float) -> tuple[float, float, float]:
+    """The covariance half of :func:`predict_state`: P+ = F P F^T + Q over ``t`` [s],
+    F = [[1, t], [0, 1]], Q the lead's white acceleration noise (std ``accel_std_mps2``)."""
     q = accel_std_mps2 * accel_std_mps2
-    p_dd = s.p_dd + 2.0 * t * s.p_dr + t * t * s.p_rr + q * t ** 4 / 4.0
-    p_dr = s.p_dr + t * s.p_rr + q * t ** 3 / 2.0
-    p_rr = s.p_rr + q * t * t
-    return d, r, p_dd, p_dr, p_rr
+    return (p_dd + 2.0 * t * p_dr + t * t * p_rr + q * t ** 4 / 4.0,
+            p_dr + t * p_rr + q * t ** 3 / 2.0,
+            p_rr + q * t * t)
 
 
 def horizon_variances(s: LeadState, steps: int, step_s: float, accel_std_mps2: float
@@ -266,9 +272,9 @@ def horizon_variances(s: LeadState, steps: int, step_s: float, accel_std_mps2: f
     covariance follows P+ = F P F^T + Q with the correlations kept. Returns
     (var_gap_1..N, var_rel_1..N)."""
     var_p, var_rel = [], []
+    p_dd, p_dr, p_rr = s.p_dd, s.p_dr, s.p_rr
     for _ in range(steps):
-        _, _, p_dd, p_dr, p_rr = predict_state(s, step_s, 0.0, accel_std_mps2)
-        s = s._replace(p_dd=p_dd, p_dr=p_dr, p_rr=p_rr)
+        p_dd, p_dr, p_rr = _propagate_covariance(p_dd, p_dr, p_rr, step_s, accel_std_mps2)
         var_p.append(p_dd)
         var_rel.append(p_rr)
     return var_p, var_rel

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import NamedTuple
@@ -161,32 +162,72 @@ ADAPTIVE_RHO_INTERVAL = 50
 deterministic)."""
 
 
-class _Osqp:
-    """One OSQP workspace behind OSQP's public API (update, warm_start, solve).
+DIRECT_OSQP_VERSIONS = ('1.1.3',)
+"""osqp releases whose compiled workspace (``OSQP._solver``) :class:`_Osqp` drives
+directly; requirements.txt pins the first, and a test fails when the installed one is
+not listed here."""
 
-    osqp 1.x also keeps its compiled solver as the private ``OSQP._solver``; calling it
-    directly saved about 35 % of a whole tick here (build + update + solve), not the half
-    that would justify depending on a private attribute, so only the public calls are used.
+
+class _Osqp:
+    """One OSQP workspace: set up through osqp's public API, then updated and solved.
+
+    The public wrapper's ``update`` and ``solve`` spend more time than the C solve itself
+    on this 6-variable QP: each call imports the algebra module and looks up OSQP's
+    infinity twice, clips bounds we have already clipped, and copies every info field
+    into a namespace. For the osqp releases in :data:`DIRECT_OSQP_VERSIONS` the same
+    three calls go straight to the compiled workspace the wrapper holds (``direct``),
+    which is what the wrapper itself ends up calling. With any other release, or if that
+    object lacks one of them, the public calls are used (``direct`` is False); a test
+    checks both give the same solutions. ``acc bench`` times a whole tick both ways.
     """
 
-    def __init__(self, P: sp.csc_matrix, A: sp.csc_matrix, settings: dict[str, object]) -> None:
+    def __init__(self, P: sp.csc_matrix, A: sp.csc_matrix, settings: dict[str, object],
+                 *, direct: bool = True) -> None:
         n, m = P.shape[0], A.shape[0]
         self.api = osqp.OSQP()
         self.api.setup(P, np.zeros(n), A, np.full(m, -OSQP_INFTY), np.full(m, OSQP_INFTY),
                        **settings)
+        ext = getattr(self.api, '_solver', None)
+        self._ext = ext if direct and osqp.__version__ in DIRECT_OSQP_VERSIONS and all(
+            hasattr(ext, name) for name in ('update_data_vec', 'warm_start', 'solve',
+                                            'info', 'solution')) else None
+        self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
+        self._non_convex = int(osqp.SolverStatus.OSQP_NON_CVX)
 
-    def update(self, q: FloatArray, lower: FloatArray, upper: FloatArray) -> None:
-        """Replace the vectors (bounds already clipped to +-OSQP_INFTY)."""
-        self.api.update(q=q, l=lower, u=upper)
+    @property
+    def direct(self) -> bool:
+        """Whether the compiled workspace is driven directly."""
+        return self._ext is not None
+
+    def update(self, q: Sequence[float], lower: Sequence[float], upper: Sequence[float]
+               ) -> None:
+        """Replace the vectors (bounds already clipped to +-OSQP_INFTY; lists or
+        arrays, converted to float64 either way)."""
+        if self._ext is not None:
+            self._ext.update_data_vec(q, lower, upper)
+        else:
+            self.api.update(q=q, l=lower, u=upper)
 
     def warm_start(self, x: FloatArray, y: FloatArray) -> None:
         """Start the next solve from (x, y)."""
-        self.api.warm_start(x=x, y=y)
+        if self._ext is not None:
+            self._ext.warm_start(x, y)
+        else:
+            self.api.warm_start(x=x, y=y)
 
     def solve(self) -> tuple[str, FloatArray, FloatArray, float]:
         """Solve; return (status, x, y, objective)."""
-        res = self.api.solve(raise_error=False)
-        return str(res.info.status), res.x, res.y, res.info.obj_val
+        ext = self._ext
+        if ext is None:
+            res = self.api.solve(raise_error=False)
+            return str(res.info.status), res.x, res.y, res.info.obj_val
+        ext.solve()
+        info, sol = ext.info, ext.solution
+        status_val = info.status_val
+        if status_val == self._solved:
+            return 'solved', sol.x, sol.y, info.obj_val
+        obj = math.nan if status_val == self._non_convex else info.obj_val
+        return str(info.status), sol.x, sol.y, obj
 
 
 def _block_shift(blocks: int, n: int) -> npt.NDArray[np.intp]:
@@ -200,14 +241,34 @@ class HorizonPrior(NamedTuple):
     """Where a plan starts and how uncertain its horizon is, whatever estimated it.
 
     ``gap_m`` p_k and ``rel_speed_mps`` p'_k are the means now; ``var_p`` and ``var_rel``
-    (N,) the marginal variances of headway and relative speed at steps 1..N [m^2,
+    (N values) the marginal variances of headway and relative speed at steps 1..N [m^2,
     (m/s)^2], and ``var_rel_now`` that of p'_k."""
 
     gap_m: float
     rel_speed_mps: float
     var_rel_now: float
-    var_p: FloatArray
-    var_rel: FloatArray
+    var_p: tuple[float, ...]
+    var_rel: tuple[float, ...]
+
+
+class _Vectors(NamedTuple):
+    """The QP's vectors for one solve as Python floats, with the mean headways p0 (N)
+    of a plan of zero accelerations."""
+
+    q: list[float]
+    lower: list[float]
+    upper: list[float]
+    p0: list[float]
+
+
+def _clip_inf(value: float) -> float:
+    """``value`` within +-:data:`OSQP_INFTY` (NaN stays NaN, as with ``np.clip``)."""
+    return min(max(value, -OSQP_INFTY), OSQP_INFTY)
+
+
+def _positive_part(value: float) -> float:
+    """max(value, 0) as ``np.maximum(value, 0.0)`` gives it: +0.0 for -0.0, NaN for NaN."""
+    return value if value > 0.0 or value != value else 0.0
 
 
 class StochasticMpc:
@@ -279,6 +340,7 @@ class StochasticMpc:
             # way for the same sequence
             self._settings.update(adaptive_rho=True,
                                   adaptive_rho_interval=ADAPTIVE_RHO_INTERVAL)
+        self._direct_osqp = True
         self._solver = _Osqp(self._P, self._A, self._settings)
         self.rebuilds = 0
         self._warm: tuple[FloatArray, FloatArray] | None = None
@@ -288,21 +350,35 @@ class StochasticMpc:
         self.standstill_brakes = 0
         self.last_forced_steps = 0
         self._P_full = self._P.toarray() + np.triu(self._P.toarray(), 1).T
-        # constant pieces of q, l, u (the state enters only through a few scalars)
-        self._steps = np.arange(1, n + 1, dtype=float)
-        self._brake_reach = p.accel_min_mps2 * p.step_s * self._steps   # v_k - v_0 at a_min
+        # Constant pieces of q, l, u (the state enters only through a few scalars), as
+        # Python floats: per solve the vectors are built by scalar loops, since on N = 3
+        # NumPy's per-call overhead cost more than the arithmetic. Each entry is the
+        # same IEEE operation in the same order as in the array form, so plans are the
+        # same to the bit (a test replays recorded solves)
+        self._steps = [float(k) for k in range(1, n + 1)]
+        self._brake_reach = [p.accel_min_mps2 * p.step_s * k for k in self._steps]  # at a_min
         self._shift = _block_shift(2, n)
         self._shift_y = _block_shift(4, n)
-        self._qv = 2.0 * p.q1 * self._Fv.T @ np.ones(n)       # times (v_k - v_s)
-        self._qr = 2.0 * p.q2 * self._Fr.T @ np.ones(n)       # times p'_k
-        self._qa = np.concatenate([np.zeros(n), p.rho * np.ones(n)])
-        self._erfinv = np.array([0.0 if e >= 1.0 else float(erfinv(1.0 - 2.0 * e))
-                                 for e in p.epsilon])
-        self._unconstrained = np.flatnonzero(np.array(p.epsilon) >= 1.0)   # eps_i = 1
-        self._lower = np.concatenate([np.zeros(n), np.zeros(n), p.accel_min_mps2 * np.ones(n),
-                                      np.zeros(n)])
-        self._upper = np.concatenate([OSQP_INFTY * np.ones(n), np.zeros(n),
-                                      p.accel_max_mps2 * np.ones(n), OSQP_INFTY * np.ones(n)])
+        self._qv = (2.0 * p.q1 * self._Fv.T @ np.ones(n)).tolist()    # times (v_k - v_s)
+        self._qr = (2.0 * p.q2 * self._Fr.T @ np.ones(n)).tolist()    # times p'_k
+        self._q_slack = [p.rho] * n
+        # erfinv(1 - 2 eps_i) per step; None where eps_i = 1 (no constraint)
+        self._erfinv = [None if e >= 1.0 else float(erfinv(1.0 - 2.0 * e)) for e in p.epsilon]
+        self._action_lower = [float(p.accel_min_mps2)] * n
+        self._action_upper = [float(p.accel_max_mps2)] * n
+
+    def use_public_osqp(self) -> None:
+        """Drive OSQP through its public wrapper only, from a fresh workspace: the
+        baseline of ``acc bench``'s ``*_public_osqp`` ticks, and of the test that both
+        ways give the same plans."""
+        self._direct_osqp = False
+        self._solver = _Osqp(self._P, self._A, self._settings, direct=False)
+        self._warm = None
+
+    @property
+    def direct_osqp(self) -> bool:
+        """Whether the OSQP workspace is driven directly (see :class:`_Osqp`)."""
+        return self._solver.direct
 
     def reset(self) -> None:
         """Forget the warm start (e.g. after a fallback or a scenario restart). An
@@ -348,8 +424,7 @@ class StochasticMpc:
         else:
             raise InputError('prediction: filter needs a lead state (solve_state), not '
                              'two estimates')
-        return HorizonPrior(inp.cur.mean_m, rel_k, var_rel_k, np.array(var_p),
-                            np.array(var_rel))
+        return HorizonPrior(inp.cur.mean_m, rel_k, var_rel_k, tuple(var_p), tuple(var_rel))
 
     def prior_from_state(self, state: LeadState, accel_std_mps2: float) -> HorizonPrior:
         """The prior of a lead-filter state: its means, and its covariance propagated
@@ -363,8 +438,8 @@ class StochasticMpc:
             raise InputError(f'lead state is not finite or has a negative variance: {state}')
         var_p, var_rel = horizon_variances(state, self._n, self.params.step_s,
                                            accel_std_mps2)
-        return HorizonPrior(state.gap_m, state.rel_speed_mps, state.p_rr, np.array(var_p),
-                            np.array(var_rel))
+        return HorizonPrior(state.gap_m, state.rel_speed_mps, state.p_rr, tuple(var_p),
+                            tuple(var_rel))
 
     def build(self, inp: MpcInput) -> tuple[FloatArray, FloatArray, FloatArray, Prediction]:
         """Return (q, l, u, prediction) of the QP for ``inp`` (two-point prior). Absent
@@ -380,65 +455,82 @@ class StochasticMpc:
     def build_prior(self, prior: HorizonPrior, accel_prev_mps2: float, speed_mps: float,
                     set_speed_mps: float
                     ) -> tuple[FloatArray, FloatArray, FloatArray, Prediction]:
-        """(q, l, u, prediction) for a prior (the fast path: the constant maps were built
-        once; only the offsets and variances are new)."""
-        p, n = self.params, self._n
-        dt = p.step_s
+        """(q, l, u, prediction) for a prior, as arrays (the solve itself uses
+        :meth:`_vectors`, the same values as Python floats)."""
+        n = self._n
+        vec = self._vectors(prior, accel_prev_mps2, speed_mps, set_speed_mps)
         rel_k = prior.rel_speed_mps
-        var_arr = prior.var_p
-        v0 = np.full(n, speed_mps)
-        p0 = prior.gap_m + (rel_k * dt) * self._steps
-        pred = Prediction(v0, self._Fv, p0, self._Fp, np.full(n, rel_k), self._Fr, var_arr,
-                          prior.var_rel, rel_k, prior.var_rel_now)
-        q = self._qa.copy()
-        q[:n] = self._qv * (speed_mps - set_speed_mps) + self._qr * rel_k
+        pred = Prediction(np.full(n, speed_mps), self._Fv, np.array(vec.p0), self._Fp,
+                          np.full(n, rel_k), self._Fr, np.array(prior.var_p),
+                          np.array(prior.var_rel), rel_k, prior.var_rel_now)
+        return np.array(vec.q), np.array(vec.lower), np.array(vec.upper), pred
+
+    def _vectors(self, prior: HorizonPrior, accel_prev_mps2: float, speed_mps: float,
+                 set_speed_mps: float) -> _Vectors:
+        """q, l, u and p0 for a prior: the constant maps were built once, only the
+        offsets and variances are new. Absent bounds are +-:data:`OSQP_INFTY`."""
+        p = self.params
+        rel_k = prior.rel_speed_mps
+        travel = rel_k * p.step_s
+        p0 = [prior.gap_m + travel * k for k in self._steps]
+        err = speed_mps - set_speed_mps
+        q = [qv * err + qr * rel_k for qv, qr in zip(self._qv, self._qr, strict=True)]
         q[0] -= 2.0 * p.r2 * accel_prev_mps2
-        lower, upper = self._lower.copy(), self._upper.copy()
-        lower[:n] = np.sqrt(2.0 * var_arr) * self._erfinv + (
-            p.stop_distance_m + p.time_headway_s * speed_mps) - p0
-        if self._unconstrained.size:
-            lower[self._unconstrained] = -OSQP_INFTY
-        lower[n:2 * n] = p.speed_min_mps - speed_mps
+        q += self._q_slack
+        follow = p.stop_distance_m + p.time_headway_s * speed_mps
+        lower = [-OSQP_INFTY if z is None else _clip_inf(
+                     (math.sqrt(2.0 * var) if var >= 0.0 else math.nan) * z + follow - d)
+                 for z, var, d in zip(self._erfinv, prior.var_p, p0, strict=True)]
+        lower += [_clip_inf(p.speed_min_mps - speed_mps)] * self._n
         if self.priority:
             # slack: priority (the safe profile) keeps the QP feasible for any accepted
             # input: v_k <= v_max, but never tighter than full braking from the current
             # speed meets, so above v_max (odometry is accepted up to 100 m/s) it brakes
             # back. The paper's form keeps the hard bound (infeasible: the fallback)
-            upper[n:2 * n] = (np.maximum(p.speed_max_mps, speed_mps + self._brake_reach)
-                              - speed_mps)
+            speed_upper = [_clip_inf(max(p.speed_max_mps, speed_mps + reach) - speed_mps)
+                           for reach in self._brake_reach]
         else:
-            upper[n:2 * n] = p.speed_max_mps - speed_mps
-        np.clip(lower, -OSQP_INFTY, OSQP_INFTY, out=lower)
-        np.clip(upper, -OSQP_INFTY, OSQP_INFTY, out=upper)
-        return q, lower, upper, pred
+            speed_upper = [_clip_inf(p.speed_max_mps - speed_mps)] * self._n
+        lower += self._action_lower
+        lower += [0.0] * self._n
+        upper = [OSQP_INFTY] * self._n + speed_upper + self._action_upper
+        upper += [OSQP_INFTY] * self._n
+        return _Vectors(q, lower, upper, p0)
 
-    def hardest_braking(self, speed_mps: float) -> FloatArray:
+    def hardest_braking(self, speed_mps: float) -> list[float]:
         """The plan that brakes as hard as a_min and v_min allow, step by step (never
         positive: below v_min it holds 0 and the speed rows make the QP infeasible)."""
         p = self.params
-        a = np.empty(self._n)
+        a = []
         v = speed_mps
-        for i in range(self._n):
-            a[i] = min(0.0, max(p.accel_min_mps2, (p.speed_min_mps - v) / p.step_s))
-            v += a[i] * p.step_s
+        for _ in range(self._n):
+            a_i = min(0.0, max(p.accel_min_mps2, (p.speed_min_mps - v) / p.step_s))
+            a.append(a_i)
+            v += a_i * p.step_s
         return a
 
-    def least_slack(self, safety_lower: FloatArray, speed_mps: float
-                    ) -> tuple[FloatArray, FloatArray]:
+    def _shortfall(self, a: Sequence[float], safety_lower: Sequence[float]) -> list[float]:
+        """Each step's violation of its safety row by plan ``a``, max(0, l_i - (A_s a)_i)
+        (0 where the row is absent)."""
+        reach = (self._safety @ np.asarray(a, dtype=float)).tolist()
+        return [0.0 if low <= -OSQP_INFTY else _positive_part(low - r)
+                for low, r in zip(safety_lower, reach, strict=True)]
+
+    def least_slack(self, safety_lower: Sequence[float], speed_mps: float
+                    ) -> tuple[list[float], list[float]]:
         """(need, g): each step's least slack need_i and the hardest-braking plan g that
         reaches all of them, for the safety rows' lower bounds ``safety_lower`` (rows
         A_s a + delta >= l_s; rows at -:data:`OSQP_INFTY` are absent)."""
         g = self.hardest_braking(speed_mps)
-        need = safety_lower - self._safety @ g
-        need[safety_lower <= -OSQP_INFTY] = 0.0
-        return np.maximum(need, 0.0), g
+        return self._shortfall(g, safety_lower), g
 
-    def minimal_slack(self, safety_lower: FloatArray, speed_mps: float) -> float:
+    def minimal_slack(self, safety_lower: Sequence[float], speed_mps: float) -> float:
         """S*: the least total slack of any admissible plan (see :meth:`least_slack`)."""
-        return float(self.least_slack(safety_lower, speed_mps)[0].sum())
+        return sum(self.least_slack(safety_lower, speed_mps)[0])
 
-    def priority_bounds(self, lower: FloatArray, upper: FloatArray, speed_mps: float) -> float:
-        """Turn the QP's bounds (l, u from :meth:`build_prior`) into the second stage's,
+    def priority_bounds(self, lower: list[float], upper: list[float], speed_mps: float
+                        ) -> float:
+        """Turn the QP's bounds (l, u from :meth:`_vectors`) into the second stage's,
         in place, and return S*.
 
         Each safety row's bound drops by that step's least slack need_i (plus the
@@ -448,20 +540,21 @@ class StochasticMpc:
         then read off as max(0, l_i - (A_s a)_i) against the original bounds."""
         n, tol = self._n, self.params.priority_tolerance_m
         need, g = self.least_slack(lower[:n], speed_mps)
-        violated = np.flatnonzero(need > 0.0)
-        lower[violated] -= need[violated] + tol
-        upper[3 * n:] = 0.0
-        forced = int(violated[-1]) + 1 if violated.size else 0     # a_0 .. a_{i*-1}
+        forced = 0                                       # a_0 .. a_{i*-1}
+        for i, extra in enumerate(need):
+            if extra > 0.0:
+                lower[i] -= extra + tol
+                forced = i + 1
+        upper[3 * n:] = [0.0] * n
         lower[2 * n:2 * n + forced] = g[:forced]
         upper[2 * n:2 * n + forced] = g[:forced]
         self.last_forced_steps = forced
-        return float(need.sum())
+        return sum(need)
 
-    def plan_slack(self, a: FloatArray, safety_lower: FloatArray) -> tuple[float, ...]:
+    def plan_slack(self, a: Sequence[float], safety_lower: Sequence[float]
+                   ) -> tuple[float, ...]:
         """Each step's violation of its chance constraint by plan ``a`` [m]."""
-        slack = np.maximum(safety_lower - self._safety @ a, 0.0)
-        slack[safety_lower <= -OSQP_INFTY] = 0.0
-        return tuple(slack.tolist())
+        return tuple(self._shortfall(a, safety_lower))
 
     def solve(self, inp: MpcInput) -> MpcResult:
         """Solve one step from two estimates; never raises for solver trouble (see the
@@ -500,16 +593,15 @@ class StochasticMpc:
         t_build = time.perf_counter() if t_build is None else t_build
         self.last_minimal_slack_m = math.nan
         self._check_ego(accel_prev_mps2, speed_mps, set_speed_mps)
-        q, lower, upper, pred = self.build_prior(prior, accel_prev_mps2, speed_mps,
-                                                 set_speed_mps)
+        q, lower, upper, p0 = self._vectors(prior, accel_prev_mps2, speed_mps, set_speed_mps)
         t0 = time.perf_counter()
         self.last_build_us = (t0 - t_build) * 1e6
         solver = self._solver
-        if (lower > upper).any():       # only from absurd inputs: never sent to OSQP
-            self.reset()
-            return self._fallback(prior, speed_mps, pred, 'bounds cross',
+        if any(low > up for low, up in zip(lower, upper, strict=True)):
+            self.reset()                # only from absurd inputs: never sent to OSQP
+            return self._fallback(prior, speed_mps, p0, 'bounds cross',
                                   (time.perf_counter() - t0) * 1e6)
-        safety_lower = lower[:n].copy()
+        safety_lower = lower[:n]
         if self.priority:
             forced_before = self.last_forced_steps
             self.last_minimal_slack_m = self.priority_bounds(lower, upper, speed_mps)
@@ -519,12 +611,14 @@ class StochasticMpc:
             if lower[3 * n - 1] == upper[3 * n - 1]:    # every action forced: nothing to solve
                 self.reset()
                 forced = lower[2 * n:3 * n]
-                speeds = self._Fv @ forced        # the speed rows: is the plan admissible?
-                if ((speeds < lower[n:2 * n] - 1e-9) | (speeds > upper[n:2 * n] + 1e-9)).any():
-                    return self._fallback(prior, speed_mps, pred, 'primal infeasible',
+                # the speed rows: is the plan admissible?
+                speeds = (self._Fv @ np.array(forced)).tolist()
+                if any(v < low - 1e-9 or v > up + 1e-9 for v, low, up
+                       in zip(speeds, lower[n:2 * n], upper[n:2 * n], strict=True)):
+                    return self._fallback(prior, speed_mps, p0, 'primal infeasible',
                                           (time.perf_counter() - t0) * 1e6)
-                return self._forced_result(accel_prev_mps2, speed_mps, set_speed_mps, pred,
-                                           q, safety_lower, forced, t0)
+                return self._forced_result(accel_prev_mps2, speed_mps, set_speed_mps, prior,
+                                           p0, q, safety_lower, forced, t0)
         solver.update(q, lower, upper)
         warm = self._warm
         if warm is not None:
@@ -537,29 +631,30 @@ class StochasticMpc:
             solver.warm_start(np.zeros(2 * n), np.zeros(4 * n))
             status, x, y, obj = solver.solve()
         elapsed_us = (time.perf_counter() - t0) * 1e6
-        if status != 'solved' or x is None or not np.isfinite(x).all():
+        xs = x.tolist() if x is not None else []
+        if status != 'solved' or not xs or not all(map(math.isfinite, xs)):
             # the workspace's iterate may be poisoned (a huge input leaves OSQP unable to
             # converge on the valid ones after it): set it up anew, not just the warm start
             self.reset()
-            self._solver = _Osqp(self._P, self._A, self._settings)
+            self._solver = _Osqp(self._P, self._A, self._settings, direct=self._direct_osqp)
             self.rebuilds += 1
-            return self._fallback(prior, speed_mps, pred, status, elapsed_us)
+            return self._fallback(prior, speed_mps, p0, status, elapsed_us)
         # next step's warm start: this plan and its multipliers shifted one step (the
         # last entry of each block repeated), prepared now, off the next solve's path
         self._warm = (x[self._shift], y[self._shift_y])
-        a = np.minimum(np.maximum(x[:n], p.accel_min_mps2), p.accel_max_mps2)
-        slack = self.plan_slack(a, safety_lower) if self.priority \
-            else tuple(max(d, 0.0) for d in x[n:].tolist())
+        a = [min(max(a_i, p.accel_min_mps2), p.accel_max_mps2) for a_i in xs[:n]]
         if self.priority:
+            slack = self.plan_slack(a, safety_lower)
             self._brake_to_standstill(a, speed_mps)
-        if self.priority:     # the cost with the plan's own slack, as in the paper's form
-            obj += p.rho * sum(slack)
-        return self._result(MpcStatus.SOLVED, a, slack, pred,
+            obj += p.rho * sum(slack)   # the cost with the plan's own slack, as in the paper's
+        else:
+            slack = tuple(max(d, 0.0) for d in xs[n:])
+        return self._result(MpcStatus.SOLVED, a, slack, prior, speed_mps, p0,
                             float(obj) + self._constant_cost(accel_prev_mps2, speed_mps,
-                                                             set_speed_mps, pred),
+                                                             set_speed_mps, prior.rel_speed_mps),
                             elapsed_us)
 
-    def _brake_to_standstill(self, a: FloatArray, speed_mps: float) -> None:
+    def _brake_to_standstill(self, a: list[float], speed_mps: float) -> None:
         """Where the constraint is violated (S* > 0) and the plan brakes to v_min within
         its first step, command a_min now (in place).
 
@@ -576,44 +671,51 @@ class StochasticMpc:
             self.standstill_brakes += 1
 
     def _forced_result(self, accel_prev_mps2: float, speed_mps: float, set_speed_mps: float,
-                       pred: Prediction, q: FloatArray, safety_lower: FloatArray,
-                       a: FloatArray, t0: float) -> MpcResult:
+                       prior: HorizonPrior, p0: list[float], q: list[float],
+                       safety_lower: list[float], forced: list[float], t0: float
+                       ) -> MpcResult:
         """The result when the least-slack stage leaves no freedom: the whole plan is
         the hardest-braking one, its slacks the least ones."""
-        a = a.copy()
+        a = list(forced)
         slack = self.plan_slack(a, safety_lower)
         self._brake_to_standstill(a, speed_mps)
-        x = np.concatenate([a, slack])
-        obj = float(0.5 * x @ self._P_full @ x + q @ x)
-        cost = obj + self._constant_cost(accel_prev_mps2, speed_mps, set_speed_mps, pred)
-        return self._result(MpcStatus.SOLVED, a, slack, pred, cost,
+        x = np.array(a + list(slack))
+        obj = float(0.5 * x @ self._P_full @ x + np.array(q) @ x)
+        cost = obj + self._constant_cost(accel_prev_mps2, speed_mps, set_speed_mps,
+                                         prior.rel_speed_mps)
+        return self._result(MpcStatus.SOLVED, a, slack, prior, speed_mps, p0, cost,
                             (time.perf_counter() - t0) * 1e6)
 
-    def _result(self, outcome: MpcStatus, a: FloatArray, slack: tuple[float, ...],
-                pred: Prediction, cost: float, elapsed_us: float,
-                solver_status: str = 'solved') -> MpcResult:
-        """The result for plan ``a``, with the predicted means it leads to."""
+    def _result(self, outcome: MpcStatus, a: list[float], slack: tuple[float, ...],
+                prior: HorizonPrior, speed_mps: float, p0: list[float], cost: float,
+                elapsed_us: float, solver_status: str = 'solved') -> MpcResult:
+        """The result for plan ``a``, with the predicted means it leads to (the zero
+        plan's speed v_k, headways p0 and relative speed p'_k, moved by F a)."""
         n = self._n
-        means = (np.concatenate([pred.v0, pred.p0, pred.r0]) + self._F_all @ a).tolist()
-        return MpcResult(outcome, tuple(a.tolist()), slack, tuple(means[:n]),
-                         tuple(means[n:2 * n]), tuple(pred.var_p.tolist()),
-                         tuple(means[2 * n:]), cost, elapsed_us, pred.rel_k, solver_status)
+        moved = (self._F_all @ np.array(a)).tolist()
+        rel_k = prior.rel_speed_mps
+        return MpcResult(outcome, tuple(a), slack,
+                         tuple([speed_mps + m for m in moved[:n]]),
+                         tuple([d + m for d, m in zip(p0, moved[n:2 * n], strict=True)]),
+                         tuple(prior.var_p), tuple([rel_k + m for m in moved[2 * n:]]),
+                         cost, elapsed_us, rel_k, solver_status)
 
     def _constant_cost(self, accel_prev_mps2: float, speed_mps: float, set_speed_mps: float,
-                       pred: Prediction) -> float:
-        """Cost terms that do not depend on x, so ``cost`` is the full objective value."""
+                       rel_k: float) -> float:
+        """Cost terms that do not depend on x, so ``cost`` is the full objective value
+        (the zero plan's speed and relative speed are v_k and p'_k at every step)."""
         p = self.params
-        n = self._n    # v0 and r0 are constant vectors (v_k and p'_k)
+        n = self._n
         err = speed_mps - set_speed_mps
         return (p.r2 * accel_prev_mps2 * accel_prev_mps2 + n * p.q1 * err * err
-                + n * p.q2 * pred.rel_k * pred.rel_k)
+                + n * p.q2 * rel_k * rel_k)
 
-    def _fallback(self, prior: HorizonPrior, speed_mps: float, pred: Prediction, status: str,
+    def _fallback(self, prior: HorizonPrior, speed_mps: float, p0: list[float], status: str,
                   elapsed_us: float) -> MpcResult:
         p, n = self.params, self._n
         if self.priority and self.last_minimal_slack_m > 0:
             a = self.hardest_braking(speed_mps)    # the least-slack plan: safety first
         else:
-            a = np.full(n, fallback_accel(p, prior.gap_m, speed_mps))
-        return self._result(MpcStatus.FALLBACK, a, (0.0,) * n, pred, math.nan, elapsed_us,
-                            solver_status=status)
+            a = [fallback_accel(p, prior.gap_m, speed_mps)] * n
+        return self._result(MpcStatus.FALLBACK, a, (0.0,) * n, prior, speed_mps, p0,
+                            math.nan, elapsed_us, solver_status=status)

@@ -6,10 +6,14 @@ from __future__ import annotations
 from typing import Any
 
 MODELS = ('paper', 'compact_censored', 'compact', 'long_range')
-MPC_ROWS = ('osqp_update_solve', 'osqp_full_step', 'tick_safe', 'tick_safe_private_osqp',
-            'tick_safe_with_update', 'filter_update_safe', 'tick_safe_single_model',
-            'tick_safe_with_update_single_model', 'filter_update_safe_single_model',
-            'tick_paper', 'tick_paper_private_osqp', 'cvxpy_rebuild', 'cvxpy_dpp', 'pydrake')
+MPC_ROWS = ('osqp_update_solve', 'osqp_full_step', 'tick_safe', 'tick_safe_public_osqp',
+            'tick_safe_private_osqp', 'tick_safe_with_update', 'filter_update_safe',
+            'tick_safe_single_model', 'tick_safe_with_update_single_model',
+            'filter_update_safe_single_model', 'tick_paper', 'tick_paper_public_osqp',
+            'tick_paper_private_osqp', 'cvxpy_rebuild', 'cvxpy_dpp', 'pydrake')
+# releases before 2026-12-17 drove OSQP through its public wrapper and timed the
+# compiled workspace as ``*_private_osqp``; since then the package drives it directly
+# and ``*_public_osqp`` is the baseline
 PATHS = ('fp32_eager', 'fp32_frozen', 'bf16_frozen', 'bf16_eager', 'fp32_ensemble_eager',
          'int8_eager')
 
@@ -38,9 +42,11 @@ def _mpc(r: dict[str, Any]) -> list[str]:
                'one-model filter, the baseline of the interacting multiple model'
                if 'tick_safe_with_update' in r else
                ', each `safe` tick also fusing the estimates since the previous one (results '
-               'of a release before the interacting multiple model') +
-           '; `*_private_osqp`: osqp\'s private compiled object, a baseline the package '
-           'does not use).', '',
+               'of a release before the interacting multiple model') + (
+               '; `*_public_osqp`: OSQP driven through its public wrapper only, the '
+               'baseline of the package\'s direct calls).' if 'tick_safe_public_osqp' in r else
+               '; `*_private_osqp`: osqp\'s private compiled object, a baseline the package '
+               'did not use then).'), '',
            '| MPC | median [us] | p99 [us] | median vs OSQP update+solve |', '|---|---|---|---|']
     for k in MPC_ROWS:
         v = r.get(k)

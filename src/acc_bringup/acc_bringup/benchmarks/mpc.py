@@ -13,7 +13,9 @@ slack and the QP; a ``paper`` tick the history selection and the QP.
 ``tick_safe_with_update`` is each tick plus the fusion of the estimate just before it:
 the issue's "filter update + both solves". ``*_single_model``: the same with the
 previous release's filter (one quiet motion model, the error's 1 s correlation), the
-baseline of the interacting multiple model.
+baseline of the interacting multiple model. ``*_public_osqp``: the same ticks with OSQP
+driven through its public wrapper only (``StochasticMpc.use_public_osqp``), the baseline
+of the package's direct calls to the compiled workspace.
 
 Baselines in the same run, on the same random states: rebuilding the QP with cvxpy every
 step (Clarabel), a parametrized (DPP) cvxpy problem (Clarabel), and pydrake's
@@ -26,7 +28,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
@@ -168,33 +170,11 @@ def bench_drake(states: list[MpcInput],
     return stats(times), firsts
 
 
-class _PrivateOsqp:
-    """Baseline only, never used by the package: the same workspace driven through
-    osqp's private compiled object ``OSQP._solver`` (no per-call bookkeeping of the
-    public wrapper), to measure what the public API costs a whole tick."""
-
-    def __init__(self, public: object) -> None:
-        self.ext = public.api._solver  # type: ignore[attr-defined]
-
-    def update(self, q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
-        self.ext.update_data_vec(q, lower, upper)
-
-    def warm_start(self, x: np.ndarray, y: np.ndarray) -> None:
-        self.ext.warm_start(x, y)
-
-    def solve(self) -> tuple[str, np.ndarray, np.ndarray, float]:
-        import osqp
-        self.ext.solve()
-        info, sol = self.ext.info, self.ext.solution
-        ok = info.status_val == int(osqp.SolverStatus.OSQP_SOLVED)
-        return ('solved' if ok else str(info.status)), sol.x, sol.y, info.obj_val
-
-
 def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
-                      private_osqp: bool = False, single_model: bool = False
+                      public_osqp: bool = False, single_model: bool = False
                       ) -> dict[str, dict[str, float]]:
     """Time ``Supervisor.tick`` of ``profile`` on closed-loop car following, and each
-    estimate's fusion (``private_osqp``: the baseline with osqp's private compiled object;
+    estimate's fusion (``public_osqp``: the baseline through osqp's public wrapper only;
     ``single_model``: the previous release's filter). Returns the ``tick``, ``update``
     and ``tick_with_update`` statistics."""
     from acc_bringup.batch import generated_scenarios
@@ -214,9 +194,9 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
         core = SimCore(sc, None, render=False)
         sup = Supervisor(profile_params(profile),
                          SupervisorParams(set_speed_mps=sc.set_speed_mps), filter_params)
-        if private_osqp:
-            planner = cast(Any, sup.mpc)
-            planner._solver = _PrivateOsqp(planner._solver)
+        if public_osqp:
+            assert isinstance(sup.mpc, StochasticMpc)
+            sup.mpc.use_public_osqp()
         err = 0.0
         while not core.done:
             f = core.frame()
@@ -254,8 +234,8 @@ def run(quick: bool = False) -> dict[str, Any]:
     for profile in ('safe', 'paper'):
         timed = closed_loop_ticks(profile, n_cases)
         results[f'tick_{profile}'] = timed['tick']
-        results[f'tick_{profile}_private_osqp'] = closed_loop_ticks(
-            profile, n_cases, private_osqp=True)['tick']
+        results[f'tick_{profile}_public_osqp'] = closed_loop_ticks(
+            profile, n_cases, public_osqp=True)['tick']
         if profile == 'safe':
             single = closed_loop_ticks(profile, n_cases, single_model=True)
             results.update(tick_safe_with_update=timed['tick_with_update'],

@@ -1,0 +1,94 @@
+"""Record a sequence of ``slack: priority`` MPC solves, inputs and outputs, as JSON.
+
+tests/acc_controller/data/safe_replay.json was written by this script at commit f4d24a5,
+the release before the solve's vectors were built with scalar loops
+(``python scripts/mpc_replay_fixture.py tests/acc_controller/data/safe_replay.json``);
+``test_safe_profile_replays_the_previous_release`` solves the same sequence now. Three
+sequences, each on its own MPC in order (warm starts and the adapted rho carry over):
+
+- ``closed_loop``: the ``safe`` profile's solves in one synthetic closed-loop case of the
+  bench (``acc bench``'s plant without rendering, estimates = truth + AR(1) noise);
+- ``lead_states``: random lead-filter states, many of them too close to keep the chance
+  constraint (least slack > 0, forced actions, braking to standstill);
+- ``two_point``: the bench's random two-estimate states through ``slack: priority`` with
+  ``prediction: exact``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from acc_bringup.benchmarks.mpc import closed_loop_ticks, random_states
+from acc_controller.lead_filter import LeadState
+from acc_controller.mpc import MpcResult, StochasticMpc
+from acc_controller.profiles import profile_params
+
+
+def _outcome(mpc: StochasticMpc, res: MpcResult) -> dict[str, Any]:
+    return {'status': res.status, 'accel_mps2': list(res.accel_mps2),
+            'slack_m': list(res.slack_m), 'speed_mps': list(res.speed_mps),
+            'headway_mean_m': list(res.headway_mean_m),
+            'headway_var_m2': list(res.headway_var_m2),
+            'rel_speed_mean_mps': list(res.rel_speed_mean_mps), 'cost': res.cost,
+            'least_slack_m': mpc.last_minimal_slack_m, 'forced_steps': mpc.last_forced_steps}
+
+
+def _closed_loop(limit: int) -> list[dict[str, Any]]:
+    """The safe profile's solve_state calls in one bench case."""
+    calls: list[dict[str, Any]] = []
+    original = StochasticMpc.solve_state
+
+    def recording(self: StochasticMpc, state: LeadState, *args: float) -> MpcResult:
+        res = original(self, state, *args)
+        calls.append({'state': list(state), 'args': list(args), **_outcome(self, res)})
+        return res
+
+    StochasticMpc.solve_state = recording  # type: ignore[method-assign]
+    try:
+        closed_loop_ticks('safe', 1)
+    finally:
+        StochasticMpc.solve_state = original  # type: ignore[method-assign]
+    return calls[:limit]
+
+
+def _lead_states(count: int) -> list[dict[str, Any]]:
+    rng = np.random.default_rng(7)
+    mpc = StochasticMpc(profile_params('safe'))
+    out = []
+    for i in range(count):
+        state = LeadState(i, float(rng.uniform(0.5, 60.0)), float(rng.uniform(-15.0, 8.0)),
+                          float(rng.uniform(0.0, 4.0)), float(rng.uniform(-0.2, 0.2)),
+                          float(rng.uniform(0.0, 3.0)))
+        args = [1.0, float(rng.uniform(-6.0, 2.0)), float(rng.uniform(0.0, 40.0)),
+                float(rng.uniform(5.0, 35.0))]
+        res = mpc.solve_state(state, *args)
+        out.append({'state': list(state), 'args': args, **_outcome(mpc, res)})
+    return out
+
+
+def _two_point(count: int) -> list[dict[str, Any]]:
+    mpc = StochasticMpc(replace(profile_params('safe'), prediction='exact'))
+    out = []
+    for inp in random_states(count, seed=5):
+        res = mpc.solve(inp)
+        out.append({'input': [list(inp.prev), list(inp.cur), inp.accel_prev_mps2,
+                              inp.speed_mps, inp.set_speed_mps], **_outcome(mpc, res)})
+    return out
+
+
+def main() -> None:
+    """Write the three sequences to the path given."""
+    data = {'note': 'slack: priority solves recorded by scripts/mpc_replay_fixture.py',
+            'closed_loop': _closed_loop(60), 'lead_states': _lead_states(150),
+            'two_point': _two_point(150)}
+    Path(sys.argv[1]).write_text(json.dumps(data) + '\n')
+
+
+if __name__ == '__main__':
+    main()
