@@ -302,13 +302,21 @@ def _joseph(f: _Full, stamp_ns: int, innov: float, k: tuple[float, float, float]
     in Joseph form, P+ = (I - K H) P (I - K H)^T + w K K^T, which stays symmetric and
     positive semi-definite under rounding (the short form lost that after a very
     uncertain estimate)."""
-    p = ((f.dd, f.dr, f.db), (f.dr, f.rr, f.rb), (f.db, f.rb, f.bb))
+    # The products written out (a generator per entry cost most of an update), each
+    # entry summed in the order sum() took, from 0, and the zeros of A kept, so the
+    # result is the matrix form's to the bit
+    dd, dr, db, rr, rb, bb = f.dd, f.dr, f.db, f.rr, f.rb, f.bb
     a = ((1.0 - k[0], 0.0, -k[0]), (-k[1], 1.0, -k[1]), (-k[2], 0.0, 1.0 - k[2]))
-    ap = [[sum(a[i][m] * p[m][j] for m in range(3)) for j in range(3)] for i in range(3)]
-    q = [[sum(ap[i][m] * a[j][m] for m in range(3)) + w * k[i] * k[j] for j in range(3)]
-         for i in range(3)]
+    ap = [(0.0 + a0 * dd + a1 * dr + a2 * db, 0.0 + a0 * dr + a1 * rr + a2 * rb,
+           0.0 + a0 * db + a1 * rb + a2 * bb) for a0, a1, a2 in a]
+
+    def entry(i: int, j: int) -> float:
+        x, y = ap[i], a[j]
+        return 0.0 + x[0] * y[0] + x[1] * y[1] + x[2] * y[2] + w * k[i] * k[j]
+
     return _Full(stamp_ns, f.d + k[0] * innov, f.r + k[1] * innov, f.b + k[2] * innov,
-                 q[0][0], q[0][1], q[0][2], q[1][1], q[1][2], q[2][2], f.var_b)
+                 entry(0, 0), entry(0, 1), entry(0, 2), entry(1, 1), entry(1, 2), entry(2, 2),
+                 f.var_b)
 
 
 def _moments(states: Sequence[_Full], weights: Sequence[float]) -> _Full:
@@ -640,11 +648,12 @@ class LeadFilter:
         """
         s = self.predicted(stamp_ns, ego_accel_mps2)
         f = self.full
-        if self.params.gap_variance_floor and f is not None and s.p_dd < f.var_b:
-            s = s._replace(p_dd=f.var_b)
+        gap, p_dd, p_rr = s.gap_m, s.p_dd, s.p_rr
+        if self.params.gap_variance_floor and f is not None and p_dd < f.var_b:
+            p_dd = f.var_b
         window = self.params.rel_speed_floor_window_s
-        if window > 0 and f is not None and s.p_rr < f.var_b / (window * window):
-            s = s._replace(p_rr=f.var_b / (window * window))
+        if window > 0 and f is not None and p_rr < f.var_b / (window * window):
+            p_rr = f.var_b / (window * window)
         if self.params.gap_not_above_reading and self._excess_m > 0:
-            s = s._replace(gap_m=s.gap_m - self._excess_m)
-        return s
+            gap = gap - self._excess_m
+        return LeadState(s.stamp_ns, gap, s.rel_speed_mps, p_dd, s.p_dr, p_rr)

@@ -23,6 +23,7 @@ and a positive least slack S*, the hardest-braking plan instead. It is never NaN
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Sequence
@@ -114,6 +115,14 @@ class MpcResult:
                 'solve_time_us': self.solve_time_us, 'rel_speed_now_mps': self.rel_speed_now_mps}
 
 
+@functools.lru_cache(maxsize=64)
+def risk_quantile(eps: float) -> float:
+    """erfinv(1 - 2 eps), the chance constraint's quantile factor for risk ``eps`` (< 1),
+    computed once per value: scipy's ufunc call on one float cost a few microseconds of
+    each tick."""
+    return float(erfinv(1.0 - 2.0 * eps))
+
+
 def fallback_accel(params: MpcParams, headway_m: float, speed_mps: float) -> float:
     """The documented fallback command: a_min when the mean headway is already inside
     d_s + T_s v, else ``fallback_accel_mps2``."""
@@ -138,7 +147,7 @@ def approach_speed_mps(params: MpcParams, state: LeadState, speed_mps: float) ->
     if b <= 0.0:
         return INF
     eps = params.epsilon[0]
-    z = max(0.0, math.sqrt(2.0) * float(erfinv(1.0 - 2.0 * eps))) if eps < 1.0 else 0.0
+    z = max(0.0, math.sqrt(2.0) * risk_quantile(eps)) if eps < 1.0 else 0.0
     gap_low = state.gap_m - z * math.sqrt(max(state.p_dd, 0.0))
     lead = max(speed_mps + state.rel_speed_mps, 0.0)
     room = gap_low - params.stop_distance_m - params.time_headway_s * lead
@@ -149,7 +158,7 @@ def safety_margins(params: MpcParams, var_p: FloatArray) -> FloatArray:
     """sqrt(2 s_i^2) erfinv(1 - 2 eps_i) per step; -inf where eps_i = 1 (no constraint)."""
     out = np.empty(params.horizon_steps)
     for i, (eps, var) in enumerate(zip(params.epsilon, var_p, strict=True)):
-        out[i] = -INF if eps >= 1.0 else math.sqrt(2.0 * var) * float(erfinv(1.0 - 2.0 * eps))
+        out[i] = -INF if eps >= 1.0 else math.sqrt(2.0 * var) * risk_quantile(eps)
     return out
 
 
@@ -363,7 +372,7 @@ class StochasticMpc:
         self._qr = (2.0 * p.q2 * self._Fr.T @ np.ones(n)).tolist()    # times p'_k
         self._q_slack = [p.rho] * n
         # erfinv(1 - 2 eps_i) per step; None where eps_i = 1 (no constraint)
-        self._erfinv = [None if e >= 1.0 else float(erfinv(1.0 - 2.0 * e)) for e in p.epsilon]
+        self._erfinv = [None if e >= 1.0 else risk_quantile(e) for e in p.epsilon]
         self._action_lower = [float(p.accel_min_mps2)] * n
         self._action_upper = [float(p.accel_max_mps2)] * n
 
