@@ -1,10 +1,13 @@
 """Record a sequence of ``slack: priority`` MPC solves, inputs and outputs, as JSON.
 
-tests/acc_controller/data/safe_replay.json was written by this script at commit f4d24a5,
-the release before the solve's vectors were built with scalar loops
-(``python scripts/mpc_replay_fixture.py tests/acc_controller/data/safe_replay.json``);
-``test_safe_profile_replays_the_previous_release`` solves the same sequence now. Three
-sequences, each on its own MPC in order (warm starts and the adapted rho carry over):
+tests/acc_controller/data/safe_replay.json holds what this script wrote when run with
+the code of commit f4d24a5 (the array form of the QP's vectors, before the scalar
+loops), on an AMD EPYC with NumPy 2.4.6 and osqp 1.1.3:
+``python scripts/mpc_replay_fixture.py tests/acc_controller/data/safe_replay.json``.
+``test_safe_profile_replays_the_previous_release`` solves the same sequences with the
+current code (run at the later commit on the same machine, the script wrote the same
+file byte for byte). Three sequences, each on its own MPC in order (warm starts and the
+adapted rho carry over):
 
 - ``closed_loop``: the ``safe`` profile's solves in one synthetic closed-loop case of the
   bench (``acc bench``'s plant without rendering, estimates = truth + AR(1) noise);
@@ -49,11 +52,11 @@ def _closed_loop(limit: int) -> list[dict[str, Any]]:
         calls.append({'state': list(state), 'args': list(args), **_outcome(self, res)})
         return res
 
-    StochasticMpc.solve_state = recording  # type: ignore[method-assign]
+    setattr(StochasticMpc, 'solve_state', recording)   # noqa: B010 - a recording patch
     try:
         closed_loop_ticks('safe', 1)
     finally:
-        StochasticMpc.solve_state = original  # type: ignore[method-assign]
+        setattr(StochasticMpc, 'solve_state', original)   # noqa: B010
     return calls[:limit]
 
 
@@ -84,7 +87,10 @@ def _two_point(count: int) -> list[dict[str, Any]]:
 
 def main() -> None:
     """Write the three sequences to the path given."""
-    data = {'note': 'slack: priority solves recorded by scripts/mpc_replay_fixture.py',
+    import osqp
+
+    data = {'note': 'slack: priority solves recorded by scripts/mpc_replay_fixture.py '
+                    f'(numpy {np.__version__}, osqp {osqp.__version__})',
             'closed_loop': _closed_loop(60), 'lead_states': _lead_states(150),
             'two_point': _two_point(150)}
     Path(sys.argv[1]).write_text(json.dumps(data) + '\n')

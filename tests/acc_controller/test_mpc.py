@@ -15,7 +15,13 @@ from scipy.special import erfinv
 
 from acc_controller.errors import InputError, ParameterError
 from acc_controller.lead_filter import LeadState
-from acc_controller.mpc import MpcInput, StochasticMpc, approach_speed_mps
+from acc_controller.mpc import (
+    OSQP_INFTY,
+    HorizonPrior,
+    MpcInput,
+    StochasticMpc,
+    approach_speed_mps,
+)
 from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
 from acc_controller.profiles import profile_params
@@ -474,6 +480,7 @@ def test_priority_stage_with_a_fixed_action_converges() -> None:
     np.testing.assert_allclose(x[:3], z.value[:3], atol=1e-5)
 
 
+
 def _replay(mpc: StochasticMpc, case: dict[str, object]) -> object:
     """One recorded solve of ``safe_replay.json`` on ``mpc``."""
     if 'state' in case:
@@ -487,12 +494,114 @@ REPLAY_FIELDS = ('accel_mps2', 'slack_m', 'speed_mps', 'headway_mean_m', 'headwa
                  'rel_speed_mean_mps')
 
 
+def _same_values(a: object, b: object) -> bool:
+    """Equal element by element to the bit, NaN matching NaN and -0.0 not 0.0."""
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if x.shape != y.shape or not np.array_equal(x, y, equal_nan=True):
+        return False
+    real = ~np.isnan(x)
+    return bool(np.array_equal(np.signbit(x[real]), np.signbit(y[real])))
+
+
+def _array_form(mpc: StochasticMpc, prior: HorizonPrior, a_prev: float, speed: float,
+                set_speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(q, l, u, p0) as f4d24a5 built them, with NumPy arrays: the reference for the
+    scalar loops that replaced them."""
+    p, n = mpc.params, mpc.params.horizon_steps
+    steps = np.arange(1, n + 1, dtype=float)
+    qv = 2.0 * p.q1 * mpc._Fv.T @ np.ones(n)
+    qr = 2.0 * p.q2 * mpc._Fr.T @ np.ones(n)
+    erf = np.array([0.0 if e >= 1.0 else float(erfinv(1.0 - 2.0 * e)) for e in p.epsilon])
+    unconstrained = np.flatnonzero(np.array(p.epsilon) >= 1.0)
+    rel_k = prior.rel_speed_mps
+    p0 = prior.gap_m + (rel_k * p.step_s) * steps
+    q = np.concatenate([np.zeros(n), p.rho * np.ones(n)])
+    q[:n] = qv * (speed - set_speed) + qr * rel_k
+    q[0] -= 2.0 * p.r2 * a_prev
+    lower = np.concatenate([np.zeros(n), np.zeros(n), p.accel_min_mps2 * np.ones(n),
+                            np.zeros(n)])
+    upper = np.concatenate([OSQP_INFTY * np.ones(n), np.zeros(n),
+                            p.accel_max_mps2 * np.ones(n), OSQP_INFTY * np.ones(n)])
+    with np.errstate(invalid='ignore'):
+        lower[:n] = np.sqrt(2.0 * np.array(prior.var_p)) * erf + (
+            p.stop_distance_m + p.time_headway_s * speed) - p0
+    if unconstrained.size:
+        lower[unconstrained] = -OSQP_INFTY
+    lower[n:2 * n] = p.speed_min_mps - speed
+    if p.slack == 'priority':
+        upper[n:2 * n] = np.maximum(p.speed_max_mps,
+                                    speed + p.accel_min_mps2 * p.step_s * steps) - speed
+    else:
+        upper[n:2 * n] = p.speed_max_mps - speed
+    np.clip(lower, -OSQP_INFTY, OSQP_INFTY, out=lower)
+    np.clip(upper, -OSQP_INFTY, OSQP_INFTY, out=upper)
+    return q, lower, upper, p0
+
+
+def test_scalar_vectors_are_the_array_form_to_the_bit() -> None:
+    """The QP's vectors, least slack, plan slack and predicted means built with scalar
+    loops equal, to the bit, the NumPy array expressions they replaced (f4d24a5), on
+    any machine (both sides use the same BLAS for the matrix products): horizons of 1
+    to 10 steps, unconstrained steps (eps = 1), both slack forms, and variances that
+    are 0, huge, infinite, negative or NaN."""
+    rng = np.random.default_rng(11)
+    strange = [0.0, 1e300, math.inf, -1.0, math.nan]
+    checked = 0
+    for n in (1, 2, 3, 8, 10):
+        for slack in ('paper', 'priority'):
+            eps = tuple(float(e) for e in rng.choice([0.05, 0.2, 0.5, 1.0], size=n))
+            params = replace(MpcParams(), horizon_steps=n, epsilon=eps, slack=slack,
+                             time_headway_s=float(rng.choice([0.0, 1.2])))
+            mpc = StochasticMpc(params)
+            for _ in range(60):
+                var_p = tuple(float(v) for v in rng.uniform(0.0, 40.0, n))
+                if rng.random() < 0.3:
+                    var_p = tuple(float(rng.choice(strange)) if rng.random() < 0.5 else v
+                                  for v in var_p)
+                prior = HorizonPrior(float(rng.uniform(0.0, 60.0)),
+                                     float(rng.uniform(-15.0, 8.0)), 1.0, var_p,
+                                     tuple([1.0] * n))
+                args = (float(rng.uniform(-6.0, 6.0)), float(rng.uniform(0.0, 60.0)),
+                        float(rng.uniform(5.0, 35.0)))
+                q, lower, upper, pred = mpc.build_prior(prior, *args)
+                ref = _array_form(mpc, prior, *args)
+                for got, want in zip((q, lower, upper, pred.p0), ref, strict=True):
+                    assert _same_values(got, want)
+                g = mpc.hardest_braking(args[1])
+                need = lower[:n] - mpc._safety @ np.array(g)
+                need[lower[:n] <= -OSQP_INFTY] = 0.0
+                assert _same_values(mpc.least_slack(lower[:n], args[1])[0],
+                                    np.maximum(need, 0.0))
+                assert _same_values(mpc.minimal_slack(lower[:n], args[1]),
+                                    float(np.maximum(need, 0.0).sum()))
+                if not np.isnan(lower).any():
+                    braked = mpc.standstill_brakes
+                    res = mpc.solve_prior(prior, *args)
+                    a = np.array(res.accel_mps2)
+                    # (a plan braked to standstill keeps the slack of the plan before)
+                    if res.ok and slack == 'priority' and mpc.standstill_brakes == braked:
+                        drop = lower[:n] - mpc._safety @ a
+                        drop[lower[:n] <= -OSQP_INFTY] = 0.0
+                        assert _same_values(res.slack_m, np.maximum(drop, 0.0))
+                    means = np.concatenate([np.full(n, args[1]), pred.p0,
+                                            np.full(n, prior.rel_speed_mps)]) + mpc._F_all @ a
+                    assert _same_values(res.speed_mps + res.headway_mean_m
+                                        + res.rel_speed_mean_mps, means)
+                    checked += 1
+    assert checked > 400
+
+
 def test_safe_profile_replays_the_previous_release() -> None:
-    """The ``slack: priority`` solves recorded at f4d24a5, before the QP's vectors were
-    built with scalar loops (scripts/mpc_replay_fixture.py), solved again in the same
-    order: the same status, least slack and forced actions, and the same plans and
-    predictions. On the machine that made the change they agreed to the bit; the bound
-    allows for BLAS kernels of other CPUs rounding the 3x3 products differently."""
+    """The ``slack: priority`` solves recorded at f4d24a5 (scripts/mpc_replay_fixture.py),
+    solved again in the same order: the same status, forced actions and least slack,
+    and the same plans and predictions at the solver's tolerance.
+
+    On the machine that replaced the array form with scalar loops the replay is exact
+    (the fixture written by the new code is byte for byte the recorded one). The bound
+    is OSQP's, not the last bit, because the plans are a platform's: a 3x3 product
+    that another BLAS kernel rounds one ulp differently moves a plan by about 1e-6
+    through the solver's iterations; the vectors themselves are compared to the bit by
+    :func:`test_scalar_vectors_are_the_array_form_to_the_bit`."""
     data = json.loads((DATA / 'safe_replay.json').read_text())
     forced_seen = set()
     for name, prediction in (('closed_loop', 'filter'), ('lead_states', 'filter'),
@@ -504,26 +613,51 @@ def test_safe_profile_replays_the_previous_release() -> None:
             assert res.status == case['status']   # type: ignore[attr-defined]
             assert mpc.last_forced_steps == case['forced_steps']
             forced_seen.add(case['forced_steps'])
-            assert mpc.last_minimal_slack_m == pytest.approx(case['least_slack_m'], abs=1e-9)
+            assert mpc.last_minimal_slack_m == pytest.approx(case['least_slack_m'], abs=1e-6)
             for field in REPLAY_FIELDS:
-                np.testing.assert_allclose(getattr(res, field), case[field], rtol=1e-12,
-                                           atol=1e-9, err_msg=f'{name}: {field}')
-            assert res.cost == pytest.approx(case['cost'], rel=1e-9, abs=1e-9)  # type: ignore[attr-defined]
+                np.testing.assert_allclose(getattr(res, field), case[field], rtol=1e-6,
+                                           atol=1e-4, err_msg=f'{name}: {field}')
+            assert res.cost == pytest.approx(case['cost'], rel=1e-5, abs=1e-4)  # type: ignore[attr-defined]
     assert forced_seen == {0, 1, 2, 3}    # every branch: free, partly and wholly forced
 
 
 def test_direct_osqp_calls_give_the_public_api_plans() -> None:
     """The installed osqp (pinned in requirements.txt) is one whose compiled workspace
     the MPC drives directly, and that gives exactly the plans of osqp's public wrapper
-    on the same sequence of solves."""
+    on the same sequence of solves: the recorded ones, and solves OSQP cannot solve
+    (the paper's hard speed limit below the speed: primal infeasible, a fallback and a
+    rebuilt workspace), after which both go on alike."""
     from acc_controller.mpc import DIRECT_OSQP_VERSIONS
 
     assert osqp.__version__ in DIRECT_OSQP_VERSIONS
     data = json.loads((DATA / 'safe_replay.json').read_text())
-    direct = StochasticMpc(profile_params('safe'))
-    public = StochasticMpc(profile_params('safe'))
-    public.use_public_osqp()
-    assert direct.direct_osqp and not public.direct_osqp
-    for case in data['closed_loop'] + data['lead_states']:
-        a, b = _replay(direct, case), _replay(public, case)
-        assert replace(a, solve_time_us=0.0) == replace(b, solve_time_us=0.0)  # type: ignore[type-var]
+    for profile in ('safe', 'paper'):
+        direct = StochasticMpc(replace(profile_params(profile), prediction='exact'))
+        public = StochasticMpc(replace(profile_params(profile), prediction='exact'))
+        public.use_public_osqp()
+        assert direct.direct_osqp and not public.direct_osqp
+        cases = data['two_point'][:60]
+        absurd = {'input': [[20.0, 0.5], [21.0, 0.5], 0.0, 60.0, 20.0]}   # v_k 60 > 34
+        for i, case in enumerate(cases + [absurd] + cases[:20] + [absurd] + cases[20:40]):
+            a, b = _replay(direct, case), _replay(public, case)
+            same = replace(a, solve_time_us=0.0) == replace(b, solve_time_us=0.0)  # type: ignore[type-var]
+            assert same or repr(replace(a, solve_time_us=0.0)) == repr(  # type: ignore[type-var]
+                replace(b, solve_time_us=0.0)), i                         # type: ignore[type-var]
+        assert direct.rebuilds == public.rebuilds
+        if profile == 'paper':
+            assert direct.rebuilds == 2 and direct.direct_osqp     # rebuilt, still direct
+
+
+def test_scalar_helpers_match_numpy() -> None:
+    """The scalar loops' sum and positive part are NumPy's to the bit: the sum in
+    NumPy's order for 1 to 12 terms (left to right below 8, pairwise from 8), the
+    positive part +0.0 for -0.0 and NaN for NaN, as ``np.maximum(x, 0.0)``."""
+    from acc_controller.mpc import _positive_part, _total
+
+    rng = np.random.default_rng(3)
+    for size in range(1, 13):
+        for _ in range(200):
+            values = (rng.uniform(0.0, 1.0, size) * 10.0 ** rng.uniform(-8, 8, size)).tolist()
+            assert _same_values(_total(values), float(np.sum(values)))
+    for value in (-0.0, 0.0, -1.0, 2.5, math.nan, math.inf, -math.inf, 1e-320):
+        assert _same_values(_positive_part(value), np.maximum(value, 0.0))

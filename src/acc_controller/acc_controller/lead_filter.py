@@ -302,9 +302,10 @@ def _joseph(f: _Full, stamp_ns: int, innov: float, k: tuple[float, float, float]
     in Joseph form, P+ = (I - K H) P (I - K H)^T + w K K^T, which stays symmetric and
     positive semi-definite under rounding (the short form lost that after a very
     uncertain estimate)."""
-    # The products written out (a generator per entry cost most of an update), each
-    # entry summed in the order sum() took, from 0, and the zeros of A kept, so the
-    # result is the matrix form's to the bit
+    # The products written out (a generator per entry cost most of an update): each
+    # entry summed left to right from 0, as CPython 3.11's sum() did, with the zeros of
+    # A kept, so on 3.11 the result is the generator form's to the bit (3.12's sum()
+    # compensates; this form gives every Python the same value)
     dd, dr, db, rr, rb, bb = f.dd, f.dr, f.db, f.rr, f.rb, f.bb
     a = ((1.0 - k[0], 0.0, -k[0]), (-k[1], 1.0, -k[1]), (-k[2], 0.0, 1.0 - k[2]))
     ap = [(0.0 + a0 * dd + a1 * dr + a2 * db, 0.0 + a0 * dr + a1 * rr + a2 * rb,

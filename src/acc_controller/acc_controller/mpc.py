@@ -181,8 +181,8 @@ class _Osqp:
     """One OSQP workspace: set up through osqp's public API, then updated and solved.
 
     The public wrapper's ``update`` and ``solve`` spend more time than the C solve itself
-    on this 6-variable QP: each call imports the algebra module and looks up OSQP's
-    infinity twice, clips bounds we have already clipped, and copies every info field
+    on this 6-variable QP: each update looks its algebra module up through importlib
+    and OSQP's infinity up twice, clips bounds we have already clipped, and copies every info field
     into a namespace. For the osqp releases in :data:`DIRECT_OSQP_VERSIONS` the same
     three calls go straight to the compiled workspace the wrapper holds (``direct``),
     which is what the wrapper itself ends up calling. With any other release, or if that
@@ -275,6 +275,18 @@ def _clip_inf(value: float) -> float:
     return min(max(value, -OSQP_INFTY), OSQP_INFTY)
 
 
+def _total(values: list[float]) -> float:
+    """The sum of ``values`` in the order NumPy's sum takes (left to right below 8
+    terms, pairwise from 8), so a least slack S* is the array form's to the bit for any
+    horizon, and the same on every Python (3.12's ``sum()`` compensates)."""
+    if len(values) >= 8:
+        return float(np.sum(values))
+    total = values[0] if values else 0.0
+    for value in values[1:]:
+        total += value
+    return total
+
+
 def _positive_part(value: float) -> float:
     """max(value, 0) as ``np.maximum(value, 0.0)`` gives it: +0.0 for -0.0, NaN for NaN."""
     return value if value > 0.0 or value != value else 0.0
@@ -362,8 +374,9 @@ class StochasticMpc:
         # Constant pieces of q, l, u (the state enters only through a few scalars), as
         # Python floats: per solve the vectors are built by scalar loops, since on N = 3
         # NumPy's per-call overhead cost more than the arithmetic. Each entry is the
-        # same IEEE operation in the same order as in the array form, so plans are the
-        # same to the bit (a test replays recorded solves)
+        # same IEEE operation in the same order as in the array form it replaced (the
+        # matrix products stay NumPy's), so the vectors are the same to the bit; tests
+        # compare them with the array form and replay recorded solves
         self._steps = [float(k) for k in range(1, n + 1)]
         self._brake_reach = [p.accel_min_mps2 * p.step_s * k for k in self._steps]  # at a_min
         self._shift = _block_shift(2, n)
@@ -373,8 +386,8 @@ class StochasticMpc:
         self._q_slack = [p.rho] * n
         # erfinv(1 - 2 eps_i) per step; None where eps_i = 1 (no constraint)
         self._erfinv = [None if e >= 1.0 else risk_quantile(e) for e in p.epsilon]
-        self._action_lower = [float(p.accel_min_mps2)] * n
-        self._action_upper = [float(p.accel_max_mps2)] * n
+        self._action_lower = [_clip_inf(float(p.accel_min_mps2))] * n
+        self._action_upper = [_clip_inf(float(p.accel_max_mps2))] * n
 
     def use_public_osqp(self) -> None:
         """Drive OSQP through its public wrapper only, from a fresh workspace: the
@@ -513,7 +526,7 @@ class StochasticMpc:
         a = []
         v = speed_mps
         for _ in range(self._n):
-            a_i = min(0.0, max(p.accel_min_mps2, (p.speed_min_mps - v) / p.step_s))
+            a_i = float(min(0.0, max(p.accel_min_mps2, (p.speed_min_mps - v) / p.step_s)))
             a.append(a_i)
             v += a_i * p.step_s
         return a
@@ -535,7 +548,7 @@ class StochasticMpc:
 
     def minimal_slack(self, safety_lower: Sequence[float], speed_mps: float) -> float:
         """S*: the least total slack of any admissible plan (see :meth:`least_slack`)."""
-        return sum(self.least_slack(safety_lower, speed_mps)[0])
+        return _total(self.least_slack(safety_lower, speed_mps)[0])
 
     def priority_bounds(self, lower: list[float], upper: list[float], speed_mps: float
                         ) -> float:
@@ -558,7 +571,7 @@ class StochasticMpc:
         lower[2 * n:2 * n + forced] = g[:forced]
         upper[2 * n:2 * n + forced] = g[:forced]
         self.last_forced_steps = forced
-        return sum(need)
+        return _total(need)
 
     def plan_slack(self, a: Sequence[float], safety_lower: Sequence[float]
                    ) -> tuple[float, ...]:
@@ -651,7 +664,7 @@ class StochasticMpc:
         # next step's warm start: this plan and its multipliers shifted one step (the
         # last entry of each block repeated), prepared now, off the next solve's path
         self._warm = (x[self._shift], y[self._shift_y])
-        a = [min(max(a_i, p.accel_min_mps2), p.accel_max_mps2) for a_i in xs[:n]]
+        a = [float(min(max(a_i, p.accel_min_mps2), p.accel_max_mps2)) for a_i in xs[:n]]
         if self.priority:
             slack = self.plan_slack(a, safety_lower)
             self._brake_to_standstill(a, speed_mps)
@@ -676,7 +689,7 @@ class StochasticMpc:
         p = self.params
         if self.last_minimal_slack_m > 0 and a[0] < 0 and \
                 speed_mps + a[0] * p.step_s <= p.speed_min_mps + 1e-6:
-            a[0] = p.accel_min_mps2
+            a[0] = float(p.accel_min_mps2)
             self.standstill_brakes += 1
 
     def _forced_result(self, accel_prev_mps2: float, speed_mps: float, set_speed_mps: float,
@@ -725,6 +738,6 @@ class StochasticMpc:
         if self.priority and self.last_minimal_slack_m > 0:
             a = self.hardest_braking(speed_mps)    # the least-slack plan: safety first
         else:
-            a = [fallback_accel(p, prior.gap_m, speed_mps)] * n
+            a = [float(fallback_accel(p, prior.gap_m, speed_mps))] * n
         return self._result(MpcStatus.FALLBACK, a, (0.0,) * n, prior, speed_mps, p0,
                             math.nan, elapsed_us, solver_status=status)
