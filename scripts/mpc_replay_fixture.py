@@ -34,12 +34,11 @@ from acc_controller.profiles import profile_params
 
 
 def _outcome(mpc: StochasticMpc, res: MpcResult) -> dict[str, Any]:
-    return {'status': res.status, 'accel_mps2': list(res.accel_mps2),
-            'slack_m': list(res.slack_m), 'speed_mps': list(res.speed_mps),
-            'headway_mean_m': list(res.headway_mean_m),
-            'headway_var_m2': list(res.headway_var_m2),
-            'rel_speed_mean_mps': list(res.rel_speed_mean_mps), 'cost': res.cost,
-            'least_slack_m': mpc.last_minimal_slack_m, 'forced_steps': mpc.last_forced_steps}
+    """The result as ``acc mpc solve`` prints it (less its timing) and the solve's least
+    slack and forced actions."""
+    out = {k: v for k, v in res.as_dict().items() if k != 'solve_time_us'}
+    return {**out, 'least_slack_m': mpc.last_minimal_slack_m,
+            'forced_steps': mpc.last_forced_steps}
 
 
 def _closed_loop(limit: int) -> list[dict[str, Any]]:
