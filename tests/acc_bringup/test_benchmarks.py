@@ -38,8 +38,8 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     s = results['sections']
     assert not [k for k, v in s.items() if 'error' in v]
     assert {'tick_safe', 'tick_safe_with_update', 'filter_update_safe', 'tick_safe_single_model',
-            'tick_paper', 'osqp_update_solve', 'cvxpy_rebuild',
-            'cvxpy_dpp', 'pydrake'} <= set(s['mpc'])
+            'tick_paper', 'tick_safe_public_osqp', 'tick_paper_public_osqp',
+            'osqp_update_solve', 'cvxpy_rebuild', 'cvxpy_dpp', 'pydrake'} <= set(s['mpc'])
     for model in ('compact_censored', 'compact', 'long_range'):
         paths = s['inference'][model]['pairs_per_s']
         assert set(paths) >= {'fp32_eager', 'fp32_frozen', 'bf16_frozen', 'bf16_eager',
