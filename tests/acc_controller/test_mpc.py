@@ -646,6 +646,7 @@ def test_direct_osqp_calls_give_the_public_api_plans() -> None:
         assert direct.rebuilds == public.rebuilds
         if profile == 'paper':
             assert direct.rebuilds == 2 and direct.direct_osqp     # rebuilt, still direct
+            assert not public.direct_osqp                          # and still public
 
 
 def test_scalar_helpers_match_numpy() -> None:

@@ -177,6 +177,10 @@ directly; requirements.txt pins the first, and a test fails when the installed o
 not listed here."""
 
 
+_OSQP_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+_OSQP_NON_CVX = int(osqp.SolverStatus.OSQP_NON_CVX)
+
+
 class _Osqp:
     """One OSQP workspace: set up through osqp's public API, then updated and solved.
 
@@ -200,8 +204,6 @@ class _Osqp:
         self._ext = ext if direct and osqp.__version__ in DIRECT_OSQP_VERSIONS and all(
             hasattr(ext, name) for name in ('update_data_vec', 'warm_start', 'solve',
                                             'info', 'solution')) else None
-        self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
-        self._non_convex = int(osqp.SolverStatus.OSQP_NON_CVX)
 
     @property
     def direct(self) -> bool:
@@ -233,9 +235,9 @@ class _Osqp:
         ext.solve()
         info, sol = ext.info, ext.solution
         status_val = info.status_val
-        if status_val == self._solved:
+        if status_val == _OSQP_SOLVED:
             return 'solved', sol.x, sol.y, info.obj_val
-        obj = math.nan if status_val == self._non_convex else info.obj_val
+        obj = math.nan if status_val == _OSQP_NON_CVX else info.obj_val
         return str(info.status), sol.x, sol.y, obj
 
 
@@ -361,7 +363,6 @@ class StochasticMpc:
             # way for the same sequence
             self._settings.update(adaptive_rho=True,
                                   adaptive_rho_interval=ADAPTIVE_RHO_INTERVAL)
-        self._direct_osqp = True
         self._solver = _Osqp(self._P, self._A, self._settings)
         self.rebuilds = 0
         self._warm: tuple[FloatArray, FloatArray] | None = None
@@ -393,7 +394,6 @@ class StochasticMpc:
         """Drive OSQP through its public wrapper only, from a fresh workspace: the
         baseline of ``acc bench``'s ``*_public_osqp`` ticks, and of the test that both
         ways give the same plans."""
-        self._direct_osqp = False
         self._solver = _Osqp(self._P, self._A, self._settings, direct=False)
         self._warm = None
 
@@ -658,7 +658,8 @@ class StochasticMpc:
             # the workspace's iterate may be poisoned (a huge input leaves OSQP unable to
             # converge on the valid ones after it): set it up anew, not just the warm start
             self.reset()
-            self._solver = _Osqp(self._P, self._A, self._settings, direct=self._direct_osqp)
+            self._solver = _Osqp(self._P, self._A, self._settings,
+                                 direct=self._solver.direct)
             self.rebuilds += 1
             return self._fallback(prior, speed_mps, p0, status, elapsed_us)
         # next step's warm start: this plan and its multipliers shifted one step (the
