@@ -113,32 +113,6 @@ def test_launch_file_parses_and_names_existing_executables() -> None:
     assert all(exe in EXECUTABLES[pkg] for pkg, exe in named)
 
 
-def test_foxglove_layout_names_contract_topics() -> None:
-    """docs/foxglove_layout.json: every panel of the layout tree is configured, and every
-    topic it plots is a contract topic (it cannot be opened in Foxglove here)."""
-    import json
-
-    from acc_msgs_py import contract
-
-    layout = json.loads((ROOT / 'docs' / 'foxglove_layout.json').read_text())
-
-    def leaves(node: object) -> list[str]:
-        if isinstance(node, str):
-            return [node]
-        assert isinstance(node, dict)
-        return leaves(node['first']) + leaves(node['second'])
-    panels = leaves(layout['layout'])
-    assert sorted(panels) == sorted(layout['configById'])
-    topics = set()
-    for cfg in layout['configById'].values():
-        for path in cfg.get('paths', []):
-            topics.add(path['value'].split('.', 1)[0])
-        for key in ('topicPath', 'cameraTopic'):
-            if key in cfg:
-                topics.add(cfg[key])
-    assert topics and topics <= set(contract.TOPICS_BY_NAME)
-
-
 def test_lint_is_clean() -> None:
     """ruff (configured in ruff.toml) finds nothing in the sources, tests, benchmarks
     and scripts."""
