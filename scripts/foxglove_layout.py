@@ -32,8 +32,10 @@ def _title(text: str) -> dict[str, str]:
     return {'foxglovePanelTitle': text, 'lichtblickPanelTitle': text}
 
 
-def _series(path: str, label: str, color: str, width: float = 1.5) -> dict[str, Any]:
-    # every series on its header stamp: the sim's time, the same clock for all topics
+def _series(path: str, label: str, color: str, width: float = 1.0) -> dict[str, Any]:
+    """One plotted message path. Every series sits on its header stamp (the sim's time,
+    one clock for all topics). Lines are thin because Lichtblick draws each sample as a
+    dark dot of 1.2x the line width, which at 10 Hz hides a wide line's colour."""
     return {'value': path, 'enabled': True, 'timestampMethod': 'headerStamp',
             'label': label, 'color': color, 'lineSize': width}
 
@@ -41,7 +43,7 @@ def _series(path: str, label: str, color: str, width: float = 1.5) -> dict[str, 
 def _plot(title: str, series: list[dict[str, Any]], y_range: tuple[float, float] | None
           ) -> dict[str, Any]:
     cfg: dict[str, Any] = {**_title(title), 'paths': series, 'showLegend': True,
-                           'legendDisplay': 'floating', 'showXAxisLabels': True,
+                           'legendDisplay': 'left', 'showXAxisLabels': True,
                            'showYAxisLabels': True, 'isSynced': True,
                            'xAxisVal': 'timestamp'}
     if y_range is not None:
@@ -53,36 +55,41 @@ def layout() -> dict[str, Any]:
     """The layout as a JSON-ready dict."""
     panels = {
         'Image!left': {**_title('left camera'),
-                       'imageMode': {'imageTopic': '/camera/left/image_raw'},
-                       'cameraTopic': '/camera/left/image_raw'},
+                       'imageMode': {'imageTopic': '/camera/left/image_raw'}},
         # 0-40 m: the perception's range and a margin; beyond it the estimate's band is
         # tens of metres wide and would flatten the in-range part
         'Plot!headway': _plot(
             'headway [m]: estimate with its 2-sigma band, lead state, truth', [
                 _series('/perception/headway.pose.pose.position.x', 'estimate p_k', BLUE),
-                _series('/studio_script/headway_band.lower', 'estimate - 2 sigma', BLUE_LIGHT, 1.0),
-                _series('/studio_script/headway_band.upper', 'estimate + 2 sigma', BLUE_LIGHT, 1.0),
+                _series('/studio_script/headway_band.lower', 'estimate - 2 sigma', BLUE_LIGHT,
+                        0.75),
+                _series('/studio_script/headway_band.upper', 'estimate + 2 sigma', BLUE_LIGHT,
+                        0.75),
                 _series('/acc/lead.pose.pose.position.x', 'lead state (filter)', RED),
-                _series('/ground_truth/headway.range', 'truth (simulation only)', GOLD),
+                _series('/studio_script/lead_band.gap_lower', 'lead state - 2 sigma', RED_LIGHT,
+                        0.75),
+                _series('/studio_script/lead_band.gap_upper', 'lead state + 2 sigma', RED_LIGHT,
+                        0.75),
+                _series('/ground_truth/headway.range', 'truth (simulation only)', GREEN),
             ], (0.0, 40.0)),
         'Plot!relspeed': _plot(
             'relative speed, lead minus ego [m/s]: lead state with its 2-sigma band, truth', [
                 _series('/acc/lead.twist.twist.linear.x', 'lead state (filter)', RED),
                 _series('/studio_script/lead_band.relative_speed_lower',
-                        'lead state - 2 sigma', RED_LIGHT, 1.0),
+                        'lead state - 2 sigma', RED_LIGHT, 0.75),
                 _series('/studio_script/lead_band.relative_speed_upper',
-                        'lead state + 2 sigma', RED_LIGHT, 1.0),
+                        'lead state + 2 sigma', RED_LIGHT, 0.75),
                 _series('/studio_script/truth_relative_speed.relative_speed',
-                        'truth (simulation only)', GOLD),
+                        'truth (simulation only)', GREEN),
             ], (-10.0, 6.0)),
         'Plot!commands': _plot(
             'commands and ego speed: a_k [m/s^2], target speed and ego speed [m/s]', [
                 _series('/control/accel_cmd.accel.linear.x', 'a_k', BLUE),
-                _series('/control/speed_cmd.twist.linear.x', 'target speed', GREEN),
+                _series('/control/speed_cmd.twist.linear.x', 'target speed', GOLD),
                 _series('/vehicle/odom.twist.twist.linear.x', 'ego speed', GREY),
             ], None),
         'RawMessages!diag': {**_title('diagnostics'), 'topicPath': '/diagnostics',
-                             'diffEnabled': False, 'expansion': 'partial'},
+                             'diffEnabled': False, 'expansion': 'all'},
     }
     scripts = {f'acc-{p.stem.replace("_", "-")}': {'name': p.stem, 'sourceCode': p.read_text()}
                for p in sorted(SCRIPTS.glob('*.ts'))}

@@ -60,6 +60,7 @@ def test_layout_file_is_what_the_generator_writes() -> None:
 
 
 def test_every_panel_is_placed_configured_and_titled(layout: dict[str, Any]) -> None:
+    """Each leaf of the split tree has a configuration and a title both apps read."""
     panels = _leaves(layout['layout'])
     assert sorted(panels) == sorted(layout['configById'])
     for cfg in layout['configById'].values():
@@ -70,6 +71,10 @@ def test_every_panel_is_placed_configured_and_titled(layout: dict[str, Any]) -> 
 
 def test_plotted_topics_are_contract_topics_or_script_outputs(layout: dict[str, Any]
                                                               ) -> None:
+    """The layout names no topic the stack does not publish: plots read contract topics
+    or the outputs of its own user scripts, whose inputs are contract topics. (The
+    scripts' TypeScript is not run here: no TypeScript toolchain in CI. It ran in
+    Lichtblick for the README's screenshot, whose values were checked against the bag.)"""
     outputs = {}
     for script in layout['userNodes'].values():
         inputs, output = _script_topics(script['sourceCode'])
@@ -81,9 +86,10 @@ def test_plotted_topics_are_contract_topics_or_script_outputs(layout: dict[str, 
         for series in cfg.get('paths', []):
             shown.add(series['value'].split('.', 1)[0])
             assert series['timestampMethod'] == 'headerStamp'
-        for key in ('topicPath', 'cameraTopic'):
-            if key in cfg:
-                shown.add(cfg[key])
+        if 'topicPath' in cfg:                       # raw messages
+            shown.add(cfg['topicPath'])
+        if 'imageMode' in cfg:                       # image
+            shown.add(cfg['imageMode']['imageTopic'])
     assert shown <= set(contract.TOPICS_BY_NAME) | set(outputs)
     assert set(outputs) <= shown, 'every script output is plotted'
     # what the layout is for: the images, the estimate with its band, the lead state
@@ -141,16 +147,46 @@ def _get(port: int, method: str = 'GET', rng: str | None = None
     return resp.status, dict(resp.getheaders()), data
 
 
-def test_range_server_answers_byte_ranges(served: tuple[int, bytes]) -> None:
+@pytest.mark.parametrize(('rng', 'status', 'part'), [
+    ('bytes=10-19', 206, slice(10, 20)),
+    ('bytes=1000-', 206, slice(1000, None)),
+    ('bytes=-5', 206, slice(-5, None)),
+    ('bytes=1020-5000', 206, slice(1020, None)),     # clipped to the end
+    ('bytes=-5000', 206, slice(None)),               # a suffix longer than the file
+    ('bytes=0-0', 206, slice(0, 1)),
+    ('bytes=19-10', 200, slice(None)),               # inverted: ignored (RFC 9110)
+    ('bytes=0-1,5-6', 200, slice(None)),             # several ranges: not served
+    ('items=0-1', 200, slice(None)),
+    ('bytes=1024-', 416, slice(0, 0)),               # starts past the end
+    ('bytes=-0', 416, slice(0, 0)),
+])
+def test_range_server_answers_byte_ranges(served: tuple[int, bytes], rng: str, status: int,
+                                          part: slice) -> None:
+    """One range gets 206 with its bytes and Content-Range, an unsatisfiable one 416
+    with the size, anything else the whole file."""
+    port, body = served
+    got, headers, data = _get(port, rng=rng)
+    assert got == status and data == body[part]
+    assert headers['Accept-Ranges'] == 'bytes'
+    if status == 206:
+        start, stop, _ = part.indices(len(body))
+        assert headers['Content-Range'] == f'bytes {start}-{stop - 1}/{len(body)}'
+        assert headers['Content-Length'] == str(stop - start)
+    elif status == 416:
+        assert headers['Content-Range'] == f'bytes */{len(body)}'
+
+
+def test_range_server_head_and_missing_files(served: tuple[int, bytes]) -> None:
+    """HEAD advertises ranges (the viewer checks before reading), with or without a
+    Range header, and exposes them to the page; a missing file is a 404."""
     port, body = served
     status, headers, data = _get(port, 'HEAD')
-    assert status == 200 and headers['Accept-Ranges'] == 'bytes'
+    assert (status, data) == (200, b'') and headers['Accept-Ranges'] == 'bytes'
     assert 'Accept-Ranges' in headers['Access-Control-Expose-Headers']
+    status, headers, _ = _get(port, 'HEAD', rng='bytes=0-9')
+    assert status == 206 and headers['Content-Length'] == '10'
     assert _get(port)[2] == body
-    status, headers, data = _get(port, rng='bytes=10-19')
-    assert (status, data) == (206, body[10:20])
-    assert headers['Content-Range'] == f'bytes 10-19/{len(body)}'
-    assert _get(port, rng='bytes=1000-')[2] == body[1000:]
-    assert _get(port, rng='bytes=-5')[2] == body[-5:]
-    assert _get(port, rng='bytes=1020-5000')[2] == body[1020:]   # clipped to the end
-    assert _get(port, rng=f'bytes={len(body)}-')[0] == 416
+    conn = http.client.HTTPConnection('127.0.0.1', port, timeout=5)
+    conn.request('GET', '/missing.mcap', headers={'Range': 'bytes=0-9'})
+    assert conn.getresponse().status == 404
+    conn.close()

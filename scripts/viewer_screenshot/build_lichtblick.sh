@@ -7,7 +7,8 @@
 #
 # Writes LICHTBLICK_SRC/web/.webpack. Two local adjustments, both for a package
 # registry that lacks some of the versions the lockfile names (as the mirror on the
-# project's machines does), none of them to the app's own code:
+# project's machines does). They rewrite the checkout's package.json and yarn.lock and
+# one file under node_modules, none of the app's source:
 #   - yarn resolutions pin five packages to the newest versions such a registry holds
 #     (@lichtblick/rosbag2, rosbag2-web, tsconfig, eslint-plugin; flatbuffers_reflection);
 #   - the older @lichtblick/tsconfig sets moduleResolution "node", which TypeScript 6
@@ -22,12 +23,14 @@ cd "$src"
 if [ -z "${KEEP_LOCKFILE:-}" ]; then
   python3 - <<'PY'
 import json
-pkg = json.load(open('package.json'))
+with open('package.json') as f:
+    pkg = json.load(f)
 pkg.setdefault('resolutions', {}).update({
     '@lichtblick/rosbag2': '1.0.0', '@lichtblick/rosbag2-web': '1.0.0',
     '@lichtblick/tsconfig': '1.0.0', '@lichtblick/eslint-plugin': '1.0.4',
     'flatbuffers_reflection': '0.0.7'})
-json.dump(pkg, open('package.json', 'w'), indent=2)
+with open('package.json', 'w') as f:
+    f.write(json.dumps(pkg, indent=2) + '\n')
 PY
   corepack yarn install --no-immutable
   base=node_modules/@lichtblick/tsconfig/base.json

@@ -15,14 +15,18 @@ out=$3
 time=${4:-}
 wait_s=${5:-90}
 [ -d "$here/node_modules/puppeteer-core" ] || (cd "$here" && npm install --no-audit --no-fund --silent)
+server=
 site=$(mktemp -d)
-trap 'kill "$server" 2>/dev/null || true; rm -rf "$site"' EXIT
+trap '[ -n "$server" ] && kill "$server" 2>/dev/null; rm -rf "$site"' EXIT
 ln -s "$app" "$site/app"
 ln -s "$bag" "$site/bag.mcap"
 cp "$root/docs/foxglove_layout.json" "$site/layout.json"
 port=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 python3 "$here/serve_range.py" "$site" "$port" &
 server=$!
-sleep 1
 url="http://127.0.0.1:$port"
+for _ in $(seq 50); do   # until the server answers (at most 5 s)
+  python3 -c "import urllib.request as u; u.urlopen('$url/layout.json', timeout=1)" 2>/dev/null && break
+  sleep 0.1
+done
 node "$here/screenshot.mjs" "$url/app/index.html" "$url/bag.mcap" "$url/layout.json" "$out" "$time" "$wait_s"
