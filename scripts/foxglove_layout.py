@@ -1,5 +1,6 @@
 """Write docs/foxglove_layout.json, the viewer layout for a recorded bag, from the panel
-description below and the user scripts in docs/foxglove/*.ts.
+description below (its topics named by acc_msgs_py.contract) and the user scripts in
+docs/foxglove/*.ts.
 
     .venv/bin/python scripts/foxglove_layout.py [--check]
 
@@ -19,6 +20,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from acc_msgs_py import contract
+
 ROOT = Path(__file__).resolve().parents[1]
 LAYOUT = ROOT / 'docs' / 'foxglove_layout.json'
 SCRIPTS = ROOT / 'docs' / 'foxglove'
@@ -29,6 +32,7 @@ GOLD, GREEN, GREY = '#b8860b', '#2ca02c', '#7f7f7f'
 
 
 def _title(text: str) -> dict[str, str]:
+    """A panel's title under Foxglove's key and under its fork Lichtblick's."""
     return {'foxglovePanelTitle': text, 'lichtblickPanelTitle': text}
 
 
@@ -55,26 +59,28 @@ def layout() -> dict[str, Any]:
     """The layout as a JSON-ready dict."""
     panels = {
         'Image!left': {**_title('left camera'),
-                       'imageMode': {'imageTopic': '/camera/left/image_raw'}},
+                       'imageMode': {'imageTopic': contract.LEFT_IMAGE.name}},
         # 0-40 m: the perception's range and a margin; beyond it the estimate's band is
         # tens of metres wide and would flatten the in-range part
         'Plot!headway': _plot(
             'headway [m]: estimate with its 2-sigma band, lead state, truth', [
-                _series('/perception/headway.pose.pose.position.x', 'estimate p_k', BLUE),
+                _series(f'{contract.HEADWAY.name}.pose.pose.position.x', 'estimate p_k', BLUE),
                 _series('/studio_script/headway_band.lower', 'estimate - 2 sigma', BLUE_LIGHT,
                         0.75),
                 _series('/studio_script/headway_band.upper', 'estimate + 2 sigma', BLUE_LIGHT,
                         0.75),
-                _series('/acc/lead.pose.pose.position.x', 'lead state (filter)', RED),
+                _series(f'{contract.LEAD_STATE.name}.pose.pose.position.x',
+                        'lead state (filter)', RED),
                 _series('/studio_script/lead_band.gap_lower', 'lead state - 2 sigma', RED_LIGHT,
                         0.75),
                 _series('/studio_script/lead_band.gap_upper', 'lead state + 2 sigma', RED_LIGHT,
                         0.75),
-                _series('/ground_truth/headway.range', 'truth (simulation only)', GREEN),
+                _series(f'{contract.GT_HEADWAY.name}.range', 'truth (simulation only)', GREEN),
             ], (0.0, 40.0)),
         'Plot!relspeed': _plot(
             'relative speed, lead minus ego [m/s]: lead state with its 2-sigma band, truth', [
-                _series('/acc/lead.twist.twist.linear.x', 'lead state (filter)', RED),
+                _series(f'{contract.LEAD_STATE.name}.twist.twist.linear.x',
+                        'lead state (filter)', RED),
                 _series('/studio_script/lead_band.relative_speed_lower',
                         'lead state - 2 sigma', RED_LIGHT, 0.75),
                 _series('/studio_script/lead_band.relative_speed_upper',
@@ -84,11 +90,11 @@ def layout() -> dict[str, Any]:
             ], (-10.0, 6.0)),
         'Plot!commands': _plot(
             'commands and ego speed: a_k [m/s^2], target speed and ego speed [m/s]', [
-                _series('/control/accel_cmd.accel.linear.x', 'a_k', BLUE),
-                _series('/control/speed_cmd.twist.linear.x', 'target speed', GOLD),
-                _series('/vehicle/odom.twist.twist.linear.x', 'ego speed', GREY),
+                _series(f'{contract.ACCEL_CMD.name}.accel.linear.x', 'a_k', BLUE),
+                _series(f'{contract.SPEED_CMD.name}.twist.linear.x', 'target speed', GOLD),
+                _series(f'{contract.EGO_ODOM.name}.twist.twist.linear.x', 'ego speed', GREY),
             ], None),
-        'RawMessages!diag': {**_title('diagnostics'), 'topicPath': '/diagnostics',
+        'RawMessages!diag': {**_title('diagnostics'), 'topicPath': contract.DIAGNOSTICS.name,
                              'diffEnabled': False, 'expansion': 'all'},
     }
     scripts = {f'acc-{p.stem.replace("_", "-")}': {'name': p.stem, 'sourceCode': p.read_text()}
