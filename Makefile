@@ -5,10 +5,18 @@ PY := $(VENV)/bin/python
 PKGS := src/acc_msgs_py src/acc_controller src/acc_perception src/acc_sim src/acc_bringup
 STAMP := $(VENV)/.setup-stamp
 SETUP_INPUTS := requirements.txt requirements-nodeps.txt $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
+# the compiled controller core (acc_controller.native): rebuilt when a compiled module
+# changes; where it cannot be built the interpreted modules run (and say so)
+NATIVE_STAMP := $(VENV)/.native-stamp
+NATIVE_SOURCES := $(foreach m,prediction lead_filter mpc supervisor,src/acc_controller/acc_controller/$(m).py)
 
 .PHONY: setup demo test bench clean-venv
 
-setup: $(STAMP)
+setup: $(STAMP) $(NATIVE_STAMP)
+
+$(NATIVE_STAMP): $(STAMP) $(NATIVE_SOURCES)
+	$(VENV)/bin/acc mpc native build --allow-failure
+	@touch $(NATIVE_STAMP)
 
 $(STAMP): $(SETUP_INPUTS)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)

@@ -15,6 +15,7 @@ import pytest
 
 from acc_bringup.benchmarks import SECTIONS
 from acc_bringup.benchmarks.markdown import page, targets
+from acc_controller import NATIVE
 
 ACC = [sys.executable, '-m', 'acc_bringup.cli']
 
@@ -40,6 +41,11 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     assert {'tick_safe', 'tick_safe_with_update', 'filter_update_safe', 'tick_safe_single_model',
             'tick_paper', 'tick_safe_public_osqp', 'tick_paper_public_osqp',
             'osqp_update_solve', 'cvxpy_rebuild', 'cvxpy_dpp', 'pydrake'} <= set(s['mpc'])
+    # the compiled core's baseline, measured interpreted, wherever the core ran compiled
+    assert s['mpc']['controller_core'] == NATIVE.reason
+    assert ({'tick_safe_pure_python', 'tick_safe_with_update_pure_python',
+             'tick_paper_pure_python'} <= set(s['mpc'])) if NATIVE.active else (
+        s['mpc']['pure_python'].startswith('not measured'))
     for model in ('compact_censored', 'compact', 'long_range'):
         paths = s['inference'][model]['pairs_per_s']
         assert set(paths) >= {'fp32_eager', 'fp32_frozen', 'bf16_frozen', 'bf16_eager',

@@ -1,4 +1,5 @@
-"""``acc mpc solve``: the controller as a JSON-lines filter (one problem per line)."""
+"""``acc mpc solve``: the controller as a JSON-lines filter (one problem per line);
+``acc mpc native``: the compiled core (:mod:`acc_controller.native`)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from typing import IO, Any
 
 from acc_controller.errors import ControllerError, ParameterError
 from acc_controller.mpc import MpcInput, StochasticMpc
+from acc_controller.native import run_cli
 from acc_controller.params import MpcParams
 from acc_controller.prediction import Estimate
 
@@ -92,7 +94,7 @@ def _solve(args: argparse.Namespace) -> int:
 
 
 def register(sub: Any) -> None:
-    """Add ``acc mpc solve``."""
+    """Add ``acc mpc solve`` and ``acc mpc native``."""
     p = sub.add_parser('mpc', help='the stochastic MPC controller offline',
                        description='Tools around the chance-constrained MPC.')
     mpc_sub = p.add_subparsers(dest='mpc_command', metavar='SUBCOMMAND')
@@ -118,4 +120,15 @@ def register(sub: Any) -> None:
     s.add_argument('--prediction', choices=['paper', 'exact'], default='exact',
                    help='paper: Prop. 2 as printed; exact: its exact variance (default)')
     s.set_defaults(func=_solve)
+    nat = mpc_sub.add_parser(
+        'native', help='build the compiled controller core, or say which core runs',
+        description='build: compile the tick\'s modules (prediction, lead_filter, mpc, '
+                    'supervisor) with mypyc into src/acc_controller/native/ (needs a C '
+                    'compiler and Python headers; about 30 s). status: print which core '
+                    'this Python runs and why. ACC_CONTROLLER_NATIVE=0 keeps the '
+                    'interpreted modules.')
+    nat.add_argument('action', choices=['build', 'status'])
+    nat.add_argument('--allow-failure', action='store_true',
+                     help='build: on failure say why and exit 0 (the interpreted modules run)')
+    nat.set_defaults(func=lambda a: run_cli(a.action, allow_failure=a.allow_failure))
     p.set_defaults(func=lambda _a: (p.print_help(), 2)[1])

@@ -22,6 +22,7 @@ from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.node import Node
 
+from acc_controller import NATIVE
 from acc_controller.diagnostics import command_messages, lead_message, tick_diagnostics
 from acc_controller.errors import ControllerError, ParameterError
 from acc_controller.lead_filter import FILTER_DOCS, LeadFilterParams
@@ -115,7 +116,7 @@ class ControllerNode(Node):
         self.supervisor = Supervisor(mpc_params, sup_params, filter_params)
         self.get_logger().info(f'controller profile {self.profile}: planner '
                                f'{mpc_params.planner}, slack {mpc_params.slack}, prediction '
-                               f'{mpc_params.prediction}')
+                               f'{mpc_params.prediction}; core {NATIVE.reason}')
         self.rejections = Counter(self.get_logger())
         self.last: TickResult | None = None
         self.ticks = 0

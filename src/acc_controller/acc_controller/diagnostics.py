@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from acc_controller import NATIVE
 from acc_controller.supervisor import LeadReport, Supervisor, TickResult, TickStatus
 from acc_msgs_py import contract, convert
 from acc_msgs_py.node_util import diagnostic_status
@@ -26,6 +27,7 @@ def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rej
         'estimate_age_s': r.estimate_age_s, 'odom_age_s': r.odom_age_s,
         'estimate_gap_s': r.gap_s, 'accel_prev_kinematic_mps2': r.accel_prev_kinematic_mps2,
         'set_speed_mps': set_speed_mps, 'rejected_inputs': rejected, 'ticks': ticks,
+        'controller_core': NATIVE.core,
     }
     if r.mpc is not None:
         values['slack_total_m'] = sum(r.mpc.slack_m)

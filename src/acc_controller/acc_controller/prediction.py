@@ -139,8 +139,8 @@ def predict(prev: Estimate, cur: Estimate, *, accel_prev_mps2: float, speed_mps:
         step: tuple[tuple[str, Any], ...] = (
             ('p0', p_off), ('Fp', p_row.copy()), ('r0', r_off), ('Fr', r_row.copy()),
             ('v0', v_off), ('Fv', v_row.copy()))
-        for key, val in step:
-            out[key].append(val)
+        for key, row in step:
+            out[key].append(row)
     return Prediction(np.array(out['v0']), np.array(out['Fv']), np.array(out['p0']),
                       np.array(out['Fp']), np.array(out['r0']), np.array(out['Fr']),
                       np.array(var_p), np.array(var_rel), rel_k, var_rel_k)

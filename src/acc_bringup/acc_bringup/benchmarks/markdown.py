@@ -6,10 +6,12 @@ from __future__ import annotations
 from typing import Any
 
 MODELS = ('paper', 'compact_censored', 'compact', 'long_range')
-MPC_ROWS = ('osqp_update_solve', 'osqp_full_step', 'tick_safe', 'tick_safe_public_osqp',
-            'tick_safe_private_osqp', 'tick_safe_with_update', 'filter_update_safe',
-            'tick_safe_single_model', 'tick_safe_with_update_single_model',
-            'filter_update_safe_single_model', 'tick_paper', 'tick_paper_public_osqp',
+MPC_ROWS = ('osqp_update_solve', 'osqp_full_step', 'tick_safe', 'tick_safe_pure_python',
+            'tick_safe_public_osqp', 'tick_safe_private_osqp', 'tick_safe_with_update',
+            'tick_safe_with_update_pure_python', 'filter_update_safe',
+            'filter_update_safe_pure_python', 'tick_safe_single_model',
+            'tick_safe_with_update_single_model', 'filter_update_safe_single_model',
+            'tick_paper', 'tick_paper_pure_python', 'tick_paper_public_osqp',
             'tick_paper_private_osqp', 'cvxpy_rebuild', 'cvxpy_dpp', 'pydrake')
 # releases before 2026-12-17 drove OSQP through its public wrapper and timed the
 # compiled workspace as ``*_private_osqp``; since then the package drives it directly
@@ -46,7 +48,11 @@ def _mpc(r: dict[str, Any]) -> list[str]:
                '; `*_public_osqp`: OSQP driven through its public wrapper only, the '
                'baseline of the package\'s direct calls).' if 'tick_safe_public_osqp' in r else
                '; `*_private_osqp`: osqp\'s private compiled object, a baseline the package '
-               'did not use then).'), '',
+               'did not use then).') + (
+               f' Controller core: {r["controller_core"]}' + (
+                   '; `*_pure_python`: the same ticks interpreted, its baseline.'
+                   if 'tick_safe_pure_python' in r else f'. {r.get("pure_python", "")}')
+               if 'controller_core' in r else ''), '',
            '| MPC | median [us] | p99 [us] | median vs OSQP update+solve |', '|---|---|---|---|']
     for k in MPC_ROWS:
         v = r.get(k)

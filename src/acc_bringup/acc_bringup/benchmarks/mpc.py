@@ -15,7 +15,10 @@ the issue's "filter update + both solves". ``*_single_model``: the same with the
 previous release's filter (one quiet motion model, the error's 1 s correlation), the
 baseline of the interacting multiple model. ``*_public_osqp``: the same ticks with OSQP
 driven through its public wrapper only (``StochasticMpc.use_public_osqp``), the baseline
-of the package's direct calls to the compiled workspace.
+of the package's direct calls to the compiled workspace. ``*_pure_python``: the same
+ticks with the interpreted modules (a subprocess with ``ACC_CONTROLLER_NATIVE=0``), the
+baseline of the compiled core (:mod:`acc_controller.native`) where it is active;
+``controller_core`` says which core the other entries ran.
 
 Baselines in the same run, on the same random states: rebuilding the QP with cvxpy every
 step (Clarabel), a parametrized (DPP) cvxpy problem (Clarabel), and pydrake's
@@ -26,7 +29,11 @@ tight tolerances (1e-10) on the baseline states.
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import subprocess
+import sys
 import time
 from typing import Any
 
@@ -221,6 +228,32 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
     return {'tick': tick, 'update': stats(updates), 'tick_with_update': stats(with_update)}
 
 
+PROFILES = ('safe', 'paper')
+
+_PURE = ('import json, sys\n'
+         'from acc_bringup.benchmarks.mpc import PROFILES, closed_loop_ticks\n'
+         'print(json.dumps({p: closed_loop_ticks(p, int(sys.argv[1])) for p in PROFILES}))')
+
+
+def pure_python_ticks(cases: int) -> dict[str, Any]:
+    """The ``*_pure_python`` entries: both profiles' ticks in a fresh interpreter that
+    keeps the interpreted modules, or why they were not measured."""
+    from acc_controller import NATIVE
+
+    if not NATIVE.active:
+        return {'pure_python': f'not measured: every entry ran interpreted ({NATIVE.reason})'}
+    env = {**os.environ, 'ACC_CONTROLLER_NATIVE': '0'}
+    proc = subprocess.run([sys.executable, '-c', _PURE, str(cases)], env=env,
+                          capture_output=True, text=True, timeout=1800, check=False)
+    if proc.returncode != 0:
+        return {'pure_python': f'failed: {proc.stderr.strip()[-500:]}'}
+    timed = json.loads(proc.stdout.strip().splitlines()[-1])
+    return {'tick_safe_pure_python': timed['safe']['tick'],
+            'tick_safe_with_update_pure_python': timed['safe']['tick_with_update'],
+            'filter_update_safe_pure_python': timed['safe']['update'],
+            'tick_paper_pure_python': timed['paper']['tick']}
+
+
 def run(quick: bool = False) -> dict[str, Any]:
     """Every MPC entry (``quick``: fewer states and cases, the same entries)."""
     n_states, n_base, n_cases = (300, 50, 2) if quick else (10_000, 1000, 56)
@@ -228,10 +261,12 @@ def run(quick: bool = False) -> dict[str, Any]:
     ours, ours_total, ours_first = bench_osqp(states)
     mpc = StochasticMpc()
     base = states[:n_base]
+    from acc_controller import NATIVE
+
     results: dict[str, Any] = {'states': n_states, 'baseline_states': n_base,
-                               'tick_cases': n_cases,
+                               'tick_cases': n_cases, 'controller_core': NATIVE.reason,
                                'osqp_update_solve': ours, 'osqp_full_step': ours_total}
-    for profile in ('safe', 'paper'):
+    for profile in PROFILES:
         timed = closed_loop_ticks(profile, n_cases)
         results[f'tick_{profile}'] = timed['tick']
         results[f'tick_{profile}_public_osqp'] = closed_loop_ticks(
@@ -243,6 +278,7 @@ def run(quick: bool = False) -> dict[str, Any]:
                            tick_safe_single_model=single['tick'],
                            tick_safe_with_update_single_model=single['tick_with_update'],
                            filter_update_safe_single_model=single['update'])
+    results.update(pure_python_ticks(n_cases))
     reference = np.array(tight_reference(base, mpc))
     agree: dict[str, float] = {
         'osqp': float(np.max(np.abs(np.array(ours_first[:len(base)]) - reference)))}
