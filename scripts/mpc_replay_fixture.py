@@ -3,7 +3,9 @@
 tests/acc_controller/data/safe_replay.json holds what this script wrote when run with
 the code of commit f4d24a5 (the array form of the QP's vectors, before the scalar
 loops), on an AMD EPYC with NumPy 2.4.6 and osqp 1.1.3:
-``python scripts/mpc_replay_fixture.py tests/acc_controller/data/safe_replay.json``.
+``ACC_CONTROLLER_NATIVE=0 python scripts/mpc_replay_fixture.py
+tests/acc_controller/data/safe_replay.json`` (the interpreted modules: the recording
+patches a class, which the compiled core would not see).
 ``test_safe_profile_replays_the_previous_release`` solves the same sequences with the
 current code (run at the later commit on the same machine, the script wrote the same
 file byte for byte). Three sequences, each on its own MPC in order (warm starts and the
@@ -87,6 +89,12 @@ def _two_point(count: int) -> list[dict[str, Any]]:
 def main() -> None:
     """Write the three sequences to the path given."""
     import osqp
+
+    from acc_controller import NATIVE
+    if NATIVE.active:
+        # the recording patches StochasticMpc on the class, which the compiled
+        # supervisor calls directly: it would record nothing
+        sys.exit('run this with ACC_CONTROLLER_NATIVE=0 (the interpreted modules)')
 
     data = {'note': 'slack: priority solves recorded by scripts/mpc_replay_fixture.py '
                     f'(numpy {np.__version__}, osqp {osqp.__version__})',

@@ -122,5 +122,9 @@ def test_command_line_writes_the_scores_and_names_bad_input(bag: Path, tmp_path:
     bad = subprocess.run([*acc, str(bag), '--set', 'nonsense=1'], capture_output=True,
                          text=True, timeout=300, check=False)
     assert bad.returncode == 2 and 'RunError' in bad.stderr
+    wrong = subprocess.run([*acc, str(bag), '--set', 'gate_nis=abc'], capture_output=True,
+                           text=True, timeout=300, check=False)
+    assert wrong.returncode == 2 and 'gate_nis must be a float' in wrong.stderr
+    assert 'ParameterError' in wrong.stderr and 'Traceback' not in wrong.stderr
     with pytest.raises(RunError, match='no bag'):
         find_bags([tmp_path])

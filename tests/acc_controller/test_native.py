@@ -4,34 +4,37 @@ the bit."""
 
 from __future__ import annotations
 
+import ast
 import json
 import os
-import shutil
+import re
 import subprocess
 import sys
-import sysconfig
 from pathlib import Path
 
 import pytest
 
 from acc_controller import NATIVE, native
 from acc_controller.native import (
+    DEPENDENCIES,
     ENV_SWITCH,
     MANIFEST,
     NATIVE_MODULES,
     NativeBuildError,
     activate,
+    digest_files,
     source_digests,
+    source_root,
 )
 
-CAN_COMPILE = bool(shutil.which('cc') or shutil.which('gcc')) and \
-    (Path(sysconfig.get_paths()['include']) / 'Python.h').is_file()
+CAN_COMPILE = native.can_compile()
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_the_core_is_compiled_wherever_it_can_be() -> None:
     """make setup builds it; on a machine with a C compiler and Python's headers (CI's)
     the tests must run the compiled core, or a failed build would pass unnoticed."""
-    if os.environ.get(ENV_SWITCH, '1') == '0':
+    if os.environ.get(ENV_SWITCH, '1').lower() in native._OFF:
         assert not NATIVE.active and NATIVE.core == 'python'
     elif CAN_COMPILE:
         assert NATIVE.active, NATIVE.reason
@@ -46,19 +49,20 @@ def test_the_core_is_compiled_wherever_it_can_be() -> None:
 
 def _fake_build(tmp_path: Path, **manifest: object) -> Path:
     """A native directory with a manifest (current digests and ABI unless overridden)
-    and empty stand-ins for the extensions."""
+    and copies of the real libraries where they exist (else empty files)."""
     out = tmp_path / 'native'
-    out.mkdir()
+    out.mkdir(parents=True)
     body = {'abi': native._abi_tag(), 'mypy': 'x', 'sources': source_digests()}
     body.update(manifest)
     (out / MANIFEST).write_text(json.dumps(body))
     for name in (*NATIVE_MODULES, '_native__mypyc'):
-        (out / f'{name}{native._abi_tag()}').write_bytes(b'')
+        real = native.default_native_dir() / f'{name}{native._abi_tag()}'
+        (out / real.name).write_bytes(real.read_bytes() if real.is_file() else b'')
     return out
 
 
 @pytest.mark.parametrize(('change', 'reason'), [
-    ({'sources': {name: '0' * 64 for name in NATIVE_MODULES}}, 'stale'),
+    ({'sources': {rel: '0' * 64 for rel in digest_files()}}, 'stale'),
     ({'abi': '.cpython-99-foreign.so'}, 'compiled for .cpython-99-foreign.so'),
 ])
 def test_a_stale_or_foreign_build_is_never_loaded(tmp_path: Path, change: dict[str, object],
@@ -69,11 +73,41 @@ def test_a_stale_or_foreign_build_is_never_loaded(tmp_path: Path, change: dict[s
 
 
 def test_one_edited_source_is_named(tmp_path: Path) -> None:
-    digests = source_digests()
-    digests['mpc'] = 'f' * 64
-    state = activate([], _fake_build(tmp_path, sources=digests))
-    assert not state.active and 'mpc.py changed' in state.reason
-    assert 'supervisor.py' not in state.reason
+    for edited in ('acc_controller/mpc.py', 'acc_msgs_py/validate.py'):
+        digests = source_digests()
+        digests[edited] = 'f' * 64
+        state = activate([], _fake_build(tmp_path / edited.replace('/', '_'),
+                                         sources=digests))
+        assert not state.active and f'({edited} changed' in state.reason
+        assert 'supervisor.py' not in state.reason
+
+
+def test_the_digest_covers_every_project_module_the_core_imports() -> None:
+    """mypyc compiles calls into these against their types: an edit there must make an
+    old build stale. And make setup rebuilds on exactly the same files."""
+    imported = set()
+    for name in NATIVE_MODULES:
+        tree = ast.parse((native.package_dir() / f'{name}.py').read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module and \
+                    node.module.split('.')[0] in ('acc_controller', 'acc_msgs_py'):
+                parts = node.module.split('.')
+                mod = f'{parts[0]}/{parts[1]}.py' if len(parts) > 1 else f'{parts[0]}/__init__.py'
+                imported.add(mod)
+                for alias in node.names:    # from acc_msgs_py import contract
+                    sub = f'{parts[0]}/{alias.name}.py'
+                    if len(parts) == 1 and (source_root(parts[0]) / sub).is_file():
+                        imported.add(sub)
+    compiled = {f'acc_controller/{n}.py' for n in NATIVE_MODULES}
+    assert imported - compiled == set(DEPENDENCIES)
+    make = (ROOT / 'Makefile').read_text()
+    listed = re.search(r'^NATIVE_SOURCES := (.+?)\n\n', make, re.S | re.M)
+    assert listed is not None
+    files = set()
+    for mods, folder in re.findall(r'\$\(foreach m,([^,]+),(src/[^)]+)/\$\(m\)\.py\)',
+                                   listed.group(1)):
+        files |= {f'{folder.split("/")[-1]}/{m}.py' for m in mods.split()}
+    assert files == set(digest_files())
 
 
 def test_missing_unreadable_incomplete_or_unloadable(tmp_path: Path,
@@ -82,19 +116,33 @@ def test_missing_unreadable_incomplete_or_unloadable(tmp_path: Path,
     assert 'no compiled core built' in activate(path, tmp_path / 'absent').reason
     bad = tmp_path / 'bad'
     bad.mkdir()
-    (bad / MANIFEST).write_text('{not json')
-    assert 'unreadable manifest' in activate(path, bad).reason
+    for text, reason in (('{not json', 'unreadable manifest'), ('[]', 'malformed manifest'),
+                         ('{"abi": "x", "sources": null}', 'malformed manifest')):
+        (bad / MANIFEST).write_text(text)
+        assert reason in activate(path, bad).reason
     out = _fake_build(tmp_path)
     (out / f'mpc{native._abi_tag()}').unlink()
-    assert 'build incomplete (mpc)' in activate(path, out).reason
-    # present and current, but the shared library is an empty file: it does not load,
-    # and the path is restored
+    assert 'build incomplete (mpc' in activate(path, out).reason
+    # every file present and current, but an empty mpc extension: it does not load
     (out / f'mpc{native._abi_tag()}').write_bytes(b'')
-    monkeypatch.setattr(native, 'GROUP', 'acc_native_test_absent._native')
     state = activate(path, out)
     assert not state.active and 'does not load' in state.reason and path == []
-    monkeypatch.setenv(ENV_SWITCH, '0')
-    assert activate(path, out).reason == f'interpreted: {ENV_SWITCH}=0'
+    assert path == []
+    for off in ('0', 'false', 'OFF'):
+        monkeypatch.setenv(ENV_SWITCH, off)
+        assert activate(path, out).reason == f'interpreted: {ENV_SWITCH}={off}'
+
+
+def test_a_library_that_fails_to_import_restores_the_path(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The real build's libraries pass the load check; a shared library that then fails
+    to import as a module leaves the package path as it was."""
+    if not NATIVE.active:
+        pytest.skip(f'needs a compiled core: {NATIVE.reason}')
+    monkeypatch.setattr(native, 'GROUP', 'acc_native_test_absent._native')
+    path = ['/pkg']
+    state = activate(path, native.default_native_dir())
+    assert not state.active and 'does not load' in state.reason and path == ['/pkg']
 
 
 def test_a_failed_build_is_a_named_error_and_keeps_the_old_build(
@@ -106,10 +154,14 @@ def test_a_failed_build_is_a_named_error_and_keeps_the_old_build(
     def failing(*_a: object, **_k: object) -> subprocess.CompletedProcess[str]:
         return subprocess.CompletedProcess([], 1, 'compiling...\n', 'error: cc not found\n')
 
+    monkeypatch.setattr(native, 'can_compile', lambda: True)
     monkeypatch.setattr(native.subprocess, 'run', failing)
     with pytest.raises(NativeBuildError, match='exit 1'):
         native.build(out)
     assert (out / 'keep').read_text() == 'old build'
+    monkeypatch.setattr(native, 'can_compile', lambda: False)
+    with pytest.raises(NativeBuildError, match='no C compiler'):
+        native.build(out)
 
 
 def test_cli_status_and_failed_build(monkeypatch: pytest.MonkeyPatch,

@@ -37,6 +37,7 @@ from acc_bringup.report import (
 from acc_bringup.summary import LeadStateMetrics
 from acc_controller.diagnostics import lead_message
 from acc_controller.lead_filter import LeadFilterParams
+from acc_controller.params import typed_settings
 from acc_controller.profiles import profile_params
 from acc_controller.supervisor import Supervisor, SupervisorParams
 from acc_msgs_py import contract, convert
@@ -180,8 +181,8 @@ def filter_settings(assignments: list[str]) -> LeadFilterParams:
     """The default filter settings with ``KEY=VALUE`` overrides (VALUE is YAML).
 
     Raises:
-        RunError: for an unknown key or a malformed assignment (a bad value raises the
-            filter's own ParameterError).
+        RunError: for an unknown key or a malformed assignment (a bad value, or one of
+            the wrong type, raises the filter's own ParameterError).
     """
     known = {f.name for f in fields(LeadFilterParams)}
     values: dict[str, Any] = {}
@@ -191,7 +192,7 @@ def filter_settings(assignments: list[str]) -> LeadFilterParams:
             raise RunError(f'--set {item!r}: expected KEY=VALUE with KEY one of '
                            f'{", ".join(sorted(known))}')
         values[key] = yaml.safe_load(value)
-    return LeadFilterParams(**values)
+    return LeadFilterParams(**typed_settings(LeadFilterParams, values))
 
 
 def main(args: argparse.Namespace) -> int:

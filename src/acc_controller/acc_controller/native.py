@@ -28,16 +28,22 @@ Where it lives and when it is used:
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import fcntl
 import hashlib
 import importlib
 import importlib.machinery
+import importlib.util
 import json
 import os
 import shutil
 import subprocess
 import sys
+import sysconfig
 import tempfile
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -51,8 +57,18 @@ GROUP = f'{PACKAGE}._native'
 """mypyc's group name: its shared library is ``acc_controller._native__mypyc``, inside the
 package, so nothing is added to ``sys.path``."""
 
+DEPENDENCIES = ('acc_controller/errors.py', 'acc_controller/idm.py', 'acc_controller/params.py',
+                'acc_msgs_py/__init__.py', 'acc_msgs_py/contract.py',
+                'acc_msgs_py/lead_status.py', 'acc_msgs_py/validate.py')
+"""The project modules the compiled ones import: mypyc compiles calls into them against
+their types, so their sources are part of the build's digest too (a test checks this
+list against the compiled modules' imports)."""
+
 ENV_SWITCH = 'ACC_CONTROLLER_NATIVE'
-"""Environment variable: ``0`` keeps the interpreted modules even where a build exists."""
+"""Environment variable: ``0`` (or ``false``, ``off``, ``no``) keeps the interpreted
+modules even where a build exists."""
+
+_OFF = ('0', 'false', 'off', 'no')
 
 MANIFEST = 'manifest.json'
 
@@ -86,11 +102,52 @@ def default_native_dir() -> Path:
     return package_dir().parent / 'native' / PACKAGE
 
 
-def source_digests(src: Path | None = None) -> dict[str, str]:
-    """SHA-256 of each compiled module's source, by module name."""
-    src = src or package_dir()
-    return {name: hashlib.sha256((src / f'{name}.py').read_bytes()).hexdigest()
-            for name in NATIVE_MODULES}
+def source_root(package: str) -> Path:
+    """The folder holding ``package``'s source folder, found without importing it (for
+    this package: its own, never the build folder :func:`activate` put first on its
+    path)."""
+    if package == PACKAGE:
+        return package_dir().parent
+    spec = importlib.util.find_spec(package)
+    if spec is None or not spec.submodule_search_locations:
+        raise FileNotFoundError(f'no package {package}')
+    return Path(next(iter(spec.submodule_search_locations))).resolve().parent
+
+
+def digest_files() -> tuple[str, ...]:
+    """Every source the build depends on, as ``package/module.py``."""
+    return (*(f'{PACKAGE}/{n}.py' for n in NATIVE_MODULES), *DEPENDENCIES)
+
+
+def source_digests(roots: dict[str, Path] | None = None) -> dict[str, str]:
+    """SHA-256 of every file of :func:`digest_files`, by its ``package/module.py`` name;
+    ``roots`` maps a package to the folder holding it (default: where it is installed)."""
+    roots = roots or {}
+    out = {}
+    for rel in digest_files():
+        package = rel.split('/')[0]
+        root = roots.get(package) or source_root(package)
+        out[rel] = hashlib.sha256((root / rel).read_bytes()).hexdigest()
+    return out
+
+
+def is_source_checkout() -> bool:
+    """Whether the package runs from its source folder (an editable install, as ``make
+    setup`` makes), the only place a build is made and looked for; a colcon or pip
+    install copies the ``.py`` files only."""
+    return (package_dir().parent / 'setup.py').is_file()
+
+
+def compiler() -> str | None:
+    """The C compiler setuptools will call (``sysconfig``'s ``CC``), if it is on PATH."""
+    cc = (sysconfig.get_config_var('CC') or 'cc').split()
+    return shutil.which(cc[0]) if cc else None
+
+
+def can_compile() -> bool:
+    """A C compiler and this Python's headers are present."""
+    include = Path(sysconfig.get_paths()['include'])
+    return compiler() is not None and (include / 'Python.h').is_file()
 
 
 def _abi_tag() -> str:
@@ -103,41 +160,57 @@ def activate(package_path: list[str], native: Path | None = None) -> NativeState
     """Put the compiled modules first on ``package_path`` (the package's ``__path__``)
     when they are present, current and loadable; else leave it and say why. Never
     raises: any failure means the interpreted modules."""
-    if os.environ.get(ENV_SWITCH, '1').strip() == '0':
-        return NativeState(False, f'interpreted: {ENV_SWITCH}=0')
+    if os.environ.get(ENV_SWITCH, '1').strip().lower() in _OFF:
+        return NativeState(False, f'interpreted: {ENV_SWITCH}={os.environ[ENV_SWITCH]}')
+    if native is None and not is_source_checkout():
+        return NativeState(False, 'interpreted: an installed copy (the compiled core is '
+                                  'built in a source checkout, by make setup)')
     native = native or default_native_dir()
+    try:
+        problem = _check_build(native)
+    except Exception as exc:        # noqa: BLE001 - whatever is wrong, run interpreted
+        problem = f'the build cannot be checked ({type(exc).__name__}: {exc})'
+    if problem is not None:
+        return NativeState(False, f'interpreted: {problem}')
+    entry = str(native)
+    package_path.insert(0, entry)
+    try:
+        importlib.import_module(f'{GROUP}__mypyc')
+    except Exception as exc:        # noqa: BLE001 - any failure: the interpreted modules
+        package_path.remove(entry)
+        return NativeState(False, f'interpreted: the compiled core does not load ({exc})')
+    manifest = json.loads((native / MANIFEST).read_text())
+    return NativeState(True, f"native: {', '.join(NATIVE_MODULES)} compiled by mypyc "
+                             f"{manifest.get('mypy', '?')}")
+
+
+def _check_build(native: Path) -> str | None:
+    """Why the build in ``native`` must not be used, or None when it may."""
     try:
         manifest = json.loads((native / MANIFEST).read_text())
     except FileNotFoundError:
-        return NativeState(False, 'interpreted: no compiled core built '
-                                  '(acc mpc native build)')
+        return 'no compiled core built (acc mpc native build)'
     except (OSError, ValueError) as exc:
-        return NativeState(False, f'interpreted: unreadable manifest ({exc})')
+        return f'unreadable manifest ({exc})'
+    if not isinstance(manifest, dict) or not isinstance(manifest.get('sources'), dict):
+        return 'malformed manifest (rebuild with acc mpc native build)'
     if manifest.get('abi') != _abi_tag():
-        return NativeState(False, f"interpreted: compiled for {manifest.get('abi')}, "
-                                  f'this interpreter loads {_abi_tag()}')
-    try:
-        current = source_digests()
-    except OSError as exc:
-        return NativeState(False, f'interpreted: sources unreadable ({exc})')
-    stale = [name for name in NATIVE_MODULES
-             if manifest.get('sources', {}).get(name) != current[name]]
+        return f"compiled for {manifest.get('abi')}, this interpreter loads {_abi_tag()}"
+    current = source_digests()
+    stale = [rel for rel in digest_files() if manifest['sources'].get(rel) != current[rel]]
     if stale:
-        return NativeState(False, 'interpreted: the compiled core is stale '
-                                  f"({', '.join(f'{n}.py' for n in stale)} changed since "
-                                  'its build; rebuild with acc mpc native build)')
-    missing = [n for n in (*NATIVE_MODULES, '_native__mypyc')
-               if not (native / f'{n}{_abi_tag()}').is_file()]
+        return (f"the compiled core is stale ({', '.join(stale)} changed since its build; "
+                'rebuild with acc mpc native build)')
+    libs = [native / f'{n}{_abi_tag()}' for n in (*NATIVE_MODULES, '_native__mypyc')]
+    missing = [lib.name for lib in libs if not lib.is_file()]
     if missing:
-        return NativeState(False, f"interpreted: build incomplete ({', '.join(missing)})")
-    package_path.insert(0, str(native))
-    try:
-        importlib.import_module(f'{GROUP}__mypyc')
-    except ImportError as exc:
-        package_path.remove(str(native))
-        return NativeState(False, f'interpreted: the compiled core does not load ({exc})')
-    return NativeState(True, f"native: {', '.join(NATIVE_MODULES)} compiled by mypyc "
-                             f"{manifest.get('mypy', '?')}")
+        return f"build incomplete ({', '.join(missing)} missing)"
+    for lib in libs:       # each loads as a shared object (its Python module is not run)
+        try:
+            ctypes.CDLL(str(lib), mode=os.RTLD_LAZY | os.RTLD_LOCAL)
+        except OSError as exc:
+            return f'{lib.name} does not load ({exc})'
+    return None
 
 
 _SETUP = '''
@@ -153,25 +226,55 @@ ignore_missing_imports = True
 '''
 
 
+@contextlib.contextmanager
+def _build_lock(out: Path) -> Iterator[None]:
+    """One build at a time per build folder (a second waits for the first)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out.parent / '.build-lock', 'w') as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
 def build(out: Path | None = None, *, log: Path | None = None) -> Path:
-    """Compile :data:`NATIVE_MODULES` from the current sources into ``out`` (default
-    :func:`default_native_dir`), replacing what is there only once the build succeeded;
-    return ``out``. mypyc's output goes to ``log`` when given.
+    """Compile :data:`NATIVE_MODULES` into ``out`` (default :func:`default_native_dir`)
+    from a copy of the sources, whose digests the manifest records; replace what is
+    there only once the build succeeded; return ``out``. mypyc's output goes to ``log``
+    when given.
 
     Raises:
-        NativeBuildError: when mypyc or the C compiler fails.
+        NativeBuildError: without a C compiler or Python's headers, outside a source
+            checkout, or when mypyc or the compiler fails.
     """
+    if out is None and not is_source_checkout():
+        raise NativeBuildError('not a source checkout: the compiled core is built beside '
+                               'the sources of an editable install (make setup)')
+    if not can_compile():
+        raise NativeBuildError(f'no C compiler ({sysconfig.get_config_var("CC")}) or no '
+                               f'Python.h under {sysconfig.get_paths()["include"]}')
     out = out or default_native_dir()
+    try:
+        with _build_lock(out):
+            return _build(out, log)
+    except OSError as exc:
+        raise NativeBuildError(f'build failed: {exc}') from exc
+
+
+def _build(out: Path, log: Path | None) -> Path:
     import mypy.version  # the build tool, not needed at run time
 
-    msgs_src = Path(importlib.import_module('acc_msgs_py').__file__ or '').resolve().parents[1]
     with tempfile.TemporaryDirectory(prefix='acc_native_') as tmp:
         work = Path(tmp)
-        shutil.copytree(package_dir(), work / PACKAGE,
-                        ignore=shutil.ignore_patterns('__pycache__', '*.so'))
+        for package in {rel.split('/')[0] for rel in digest_files()}:
+            shutil.copytree(source_root(package) / package, work / package,
+                            ignore=shutil.ignore_patterns('__pycache__', '*.so'))
+        digests = source_digests({p: work for p in (PACKAGE, 'acc_msgs_py')})
         (work / 'mypy.ini').write_text(_MYPY_INI)
         args = ['--config-file', 'mypy.ini', *(f'{PACKAGE}/{n}.py' for n in NATIVE_MODULES)]
-        env = {**os.environ, 'MYPYPATH': str(msgs_src), ENV_SWITCH: '0'}
+        # both packages are in the work folder; nothing else of the project is looked up
+        env = {k: v for k, v in os.environ.items() if k != 'MYPYPATH'} | {ENV_SWITCH: '0'}
         t0 = time.monotonic()
         proc = subprocess.run([sys.executable, '-c', _SETUP.format(group=GROUP), *args],
                               cwd=work, env=env, capture_output=True, text=True, check=False)
@@ -180,20 +283,24 @@ def build(out: Path | None = None, *, log: Path | None = None) -> Path:
         if proc.returncode != 0:
             tail = '\n'.join((proc.stdout + proc.stderr).strip().splitlines()[-15:])
             raise NativeBuildError(f'mypyc failed (exit {proc.returncode}):\n{tail}')
-        staged = out.with_name(out.name + '.new')
-        shutil.rmtree(staged, ignore_errors=True)
-        staged.mkdir(parents=True)
-        for name in (*NATIVE_MODULES, '_native__mypyc'):
-            built = work / PACKAGE / f'{name}{_abi_tag()}'
-            if not built.is_file():
-                raise NativeBuildError(f'mypyc reported success but wrote no {built.name}')
-            shutil.copy2(built, staged / built.name)
-        manifest = {'abi': _abi_tag(), 'mypy': mypy.version.__version__,
-                    'python': sys.version.split()[0], 'sources': source_digests(),
-                    'build_s': round(time.monotonic() - t0, 1)}
-        (staged / MANIFEST).write_text(json.dumps(manifest, indent=1) + '\n')
-    shutil.rmtree(out, ignore_errors=True)
-    staged.rename(out)
+        staged = Path(tempfile.mkdtemp(prefix=out.name + '.new.', dir=out.parent))
+        try:
+            for name in (*NATIVE_MODULES, '_native__mypyc'):
+                built = work / PACKAGE / f'{name}{_abi_tag()}'
+                if not built.is_file():
+                    raise NativeBuildError(f'mypyc reported success but wrote no {built.name}')
+                shutil.copy2(built, staged / built.name)
+            manifest = {'abi': _abi_tag(), 'mypy': mypy.version.__version__,
+                        'python': sys.version.split()[0], 'sources': digests,
+                        'build_s': round(time.monotonic() - t0, 1)}
+            (staged / MANIFEST).write_text(json.dumps(manifest, indent=1) + '\n')
+            old = out.with_name(f'{out.name}.old.{os.getpid()}')
+            if out.exists():
+                out.rename(old)
+            staged.rename(out)
+        finally:
+            shutil.rmtree(staged, ignore_errors=True)
+        shutil.rmtree(out.with_name(f'{out.name}.old.{os.getpid()}'), ignore_errors=True)
     return out
 
 

@@ -144,6 +144,38 @@ class MpcParams:
         return replace(base, **conv)
 
 
+
+def typed_settings(cls: type[Any], values: dict[str, Any]) -> dict[str, Any]:
+    """``values`` checked against the types of the frozen dataclass ``cls``'s defaults
+    and converted to them (an int for a float field becomes a float), so a settings
+    dataclass gets the same named error for a wrong type whether its module runs
+    compiled, which checks types before ``__post_init__``, or interpreted.
+
+    Raises:
+        ParameterError: for an unknown key or a value of the wrong type.
+    """
+    defaults = {f.name: f.default for f in fields(cls)}
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        if key not in defaults:
+            raise ParameterError(f'unknown setting {key!r} of {cls.__name__}')
+        default = defaults[key]
+        if isinstance(default, bool):
+            ok = isinstance(value, bool)
+        elif isinstance(default, int):
+            ok = isinstance(value, int) and not isinstance(value, bool)
+        elif isinstance(default, float):
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            value = float(value) if ok else value
+        elif isinstance(default, str):
+            ok = isinstance(value, str)
+        else:
+            ok = True       # no default to compare with: the dataclass checks it
+        if not ok:
+            raise ParameterError(f'{key} must be a {type(default).__name__}, got {value!r}')
+        out[key] = value
+    return out
+
 PARAM_DOCS: dict[str, str] = {
     'horizon_steps': 'prediction horizon N [steps]',
     'step_s': 'prediction step Dt [s] (also the gap between the two estimates of Prop. 2)',
