@@ -10,6 +10,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
+from acc_controller import NATIVE
 from acc_controller.controller_node import ControllerNode
 from acc_msgs_py import contract, convert
 
@@ -102,6 +103,7 @@ def test_solves_with_fresh_inputs_and_rejects_bad_ones(rclpy_context: Any, profi
         assert solved and all(c.accel.linear.x > 0 for c in solved)   # far lead, v < v_s
         values = [{kv.key: kv.value for kv in d.status[0].values} for d in h.diags]
         assert {v['prediction'] for v in values} == {'paper' if profile == 'paper' else 'filter'}
+        assert {v['controller_core'] for v in values} == {NATIVE.core}   # which core ran
         for v in values:
             if v['status'] != 'solved':
                 continue
