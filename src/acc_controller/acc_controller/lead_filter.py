@@ -280,20 +280,38 @@ def horizon_variances(s: LeadState, steps: int, step_s: float, accel_std_mps2: f
     return var_p, var_rel
 
 
-class _Full(NamedTuple):
-    """The filter's own state: (d, r, b) and the 6 entries of its symmetric covariance."""
+class _Full:
+    """The filter's own state at ``stamp_ns``: (d, r, b) [m, m/s, m] and the 6 entries of
+    its symmetric covariance, with ``var_b`` the sigma^2 the error process currently has.
 
-    stamp_ns: int
-    d: float
-    r: float
-    b: float
-    dd: float
-    dr: float
-    db: float
-    rr: float
-    rb: float
-    bb: float
-    var_b: float      # the sigma^2 the error process currently has
+    A plain class rather than a NamedTuple: compiled (:mod:`acc_controller.native`) its
+    fields are read as C doubles, where a NamedTuple's went through Python attribute
+    lookups and its constructor through Python code, a large part of each update."""
+
+    __slots__ = ('stamp_ns', 'd', 'r', 'b', 'dd', 'dr', 'db', 'rr', 'rb', 'bb', 'var_b')
+
+    def __init__(self, stamp_ns: int, d: float, r: float, b: float, dd: float, dr: float,
+                 db: float, rr: float, rb: float, bb: float, var_b: float) -> None:
+        self.stamp_ns = stamp_ns
+        self.d = d
+        self.r = r
+        self.b = b
+        self.dd = dd
+        self.dr = dr
+        self.db = db
+        self.rr = rr
+        self.rb = rb
+        self.bb = bb
+        self.var_b = var_b
+
+    def values(self) -> tuple[int, float, float, float, float, float, float, float, float,
+                              float, float]:
+        """Every field, in the constructor's order."""
+        return (self.stamp_ns, self.d, self.r, self.b, self.dd, self.dr, self.db, self.rr,
+                self.rb, self.bb, self.var_b)
+
+    def __repr__(self) -> str:
+        return f'_Full{self.values()}'
 
 
 def _joseph(f: _Full, stamp_ns: int, innov: float, k: tuple[float, float, float],
@@ -302,22 +320,35 @@ def _joseph(f: _Full, stamp_ns: int, innov: float, k: tuple[float, float, float]
     in Joseph form, P+ = (I - K H) P (I - K H)^T + w K K^T, which stays symmetric and
     positive semi-definite under rounding (the short form lost that after a very
     uncertain estimate)."""
-    # The products written out (a generator per entry cost most of an update): each
-    # entry summed left to right from 0, as CPython 3.11's sum() did, with the zeros of
-    # A kept, so on 3.11 the result is the generator form's to the bit (3.12's sum()
-    # compensates; this form gives every Python the same value)
+    # The products written out with scalar locals (a generator per entry, and later
+    # tuples and a nested function, cost most of an update): each entry summed left to
+    # right from 0, as CPython 3.11's sum() did, with the zeros of A = I - K H kept, so
+    # on 3.11 the result is the generator form's to the bit (3.12's sum() compensates;
+    # this form gives every Python the same value). Rows of A: (a00, 0, a02),
+    # (a10, 1, a12), (a20, 0, a22); ap = A P row by row.
     dd, dr, db, rr, rb, bb = f.dd, f.dr, f.db, f.rr, f.rb, f.bb
-    a = ((1.0 - k[0], 0.0, -k[0]), (-k[1], 1.0, -k[1]), (-k[2], 0.0, 1.0 - k[2]))
-    ap = [(0.0 + a0 * dd + a1 * dr + a2 * db, 0.0 + a0 * dr + a1 * rr + a2 * rb,
-           0.0 + a0 * db + a1 * rb + a2 * bb) for a0, a1, a2 in a]
-
-    def entry(i: int, j: int) -> float:
-        x, y = ap[i], a[j]
-        return 0.0 + x[0] * y[0] + x[1] * y[1] + x[2] * y[2] + w * k[i] * k[j]
-
-    return _Full(stamp_ns, f.d + k[0] * innov, f.r + k[1] * innov, f.b + k[2] * innov,
-                 entry(0, 0), entry(0, 1), entry(0, 2), entry(1, 1), entry(1, 2), entry(2, 2),
-                 f.var_b)
+    k0, k1, k2 = k
+    a00, a02 = 1.0 - k0, -k0
+    a10, a12 = -k1, -k1
+    a20, a22 = -k2, 1.0 - k2
+    p00 = 0.0 + a00 * dd + 0.0 * dr + a02 * db
+    p01 = 0.0 + a00 * dr + 0.0 * rr + a02 * rb
+    p02 = 0.0 + a00 * db + 0.0 * rb + a02 * bb
+    p10 = 0.0 + a10 * dd + 1.0 * dr + a12 * db
+    p11 = 0.0 + a10 * dr + 1.0 * rr + a12 * rb
+    p12 = 0.0 + a10 * db + 1.0 * rb + a12 * bb
+    p20 = 0.0 + a20 * dd + 0.0 * dr + a22 * db
+    p21 = 0.0 + a20 * dr + 0.0 * rr + a22 * rb
+    p22 = 0.0 + a20 * db + 0.0 * rb + a22 * bb
+    # entry (i, j) = ap_i . a_j + w k_i k_j
+    e00 = 0.0 + p00 * a00 + p01 * 0.0 + p02 * a02 + w * k0 * k0
+    e01 = 0.0 + p00 * a10 + p01 * 1.0 + p02 * a12 + w * k0 * k1
+    e02 = 0.0 + p00 * a20 + p01 * 0.0 + p02 * a22 + w * k0 * k2
+    e11 = 0.0 + p10 * a10 + p11 * 1.0 + p12 * a12 + w * k1 * k1
+    e12 = 0.0 + p10 * a20 + p11 * 0.0 + p12 * a22 + w * k1 * k2
+    e22 = 0.0 + p20 * a20 + p21 * 0.0 + p22 * a22 + w * k2 * k2
+    return _Full(stamp_ns, f.d + k0 * innov, f.r + k1 * innov, f.b + k2 * innov,
+                 e00, e01, e02, e11, e12, e22, f.var_b)
 
 
 def _moments(states: Sequence[_Full], weights: Sequence[float]) -> _Full:
@@ -354,13 +385,12 @@ def _truncate_gap(g: _Full, range_m: float) -> _Full:
     x += K (d+ - d) with K = P[:, d] / P_dd, and P -= K K^T (P_dd - P_dd+)."""
     mean, var = truncate_below(g.d, g.dd, range_m)
     if g.dd <= 0.0:
-        return g._replace(d=mean)
+        return _Full(g.stamp_ns, mean, g.r, g.b, g.dd, g.dr, g.db, g.rr, g.rb, g.bb, g.var_b)
     kr, kb = g.dr / g.dd, g.db / g.dd
     shift, shrink = mean - g.d, g.dd - var
-    return g._replace(d=mean, r=g.r + kr * shift, b=g.b + kb * shift, dd=var,
-                      dr=g.dr - kr * shrink, db=g.db - kb * shrink,
-                      rr=g.rr - kr * kr * shrink, rb=g.rb - kr * kb * shrink,
-                      bb=g.bb - kb * kb * shrink)
+    return _Full(g.stamp_ns, mean, g.r + kr * shift, g.b + kb * shift, var,
+                 g.dr - kr * shrink, g.db - kb * shrink, g.rr - kr * kr * shrink,
+                 g.rb - kr * kb * shrink, g.bb - kb * kb * shrink, g.var_b)
 
 
 def _normalised(weights: Sequence[float], fallback: Sequence[float]) -> tuple[float, ...]:
