@@ -8,7 +8,8 @@ Blocks: <!-- perception:start/end --> from results/perception/metrics.json,
 <!-- cases:start/end --> from results/RESULTS.md, <!-- batch:start/end --> from
 results/batch_*/results.json and results.md, <!-- bench:start/end --> from
 results/bench/bench.json (``acc bench``), <!-- bench_avx2:start/end --> from
-results/bench/bench_avx2.json (the same on an AVX2-only CPU).
+results/bench/bench_avx2.json (the same on an AVX2-only CPU), <!-- bench_avx512bf16:start/end
+--> from results/bench/bench_avx512bf16.json (on a CPU with AVX512-BF16 but no AMX).
 """
 
 from __future__ import annotations
@@ -115,6 +116,14 @@ def bench_avx2_block() -> str:
                   'acc bench --out results/bench/bench_avx2.json --docs docs/benchmarks_avx2.md')
 
 
+def bench_avx512bf16_block() -> str:
+    """The same benchmark on a CPU with AVX512-BF16 and no AMX
+    (docs/benchmarks_avx512bf16.md)."""
+    return _bench('results/bench/bench_avx512bf16.json', 'docs/benchmarks_avx512bf16.md',
+                  'acc bench --out results/bench/bench_avx512bf16.json '
+                  '--docs docs/benchmarks_avx512bf16.md')
+
+
 def cases_block() -> str:
     return (ROOT / 'results/RESULTS.md').read_text().strip()
 
@@ -149,6 +158,7 @@ def main() -> int:
     blocks = {'perception': perception_block, 'censored': censored_block,
               'long_range': long_range_block,
               'bench': bench_block, 'bench_avx2': bench_avx2_block,
+              'bench_avx512bf16': bench_avx512bf16_block,
               'cases': cases_block, 'batch': batch_block}
     for name, fn in blocks.items():
         try:

@@ -41,6 +41,11 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     assert {'tick_safe', 'tick_safe_with_update', 'filter_update_safe', 'tick_safe_single_model',
             'tick_paper', 'tick_safe_public_osqp', 'tick_paper_public_osqp',
             'osqp_update_solve', 'cvxpy_rebuild', 'cvxpy_dpp', 'pydrake'} <= set(s['mpc'])
+    # each case's first tick apart from the steady ones: together they are all the ticks
+    first = s['mpc']['tick_safe_with_update_first']
+    steady = s['mpc']['tick_safe_with_update_steady']
+    assert first['n'] == s['mpc']['tick_cases']
+    assert first['n'] + steady['n'] == s['mpc']['tick_safe_with_update']['n']
     # the compiled core's baseline, measured interpreted, wherever the core ran compiled
     assert s['mpc']['controller_core'] == NATIVE.reason
     assert ({'tick_safe_pure_python', 'tick_safe_with_update_pure_python',
@@ -74,6 +79,10 @@ def test_quick_page_names_machine_and_sections(quick: tuple[dict[str, Any], str]
     for title in ('## MPC', '## Inference', '## Renderer', '## Dataset generation',
                   '## Bag writing', '## DDS latency', '## Batch', '## Targets'):
         assert title in text
+    # the first ticks' share of the safe ticks, computed from the counts
+    mpc = results['sections']['mpc']
+    share = mpc['tick_safe_with_update_first']['n'] / mpc['tick_safe_with_update']['n']
+    assert '| tick_safe_with_update_first |' in text and f'{share:.1%} of these ticks' in text
 
 
 def _fake(amx: bool, paper_rate: float) -> dict[str, Any]:

@@ -8,6 +8,7 @@ from typing import Any
 MODELS = ('paper', 'compact_censored', 'compact', 'long_range')
 MPC_ROWS = ('osqp_update_solve', 'osqp_full_step', 'tick_safe', 'tick_safe_pure_python',
             'tick_safe_public_osqp', 'tick_safe_private_osqp', 'tick_safe_with_update',
+            'tick_safe_with_update_steady', 'tick_safe_with_update_first',
             'tick_safe_with_update_pure_python', 'filter_update_safe',
             'filter_update_safe_pure_python', 'tick_safe_single_model',
             'tick_safe_with_update_single_model', 'filter_update_safe_single_model',
@@ -33,6 +34,18 @@ def _machine(m: dict[str, Any]) -> list[str]:
             f'| libraries | {libs} |', '']
 
 
+def _first_tick_note(r: dict[str, Any]) -> str:
+    """How the safe ticks split into each case's first and the steady ones, where the
+    result has the split (releases before 2026-12-20 did not)."""
+    first, steady = r.get('tick_safe_with_update_first'), r.get('tick_safe_with_update_steady')
+    if not (isinstance(first, dict) and isinstance(steady, dict)):
+        return ''
+    share = first['n'] / max(first['n'] + steady['n'], 1)
+    return (', `_steady` the same without each case\'s first tick, which `_first` times '
+            'alone (a new track on a cold OSQP workspace; '
+            f'{share:.1%} of these ticks, where a drive has one per start)')
+
+
 def _mpc(r: dict[str, Any]) -> list[str]:
     base = r['osqp_update_solve']['median_us']
     out = [f'{r["states"]} random states, the slow baselines on the first '
@@ -40,7 +53,8 @@ def _mpc(r: dict[str, Any]) -> list[str]:
            f'{r["tick_cases"]} closed-loop cases' + (
                ', the estimates fused as they arrive, as in the node (`filter_update_safe`: '
                'the fusion of one in-range estimate; `tick_safe_with_update`: a '
-               'tick plus the fusion before it; `*_single_model`: the previous release\'s '
+               'tick plus the fusion before it' + _first_tick_note(r) + '; `*_single_model`: '
+               'the previous release\'s '
                'one-model filter, the baseline of the interacting multiple model'
                if 'tick_safe_with_update' in r else
                ', each `safe` tick also fusing the estimates since the previous one (results '

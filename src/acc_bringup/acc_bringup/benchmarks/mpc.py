@@ -11,7 +11,12 @@ a distance, an in-range estimate).
 A ``safe`` tick is then the prediction to the command's time, the closed-form least
 slack and the QP; a ``paper`` tick the history selection and the QP.
 ``tick_safe_with_update`` is each tick plus the fusion of the estimate just before it:
-the issue's "filter update + both solves". ``*_single_model``: the same with the
+the issue's "filter update + both solves". Each case's first tick starts a new track on
+a cold OSQP workspace (no warm start, rho not yet adapted) and takes several times a
+warm one. The cases are short, so these ticks are a far larger share of the bench's
+ticks than of a drive's (one per start) and set its p99: ``tick_safe_with_update_first`` times them
+alone, ``tick_safe_with_update_steady`` the rest (every tick after its case's first).
+``*_single_model``: the same with the
 previous release's filter (one quiet motion model, the error's 1 s correlation), the
 baseline of the interacting multiple model. ``*_public_osqp``: the same ticks with OSQP
 driven through its public wrapper only (``StochasticMpc.use_public_osqp``), the baseline
@@ -183,7 +188,8 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
     """Time ``Supervisor.tick`` of ``profile`` on closed-loop car following, and each
     estimate's fusion (``public_osqp``: the baseline through osqp's public wrapper only;
     ``single_model``: the previous release's filter). Returns the ``tick``, ``update``
-    and ``tick_with_update`` statistics."""
+    and ``tick_with_update`` statistics, and the last split into each case's ``first``
+    tick and the ``steady`` ones after it."""
     from acc_bringup.batch import generated_scenarios
     from acc_controller.lead_filter import LeadFilterParams
     from acc_controller.profiles import profile_params
@@ -194,6 +200,8 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
     rng = np.random.default_rng(seed)
     scenarios, _ = generated_scenarios(cases, source='synthetic', seed=seed, duration_s=30.0)
     times, updates, with_update, fallbacks = [], [], [], 0
+    first: list[float] = []         # each case's first tick, and every tick after it
+    steady: list[float] = []
     filter_params = (LeadFilterParams(manoeuvre_accel_std_mps2=0.0,
                                       measurement_correlation_s=1.0)
                      if single_model else LeadFilterParams())
@@ -205,6 +213,7 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
             assert isinstance(sup.mpc, StochasticMpc)
             sup.mpc.use_public_osqp()
         err = 0.0
+        ticks = 0
         while not core.done:
             f = core.frame()
             err = 0.9 * err + rng.normal(0.0, 0.3 * math.sqrt(1 - 0.81))
@@ -221,11 +230,14 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
                 r = sup.tick(f.stamp_ns)
                 times.append((time.perf_counter() - t0) * 1e6)
                 with_update.append(times[-1] + update_us)
+                (steady if ticks else first).append(with_update[-1])
+                ticks += 1
                 fallbacks += r.status.fallback
                 core.set_command(r.accel_mps2)
             core.advance()
     tick: dict[str, float] = {**stats(times), 'fallback_ticks': fallbacks}
-    return {'tick': tick, 'update': stats(updates), 'tick_with_update': stats(with_update)}
+    return {'tick': tick, 'update': stats(updates), 'tick_with_update': stats(with_update),
+            'first': stats(first), 'steady': stats(steady)}
 
 
 PROFILES = ('safe', 'paper')
@@ -274,6 +286,8 @@ def run(quick: bool = False) -> dict[str, Any]:
         if profile == 'safe':
             single = closed_loop_ticks(profile, n_cases, single_model=True)
             results.update(tick_safe_with_update=timed['tick_with_update'],
+                           tick_safe_with_update_steady=timed['steady'],
+                           tick_safe_with_update_first=timed['first'],
                            filter_update_safe=timed['update'],
                            tick_safe_single_model=single['tick'],
                            tick_safe_with_update_single_model=single['tick_with_update'],
