@@ -82,7 +82,8 @@ def test_quick_page_names_machine_and_sections(quick: tuple[dict[str, Any], str]
     # the first ticks' share of the safe ticks, computed from the counts
     mpc = results['sections']['mpc']
     share = mpc['tick_safe_with_update_first']['n'] / mpc['tick_safe_with_update']['n']
-    assert '| tick_safe_with_update_first |' in text and f'{share:.1%} of these ticks' in text
+    assert '| tick_safe_with_update_first |' in text
+    assert f'{share * 100:.1f} % of these ticks' in text
 
 
 def _fake(amx: bool, paper_rate: float) -> dict[str, Any]:

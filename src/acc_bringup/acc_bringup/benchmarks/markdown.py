@@ -43,7 +43,7 @@ def _first_tick_note(r: dict[str, Any]) -> str:
     share = first['n'] / max(first['n'] + steady['n'], 1)
     return (', `_steady` the same without each case\'s first tick, which `_first` times '
             'alone (a new track on a cold OSQP workspace; '
-            f'{share:.1%} of these ticks, where a drive has one per start)')
+            f'{share * 100:.1f} % of these ticks, where a drive has one per start)')
 
 
 def _mpc(r: dict[str, Any]) -> list[str]:
