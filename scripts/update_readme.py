@@ -8,8 +8,9 @@ Blocks: <!-- perception:start/end --> from results/perception/metrics.json,
 <!-- cases:start/end --> from results/RESULTS.md, <!-- batch:start/end --> from
 results/batch_*/results.json and results.md, <!-- bench:start/end --> from
 results/bench/bench.json (``acc bench``), <!-- bench_avx2:start/end --> from
-results/bench/bench_avx2.json (the same on an AVX2-only CPU), <!-- bench_avx512bf16:start/end
---> from results/bench/bench_avx512bf16.json (on a CPU with AVX512-BF16 but no AMX).
+results/bench/bench_avx2.json (the same on an AVX2-only CPU),
+<!-- bench_avx512bf16:start/end --> from results/bench/bench_avx512bf16.json (on a CPU
+with AVX512-BF16 but no AMX).
 """
 
 from __future__ import annotations
@@ -95,7 +96,9 @@ def _bench(result: str, page: str, command: str) -> str:
     r = json.loads((ROOT / result).read_text())
     m = r['machine']
     isa = ', '.join(k for k, v in m['isa'].items() if v) or 'no AVX2'
-    out = [f'Measured by `{command}` ({r["started"]}) on {m["cpu"]} ({isa}), '
+    merged = (f'; some sections rerun with `--only`, the first run started '
+              f'{r["merged_from"]}' if r.get('merged_from') else '')
+    out = [f'Measured by `{command}` ({r["started"]}{merged}) on {m["cpu"]} ({isa}), '
            f'{m["cores"]} cores, {m["torch_threads"]} torch threads; every section, the '
            f'machine and the library versions: [{page}]({page}), JSON: `{result}`.', '']
     out += targets_table(r)

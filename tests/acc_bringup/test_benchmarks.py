@@ -46,6 +46,10 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     steady = s['mpc']['tick_safe_with_update_steady']
     assert first['n'] == s['mpc']['tick_cases']
     assert first['n'] + steady['n'] == s['mpc']['tick_safe_with_update']['n']
+    # and the same ticks, with their fusion: the two means weigh up to the whole one
+    whole = s['mpc']['tick_safe_with_update']
+    assert (first['mean_us'] * first['n'] + steady['mean_us'] * steady['n']) / whole['n'] \
+        == pytest.approx(whole['mean_us'], rel=1e-9)
     # the compiled core's baseline, measured interpreted, wherever the core ran compiled
     assert s['mpc']['controller_core'] == NATIVE.reason
     assert ({'tick_safe_pure_python', 'tick_safe_with_update_pure_python',
@@ -69,7 +73,9 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     assert s['dds']['events'] == 'skipped with --quick'     # a second graph run
     for executor in ('single_threaded', 'events'):     # the bare-process baseline
         floor = s['dds']['floor'][executor]
+        # no timed frame's reply lost (the warm-up's are counted apart)
         assert floor['round_trip_ms']['count'] > 0 and floor['lost'] == 0
+        assert floor['warmup_lost'] >= 0
     assert s['batch']['cases'] == 2 and s['batch']['wall_s'] > 0
 
 
@@ -83,7 +89,7 @@ def test_quick_page_names_machine_and_sections(quick: tuple[dict[str, Any], str]
     mpc = results['sections']['mpc']
     share = mpc['tick_safe_with_update_first']['n'] / mpc['tick_safe_with_update']['n']
     assert '| tick_safe_with_update_first |' in text
-    assert f'{share * 100:.1f} % of these ticks' in text
+    assert f"{share * 100:.1f} % of the bench's ticks" in text
 
 
 def _fake(amx: bool, paper_rate: float) -> dict[str, Any]:
@@ -127,6 +133,10 @@ def test_target_verdicts_and_failed_sections() -> None:
     assert 'bare rclpy processes, image -> reply: 2.75 ms median round trip' in text
     assert '| events | failed: `RunError: echo gone` |' in text    # a failed baseline
     assert 'Test CPU' in text
+    # replies lost in the warm-up are shown apart from the timed frames'
+    fake = _fake(True, 9.0)
+    fake['sections']['dds']['floor']['single_threaded']['warmup_lost'] = 1
+    assert '| single_threaded | 2.75 | 3.00 | 0 (+1 in the warm-up) | 1.25 |' in page(fake)
 
 
 def test_unknown_section_is_a_named_error(tmp_path: Path) -> None:

@@ -148,12 +148,12 @@ def test_headway_nll_mixes_exact_and_censored_labels() -> None:
     expected = (gaussian_nll(mean[:1], var[:1], target[:1])
                 + censored_nll(mean[1:2], var[1:2], torch.tensor(25.0)).sum()
                 + censored_nll(mean[2:], var[2:], torch.tensor(75.0)).sum()) / 3
-    assert float(loss) == pytest.approx(float(expected), rel=1e-6)
+    assert loss.item() == pytest.approx(expected.item(), rel=1e-6)
     loss.backward()
     assert mean.grad is not None and torch.all(torch.isfinite(mean.grad))
     none = torch.full((3,), math.nan)
-    assert float(headway_nll(mean, var, torch.tensor([11.0, 28.0, 70.0]), none)) == \
-        pytest.approx(float(gaussian_nll(mean, var, torch.tensor([11.0, 28.0, 70.0]))))
+    assert headway_nll(mean, var, torch.tensor([11.0, 28.0, 70.0]), none).item() == \
+        pytest.approx(gaussian_nll(mean, var, torch.tensor([11.0, 28.0, 70.0])).item())
 
 
 def test_preprocess_takes_a_non_square_size() -> None:

@@ -286,7 +286,8 @@ class _Full:
 
     A plain class rather than a NamedTuple: compiled (:mod:`acc_controller.native`) its
     fields are read as C doubles, where a NamedTuple's went through Python attribute
-    lookups and its constructor through Python code, a large part of each update."""
+    lookups and its constructor through Python code, a large part of each update.
+    Never changed after construction: the models and the mixture share instances."""
 
     __slots__ = ('stamp_ns', 'd', 'r', 'b', 'dd', 'dr', 'db', 'rr', 'rb', 'bb', 'var_b')
 

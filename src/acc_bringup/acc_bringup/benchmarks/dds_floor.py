@@ -37,7 +37,11 @@ from acc_bringup.errors import RunError
 
 ROLES = ('ping', 'echo', 'listen')
 WARMUP_FRAMES = 5
-"""Frames published before timing starts (the first deliveries on new connections)."""
+"""Frames published before timing starts (the first deliveries on new connections). A
+reply lost among them is counted apart (``warmup_lost``): each side of a DDS connection
+matches the other on its own, so the ping can see the echo's reply publisher before the
+echo sees the ping's subscription, and a reply sent then reaches nobody. ``lost`` counts
+the timed frames only."""
 FRAME_PERIOD_S = 0.02
 """Pause between frames, so each round trip starts from idle processes."""
 REPLY_TIMEOUT_S = 2.0
@@ -154,7 +158,7 @@ def _make_node() -> Any:
                                f'{self._reply_sub.get_publisher_count()} of 1')
             rgb = np.random.default_rng(0).integers(0, 256, (224, 224, 3), dtype=np.uint8)
             trips: list[float] = []
-            lost = 0
+            lost = warmup_lost = 0
             for i in range(self.frames + WARMUP_FRAMES):
                 stamp = (i + 1) * 100_000_000
                 msgs = [rgb_to_image(rgb, stamp_ns=stamp, frame_id=f) for f in ('l', 'r')]
@@ -164,7 +168,10 @@ def _make_node() -> Any:
                 for pub, msg in zip(pubs, msgs, strict=True):
                     pub.publish(msg)
                 if not self._got.wait(REPLY_TIMEOUT_S):
-                    lost += 1
+                    if i >= WARMUP_FRAMES:
+                        lost += 1
+                    else:
+                        warmup_lost += 1
                     if self._closing.is_set():
                         return
                     continue
@@ -172,7 +179,8 @@ def _make_node() -> Any:
                     trips.append((time.perf_counter() - t0) * 1e3)
                 if self._closing.wait(FRAME_PERIOD_S):
                     return
-            self.out.write_text(json.dumps({'round_trip_ms': describe(trips), 'lost': lost}))
+            self.out.write_text(json.dumps({'round_trip_ms': describe(trips), 'lost': lost,
+                                            'warmup_lost': warmup_lost}))
 
         def close(self) -> None:
             """Stop the ping's thread before rclpy shuts down."""

@@ -41,9 +41,10 @@ def _first_tick_note(r: dict[str, Any]) -> str:
     if not (isinstance(first, dict) and isinstance(steady, dict)):
         return ''
     share = first['n'] / max(first['n'] + steady['n'], 1)
-    return (', `_steady` the same without each case\'s first tick, which `_first` times '
-            'alone (a new track on a cold OSQP workspace; '
-            f'{share * 100:.1f} % of these ticks, where a drive has one per start)')
+    return (', `tick_safe_with_update_steady` the same without each case\'s first tick, '
+            'which `tick_safe_with_update_first` times alone (a new controller\'s first '
+            f'tick, on a cold OSQP workspace: {share * 100:.1f} % of the bench\'s ticks, '
+            'where a drive has one per controller start)')
 
 
 def _mpc(r: dict[str, Any]) -> list[str]:
@@ -215,8 +216,9 @@ def _dds_floor(floor: dict[str, Any], runs: dict[str, dict[str, Any]]) -> list[s
             continue
         est = runs.get(name, {}).get('estimate_above_inference_ms', {})
         above = f'{est["median"] - trip["median"]:.2f}' if est.get('count') else '-'
+        warmup = f' (+{f["warmup_lost"]} in the warm-up)' if f.get('warmup_lost') else ''
         rows.append(f'| {name} | {trip["median"]:.2f} | {trip["p99"]:.2f} | '
-                    f'{f.get("lost", 0)} | {above} |')
+                    f'{f.get("lost", 0)}{warmup} | {above} |')
     return rows
 
 

@@ -11,10 +11,11 @@ a distance, an in-range estimate).
 A ``safe`` tick is then the prediction to the command's time, the closed-form least
 slack and the QP; a ``paper`` tick the history selection and the QP.
 ``tick_safe_with_update`` is each tick plus the fusion of the estimate just before it:
-the issue's "filter update + both solves". Each case's first tick starts a new track on
-a cold OSQP workspace (no warm start, rho not yet adapted) and takes several times a
-warm one. The cases are short, so these ticks are a far larger share of the bench's
-ticks than of a drive's (one per start) and set its p99: ``tick_safe_with_update_first`` times them
+the issue's "filter update + both solves". Each case's first tick is a new controller's
+first, on a cold OSQP workspace (no warm start, rho not yet adapted), and takes several
+times a warm one (a track restarted on a warm solver costs far less). The cases are
+short, so these ticks are a far larger share of the bench's ticks than of a drive's (one
+per controller start) and set its p99: ``tick_safe_with_update_first`` times them
 alone, ``tick_safe_with_update_steady`` the rest (every tick after its case's first).
 ``*_single_model``: the same with the
 previous release's filter (one quiet motion model, the error's 1 s correlation), the
@@ -200,8 +201,8 @@ def closed_loop_ticks(profile: str, cases: int, seed: int = 1, *,
     rng = np.random.default_rng(seed)
     scenarios, _ = generated_scenarios(cases, source='synthetic', seed=seed, duration_s=30.0)
     times, updates, with_update, fallbacks = [], [], [], 0
-    first: list[float] = []         # each case's first tick, and every tick after it
-    steady: list[float] = []
+    first: list[float] = []         # each case's first tick (with its fusion)
+    steady: list[float] = []        # every tick after it
     filter_params = (LeadFilterParams(manoeuvre_accel_std_mps2=0.0,
                                       measurement_correlation_s=1.0)
                      if single_model else LeadFilterParams())
