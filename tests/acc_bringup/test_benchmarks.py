@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 
 from acc_bringup.benchmarks import SECTIONS
-from acc_bringup.benchmarks.markdown import page, targets
+from acc_bringup.benchmarks.markdown import page, section, targets
 from acc_controller import NATIVE
 
 ACC = [sys.executable, '-m', 'acc_bringup.cli']
@@ -137,6 +137,21 @@ def test_target_verdicts_and_failed_sections() -> None:
     fake = _fake(True, 9.0)
     fake['sections']['dds']['floor']['single_threaded']['warmup_lost'] = 1
     assert '| single_threaded | 2.75 | 3.00 | 0 (+1 in the warm-up) | 1.25 |' in page(fake)
+
+
+def test_mpc_page_with_and_without_the_first_tick_split() -> None:
+    """Results of releases before the split render as before (no note, no rows); with
+    it, the first ticks' share comes from the counts."""
+    tick = {'median_us': 50.0, 'p99_us': 200.0, 'mean_us': 60.0, 'n': 40}
+    old = {'states': 10, 'baseline_states': 5, 'tick_cases': 2, 'osqp_update_solve': tick,
+           'tick_safe': tick, 'tick_safe_with_update': tick}
+    text = '\n'.join(section('mpc', old))
+    assert 'tick_safe_with_update_first' not in text and '| tick_safe |' in text
+    new = {**old, 'tick_safe_with_update_first': {**tick, 'n': 2},
+           'tick_safe_with_update_steady': {**tick, 'n': 38}}
+    text = '\n'.join(section('mpc', new))
+    assert "5.0 % of the bench's ticks" in text
+    assert '| tick_safe_with_update_first | 50.0 | 200.0 |' in text
 
 
 def test_unknown_section_is_a_named_error(tmp_path: Path) -> None:
