@@ -32,44 +32,63 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ('acc_msgs_py', 'acc_controller', 'acc_perception', 'acc_sim', 'acc_bringup')
 KEYS = ('tick', 'update', 'tick_with_update')
 
-_TIMED = ('import json, sys\n'
-          'from acc_controller import NATIVE\n'
-          'from acc_bringup.benchmarks.mpc import closed_loop_ticks\n'
-          'r = closed_loop_ticks("safe", int(sys.argv[1]))\n'
-          'print(json.dumps({"core": NATIVE.reason, '
-          '**{k: r[k]["median_us"] for k in ("tick", "update", "tick_with_update")}}))')
+def timed_worker(cases: int) -> None:
+    """Print the medians of ``closed_loop_ticks('safe', cases)`` of the packages on the
+    path (the tree this worker runs for) as one JSON line, with the core that ran."""
+    from acc_bringup.benchmarks.mpc import closed_loop_ticks
+    from acc_controller import NATIVE
+
+    r = closed_loop_ticks('safe', cases)
+    print(json.dumps({'core': NATIVE.reason, **{k: r[k]['median_us'] for k in KEYS}}))
 
 
-_TRACE = (
-    'import math, sys\n'
-    'import numpy as np\n'
-    'from acc_bringup.batch import generated_scenarios\n'
-    'from acc_controller.profiles import profile_params\n'
-    'from acc_controller.supervisor import Supervisor, SupervisorParams\n'
-    'from acc_sim.simcore import SimCore\n'
-    'rng = np.random.default_rng(3)\n'
-    'scen, _ = generated_scenarios(int(sys.argv[1]), source="synthetic", seed=2, '
-    'duration_s=30.0)\n'
-    'out = []\n'
-    'for sc in scen:\n'
-    '    for prof in ("safe", "paper"):\n'
-    '        core = SimCore(sc, None, render=False)\n'
-    '        sup = Supervisor(profile_params(prof), '
-    'SupervisorParams(set_speed_mps=sc.set_speed_mps))\n'
-    '        err = 0.0\n'
-    '        while not core.done:\n'
-    '            f = core.frame()\n'
-    '            err = 0.9 * err + rng.normal(0.0, 0.3 * math.sqrt(1 - 0.81))\n'
-    '            sup.add_estimate(f.stamp_ns, max(f.headway_m + err, 0.05), 0.09)\n'
-    '            sup.set_speed(f.stamp_ns, f.ego.speed_mps)\n'
-    '            for rep in sup.fuse_ready():\n'
-    '                out.append(" ".join(float(v).hex() for v in rep.state[1:]))\n'
-    '            if f.is_control_tick:\n'
-    '                r = sup.tick(f.stamp_ns)\n'
-    '                out.append(f"{r.status.name} {r.accel_mps2.hex()}")\n'
-    '                core.set_command(r.accel_mps2)\n'
-    '            core.advance()\n'
-    'sys.stdout.write("\\n".join(out) + "\\n")\n')
+def trace_worker(cases: int) -> None:
+    """Print every tick's status and command and every fused lead state (hex floats) of
+    ``cases`` synthetic cases x both profiles, estimates the truth plus a seeded AR(1)
+    error, run through the packages on the path."""
+    import math
+
+    import numpy as np
+
+    from acc_bringup.batch import generated_scenarios
+    from acc_controller.profiles import profile_params
+    from acc_controller.supervisor import Supervisor, SupervisorParams
+    from acc_sim.simcore import SimCore
+
+    rng = np.random.default_rng(3)
+    scenarios, _ = generated_scenarios(cases, source='synthetic', seed=2, duration_s=30.0)
+    out = []
+    for sc in scenarios:
+        for profile in ('safe', 'paper'):
+            core = SimCore(sc, None, render=False)
+            sup = Supervisor(profile_params(profile),
+                             SupervisorParams(set_speed_mps=sc.set_speed_mps))
+            err = 0.0
+            while not core.done:
+                f = core.frame()
+                err = 0.9 * err + rng.normal(0.0, 0.3 * math.sqrt(1 - 0.81))
+                sup.add_estimate(f.stamp_ns, max(f.headway_m + err, 0.05), 0.09)
+                sup.set_speed(f.stamp_ns, f.ego.speed_mps)
+                out += [' '.join(float(v).hex() for v in rep.state[1:])
+                        for rep in sup.fuse_ready()]
+                if f.is_control_tick:
+                    r = sup.tick(f.stamp_ns)
+                    out.append(f'{r.status.name} {r.accel_mps2.hex()}')
+                    core.set_command(r.accel_mps2)
+                core.advance()
+    sys.stdout.write('\n'.join(out) + '\n')
+
+
+def build_worker(_cases: int) -> None:
+    """Build the compiled controller core of the tree on the path."""
+    from acc_bringup.cli import main as acc
+
+    acc(['mpc', 'native', 'build'])
+
+
+WORKERS = {'build': build_worker, 'timed': timed_worker, 'trace': trace_worker}
+"""One tree's part of the comparison, run by :func:`_run` as ``--worker NAME N`` in a
+fresh interpreter whose path starts with that tree's packages."""
 
 
 def compare(base: list[str], this: list[str]) -> dict[str, Any]:
@@ -84,7 +103,8 @@ def compare(base: list[str], this: list[str]) -> dict[str, Any]:
 
 def _trace(cases: int, base: Path, interpreted: bool) -> dict[str, Any]:
     """Every tick and fused state of ``cases`` cases x both profiles in both trees."""
-    lines = {name: _run(_TRACE, [str(cases)], tree, interpreted, last=False).splitlines()
+    lines = {name: _run(['--worker', 'trace', str(cases)], tree, interpreted,
+                        last=False).splitlines()
              for name, tree in (('base', base), ('this', ROOT))}
     return {'cases': cases, **compare(lines['base'], lines['this'])}
 
@@ -98,10 +118,10 @@ def _env(tree: Path, interpreted: bool) -> dict[str, str]:
     return env
 
 
-def _run(code: str, args: list[str], tree: Path, interpreted: bool, *, last: bool = True
-         ) -> str:
-    """Run ``code`` with the packages of ``tree``; its last line of output (or all of it)."""
-    proc = subprocess.run([sys.executable, '-c', code, *args], cwd=tempfile.gettempdir(),
+def _run(args: list[str], tree: Path, interpreted: bool, *, last: bool = True) -> str:
+    """Run this script with ``args`` and the packages of ``tree`` first on the path; its
+    last line of output (or all of it)."""
+    proc = subprocess.run([sys.executable, __file__, *args], cwd=tempfile.gettempdir(),
                           env=_env(tree, interpreted), capture_output=True, text=True,
                           check=False, timeout=1800)
     if proc.returncode != 0:
@@ -117,6 +137,10 @@ def _cpu() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if args[:1] == ['--worker']:         # one tree's part, run by _run
+        WORKERS[args[1]](int(args[2]))
+        return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--base', required=True, help='git revision to compare against')
     ap.add_argument('--rounds', type=int, default=8)
@@ -126,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--trace', type=int, default=0, metavar='N',
                     help='first compare every tick of N cases x both profiles, bit for bit')
     ap.add_argument('--out', type=Path, default=None, help='JSON output')
-    a = ap.parse_args(argv)
+    a = ap.parse_args(args)
     if a.rounds < 1 or a.cases < 1:
         ap.error('--rounds and --cases must be >= 1')
     base_rev = subprocess.run(['git', '-C', str(ROOT), 'rev-parse', a.base], check=True,
@@ -139,8 +163,7 @@ def main(argv: list[str] | None = None) -> int:
                         base_rev], check=True, capture_output=True)
         try:
             if not a.interpreted:
-                _run('from acc_bringup.cli import main; main(["mpc", "native", "build"])',
-                     [], base, False)
+                _run(['--worker', 'build', '0'], base, False)
             trace = _trace(a.trace, base, a.interpreted) if a.trace else None
             if trace is not None:
                 print(f'trace of {a.trace} cases x 2 profiles: {trace["lines"]} lines, '
@@ -149,7 +172,8 @@ def main(argv: list[str] | None = None) -> int:
                       flush=True)
             rounds: list[dict[str, Any]] = []
             for i in range(a.rounds):
-                row = {name: json.loads(_run(_TIMED, [str(a.cases)], tree, a.interpreted))
+                row = {name: json.loads(_run(['--worker', 'timed', str(a.cases)], tree,
+                                             a.interpreted))
                        for name, tree in (('base', base), ('this', ROOT))}
                 rounds.append(row)
                 print(f'round {i + 1}: ' + '; '.join(

@@ -91,14 +91,14 @@ def long_range_block() -> str:
 def _bench(result: str, page: str, command: str) -> str:
     """The targets, MPC and inference tables of one ``acc bench`` result file (the whole
     page is ``page``)."""
-    from acc_bringup.benchmarks.markdown import section, targets_table
+    from acc_bringup.benchmarks.markdown import rerun_note, section, targets_table
 
     r = json.loads((ROOT / result).read_text())
     m = r['machine']
     isa = ', '.join(k for k, v in m['isa'].items() if v) or 'no AVX2'
-    merged = (f'; some sections rerun with `--only`, the first run started '
-              f'{r["merged_from"]}' if r.get('merged_from') else '')
-    out = [f'Measured by `{command}` ({r["started"]}{merged}) on {m["cpu"]} ({isa}), '
+    rerun = rerun_note(r)
+    out = [f'Measured by `{command}` ({r["started"]}{"; " + rerun if rerun else ""}) on '
+           f'{m["cpu"]} ({isa}), '
            f'{m["cores"]} cores, {m["torch_threads"]} torch threads; every section, the '
            f'machine and the library versions: [{page}]({page}), JSON: `{result}`.', '']
     out += targets_table(r)
