@@ -11,9 +11,11 @@ from pathlib import Path
 
 import rclpy
 from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 
 from acc_msgs_py import contract, convert
 from acc_msgs_py.bag import BagReader
+from acc_sim.peers import MatchReports
 
 
 def test_sigterm_closes_the_bag(tmp_path: Path, ros_domain: int) -> None:
@@ -26,13 +28,26 @@ def test_sigterm_closes_the_bag(tmp_path: Path, ros_domain: int) -> None:
     ctx = Context()
     rclpy.init(context=ctx, domain_id=ros_domain)
     node = rclpy.create_node('test_pub', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)      # receives the match reports
+    executor.add_node(node)
     try:
         pub = node.create_publisher(contract.HEADWAY.python_type(), contract.HEADWAY.name,
                                     contract.HEADWAY.qos.to_rclpy())
+        # both sides matched: this publisher sees the recorder, and the recorder reports
+        # (on contract.MATCHES) that it sees this publisher. A DDS connection's two ends
+        # match on their own, and a sample sent before the recorder's end had matched
+        # was not delivered (CI once lost the first of the 25)
+        reports = MatchReports(node)
+        key = f'{contract.MATCH_WRITERS}{contract.HEADWAY.name}'
+
+        def matched() -> bool:
+            seen = reports.get('recorder_node') or {}
+            return pub.get_subscription_count() >= 1 and seen.get(key, 0) >= 1
+
         end = time.monotonic() + 60
-        while pub.get_subscription_count() < 1 and time.monotonic() < end:
-            time.sleep(0.05)
-        assert pub.get_subscription_count() == 1
+        while not matched() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        assert matched() and pub.get_subscription_count() == 1
         for k in range(25):
             pub.publish(convert.headway_to_msg(convert.HeadwayEstimate(k * 1000, 10.0 + k, 0.5)))
             time.sleep(0.01)
@@ -42,6 +57,7 @@ def test_sigterm_closes_the_bag(tmp_path: Path, ros_domain: int) -> None:
     finally:
         if proc.poll() is None:
             proc.kill()
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
     reader = BagReader(out)
