@@ -75,6 +75,42 @@ def test_executable_starts_from_the_install_tree(install: Path, package: str,
         env=_env(install), capture_output=True, text=True, timeout=60, check=False).stdout
 
 
+def test_the_compiled_core_builds_in_the_install_tree(install: Path) -> None:
+    """A colcon install copies only the .py files, so its controller first runs
+    interpreted and says how to build the core; the installed acc builds it inside the
+    installed package (where a C compiler exists, as on CI), and then the install runs its
+    tick's modules compiled, from its own tree. Without a compiler the build is a named
+    failure and the install stays interpreted."""
+    from acc_controller import native
+
+    env = _env(install) | {native.ENV_SWITCH: '1'}
+    acc = install / 'acc_bringup' / 'lib' / 'acc_bringup' / 'acc'
+    probe = ('from acc_controller import NATIVE; import acc_controller.mpc as m; '
+             'print(NATIVE.reason); print(m.__file__)')
+
+    def state() -> list[str]:
+        proc = subprocess.run([sys.executable, '-c', probe], env=env, capture_output=True,
+                              text=True, timeout=60, check=False)
+        assert proc.returncode == 0, proc.stderr
+        return proc.stdout.splitlines()
+
+    site = install / 'acc_controller' / 'lib' / f'python{sys.version_info.major}.' \
+        f'{sys.version_info.minor}' / 'site-packages' / 'acc_controller'
+    reason, module = state()
+    assert reason == 'interpreted: no compiled core built (acc mpc native build)'
+    assert module == str(site / 'mpc.py')
+    proc = subprocess.run([str(acc), 'mpc', 'native', 'build'], env=env, capture_output=True,
+                          text=True, timeout=600, check=False)
+    if not native.can_compile():
+        assert proc.returncode == 1 and 'no C compiler' in proc.stderr, proc.stderr
+        return
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert str(site / native.INSTALLED_DIR) in proc.stdout
+    reason, module = state()
+    assert reason.startswith('native: prediction, lead_filter, mpc, supervisor'), reason
+    assert module == str(site / native.INSTALLED_DIR / f'mpc{native._abi_tag()}')
+
+
 def test_packages_are_ament_python() -> None:
     """package.xml format 3 with ament_python, setup.cfg script_dir, resource marker."""
     import xml.etree.ElementTree as ET

@@ -20,6 +20,7 @@ from acc_controller.native import (
     ENV_SWITCH,
     MANIFEST,
     NATIVE_MODULES,
+    PACKAGE,
     NativeBuildError,
     activate,
     digest_files,
@@ -131,6 +132,34 @@ def test_missing_unreadable_incomplete_or_unloadable(tmp_path: Path,
     for off in ('0', 'false', 'OFF'):
         monkeypatch.setenv(ENV_SWITCH, off)
         assert activate(path, out).reason == f'interpreted: {ENV_SWITCH}={off}'
+
+
+def test_an_installed_copy_builds_inside_its_own_package(monkeypatch: pytest.MonkeyPatch
+                                                         ) -> None:
+    """A colcon or pip install (no setup.py beside the package) keeps its build in the
+    package's _native folder; until one is built there it runs interpreted and says how
+    to build it."""
+    monkeypatch.setattr(native, 'is_source_checkout', lambda: False)
+    assert native.default_native_dir() == native.package_dir() / native.INSTALLED_DIR
+    assert not native.default_native_dir().exists()
+    path: list[str] = []
+    state = activate(path)
+    assert not state.active and path == []
+    assert state.reason == 'interpreted: no compiled core built (acc mpc native build)'
+    monkeypatch.setattr(native, 'is_source_checkout', lambda: True)
+    assert native.default_native_dir() == ROOT / 'src' / 'acc_controller' / 'native' / PACKAGE
+
+
+def test_a_build_without_mypy_is_a_named_error(tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib.util
+    real = importlib.util.find_spec
+    monkeypatch.setattr(native, 'can_compile', lambda: True)
+    monkeypatch.setattr(importlib.util, 'find_spec',
+                        lambda name, *a: None if name == 'mypy' else real(name, *a))
+    with pytest.raises(NativeBuildError, match='mypy, the build tool, is not installed'):
+        native.build(tmp_path / 'out')
+    assert not (tmp_path / 'out').exists()
 
 
 def test_a_library_that_fails_to_import_restores_the_path(

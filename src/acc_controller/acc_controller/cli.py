@@ -123,8 +123,10 @@ def register(sub: Any) -> None:
     nat = mpc_sub.add_parser(
         'native', help='build the compiled controller core, or say which core runs',
         description='build: compile the tick\'s modules (prediction, lead_filter, mpc, '
-                    'supervisor) with mypyc into src/acc_controller/native/ (needs a C '
-                    'compiler and Python headers; about 30 s). status: print which core '
+                    'supervisor) with mypyc, into src/acc_controller/native/ in a source '
+                    'checkout and into the package\'s _native/ folder in a colcon or pip '
+                    'install (needs a C compiler, Python headers and mypy; about 30 s). '
+                    'status: print which core '
                     'this Python runs and why. ACC_CONTROLLER_NATIVE=0 keeps the '
                     'interpreted modules.')
     nat.add_argument('action', choices=['build', 'status'])

@@ -10,10 +10,13 @@ interpreted modules' plans to the bit.
 
 Where it lives and when it is used:
 
-- ``acc mpc native build`` (``make setup`` runs it) writes the
-  extensions and a manifest to ``src/acc_controller/native/acc_controller/`` (git-ignored).
-  It needs a C compiler and Python's headers; without them it fails with
-  :class:`NativeBuildError` and everything runs interpreted.
+- ``acc mpc native build`` writes the extensions and a manifest to
+  :func:`default_native_dir`: ``src/acc_controller/native/acc_controller/`` (git-ignored)
+  in a source checkout, where ``make setup`` runs it, and ``acc_controller/_native/``
+  inside an installed copy (a colcon or pip install, which copies only the ``.py``
+  files), where the integrator runs it once after the install. It needs a C compiler,
+  Python's headers and mypy (the build tool); without them, or without write access to
+  that folder, it fails with :class:`NativeBuildError` and everything runs interpreted.
 - At import, ``acc_controller/__init__.py`` calls :func:`activate`: the compiled
   modules are put first on the package's search path only if the manifest names this
   interpreter's ABI, each source still has the digest it was compiled from (an edited
@@ -72,6 +75,10 @@ _OFF = ('0', 'false', 'off', 'no')
 
 MANIFEST = 'manifest.json'
 
+INSTALLED_DIR = '_native'
+"""In an installed copy, the build's folder inside the package (see
+:func:`default_native_dir`)."""
+
 
 class NativeBuildError(ControllerError):
     """The compiled core could not be built (no C compiler, no Python headers, or mypyc
@@ -97,9 +104,14 @@ def package_dir() -> Path:
 
 
 def default_native_dir() -> Path:
-    """Where the build goes and :func:`activate` looks: ``src/acc_controller/native/
-    acc_controller`` beside the package's sources."""
-    return package_dir().parent / 'native' / PACKAGE
+    """Where the build goes and :func:`activate` looks: in a source checkout
+    ``src/acc_controller/native/acc_controller`` beside the package's sources (kept out of
+    the package, which setup.py installs whole); in an installed copy the package's own
+    :data:`INSTALLED_DIR` folder, so every install has a build of its own sources and
+    removing the install removes it."""
+    if is_source_checkout():
+        return package_dir().parent / 'native' / PACKAGE
+    return package_dir() / INSTALLED_DIR
 
 
 def source_root(package: str) -> Path:
@@ -133,8 +145,8 @@ def source_digests(roots: dict[str, Path] | None = None) -> dict[str, str]:
 
 def is_source_checkout() -> bool:
     """Whether the package runs from its source folder (an editable install, as ``make
-    setup`` makes), the only place a build is made and looked for; a colcon or pip
-    install copies the ``.py`` files only."""
+    setup`` makes, or colcon's ``--symlink-install``) rather than from an installed copy
+    of its ``.py`` files (a colcon or pip install)."""
     return (package_dir().parent / 'setup.py').is_file()
 
 
@@ -162,9 +174,6 @@ def activate(package_path: list[str], native: Path | None = None) -> NativeState
     raises: any failure means the interpreted modules."""
     if os.environ.get(ENV_SWITCH, '1').strip().lower() in _OFF:
         return NativeState(False, f'interpreted: {ENV_SWITCH}={os.environ[ENV_SWITCH]}')
-    if native is None and not is_source_checkout():
-        return NativeState(False, 'interpreted: an installed copy (the compiled core is '
-                                  'built in a source checkout, by make setup)')
     native = native or default_native_dir()
     try:
         problem = _check_build(native)
@@ -245,15 +254,15 @@ def build(out: Path | None = None, *, log: Path | None = None) -> Path:
     when given.
 
     Raises:
-        NativeBuildError: without a C compiler or Python's headers, outside a source
-            checkout, or when mypyc or the compiler fails.
+        NativeBuildError: without a C compiler, Python's headers or mypy, when ``out``
+            cannot be written (a read-only install), or when mypyc or the compiler fails.
     """
-    if out is None and not is_source_checkout():
-        raise NativeBuildError('not a source checkout: the compiled core is built beside '
-                               'the sources of an editable install (make setup)')
     if not can_compile():
         raise NativeBuildError(f'no C compiler ({sysconfig.get_config_var("CC")}) or no '
                                f'Python.h under {sysconfig.get_paths()["include"]}')
+    if importlib.util.find_spec('mypy') is None:
+        raise NativeBuildError('mypy, the build tool, is not installed (pip install the '
+                               'mypy of requirements.txt)')
     out = out or default_native_dir()
     try:
         with _build_lock(out):
@@ -269,7 +278,8 @@ def _build(out: Path, log: Path | None) -> Path:
         work = Path(tmp)
         for package in {rel.split('/')[0] for rel in digest_files()}:
             shutil.copytree(source_root(package) / package, work / package,
-                            ignore=shutil.ignore_patterns('__pycache__', '*.so'))
+                            ignore=shutil.ignore_patterns('__pycache__', '*.so', INSTALLED_DIR,
+                                                      f'{INSTALLED_DIR}.*', '.build-lock'))
         digests = source_digests({p: work for p in (PACKAGE, 'acc_msgs_py')})
         (work / 'mypy.ini').write_text(_MYPY_INI)
         args = ['--config-file', 'mypy.ini', *(f'{PACKAGE}/{n}.py' for n in NATIVE_MODULES)]
