@@ -12,12 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from acc_bringup import lead_replay
 from acc_bringup.engine import run_in_process
 from acc_bringup.errors import RunError
 from acc_bringup.lead_replay import (
     find_bags,
     pooled,
     replay_lead,
+    scaled_error,
     score_bag,
     supervisor_params_of,
 )
@@ -107,17 +109,45 @@ def test_other_settings_score_apart_and_pool(bag: Path) -> None:
     assert 0 < late['in_range_count'] <= default['in_range_count'] - 49
 
 
+def test_the_error_scale_what_if(bag: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """--error-scale A moves each estimate to truth + A (mean - truth) with its variance
+    times A^2: at 1 the replay is the recorded run's, at 0.25 the gap and relative-speed
+    errors shrink (the gap's to well under half); a bad scale, or a bag without the true
+    gap it needs, is a named error."""
+    assert scaled_error(20.0, 0.16, 19.0, 0.5) == (19.5, 0.04)
+    assert scaled_error(18.0, 1.0, 19.0, 2.0) == (17.0, 4.0)
+    recorded, same = score_bag(bag, LeadFilterParams(), error_scale=1.0)
+    assert same == recorded
+    _, better = score_bag(bag, LeadFilterParams(), error_scale=0.25)
+    # the filter's in-range calls near the range's edge follow the estimates
+    assert abs(better['in_range_count'] - recorded['in_range_count']) <= 5
+    assert better['gap_rmse_in_range_m'] < 0.5 * recorded['gap_rmse_in_range_m']
+    assert better['rel_speed_rmse_in_range_mps'] < recorded['rel_speed_rmse_in_range_mps']
+    sup = supervisor_params_of(read_series(bag))
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(RunError, match='--error-scale must be a finite number > 0'):
+            replay_lead(bag, LeadFilterParams(), sup, error_scale=bad)
+    real = lead_replay.read_messages
+    monkeypatch.setattr(lead_replay, 'read_messages', lambda b, topics: (
+        m for m in real(b, topics) if m[0] != contract.GT_HEADWAY.name))
+    with pytest.raises(RunError, match='no true gap stamped'):
+        replay_lead(bag, LeadFilterParams(), sup, error_scale=0.5)
+    assert len(replay_lead(bag, LeadFilterParams(), sup)) == 200    # 1: no truth needed
+
+
 def test_command_line_writes_the_scores_and_names_bad_input(bag: Path, tmp_path: Path) -> None:
     """acc lead-replay on a folder finds its bag, writes the JSON; an unknown key and a
     folder without a bag exit with status 2 and a named error."""
     out = tmp_path / 'scores.json'
     acc = [sys.executable, '-m', 'acc_bringup.cli', 'lead-replay']
     proc = subprocess.run([*acc, str(bag.parent), '--set', 'manoeuvre_accel_std_mps2=0',
-                           '--skip-first', '2', '--json', str(out)], capture_output=True,
+                           '--skip-first', '2', '--error-scale', '0.5', '--json', str(out)],
+                          capture_output=True,
                           text=True, timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr
     data = json.loads(out.read_text())
     assert data['filter']['manoeuvre_accel_std_mps2'] == 0 and data['skip_first_s'] == 2
+    assert data['error_scale'] == 0.5
     assert len(data['bags']) == 1 and data['pooled']['replayed']['in_range_count'] > 100
     bad = subprocess.run([*acc, str(bag), '--set', 'nonsense=1'], capture_output=True,
                          text=True, timeout=300, check=False)

@@ -222,5 +222,10 @@ def register_lead_replay(sub: Any) -> None:
                         'manoeuvre_accel_std_mps2=0 measurement_correlation_s=1.0')
     p.add_argument('--skip-first', type=float, default=0.0, metavar='SECONDS',
                    help='score only the states from this scenario time on (0: all)')
+    p.add_argument('--error-scale', type=float, default=1.0, metavar='A',
+                   help='what-if: before the replay, scale every estimate\'s error against '
+                        'the true gap, and its sigma, by A (where the true gap is inside '
+                        'the trained range): the filter on a perception A times as '
+                        'accurate, equally calibrated (1: the estimates as recorded)')
     p.add_argument('--json', type=Path, help='write every score here')
     p.set_defaults(func=main)

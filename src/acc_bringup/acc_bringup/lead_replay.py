@@ -12,6 +12,11 @@ odometry covers is fused), so with the run's own settings it gives back the reco
 The score is :func:`acc_bringup.report.lead_state_metrics` (the frames the filter calls
 in range whose true gap lies inside the trained range): gap and relative-speed RMSE and
 the relative speed's 2-sigma coverage, per bag and pooled over bags.
+
+``--error-scale A`` asks what a better perception would give: each estimate whose true
+gap lies inside the trained range is moved to ``truth + A (mean - truth)`` and its
+variance scaled by ``A^2`` before the replay, so the errors keep their shape in time
+(their correlation, the range edge's bias) and their calibration, at A times the size.
 """
 
 from __future__ import annotations
@@ -65,19 +70,40 @@ def supervisor_params_of(series: RunSeries) -> SupervisorParams:
                             else NO_LEAD_PER_RANGE * range_m)
 
 
+def scaled_error(mean_m: float, var_m2: float, truth_m: float, scale: float
+                 ) -> tuple[float, float]:
+    """An estimate ``scale`` times as far from ``truth_m``, with its variance scaled by
+    ``scale^2`` (the ``--error-scale`` what-if)."""
+    return truth_m + scale * (mean_m - truth_m), scale * scale * var_m2
+
+
 def replay_lead(bag: Path | str, filter_params: LeadFilterParams,
-                sup_params: SupervisorParams) -> list[convert.LeadEstimate]:
+                sup_params: SupervisorParams, *, error_scale: float = 1.0,
+                trained_max_m: float = math.inf) -> list[convert.LeadEstimate]:
     """The ``/acc/lead`` states the controller would have published on the bag's
-    estimates and odometry with ``filter_params`` (see the module docstring)."""
+    estimates and odometry with ``filter_params``; with ``error_scale`` other than 1, on
+    estimates whose errors against the truth are scaled (the module docstring) where the
+    true gap is at most ``trained_max_m``.
+
+    Raises:
+        RunError: for a non-positive or non-finite ``error_scale``, or, when it is not 1,
+            an estimate without a true gap of the same stamp in the bag.
+    """
+    if not (math.isfinite(error_scale) and error_scale > 0):
+        raise RunError(f'--error-scale must be a finite number > 0, got {error_scale}')
     sup = Supervisor(profile_params('safe'), sup_params, filter_params)
     frames: dict[int, dict[str, Any]] = {}
-    for topic, _log_ns, msg in read_messages(bag, [contract.HEADWAY.name,
-                                                   contract.EGO_ODOM.name]):
+    topics = [contract.HEADWAY.name, contract.EGO_ODOM.name]
+    if error_scale != 1.0:
+        topics.append(contract.GT_HEADWAY.name)
+    for topic, _log_ns, msg in read_messages(bag, topics):
         # grouped by header stamp: a recorder over DDS logs receive times
         stamp = convert.stamp_to_ns(msg.header.stamp)
         frame = frames.setdefault(stamp, {})
         if topic == contract.HEADWAY.name:
             frame['estimate'] = convert.headway_from_msg(msg)
+        elif topic == contract.GT_HEADWAY.name:
+            frame['truth'] = float(msg.range)
         else:
             frame['speed'] = float(msg.twist.twist.linear.x)
     out: list[convert.LeadEstimate] = []
@@ -85,7 +111,14 @@ def replay_lead(bag: Path | str, filter_params: LeadFilterParams,
         frame = frames[stamp]
         if 'estimate' in frame:
             est = frame['estimate']
-            sup.add_estimate(stamp, est.mean_m, est.var_m2)
+            mean, var = est.mean_m, est.var_m2
+            if error_scale != 1.0:
+                if 'truth' not in frame:
+                    raise RunError(f'{bag}: no true gap stamped {stamp} ns for the estimate '
+                                   'of that stamp, which --error-scale needs')
+                if frame['truth'] <= trained_max_m:
+                    mean, var = scaled_error(mean, var, frame['truth'], error_scale)
+            sup.add_estimate(stamp, mean, var)
         if 'speed' in frame:
             sup.set_speed(stamp, frame['speed'])
         out.extend(convert.lead_from_msg(lead_message(r)) for r in sup.fuse_ready())
@@ -123,10 +156,11 @@ def _first_truth_ns(bag: Path | str) -> int:
     raise RunError(f'{bag}: no ground truth ({contract.GT_HEADWAY.name}) to score against')
 
 
-def score_bag(bag: Path | str, filter_params: LeadFilterParams, start_s: float = 0.0
-              ) -> tuple[LeadStateMetrics, LeadStateMetrics]:
+def score_bag(bag: Path | str, filter_params: LeadFilterParams, start_s: float = 0.0, *,
+              error_scale: float = 1.0) -> tuple[LeadStateMetrics, LeadStateMetrics]:
     """(the recorded ``/acc/lead``'s metrics, the replay's with ``filter_params``), over
-    the states from ``start_s`` of scenario time on.
+    the states from ``start_s`` of scenario time on; ``error_scale``: the replay's
+    what-if (:func:`replay_lead`).
 
     Raises:
         RunError: for a bag without controller diagnostics or ground truth.
@@ -135,7 +169,8 @@ def score_bag(bag: Path | str, filter_params: LeadFilterParams, start_s: float =
     rp = run_params(series)
     fm = frame_metrics(series, stop_distance_m=rp.stop_distance_m,
                        time_headway_s=rp.time_headway_s)
-    states = replay_lead(bag, filter_params, supervisor_params_of(series))
+    states = replay_lead(bag, filter_params, supervisor_params_of(series),
+                         error_scale=error_scale, trained_max_m=rp.trained_range_m[1])
     replayed = with_lead_states(series, states, _first_truth_ns(bag))
     return (lead_state_metrics(lead_states_from(series, start_s), fm, rp.trained_range_m[1]),
             lead_state_metrics(lead_states_from(replayed, start_s), fm,
@@ -203,7 +238,7 @@ def main(args: argparse.Namespace) -> int:
     recorded: list[LeadStateMetrics] = []
     replayed: list[LeadStateMetrics] = []
     for bag in bags:
-        rec, rep = score_bag(bag, params, args.skip_first)
+        rec, rep = score_bag(bag, params, args.skip_first, error_scale=args.error_scale)
         recorded.append(rec)
         replayed.append(rep)
         rows.append({'bag': str(bag), 'recorded': rec, 'replayed': rep})
@@ -211,8 +246,8 @@ def main(args: argparse.Namespace) -> int:
               f'RMSE recorded {rec.get("rel_speed_rmse_in_range_mps", math.nan):.3f}, '
               f'replayed {rep.get("rel_speed_rmse_in_range_mps", math.nan):.3f} m/s')
     pools = {'recorded': pooled(recorded), 'replayed': pooled(replayed)}
-    out = {'filter': asdict(params), 'skip_first_s': args.skip_first, 'bags': rows,
-           'pooled': pools}
+    out = {'filter': asdict(params), 'skip_first_s': args.skip_first,
+           'error_scale': args.error_scale, 'bags': rows, 'pooled': pools}
     for what, p in pools.items():
         if p['in_range_count']:
             print(f'pooled, {what}: relative-speed RMSE {p["rel_speed_rmse_in_range_mps"]:.3f}'
