@@ -4,6 +4,7 @@
 
 Blocks: <!-- perception:start/end --> from results/perception/metrics.json,
 <!-- censored:start/end --> from results/perception_censored/metrics.json,
+<!-- censored_v2:start/end --> from results/perception_censored_v2/metrics.json,
 <!-- long_range:start/end --> from results/perception_long_range/metrics.json,
 <!-- cases:start/end --> from results/RESULTS.md, <!-- batch:start/end --> from
 results/batch_*/results.json and results.md, <!-- bench:start/end --> from
@@ -15,8 +16,10 @@ with AVX512-BF16 but no AMX).
 
 from __future__ import annotations
 
+import functools
 import json
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -73,19 +76,15 @@ def _model_rows(m: dict) -> list[str]:
     return rows
 
 
-def perception_block() -> str:
-    m = json.loads((ROOT / 'results/perception/metrics.json').read_text())
-    return '\n'.join(_model_rows(m))
+MODEL_BLOCKS = {'perception': 'results/perception', 'censored': 'results/perception_censored',
+                'censored_v2': 'results/perception_censored_v2',
+                'long_range': 'results/perception_long_range'}
+"""README block -> the folder of the ``acc evaluate`` metrics.json it shows."""
 
 
-def censored_block() -> str:
-    m = json.loads((ROOT / 'results/perception_censored/metrics.json').read_text())
-    return '\n'.join(_model_rows(m))
-
-
-def long_range_block() -> str:
-    m = json.loads((ROOT / 'results/perception_long_range/metrics.json').read_text())
-    return '\n'.join(_model_rows(m))
+def model_block(folder: str) -> str:
+    """The rows of :func:`_model_rows` for ``folder``/metrics.json."""
+    return '\n'.join(_model_rows(json.loads((ROOT / folder / 'metrics.json').read_text())))
 
 
 def _bench(result: str, page: str, command: str) -> str:
@@ -158,9 +157,9 @@ def batch_block() -> str:
 
 def main() -> int:
     text = (ROOT / 'README.md').read_text()
-    blocks = {'perception': perception_block, 'censored': censored_block,
-              'long_range': long_range_block,
-              'bench': bench_block, 'bench_avx2': bench_avx2_block,
+    blocks: dict[str, Callable[[], str]] = {
+        **{name: functools.partial(model_block, folder) for name, folder in MODEL_BLOCKS.items()},
+        'bench': bench_block, 'bench_avx2': bench_avx2_block,
               'bench_avx512bf16': bench_avx512bf16_block,
               'cases': cases_block, 'batch': batch_block}
     for name, fn in blocks.items():
