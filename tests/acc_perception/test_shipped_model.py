@@ -43,6 +43,7 @@ def test_paper_label_checkpoint_is_complete() -> None:
 @pytest.mark.parametrize(('name', 'preset', 'members', 'rig', 'range_m'), [
     # the compact AlexNet collapsed in all three initialisations on the censored set
     ('compact_censored', 'compact', 5, 'default', 25.0),
+    ('compact_censored_v2', 'compact', 5, 'default', 25.0),
     ('long_range', 'long_range', 4, 'long_range', 100.0)])
 def test_censored_checkpoints_are_complete(name: str, preset: str, members: int, rig: str,
                                            range_m: float) -> None:
@@ -58,15 +59,16 @@ def test_censored_checkpoints_are_complete(name: str, preset: str, members: int,
     assert settings['max_distance_m'] == range_m
     assert settings['beyond_range_fraction'] > 0 and settings['no_lead_fraction'] > 0
     assert len(manifest['calibration']['nodes_m']) >= 5
-    preset_size = {'compact_censored': 6, 'long_range': 4}[name]
+    preset_size = {'compact_censored': 6, 'compact_censored_v2': 6, 'long_range': 4}[name]
     assert len(manifest['archs']) + len(manifest.get('excluded_members', [])) == preset_size
     assert sum(f.stat().st_size for f in path.iterdir()) < 50 * 2 ** 20
 
 
-def test_censored_model_says_beyond_range_and_no_lead() -> None:
+@pytest.mark.parametrize('name', ['compact_censored', 'compact_censored_v2'])
+def test_censored_model_says_beyond_range_and_no_lead(name: str) -> None:
     """Leads at 35-70 m and empty roads are read as beyond the 25 m range with
     P(d > 25 m) above 0.9, the empty ones mostly as no lead; in range they are not."""
-    est = HeadwayEstimator('compact_censored')
+    est = HeadwayEstimator(name)
     for lo, hi, lead in ((35.0, 70.0, True), (10.0, 60.0, False)):
         left, right, _d = _pairs(12, lo, hi, lead=lead)
         mix = mixture(*est.predict_batch(left, right))
@@ -120,3 +122,15 @@ def test_bf16_within_one_percent(name: str) -> None:
     rel_sigma = torch.mean(torch.abs(b.var_m2.sqrt() - a.var_m2.sqrt()) / a.var_m2.sqrt())
     assert float(rel_mean) < 0.01
     assert float(rel_sigma) < 0.05
+
+
+def test_v2_is_more_accurate_in_range_than_the_default() -> None:
+    """compact_censored_v2 (twice the training pairs, 10 epochs) reads 40 fresh renders
+    at 10-24 m closer to the truth than the default does (README: about 0.6 times its
+    RMSE on the held-out set)."""
+    left, right, d = _pairs(40, 10.0, 24.0)
+    rmse = {}
+    for name in ('compact_censored', 'compact_censored_v2'):
+        mix = mixture(*HeadwayEstimator(name).predict_batch(left, right))
+        rmse[name] = float(np.sqrt(np.mean((mix.mean_m.numpy() - d) ** 2)))
+    assert rmse['compact_censored_v2'] < 0.85 * rmse['compact_censored'], rmse

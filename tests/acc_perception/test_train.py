@@ -146,7 +146,8 @@ def test_named_checkpoints_resolve(tmp_path: Path) -> None:
     assert resolve_checkpoint(str(tmp_path)) == tmp_path
     assert resolve_checkpoint('./nowhere') == Path('./nowhere')
     assert resolve_checkpoint('compact_censored').name == 'compact_censored'
-    with pytest.raises(CheckpointError, match='compact_censored, compact, long_range'):
+    with pytest.raises(CheckpointError,
+                       match='compact_censored, compact_censored_v2, compact, long_range'):
         resolve_checkpoint('huge')
 
 

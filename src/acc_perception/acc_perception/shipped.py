@@ -13,6 +13,9 @@ SHIPPED_CHECKPOINTS: dict[str, Path] = {
     # the default: the default rig's ensemble trained with censored far and empty
     # frames, calibrated per distance (docs/perception_range.md)
     'compact_censored': MODELS_DIR / 'compact_censored',
+    # the same ensemble and labels trained on twice the pairs for 10 epochs: more
+    # accurate in range, not yet the default (README, "compact_censored_v2")
+    'compact_censored_v2': MODELS_DIR / 'compact_censored_v2',
     # the default rig's ensemble on the paper's labels only (1-25 m), one global
     # variance scale: the paper's training, confidently wrong beyond 25 m
     'compact': MODELS_DIR / 'compact',
