@@ -240,21 +240,32 @@ def _watch(graph: Graph, name: str, progress: Any = None, poll: Any = None,
 
     Raises:
         RunError: if another node dies first or ``name`` exits with a non-zero status.
+        KeyboardInterrupt: at the first check after a stop signal (:class:`_StopSignal`).
     """
     main = next(p for p in graph.procs if p.name == name)
     wall0 = time.monotonic()
     last = 0.0
-    while main.popen.poll() is None:
-        if poll is not None:
-            poll(main)
-        dead = graph.dead(exclude=(name, *may_die))
-        if dead is not None:
-            raise RunError(f'{dead.name} died with exit status {dead.popen.returncode}; '
-                           f'stopping the run. Last log lines:\n{dead.tail()}')
-        if progress is not None and time.monotonic() - last > 5.0:
-            last = time.monotonic()
-            progress(main, last - wall0)
-        time.sleep(0.1)
+    _StopSignal.deferred = True
+    try:
+        while main.popen.poll() is None:
+            if _StopSignal.pending:
+                _StopSignal.pending = False
+                raise KeyboardInterrupt
+            if poll is not None:
+                poll(main)
+            dead = graph.dead(exclude=(name, *may_die))
+            if dead is not None:
+                raise RunError(f'{dead.name} died with exit status {dead.popen.returncode}; '
+                               f'stopping the run. Last log lines:\n{dead.tail()}')
+            if progress is not None and time.monotonic() - last > 5.0:
+                last = time.monotonic()
+                progress(main, last - wall0)
+            time.sleep(0.1)
+    finally:
+        _StopSignal.deferred = False
+        if _StopSignal.pending:       # came while the last check ran: honour it now
+            _StopSignal.pending = False
+            raise KeyboardInterrupt
     if main.popen.returncode != 0:
         raise RunError(f'{name} exited with status {main.popen.returncode}:\n{main.tail()}')
 
@@ -288,7 +299,22 @@ def run_in_process_cli(scenario: Scenario, out: Path, *, checkpoint: str | None,
     return _finish(out, scenario, say)
 
 
+class _StopSignal:
+    """A stop signal's state. While the run is being watched (``deferred``) the handler
+    only records the signal, and :func:`_watch` raises KeyboardInterrupt at its next
+    check: raised from inside ``Popen.poll()`` (which the watch loop calls ten times a
+    second), the exception can leave that Popen's internal wait lock held, after which
+    the process never reads as exited and stopping the graph times out (seen once on
+    CI, as exit status 1 instead of 130)."""
+
+    deferred = False
+    pending = False
+
+
 def _interrupt(_signum: int, _frame: Any) -> None:
+    if _StopSignal.deferred:
+        _StopSignal.pending = True
+        return
     raise KeyboardInterrupt
 
 
