@@ -4,10 +4,12 @@ the Dask executor and the equality with ``acc run --in-process``."""
 
 from __future__ import annotations
 
+import calendar
 import json
 import math
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -314,11 +316,20 @@ def test_dask_executor_gives_the_local_results(tmp_path: Path) -> None:
 def test_a_case_has_the_metrics_of_acc_run_in_process(tmp_path: Path) -> None:
     """One generated case through ``acc batch`` (safe) and through ``acc run
     --in-process --threads 1 --scenario`` on its scenario file: the same metrics, to the
-    last bit."""
+    last bit. The batch's invocation log stamps the time it started, not the time it
+    ended."""
     files, label = generate_cases(tmp_path / 'cases', count=1, source='synthetic', seed=5,
                                   duration_s=6.0, min_std_mps=0.0)
     spec = BatchSpec(tuple(files), ('safe',), ('in_distribution',), source=label)
-    rec = run_batch(spec, tmp_path / 'batch', workers=1)['cases'][0]
+    before = time.time()
+    report = run_batch(spec, tmp_path / 'batch', workers=1)
+    after = time.time()
+    rec = report['cases'][0]
+    (invocation,) = report['batch']['invocations']
+    started = calendar.timegm(time.strptime(invocation['started'], '%Y-%m-%dT%H:%M:%SZ'))
+    assert invocation['wall_s'] > 2.0  # else the check below could not tell start from end
+    # whole seconds: the stamp is truncated, so allow one second below
+    assert before - 1 <= started <= after - invocation['wall_s'] + 1, (before, started, after)
     proc = subprocess.run([sys.executable, '-m', 'acc_bringup.cli', 'run', '--in-process',
                            '--threads', '1', '--scenario', str(files[0]),
                            '--out', str(tmp_path / 'run')],

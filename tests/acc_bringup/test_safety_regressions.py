@@ -3,8 +3,8 @@ closed-loop regressions with the shipped ensemble: the paper's batch start (ego 
 behind the lead and 5 m/s faster, v_s 19 m/s, 0.5 s actuator lag) behind a lead that
 slows gently from 12 to 8 m/s, in distribution and out of distribution (firetruck in
 HardRainSunset). Full braking from t = 0 avoids both; ``paper`` collides in both,
-with the default ensemble (censored labels), with its candidate successor
-``compact_censored_v2`` and with the paper-label one."""
+with the default ensemble (``compact_censored_v2``, censored labels), with the
+previous default ``compact_censored`` and with the paper-label one."""
 
 from __future__ import annotations
 

@@ -27,8 +27,8 @@ def _pairs(n: int = 16, lo: float = 2.0, hi: float = 24.0, rig: str = 'default',
 def test_paper_label_checkpoint_is_complete() -> None:
     """``compact`` is the compact preset on the paper's 1-25 m labels (no censored
     frames), with one global variance scale, and small; the default is the censored
-    model."""
-    assert DEFAULT_CHECKPOINT == SHIPPED_CHECKPOINTS['compact_censored']
+    model trained on twice the pairs."""
+    assert DEFAULT_CHECKPOINT == SHIPPED_CHECKPOINTS['compact_censored_v2']
     path = SHIPPED_CHECKPOINTS['compact']
     ens, manifest = load_checkpoint(path)
     assert manifest['preset'] == 'compact' and len(ens.members) == 6
@@ -124,10 +124,10 @@ def test_bf16_within_one_percent(name: str) -> None:
     assert float(rel_sigma) < 0.05
 
 
-def test_v2_is_more_accurate_in_range_than_the_default() -> None:
-    """compact_censored_v2 (twice the training pairs, 10 epochs) reads 40 fresh renders
-    at 10-24 m closer to the truth than the default does (README: about 0.6 times its
-    RMSE on the held-out set)."""
+def test_the_default_is_more_accurate_in_range_than_the_previous_one() -> None:
+    """The default compact_censored_v2 (twice the training pairs, 10 epochs) reads 40
+    fresh renders at 10-24 m closer to the truth than the previous default
+    compact_censored does (README: about 0.6 times its RMSE on the held-out set)."""
     left, right, d = _pairs(40, 10.0, 24.0)
     rmse = {}
     for name in ('compact_censored', 'compact_censored_v2'):

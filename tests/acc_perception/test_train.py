@@ -140,7 +140,7 @@ def test_named_checkpoints_resolve(tmp_path: Path) -> None:
     )
 
     assert resolve_checkpoint('compact') == SHIPPED_CHECKPOINTS['compact']
-    assert SHIPPED_CHECKPOINTS['compact_censored'] == DEFAULT_CHECKPOINT
+    assert SHIPPED_CHECKPOINTS['compact_censored_v2'] == DEFAULT_CHECKPOINT
     assert resolve_checkpoint('long_range').name == 'long_range'
     assert resolve_checkpoint(None) == resolve_checkpoint('') == DEFAULT_CHECKPOINT
     assert resolve_checkpoint(str(tmp_path)) == tmp_path

@@ -913,6 +913,7 @@ def run_batch(spec: BatchSpec, out: Path, *, executor: str = 'local', workers: i
         raise BatchError(f'threads must be >= 1, got {threads}')
     out.mkdir(parents=True, exist_ok=True)
     jobs = plan_jobs(spec, out, threads=threads)
+    started = time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())
     t0 = time.perf_counter()
     records, resumed = execute(jobs, executor=executor, workers=workers, scheduler=scheduler,
                                progress=progress)
@@ -921,7 +922,7 @@ def run_batch(spec: BatchSpec, out: Path, *, executor: str = 'local', workers: i
     # every invocation into OUT, so a resumed batch still reports its whole wall time
     log = out / 'runs' / 'invocations.json'
     invocations = json.loads(log.read_text()) if log.exists() else []
-    invocations.append({'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
+    invocations.append({'started': started,
                         'wall_s': time.perf_counter() - t0, 'jobs_run': len(jobs) - resumed,
                         'jobs_resumed': resumed, 'executor': executor, 'workers': workers,
                         'cpu': cpu_description()})

@@ -10,11 +10,11 @@ from acc_perception.errors import CheckpointError
 
 MODELS_DIR = Path(__file__).resolve().parent / 'models'
 SHIPPED_CHECKPOINTS: dict[str, Path] = {
-    # the default: the default rig's ensemble trained with censored far and empty
-    # frames, calibrated per distance (docs/perception_range.md)
+    # the previous default: the default rig's ensemble trained with censored far and
+    # empty frames, calibrated per distance (docs/perception_range.md)
     'compact_censored': MODELS_DIR / 'compact_censored',
-    # the same ensemble and labels trained on twice the pairs for 10 epochs: more
-    # accurate in range, not yet the default (README, "compact_censored_v2")
+    # the default: the same ensemble, labels and calibration trained on twice the
+    # pairs for 10 epochs, more accurate in range (README, "compact_censored_v2")
     'compact_censored_v2': MODELS_DIR / 'compact_censored_v2',
     # the default rig's ensemble on the paper's labels only (1-25 m), one global
     # variance scale: the paper's training, confidently wrong beyond 25 m
@@ -24,7 +24,7 @@ SHIPPED_CHECKPOINTS: dict[str, Path] = {
 }
 """The shipped models by name: every ``--checkpoint`` option and ``checkpoint`` node
 parameter takes one of these names or a checkpoint directory."""
-DEFAULT_CHECKPOINT_NAME = 'compact_censored'
+DEFAULT_CHECKPOINT_NAME = 'compact_censored_v2'
 DEFAULT_CHECKPOINT = SHIPPED_CHECKPOINTS[DEFAULT_CHECKPOINT_NAME]
 
 

@@ -1,6 +1,6 @@
 perception_node:
   ros__parameters:
-    checkpoint: ""      # "" = the shipped default, compact_censored (or compact, long_range, a folder)
+    checkpoint: ""      # "" = the shipped default, compact_censored_v2 (or compact_censored, compact, long_range, a folder)
     device: cpu
     threads: 0          # 0 = torch default
     precision: auto     # auto: bf16 where native (AMX/AVX512-BF16, CUDA) and the model large enough; fp32; bf16

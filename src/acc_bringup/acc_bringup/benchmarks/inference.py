@@ -177,6 +177,9 @@ def run(quick: bool = False) -> dict[str, Any]:
                                'seconds_per_path': seconds,
                                'cuda': (torch.cuda.get_device_name(0)
                                         if torch.cuda.is_available() else None)}
+    # compact_censored has the same five networks as the default compact_censored_v2
+    # (only the weights differ), so its row times both; the name is kept so that
+    # the committed bench files of earlier releases compare key by key
     models = [('compact_censored', 'default'), ('compact', 'default'),
               ('long_range', 'long_range')]
     for name, rig in models:
