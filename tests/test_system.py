@@ -362,3 +362,36 @@ def test_outage_and_restart_over_dds(tmp_path: Path) -> None:
                               '--fault', 'perception_node:kill@1'], env=_env(216),
                              capture_output=True, text=True, timeout=120, check=False)
     assert refused.returncode == 1 and '--fault needs --mode realtime' in refused.stdout
+
+
+def test_lead_state_over_dds_meets_the_step_target(tmp_path: Path) -> None:
+    """Issue #14's target, over DDS: the step scenario in lockstep with the defaults (the
+    shipped default model, the ``safe`` profile). The summary reports ``/acc/lead``'s
+    relative-speed RMSE over the in-range part (the controller calls the lead in range
+    and the true gap is within the trained 25 m) below 0.5 m/s, with its 2-sigma
+    coverage at least 0.9; the same figure follows from the bag alone, the truth taken
+    from the simulator's topics at each lead state's stamp."""
+    out = tmp_path / 'step'
+    proc = subprocess.run([*ACC, 'run', '--scenario', 'step', '--out', str(out)],
+                          env=_env(217), capture_output=True, text=True, timeout=600,
+                          check=False)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    lead = json.loads((out / 'summary.json').read_text())['lead_state']
+    assert lead['in_range_count'] > 300, lead
+    assert lead['rel_speed_rmse_in_range_mps'] < 0.5, lead
+    assert lead['rel_speed_coverage_2sigma_in_range'] >= 0.9, lead
+
+    def by_stamp(topic: str) -> dict[int, Any]:
+        return {m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec: m
+                for _t, _s, m in read_messages(out / 'bag', [topic])}
+
+    ego, truth = by_stamp(contract.EGO_ODOM.name), by_stamp(contract.GT_LEAD_ODOM.name)
+    gap = by_stamp(contract.GT_HEADWAY.name)
+    errors = [m.twist.twist.linear.x - (truth[s].twist.twist.linear.x
+                                        - ego[s].twist.twist.linear.x)
+              for s, m in by_stamp(contract.LEAD_STATE.name).items()
+              if m.child_frame_id == contract.LEAD_IN_RANGE and gap[s].range <= 25.0]
+    assert len(errors) == lead['in_range_count']
+    assert float(np.sqrt(np.mean(np.square(errors)))) == pytest.approx(
+        lead['rel_speed_rmse_in_range_mps'], abs=1e-6)
+    assert not _domain_procs(217)
