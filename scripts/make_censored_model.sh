@@ -4,9 +4,10 @@
 # far leads at 25-75 m (labelled "d > 25 m") and empty frames (labelled "no lead"): the
 # censored training of docs/perception_range.md.
 #
-#   scripts/make_censored_model.sh            # the shipped default, compact_censored
-#   VARIANT=v2 scripts/make_censored_model.sh # compact_censored_v2: twice the training
-#                                             # pairs (41,412, seed 31) and 10 epochs
+#   scripts/make_censored_model.sh            # compact_censored, the previous default
+#   VARIANT=v2 scripts/make_censored_model.sh # compact_censored_v2, the shipped default:
+#                                             # twice the training pairs (41,412, seed 31)
+#                                             # and 10 epochs
 #
 # Both share the calibration and held-out sets (their seeds are used nowhere else).
 # Resumable: rerun after an interruption and finished steps are skipped.

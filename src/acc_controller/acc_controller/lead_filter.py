@@ -11,8 +11,9 @@ odometry speeds at both ends) and lead acceleration w (unknown, white, standard 
 so the process noise of (d, r) is s_w^2 [[T^4/4, T^3/2], [T^3/2, T^2]].
 
 The ensemble's errors are not white: the same scene fools consecutive frames the same
-way, so an error persists while the gap changes little (measured: far leads read as a
-near-constant 26 m, a firetruck in rain as 15-25 m while it is 1-5 m away and closing).
+way, so an error persists while the gap changes little (measured with the paper-label
+model: far leads read as a near-constant 26 m, a firetruck in rain as 15-25 m while it is
+1-5 m away and closing; the censored models read that truck at 24-43 m).
 A filter that took them as independent would average them away and read their drift
 as relative speed. So the measurement error is a state of its own, b, a first-order
 Gauss-Markov process with correlation time ``measurement_correlation_s`` (tau_b) whose
@@ -33,8 +34,9 @@ out of distribution it keeps the chance constraint as wide as the ensemble's own
 The same argument bounds the relative speed: an error of sigma_k that drifts over a
 window W fakes a relative speed of sigma_k / W, so the planning state's relative-speed
 variance is at least sigma_k^2 / W^2 (``rel_speed_floor_window_s`` = 2 s: 0.15 m/s for an
-in-distribution sigma of 0.3 m, 5.5 m/s for the 11 m of a firetruck in rain, whose
-readings stay near 15 m while the truth closes at 7 m/s). And where the filter's gap
+in-distribution sigma of 0.3 m, 5.5 m/s for the 11 m of a firetruck in rain as the
+paper-label model reads it, near 15 m while the truth closes at 7 m/s; 4.5-12 m/s for
+the censored models' 9-24 m). And where the filter's gap
 lies above the newest estimate it fused, the filter explains the difference as an error
 that makes the camera read short; planning on that would trust the error in the unsafe
 direction, so the planning gap is lowered by the difference (``gap_not_above_reading``,

@@ -188,9 +188,10 @@ def train_member(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
     training labels (:func:`constant_nll`: a network that answers every pair alike),
     is trained again from a new initialisation and shuffle, with the
     learning rate warmed up linearly over that first epoch, up to :data:`MAX_ATTEMPTS`
-    times. Seen once: the compact AlexNet (no batch norm) on the censored default set,
-    where the first steps' gradient comes mostly from the empty frames' labels, far
-    above the initial prediction. The first attempt is the recipe as it always was, so
+    times. Seen on the censored default-rig sets: the compact AlexNet (no batch norm),
+    in every attempt, and once the compact VGG (``compact_censored_v2``), where the first
+    steps' gradient comes mostly from the empty frames' labels, far above the initial
+    prediction. The first attempt is the recipe as it always was, so
     members that train normally are unchanged; the attempts are logged in
     ``state.json`` and the manifest. Runs with ``max_steps_per_epoch`` (smoke tests)
     are not checked.
