@@ -1,4 +1,5 @@
-"""contract.NODE_ENDPOINTS is what the nodes really create, and the start-up gate uses it."""
+"""contract.NODE_ENDPOINTS is what the nodes really create, the start-up gate uses it,
+and each node's endpoints are audited from the graph (no per-endpoint event handlers)."""
 
 from __future__ import annotations
 
@@ -73,6 +74,11 @@ def test_every_node_creates_exactly_its_contract_endpoints(
             want = ({t.name for t in ends.publishes}, {t.name for t in ends.subscribes})
             assert _until(lambda: _contract_endpoints(probe, node.get_name()) == want), (
                 node.get_name(), _contract_endpoints(probe, node.get_name()), want)
+            # no endpoint keeps rclpy's per-endpoint event handlers in the executor's
+            # wait set: the node's EndpointAudit covers every one of them
+            ends_all = [*node.publishers, *node.subscriptions]
+            assert [e.topic_name for e in ends_all if e.event_handlers] == []
+            assert node.endpoint_audit.audited == len(ends_all), node.get_name()
     finally:
         for node in nodes:
             if hasattr(node, 'close'):

@@ -31,6 +31,7 @@ from acc_controller.params import PARAM_DOCS, MpcParams
 from acc_controller.profiles import DEFAULT_PROFILE, PROFILE_DOC, profile_params
 from acc_controller.supervisor import Supervisor, SupervisorParams, TickResult
 from acc_msgs_py import contract, convert
+from acc_msgs_py.endpoint_audit import EndpointAudit
 from acc_msgs_py.errors import ContractError
 from acc_msgs_py.node_util import Counter, MatchReporter, declare_dataclass, run_node
 
@@ -148,6 +149,7 @@ class ControllerNode(Node):
         if self.stream.command_rate_hz > 0:
             self.create_timer(1.0 / self.stream.command_rate_hz, self.on_stream)
         self._matches = MatchReporter(self)
+        self.endpoint_audit = EndpointAudit(self, self.diag_pub)
 
     def on_headway(self, msg: Any) -> None:
         """Store a headway estimate (and run a tick that was waiting for it)."""

@@ -24,6 +24,7 @@ from rclpy.node import Node
 
 from acc_msgs_py import contract
 from acc_msgs_py.bag import BagWriter, stamp_from_cdr
+from acc_msgs_py.endpoint_audit import EndpointAudit
 from acc_msgs_py.errors import BagError
 from acc_msgs_py.node_util import Counter, MatchReporter, run_node
 
@@ -76,6 +77,7 @@ class RecorderNode(Node):
         self._flush_timer = self.create_timer(flush, self.writer.flush,
                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._matches = MatchReporter(self)
+        self.endpoint_audit = EndpointAudit(self)
         self.get_logger().info(f'recording to {self.path}')
 
     def _register(self, topic: contract.Topic) -> None:

@@ -19,6 +19,7 @@ from rclpy.clock_type import ClockType
 from rclpy.node import Node
 
 from acc_msgs_py import contract, convert
+from acc_msgs_py.endpoint_audit import EndpointAudit
 from acc_msgs_py.errors import ContractError
 from acc_msgs_py.node_util import (
     Counter,
@@ -121,6 +122,7 @@ class PerceptionNode(Node):
             self.params.idle_report_s, self.on_idle_timer,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._matches = MatchReporter(self)
+        self.endpoint_audit = EndpointAudit(self, self.diag_pub)
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name='perception-worker', daemon=True)
         self._worker.start()

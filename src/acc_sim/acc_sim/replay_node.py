@@ -20,6 +20,7 @@ from rclpy.node import Node
 
 from acc_msgs_py import contract, convert
 from acc_msgs_py.bag import BagReader
+from acc_msgs_py.endpoint_audit import EndpointAudit
 from acc_msgs_py.errors import BagError, ContractError
 from acc_msgs_py.node_util import (
     Counter,
@@ -79,6 +80,7 @@ class ReplayNode(Node):
                                  self.on_headway, contract.HEADWAY.qos.to_rclpy())
         self._reports = MatchReports(self)
         self._matches = MatchReporter(self)
+        self.endpoint_audit = EndpointAudit(self, self.pubs[contract.DIAGNOSTICS.name])
         self.rejections = Counter(self.get_logger())
         self.frames = 0
         self.missed = 0

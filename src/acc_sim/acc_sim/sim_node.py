@@ -27,6 +27,7 @@ from typing import Any, NoReturn
 from rclpy.node import Node
 
 from acc_msgs_py import contract, convert
+from acc_msgs_py.endpoint_audit import EndpointAudit
 from acc_msgs_py.errors import ContractError
 from acc_msgs_py.node_util import Counter, MatchReporter, declare_dataclass, run_node
 from acc_sim import messages
@@ -117,6 +118,7 @@ class SimNode(Node):
                                  self.on_accel_cmd, contract.ACCEL_CMD.qos.to_rclpy())
         self._reports = MatchReports(self)
         self._matches = MatchReporter(self)
+        self.endpoint_audit = EndpointAudit(self, self.pubs[contract.DIAGNOSTICS.name])
         self.missed_estimates = 0
         self.missed_commands = 0
         self.finished = threading.Event()

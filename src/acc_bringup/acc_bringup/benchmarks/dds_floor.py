@@ -14,6 +14,10 @@ message conversions as the graph (:mod:`acc_msgs_py.convert`).
 * ``listen`` (optional) subscribes to the images and drops them, as a third reader
   such as the recorder would.
 
+Like the nodes (:class:`~acc_msgs_py.endpoint_audit.EndpointAudit`), these processes
+drop rclpy's default incompatible-QoS and incompatible-type handlers, which would
+otherwise take part in every wait of the executor.
+
 The figure is the round trip [ms], median and p99, per executor: the graph's
 ``estimate_above_inference_ms`` minus it is what the nodes themselves add.
 """
@@ -65,6 +69,7 @@ def _make_node() -> Any:
         rgb_to_image,
         stamp_to_ns,
     )
+    from acc_msgs_py.endpoint_audit import strip_default_handlers
     from acc_perception.pairing import StereoPairer
 
     class FloorNode(Node):
@@ -106,6 +111,11 @@ def _make_node() -> Any:
                                                           t.qos.to_rclpy()) for t in images]
                 self._worker = threading.Thread(target=self._ping, name='dds_floor_ping',
                                                 daemon=True)
+            # the nodes' executors carry no per-endpoint event handlers (EndpointAudit
+            # looks at the graph instead): neither do these
+            for end in (*self.publishers, *self.subscriptions):
+                strip_default_handlers(end, self)
+            if self._worker is not None:
                 self._worker.start()
 
         def _on_image(self, msg: Any, side: str) -> None:
