@@ -26,18 +26,29 @@ def ros_domain(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
     yield domain
 
 
-@pytest.fixture()
-def rclpy_context(ros_domain: int) -> Iterator[object]:
-    """An initialised rclpy context on the test's own domain, shut down afterwards."""
+def _context(domain: int) -> Iterator[object]:
     import rclpy
     from rclpy.context import Context
 
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=ros_domain)
+    rclpy.init(context=ctx, domain_id=domain)
     try:
         yield ctx
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture()
+def rclpy_context(ros_domain: int) -> Iterator[object]:
+    """An initialised rclpy context on the test's own domain, shut down afterwards."""
+    yield from _context(ros_domain)
+
+
+@pytest.fixture()
+def other_rclpy_context(ros_domain: int) -> Iterator[object]:
+    """A second context on the same domain: another DDS participant, as another process
+    would be (DDS refuses a second type on one topic within one participant)."""
+    yield from _context(ros_domain)
 
 
 @pytest.fixture(scope='session')

@@ -69,7 +69,7 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     assert s['bag']['bag_mb_per_s'] > 0 and s['bag']['raw_file_mb_per_s'] > 0
     assert s['dds']['estimate_above_inference_ms']['count'] > 0
     assert s['dds']['command_above_inference_ms']['count'] > 0
-    assert s['dds']['executor'] == 'single_threaded'
+    assert s['dds']['executor'] == 'single_threaded' and s['dds']['scenario'] == 'short'
     assert s['dds']['events'] == 'skipped with --quick'     # a second graph run
     for executor in ('single_threaded', 'events'):     # the bare-process baseline
         floor = s['dds']['floor'][executor]

@@ -4,11 +4,10 @@ at the graph, which still names every peer that can never exchange messages with
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Any
 
-import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.duration import Duration
@@ -84,18 +83,6 @@ class _Diagnostics:
         self.sent.append(msg)
 
 
-@pytest.fixture()
-def second_context(ros_domain: int) -> Iterator[Context]:
-    """Another participant on the test's domain: DDS refuses a second type on one topic
-    within one participant, so the mismatched peer lives here."""
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=ros_domain)
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
-
-
 def _spin_until(executor: SingleThreadedExecutor, cond: Callable[[], bool],
                 seconds: float = 10.0) -> bool:
     end = time.monotonic() + seconds
@@ -105,9 +92,9 @@ def _spin_until(executor: SingleThreadedExecutor, cond: Callable[[], bool],
 
 
 def test_the_audit_strips_the_default_handlers_and_reports_incompatible_peers(
-        rclpy_context: Context, second_context: Context) -> None:
+        rclpy_context: Context, other_rclpy_context: Context) -> None:
     node = rclpy.create_node('audited', context=rclpy_context)
-    peer = rclpy.create_node('camera', namespace='/drivers', context=second_context)
+    peer = rclpy.create_node('camera', namespace='/drivers', context=other_rclpy_context)
     executor = SingleThreadedExecutor(context=rclpy_context)
     try:
         for topic in ('/a', '/b', '/c'):
@@ -147,9 +134,9 @@ def test_the_audit_strips_the_default_handlers_and_reports_incompatible_peers(
 
 
 def test_a_peer_that_leaves_is_no_longer_reported(
-        rclpy_context: Context, second_context: Context) -> None:
+        rclpy_context: Context, other_rclpy_context: Context) -> None:
     node = rclpy.create_node('audited', context=rclpy_context)
-    peer = rclpy.create_node('camera', context=second_context)
+    peer = rclpy.create_node('camera', context=other_rclpy_context)
     executor = SingleThreadedExecutor(context=rclpy_context)
     try:
         node.create_subscription(Header, '/a', lambda _m: None, RELIABLE)

@@ -8,10 +8,11 @@ generation, bag writing, the DDS graph's overhead and the batch.
 * ``bag``: frames per second and MB/s of :class:`~acc_msgs_py.bag.BagWriter` writing a
   simulated frame's messages (serialised once beforehand), against writing the same
   bytes to a plain file: the baseline in the same run.
-* ``dds``: a lockstep run of the ``short`` scenario over DDS (simulator, perception and
-  controller as separate processes, and the recorder): what the graph adds above
-  inference (:mod:`acc_bringup.latency`); the baseline in the same run is the round
-  trip of the same image pair between bare rclpy processes (:mod:`.dds_floor`).
+* ``dds``: a lockstep run of the ``step`` scenario (``--quick``: ``short``) over DDS
+  (simulator, perception and controller as separate processes, and the recorder): what
+  the graph adds above inference (:mod:`acc_bringup.latency`); the baseline in the same
+  run is the round trip of the same image pair between bare rclpy processes
+  (:mod:`.dds_floor`).
 * ``batch``: wall time of ``acc batch`` for one controller and condition (56 WLTC cases
   of 30 s; ``--quick``: 2).
 """
@@ -107,12 +108,17 @@ def bench_bag(quick: bool) -> dict[str, Any]:
             'raw_file_mb_per_s': mb / raw_s, 'bag_vs_raw': raw_s / bag_s}
 
 
-def _dds_run(executor: str | None) -> dict[str, Any]:
-    """One lockstep DDS run of ``short``: the summary's overhead above inference."""
+DDS_SCENARIO = 'step'
+"""The full bench's DDS run: 600 frames and 120 control ticks, enough for a p99 of each
+(``short``, which ``--quick`` runs, has 40 frames and 7 ticks)."""
+
+
+def _dds_run(executor: str | None, scenario_name: str) -> dict[str, Any]:
+    """One lockstep DDS run of ``scenario_name``: the summary's overhead above inference."""
     from acc_bringup.run import run_dds, write_scenario_file
     from acc_sim.scenario import load_scenario
 
-    scenario = load_scenario('short')
+    scenario = load_scenario(scenario_name)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / 'run'
         scenario_file = write_scenario_file(scenario, out)
@@ -121,7 +127,7 @@ def _dds_run(executor: str | None) -> dict[str, Any]:
                           echo=False, executor=executor)
         wall = time.perf_counter() - t0
     overhead = dict(summary.get('dds_overhead', {}))
-    overhead.update(scenario='short', frames=summary['samples'], wall_s=wall,
+    overhead.update(scenario=scenario_name, frames=summary['samples'], wall_s=wall,
                     processes=['sim_node', 'perception_node', 'controller_node',
                                'recorder_node'])
     return overhead
@@ -136,9 +142,10 @@ def bench_dds(quick: bool) -> dict[str, Any]:
     from acc_bringup.errors import RunError
     from acc_msgs_py.node_util import EXECUTORS
 
-    overhead = _dds_run(None)
+    scenario = 'short' if quick else DDS_SCENARIO
+    overhead = _dds_run(None, scenario)
     overhead.update(executor=EXECUTORS[0],
-                    events='skipped with --quick' if quick else _dds_run('events'))
+                    events='skipped with --quick' if quick else _dds_run('events', scenario))
     frames = 50 if quick else 200
     floor: dict[str, Any] = {}
     for executor in EXECUTORS:
