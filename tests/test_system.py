@@ -20,6 +20,7 @@ import pytest
 
 from acc_msgs_py import contract
 from acc_msgs_py.bag import BagReader, read_messages
+from acc_msgs_py.publish_log import read_publish_log
 from acc_sim.scenario import load_scenario
 
 ACC = [sys.executable, '-m', 'acc_bringup.cli']
@@ -124,6 +125,23 @@ def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None
     assert dds['command_above_inference_ms']['count'] == 7
     assert 0 < dds['estimate_above_inference_ms']['median'] \
         < dds['command_above_inference_ms']['median']
+    # perception and the controller logged when they published each frame's estimate and
+    # command: each publish() called after the frame's publication began and before the
+    # message reached the simulator (the return can come later on a busy host)
+    published = {k: read_publish_log(out / name, 'called') for k, name in (
+        ('estimate', 'published_estimates.jsonl'), ('command', 'published_commands.jsonl'))}
+    starts = {w['stamp_ns']: w['frame_mono_ns'] for w in waits}
+    assert set(published['estimate']) == set(starts)
+    assert set(published['command']) == {w['stamp_ns'] for w in waits if w['command_s']}
+    for w in waits:
+        for what in ('estimate', 'command'):
+            if w[f'{what}_s'] is not None:
+                sent = (published[what][w['stamp_ns']] - w['frame_mono_ns']) / 1e9
+                assert 0 < sent < w[f'{what}_s'], (what, w, sent)
+    assert dds['estimate_published_above_inference_ms']['count'] == frames - 1
+    assert dds['command_published_above_inference_ms']['count'] == 7
+    assert dds['estimate_published_above_inference_ms']['median'] \
+        < dds['estimate_above_inference_ms']['median']
     assert not _domain_procs(dds_run['domain'])
 
 

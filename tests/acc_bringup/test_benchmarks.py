@@ -137,6 +137,25 @@ def test_target_verdicts_and_failed_sections() -> None:
     fake = _fake(True, 9.0)
     fake['sections']['dds']['floor']['single_threaded']['warmup_lost'] = 1
     assert '| single_threaded | 2.75 | 3.00 | 0 (+1 in the warm-up) | 1.25 |' in page(fake)
+    # with the nodes' publication times the verdict is on the command's publication (the
+    # issue's "image -> command publish"), the wait back at the simulator shown beside it
+    dds = fake['sections']['dds']
+    dds['command_published_above_inference_ms'] = {'count': 3, 'median': 1.2, 'p99': 4.5,
+                                                   'max': 4.5}
+    dds['command_above_inference_ms'] = {'count': 3, 'median': 3.0, 'p99': 6.0, 'max': 6.0}
+    rows = {t[0]: t[1:] for t in targets(fake)}
+    measured, verdict = rows['DDS + nodes above inference: <= 2 ms median, <= 5 ms p99 '
+                             '(image -> command)']
+    assert verdict == 'met' and measured.startswith(
+        '1.20 / 4.50 ms (to its publication; back at the simulator 3.00 / 6.00 ms')
+    assert '| single_threaded (default) | image -> command published, above inference | ' \
+        '1.20 | 4.50 | 4.50 |' in page(fake)
+    # and it is the publication that counts, not the better of the two figures
+    dds['command_published_above_inference_ms'] = {'count': 3, 'median': 2.5, 'p99': 4.5,
+                                                   'max': 4.5}
+    dds['command_above_inference_ms'] = {'count': 3, 'median': 1.5, 'p99': 4.0, 'max': 4.0}
+    assert [t[2] for t in targets(fake) if t[0].endswith('(image -> command)')] == \
+        ['**missed**']
 
 
 def test_mpc_page_with_and_without_the_first_tick_split() -> None:

@@ -37,3 +37,29 @@ def test_no_frames_gives_empty_stats() -> None:
     out = pipeline_overhead([], [])
     assert out['estimate_above_inference_ms'] == {'count': 0}
     assert out['frames_joined'] == 0
+
+
+def test_publication_times_are_timed_from_the_frames_publication() -> None:
+    """With the nodes' publication logs: the estimate's and the command's publication,
+    each from the frame's wall-clock start, minus inference; frames missing from a log
+    are left out of that figure only."""
+    t0 = 1_700_000_000_000_000_000
+    stamps = [100_000_000 * k for k in range(1, 5)]
+    waits = [{'stamp_ns': s, 'estimate_s': 0.030, 'command_s': 0.040 if k % 2 else None,
+              'frame_mono_ns': t0 + k * 100_000_000} for k, s in enumerate(stamps)]
+    diags = [{'t': f'{s / 1e9}', 'inference_latency_s': '0.020'} for s in stamps]
+    # estimates published 25, 26, 27 ms after their frame; frame 3's is not logged
+    estimates = {s: t0 + k * 100_000_000 + (25 + k) * 1_000_000
+                 for k, s in enumerate(stamps) if k != 3}
+    commands = {stamps[1]: t0 + 100_000_000 + 36_500_000,     # 36.5 ms after frame 1
+                stamps[2]: t0 + 200_000_000 + 1_000_000}      # frame 2 has no tick: unused
+    out = pipeline_overhead(waits, diags, (estimates, commands))
+    est = out['estimate_published_above_inference_ms']
+    assert est['count'] == 2 and est['median'] == pytest.approx(6.5)   # frames 1, 2: 6, 7
+    cmd = out['command_published_above_inference_ms']
+    assert cmd['count'] == 1 and cmd['median'] == pytest.approx(16.5)
+    # the waits back at the simulator are as before
+    assert out['estimate_above_inference_ms']['median'] == pytest.approx(10.0)
+    # no logs: no publication figures at all
+    assert 'estimate_published_above_inference_ms' not in pipeline_overhead(waits, diags)
+

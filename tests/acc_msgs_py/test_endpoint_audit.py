@@ -13,7 +13,7 @@ from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header, String
 
 from acc_msgs_py.endpoint_audit import EndpointAudit, Incompatibility, check_peer, type_name
@@ -150,3 +150,143 @@ def test_a_peer_that_leaves_is_no_longer_reported(
         executor.shutdown(timeout_sec=0.0)
         peer.destroy_node()
         node.destroy_node()
+
+
+def test_a_liveliness_our_default_does_not_offer_is_reported(
+        rclpy_context: Context, other_rclpy_context: Context) -> None:
+    """Our publisher leaves liveliness to the system default (automatic, as the graph
+    reports it); a subscription asking for manual-by-topic cannot match it. rcl's check
+    on the requested profiles alone only says it cannot tell."""
+    node = rclpy.create_node('audited', context=rclpy_context)
+    peer = rclpy.create_node('strict', context=other_rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    try:
+        node.create_publisher(Header, '/out', RELIABLE)
+        audit = EndpointAudit(node, period_s=0.05)
+        peer.create_subscription(Header, '/out', lambda _m: None, QoSProfile(
+            depth=5, liveliness=LivelinessPolicy.MANUAL_BY_TOPIC))
+        executor.add_node(node)
+        assert _spin_until(executor, lambda: len(audit.incompatible) == 1)
+        assert 'liveliness' in audit.incompatible[0].reason.lower()
+    finally:
+        executor.shutdown(timeout_sec=0.0)
+        peer.destroy_node()
+        node.destroy_node()
+
+
+class _Handler:
+    def __init__(self, name: str) -> None:
+        def callback(_event: Any) -> None:
+            pass
+        callback.__name__ = name
+        self.callback = callback
+        self.destroyed = False
+
+    def destroy(self) -> None:
+        self.destroyed = True
+
+
+class _End:
+    def __init__(self, topic: str) -> None:
+        self.topic_name, self.msg_type, self.qos_profile = topic, Header, RELIABLE
+        self.event_handlers = [_Handler('_default_incompatible_qos_callback'),
+                               _Handler('_default_incompatible_type_callback')]
+
+
+class _Logger:
+    def __init__(self) -> None:
+        self.warnings: list[str] = []
+
+    def warning(self, text: str, **_kw: Any) -> None:
+        self.warnings.append(text)
+
+
+class _FakeNode:
+    """What EndpointAudit uses of a node, with a graph the test sets by hand."""
+
+    def __init__(self, topics: tuple[str, ...]) -> None:
+        self.publishers: list[_End] = []
+        self.subscriptions = [_End(t) for t in topics]
+        self.peers: dict[str, list[Any]] = {t: [] for t in topics}
+        self.reads = 0
+        self.failing: set[str] = set()
+        self.logger = _Logger()
+        self.removed: list[Any] = []
+
+    def remove_waitable(self, w: Any) -> None:
+        self.removed.append(w)
+
+    def create_timer(self, *_a: Any, **_k: Any) -> None:
+        return None
+
+    def count_publishers(self, topic: str) -> int:
+        if topic in self.failing:
+            raise RuntimeError(f'{topic} is gone')
+        return len(self.peers[topic])
+
+    def get_publishers_info_by_topic(self, topic: str) -> list[Any]:
+        self.reads += 1
+        return list(self.peers[topic])
+
+    def get_subscriptions_info_by_topic(self, _topic: str) -> list[Any]:
+        return []       # our own endpoint not in the graph yet: the created profile
+
+    def get_logger(self) -> _Logger:
+        return self.logger
+
+    def get_name(self) -> str:
+        return 'fake'
+
+    def get_namespace(self) -> str:
+        return '/'
+
+
+def _named(name: str, qos: QoSProfile = BEST_EFFORT) -> Any:
+    peer = _peer(qos)
+    peer.node_name, peer.node_namespace = name, '/'
+    return peer
+
+
+def test_a_peer_that_replaced_another_is_found_at_the_next_full_look() -> None:
+    node = _FakeNode(('/a',))
+    audit = EndpointAudit(node, full_look_every=4)
+    assert len(node.removed) == 2 and all(h.destroyed for h in node.removed)
+    node.peers['/a'] = [_named('good', RELIABLE)]
+    audit.check()
+    assert audit.incompatible == []
+    node.peers['/a'] = [_named('bad')]          # same count: the count alone misses it
+    audit.check()
+    audit.check()
+    assert audit.incompatible == [] and audit.looks == 3
+    audit.check()                               # the 4th look reads every endpoint
+    assert [i.peer_node for i in audit.incompatible] == ['/bad']
+    assert len(node.logger.warnings) == 1
+
+
+def test_an_unnamed_peer_waits_for_its_name_then_is_reported_unnamed() -> None:
+    node = _FakeNode(('/a',))
+    audit = EndpointAudit(node, unnamed_grace_s=0.2, full_look_every=1000)
+    node.peers['/a'] = [_named('_NODE_NAME_UNKNOWN_'), _named('cam')]
+    audit.check()
+    assert [i.peer_node for i in audit.incompatible] == ['/cam']    # the unnamed one waits
+    time.sleep(0.25)
+    audit.check()
+    assert sorted(i.peer_node for i in audit.incompatible) == ['/cam', 'an unnamed participant']
+    node.peers['/a'] = [_named('cam')]          # it left: the topic is no longer re-read
+    audit.check()
+    reads = node.reads
+    audit.check()
+    audit.check()
+    assert node.reads == reads and [i.peer_node for i in audit.incompatible] == ['/cam']
+
+
+def test_a_destroyed_or_failing_endpoint_does_not_stop_the_others() -> None:
+    node = _FakeNode(('/a', '/b', '/c'))
+    audit = EndpointAudit(node)
+    node.subscriptions.pop(0)                   # the node destroyed /a
+    node.failing.add('/b')                      # /b's graph query raises
+    node.peers['/c'] = [_named('bad')]
+    audit.check()
+    assert audit.audited == 2 and audit.errors == 1
+    assert [i.topic for i in audit.incompatible] == ['/c']
+

@@ -11,6 +11,7 @@ from typing import Any
 
 import pytest
 import rclpy
+from rclpy.event_handler import EventHandler
 from rclpy.parameter import Parameter
 
 from acc_msgs_py import contract
@@ -78,6 +79,7 @@ def test_every_node_creates_exactly_its_contract_endpoints(
             # wait set: the node's EndpointAudit covers every one of them
             ends_all = [*node.publishers, *node.subscriptions]
             assert [e.topic_name for e in ends_all if e.event_handlers] == []
+            assert not [w for w in node.waitables if isinstance(w, EventHandler)]
             assert node.endpoint_audit.audited == len(ends_all), node.get_name()
     finally:
         for node in nodes:

@@ -35,19 +35,30 @@ def _key(stamp_ns: float) -> int:
 
 
 def pipeline_overhead(waits: list[dict[str, Any]],
-                      perception_diagnostics: list[dict[str, str]]) -> dict[str, Any]:
+                      perception_diagnostics: list[dict[str, str]],
+                      published: tuple[dict[int, int], dict[int, int]] | None = None,
+                      ) -> dict[str, Any]:
     """The distributions [ms] (:func:`acc_bringup.summary.describe`) of: the estimate's
     wait and the command's wait, each minus that frame's inference time, and the
     inference time itself, over the frames
     whose estimate and inference time are both known. The first frame is left out (it
-    may include the graph's first delivery on a new connection)."""
+    may include the graph's first delivery on a new connection).
+
+    With ``published`` (perception's and the controller's publication logs, stamp ->
+    monotonic ns, :func:`acc_msgs_py.publish_log.read_publish_log`) and the frames'
+    ``frame_mono_ns`` (the same clock), also ``estimate_published_above_inference_ms`` and
+    ``command_published_above_inference_ms``: from the frame's publication to the
+    estimate's and the command's, minus inference, without their delivery back to the
+    simulator. The command still waits for the simulated clock, which the simulator
+    publishes once the estimate has reached it (lockstep)."""
     inference: dict[int, float] = {}
     for row in perception_diagnostics:
         try:
             inference[_key(float(row['t']) * 1e9)] = float(row['inference_latency_s'])
         except (KeyError, ValueError):
             continue
-    est, cmd, inf = [], [], []
+    est, cmd, inf, est_pub, cmd_pub = [], [], [], [], []
+    estimates, commands = published if published is not None else ({}, {})
     for w in waits[1:]:
         took = inference.get(_key(float(w['stamp_ns'])))
         if took is None or w.get('estimate_s') is None:
@@ -56,7 +67,18 @@ def pipeline_overhead(waits: list[dict[str, Any]],
         est.append(1e3 * (float(w['estimate_s']) - took))
         if w.get('command_s') is not None:
             cmd.append(1e3 * (float(w['command_s']) - took))
-    return {'estimate_above_inference_ms': describe(est),
-            'command_above_inference_ms': describe(cmd),
-            'inference_ms': describe(inf),
-            'frames_joined': len(est), 'frames_logged': len(waits)}
+        start, stamp = w.get('frame_mono_ns'), int(w['stamp_ns'])
+        if start is None:
+            continue
+        if stamp in estimates:
+            est_pub.append((estimates[stamp] - int(start)) / 1e6 - 1e3 * took)
+        if w.get('command_s') is not None and stamp in commands:
+            cmd_pub.append((commands[stamp] - int(start)) / 1e6 - 1e3 * took)
+    out = {'estimate_above_inference_ms': describe(est),
+           'command_above_inference_ms': describe(cmd),
+           'inference_ms': describe(inf),
+           'frames_joined': len(est), 'frames_logged': len(waits)}
+    if published is not None:
+        out.update(estimate_published_above_inference_ms=describe(est_pub),
+                   command_published_above_inference_ms=describe(cmd_pub))
+    return out

@@ -397,18 +397,25 @@ def plot_run(series: RunSeries, path: Path | str, *, title: str = '',
 
 def report(bag: Path | str, *, out_dir: Path | str | None = None, title: str = '',
            stop_distance_m: float | None = None, time_headway_s: float | None = None,
-           plot: bool = True, latency_log: Path | None = None) -> RunSummary:
+           plot: bool = True, latency_log: Path | None = None,
+           publish_logs: tuple[Path, Path] | None = None) -> RunSummary:
     """Write ``summary.json`` (and ``run.png``) for ``bag`` into ``out_dir``; return the
     summary. With a lockstep run's ``latency_log`` (the simulator's waits), the summary
     gets ``dds_overhead``: what the graph added above inference
-    (:func:`acc_bringup.latency.pipeline_overhead`)."""
+    (:func:`acc_bringup.latency.pipeline_overhead`); with perception's and the
+    controller's ``publish_logs`` (:mod:`acc_msgs_py.publish_log`) too, it also times the
+    estimates' and commands' publication."""
     series = read_series(bag)
     summary = summarize(series, stop_distance_m=stop_distance_m, time_headway_s=time_headway_s)
     if latency_log is not None and latency_log.exists():
         from acc_bringup.latency import pipeline_overhead, read_waits
+        from acc_msgs_py.publish_log import read_publish_log
 
+        published = None if publish_logs is None else (
+            read_publish_log(publish_logs[0]), read_publish_log(publish_logs[1]))
         summary['dds_overhead'] = pipeline_overhead(
-            read_waits(latency_log), series.diagnostics.get(contract.DIAG_PERCEPTION, []))
+            read_waits(latency_log), series.diagnostics.get(contract.DIAG_PERCEPTION, []),
+            published)
     out = Path(out_dir) if out_dir is not None else Path(bag).parent
     out.mkdir(parents=True, exist_ok=True)
     write_summary(out / 'summary.json', summary)
@@ -464,6 +471,11 @@ def human_summary(summary: RunSummary) -> str:
         lines.append(f"DDS and nodes above inference: estimate {e['median']:.2f} ms "
                      f"median / {e['p99']:.2f} ms p99, command {c['median']:.2f} / "
                      f"{c['p99']:.2f} ms ({dds['frames_joined']} frames)")
+    pe = cast(dict[str, Any], dds.get('estimate_published_above_inference_ms', {}))
+    pc = cast(dict[str, Any], dds.get('command_published_above_inference_ms', {}))
+    if pe.get('count') and pc.get('count'):
+        lines.append(f"  to their publication: estimate {pe['median']:.2f} / "
+                     f"{pe['p99']:.2f} ms, command {pc['median']:.2f} / {pc['p99']:.2f} ms")
     return '\n'.join(lines)
 
 

@@ -91,6 +91,9 @@ def _yaml_value(value: Any) -> str:
     return str(yaml.safe_dump(value, default_flow_style=True)).strip().removesuffix("...").strip()
 LATENCY_LOG = 'latency.jsonl'
 """The simulator's per-frame waits in a lockstep run's folder (:mod:`acc_bringup.latency`)."""
+PUBLISH_LOGS = {'perception_node': 'published_estimates.jsonl',
+                'controller_node': 'published_commands.jsonl'}
+"""Each lockstep run's publication logs (:mod:`acc_msgs_py.publish_log`), in its folder."""
 
 
 def write_scenario_file(scenario: Scenario, out: Path) -> Path:
@@ -161,7 +164,8 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
                        'every estimate and command, so a faulted node ends the run at its '
                        'deadline (strict_lockstep)')
     out.mkdir(parents=True, exist_ok=True)
-    (out / LATENCY_LOG).unlink(missing_ok=True)     # never report an earlier run's waits
+    for log in (LATENCY_LOG, *PUBLISH_LOGS.values()):
+        (out / log).unlink(missing_ok=True)         # never report an earlier run's waits
     graph = Graph(out / 'logs')
     try:
         modes = graph_parameters(mode, deadline_s, executor)
@@ -173,6 +177,13 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
                     ['-p', f'output:={(out / "bag").resolve()}',
                      *ros_args(modes['recorder_node']), *remap])
         rig = rig_by_name(scenario.rig)
+
+        def publish_log(name: str) -> list[str]:
+            # lockstep, and not a node started elsewhere (its file would be on its host)
+            if mode != 'lockstep' or name in external:
+                return []
+            return ['-p', f'publish_log:={(out / PUBLISH_LOGS[name]).resolve()}']
+
         nodes = {
             'perception_node': ('acc_perception', [
                 *_params('acc_perception', 'perception.yaml'),
@@ -181,14 +192,15 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
                 *ros_args(modes['perception_node']),
                 *(['-p', f'checkpoint:={resolve_checkpoint(checkpoint).resolve()}']
                   if checkpoint else []),
-                *remap]),
+                *publish_log('perception_node'), *remap]),
             'controller_node': ('acc_controller', [
                 *_params('acc_controller', 'controller.yaml'),
                 '-p', f'profile:={scenario.controller_profile}',
                 *[a for k, v in scenario.controller_overrides().items()
                   for a in ('-p', f'{k}:={v}')],
                 '-p', f'set_speed_mps:={scenario.set_speed_mps}', *ranges,
-                *ros_args(modes['controller_node']), *remap])}
+                *ros_args(modes['controller_node']), *publish_log('controller_node'),
+                *remap])}
         for name, (package, args) in nodes.items():
             if name in external:
                 say(f'[acc run] start {name} yourself (on the other host, with the same '
@@ -272,7 +284,9 @@ def _watch(graph: Graph, name: str, progress: Any = None, poll: Any = None,
 
 def _finish(out: Path, scenario: Scenario, say: Any) -> RunSummary:
     summary = report(out / 'bag', out_dir=out, title=f'{scenario.name}',
-                     latency_log=out / LATENCY_LOG)
+                     latency_log=out / LATENCY_LOG,
+                     publish_logs=(out / PUBLISH_LOGS['perception_node'],
+                                   out / PUBLISH_LOGS['controller_node']))
     say(human_summary(summary))
     say(f'[acc run] wrote {out}/bag, {out}/summary.json, {out}/run.png, {out}/scenario.yaml')
     return summary
@@ -286,7 +300,8 @@ def run_in_process_cli(scenario: Scenario, out: Path, *, checkpoint: str | None,
     from acc_perception.inference import HeadwayEstimator, InferenceOptions
 
     out.mkdir(parents=True, exist_ok=True)
-    (out / LATENCY_LOG).unlink(missing_ok=True)     # no DDS: no waits to report
+    for log in (LATENCY_LOG, *PUBLISH_LOGS.values()):
+        (out / log).unlink(missing_ok=True)         # no DDS: no waits to report
     say = print if echo else (lambda *_a, **_k: None)
     estimator = HeadwayEstimator(checkpoint, InferenceOptions(threads=threads))
 

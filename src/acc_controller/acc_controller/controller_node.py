@@ -34,6 +34,7 @@ from acc_msgs_py import contract, convert
 from acc_msgs_py.endpoint_audit import EndpointAudit
 from acc_msgs_py.errors import ContractError
 from acc_msgs_py.node_util import Counter, MatchReporter, declare_dataclass, run_node
+from acc_msgs_py.publish_log import PublishLog
 
 SUPERVISOR_DOCS = {
     'control_period_s': 'time between MPC solves [s] (paper: 0.5)',
@@ -114,6 +115,12 @@ class ControllerNode(Node):
                             'with the tick\'s stamp yet, wait up to this long (wall) for '
                             'them before solving (0 = never wait, for real vehicles)')).value)
         self.gate = TickGate(self.await_s)
+        self.publish_log = PublishLog(str(self.declare_parameter(
+            'publish_log', '', ParameterDescriptor(
+                description='latency measurement: write each command\'s stamp and the '
+                            'times just before and just after its publish() [ns, monotonic '
+                            'clock] to this file ("" = off; acc run sets it in lockstep)')
+        ).value), 'command')
         self.supervisor = Supervisor(mpc_params, sup_params, filter_params)
         self.get_logger().info(f'controller profile {self.profile}: planner '
                                f'{mpc_params.planner}, slack {mpc_params.slack}, prediction '
@@ -225,8 +232,14 @@ class ControllerNode(Node):
 
     def _send(self, stamp_ns: int, accel_mps2: float, target_speed_mps: float) -> None:
         accel, speed = command_messages(stamp_ns, accel_mps2, target_speed_mps)
+        called = self.publish_log.clock()
         self.cmd_pub.publish(accel)
+        self.publish_log.note(stamp_ns, called)
         self.speed_pub.publish(speed)
+
+    def close(self) -> None:
+        """Close the publication log (``run_node`` calls it before the node goes)."""
+        self.publish_log.close()
 
     def on_stream(self) -> None:
         """Republish the latest plan between solves (or the fallback once it is too old)."""

@@ -38,6 +38,7 @@ controller_node:
     command_rate_hz: 20.0       # plan held between solves (acc run's lockstep sets 0: tick only)
     plan_timeout_s: 1.0         # never republish a plan older than this: fallback braking
     odom_qos: sensor_data       # best effort matches any odometry publisher
+    publish_log: ""             # latency measurement: commands' publication times (acc run sets it in lockstep)
     # lead-state filter (prediction: filter, the safe profile)
     lead_accel_std_mps2: 1.0    # lead acceleration std: process noise of filter and horizon
     initial_rel_speed_std_mps: 10.0

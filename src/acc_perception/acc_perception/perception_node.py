@@ -28,6 +28,7 @@ from acc_msgs_py.node_util import (
     diagnostic_status,
     run_node,
 )
+from acc_msgs_py.publish_log import PublishLog
 from acc_perception.diagnostics import PairStats, estimate_messages
 from acc_perception.errors import PerceptionError
 from acc_perception.inference import HeadwayEstimator, InferenceOptions, PairEstimate
@@ -49,6 +50,7 @@ class PerceptionParams:
     warmup_image_width: int = 0
     image_qos: str = 'sensor_data'
     idle_report_s: float = 1.0
+    publish_log: str = ''
 
     def __post_init__(self) -> None:
         """Validate."""
@@ -76,7 +78,11 @@ DOCS = {'checkpoint': checkpoint_help(f'"" = {DEFAULT_CHECKPOINT_NAME}'),
         'image_qos': 'image subscriptions: sensor_data (best effort, matches any camera '
                      'driver) or reliable (lossless lockstep simulation and replay)',
         'idle_report_s': 'wall time without a processed pair, while images arrive, after '
-                         'which a status with the drop counts is published anyway [s]'}
+                         'which a status with the drop counts is published anyway [s]',
+        'publish_log': 'latency measurement: write each estimate\'s stamp and the times '
+                       'just before and just after its publish() [ns, monotonic clock] '
+                       'to this file '
+                       '("" = off; acc run sets it in lockstep)'}
 
 
 class PerceptionNode(Node):
@@ -98,6 +104,7 @@ class PerceptionNode(Node):
             took = self.estimator.warm_up(height, width)
             self.get_logger().info(f'model prepared for {width}x{height} images in {took:.1f} s')
         self.pairer: StereoPairer[Any] = StereoPairer(self.params.pair_buffer)
+        self.publish_log = PublishLog(self.params.publish_log, 'estimate')
         self.rejections = Counter(self.get_logger())
         self.stats = PairStats(self.estimator.range, str(self.estimator.path))
         self.last_latency_s = float('nan')
@@ -122,7 +129,8 @@ class PerceptionNode(Node):
             self.params.idle_report_s, self.on_idle_timer,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._matches = MatchReporter(self)
-        self.endpoint_audit = EndpointAudit(self, self.diag_pub)
+        self.endpoint_audit = EndpointAudit(self, self.diag_pub,
+                                            stamp_ns=lambda: self._newest_image_ns)
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name='perception-worker', daemon=True)
         self._worker.start()
@@ -190,7 +198,9 @@ class PerceptionNode(Node):
 
     def _publish(self, stamp_ns: int, est: PairEstimate) -> None:
         headway, members = estimate_messages(stamp_ns, est, self.estimator.names)
+        called = self.publish_log.clock()
         self.headway_pub.publish(headway)
+        self.publish_log.note(stamp_ns, called)
         self.members_pub.publish(members)
         self.last_latency_s = est.latency_s
         self.stats.add(est)
@@ -204,6 +214,7 @@ class PerceptionNode(Node):
         self._stop.set()
         self.pairer.wake()
         self._worker.join(timeout=5.0)
+        self.publish_log.close()
 
 
 def main(args: list[str] | None = None) -> NoReturn:

@@ -10,3 +10,4 @@ perception_node:
     warmup_image_width: 0    # and this wide (0 = square; acc run sets the scenario rig's size)
     image_qos: sensor_data   # best effort: matches any camera driver (acc run's lockstep sets reliable)
     idle_report_s: 1.0       # no pair processed this long while images arrive: WARN with the drop counts
+    publish_log: ""          # latency measurement: estimates' publication times (acc run sets it in lockstep)

@@ -80,7 +80,10 @@ class ReplayNode(Node):
                                  self.on_headway, contract.HEADWAY.qos.to_rclpy())
         self._reports = MatchReports(self)
         self._matches = MatchReporter(self)
-        self.endpoint_audit = EndpointAudit(self, self.pubs[contract.DIAGNOSTICS.name])
+        self.replayed_ns = 0
+        """The newest frame stamp replayed: the stamp of the endpoint audit's status."""
+        self.endpoint_audit = EndpointAudit(self, self.pubs[contract.DIAGNOSTICS.name],
+                                            stamp_ns=lambda: self.replayed_ns)
         self.rejections = Counter(self.get_logger())
         self.frames = 0
         self.missed = 0
@@ -148,6 +151,7 @@ class _ReplayHooks:
         n.frames += frame.complete
 
     def clock(self, stamp_ns: int) -> None:
+        self.node.replayed_ns = stamp_ns
         if not self.source.done and self.source.frame().complete:
             self.node.pubs[contract.CLOCK.name].publish(messages.clock(stamp_ns))
 

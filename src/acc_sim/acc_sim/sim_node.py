@@ -118,7 +118,8 @@ class SimNode(Node):
                                  self.on_accel_cmd, contract.ACCEL_CMD.qos.to_rclpy())
         self._reports = MatchReports(self)
         self._matches = MatchReporter(self)
-        self.endpoint_audit = EndpointAudit(self, self.pubs[contract.DIAGNOSTICS.name])
+        self.endpoint_audit = EndpointAudit(self, self.pubs[contract.DIAGNOSTICS.name],
+                                            stamp_ns=lambda: self.core.stamp_ns)
         self.missed_estimates = 0
         self.missed_commands = 0
         self.finished = threading.Event()
@@ -225,9 +226,11 @@ class _NodeHooks:
         self._timing = bool(node.params.latency_log)
         self._waits: list[dict[str, float | int | None]] = []
         self._t_frame = 0.0
+        self._t_frame_mono_ns = 0
 
     def frame(self, frame: Frame) -> None:
         self._t_frame = time.perf_counter()
+        self._t_frame_mono_ns = time.monotonic_ns()   # the clock of the publication logs
         for topic, msg in messages.frame_messages(frame, self.rig):
             self.node._publish(topic, msg)
 
@@ -239,7 +242,8 @@ class _NodeHooks:
         if n._estimates.wait(frame.stamp_ns, n.params.deadline_s, n._stop) is not None:
             if self._timing:
                 self._waits.append({'stamp_ns': frame.stamp_ns, 'command_s': None,
-                                    'estimate_s': time.perf_counter() - self._t_frame})
+                                    'estimate_s': time.perf_counter() - self._t_frame,
+                                    'frame_mono_ns': self._t_frame_mono_ns})
             return True
         n.missed_estimates += 1
         self._warn('estimate', frame.stamp_ns)

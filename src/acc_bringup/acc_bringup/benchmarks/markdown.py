@@ -161,12 +161,19 @@ def _dds_rows(r: dict[str, Any], executor: str) -> list[str]:
     if not est.get('count'):
         return [f'| {executor} | no frames joined: see the JSON | | |']
     nan = float('nan')
-    return [f'| {executor} | image -> estimate, above inference | {est["median"]:.2f} | '
-            f'{est["p99"]:.2f} | {est["max"]:.2f} |',
-            f'| {executor} | image -> command, above inference | {cmd.get("median", nan):.2f} | '
-            f'{cmd.get("p99", nan):.2f} | {cmd.get("max", nan):.2f} |',
-            f'| {executor} | inference (perception\'s own figure) | {inf["median"]:.2f} | '
-            f'{inf["p99"]:.2f} | {inf["max"]:.2f} |']
+
+    def row(label: str, d: dict[str, Any]) -> str:
+        return (f'| {executor} | {label} | {d.get("median", nan):.2f} | '
+                f'{d.get("p99", nan):.2f} | {d.get("max", nan):.2f} |')
+
+    published = [row(f'image -> {what} published, above inference', r[key])
+                 for what, key in (('estimate', 'estimate_published_above_inference_ms'),
+                                   ('command', 'command_published_above_inference_ms'))
+                 if r.get(key, {}).get('count')]
+    return [*published,
+            row('image -> estimate back at the simulator, above inference', est),
+            row('image -> command back at the simulator, above inference', cmd),
+            row('inference (perception\'s own figure)', inf)]
 
 
 def _dds_runs(r: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
@@ -185,9 +192,15 @@ def _dds(r: dict[str, Any]) -> list[str]:
     return [f'Lockstep runs of `{r["scenario"]}` over DDS, {", ".join(r["processes"])} as '
             f'separate processes, one run per executor measured (the nodes\' `executor` '
             'parameter; `acc run --executor`; `--quick` runs the default only), '
-            'one after the other. Wall time from the simulator '
-            'starting to publish a frame to its estimate (and, on control ticks, its command) '
-            'arriving back, minus that frame\'s inference time.', '',
+            'one after the other. Wall time from the simulator starting to publish a '
+            'frame to perception publishing its estimate and, on control ticks, the '
+            'controller publishing its command (the nodes\' `publish_log`, one clock for '
+            'the host), and to each arriving back at the simulator; each minus that '
+            'frame\'s inference time. In lockstep the command also waits for the '
+            'simulated clock, which the simulator publishes once the estimate has reached '
+            'it, so the command\'s figure holds one more hop than the path the target '
+            'names; the recorder is a process beyond the three the target names, as in '
+            'every run. The target is checked on the publication times.', '',
             '| executor | | median [ms] | p99 [ms] | max [ms] |', '|---|---|---|---|---|',
             *[row for i, (name, run) in enumerate(runs)
               for row in _dds_rows(run, name + (' (default)' if i == 0 else ''))], '',
@@ -263,15 +276,20 @@ def targets(results: dict[str, Any]) -> list[tuple[str, str, str]]:
     graph = s.get('dds', {})
     for i, (executor, run) in enumerate(_dds_runs(graph)):
         label = '' if i == 0 else f', {executor} executor'
-        dds = run.get('command_above_inference_ms', {})
+        back = run.get('command_above_inference_ms', {})
+        published = run.get('command_published_above_inference_ms', {})
+        dds = published if published.get('count') else back
         if dds.get('count'):
             ok = dds['median'] <= 2.0 and dds['p99'] <= 5.0
             trip = graph.get('floor', {}).get(executor, {}).get('round_trip_ms', {})
-            floor = (f' (bare rclpy processes, image -> reply: {trip["median"]:.2f} ms '
-                     'median round trip)' if trip.get('count') else '')
+            floor = (f'; bare rclpy processes, image -> reply: {trip["median"]:.2f} ms '
+                     'median round trip' if trip.get('count') else '')
+            where = ('to its publication; back at the simulator '
+                     f'{back["median"]:.2f} / {back["p99"]:.2f} ms'
+                     if dds is published and back.get('count') else 'back at the simulator')
             rows.append((f'DDS + nodes above inference: <= 2 ms median, <= 5 ms p99 '
                          f'(image -> command{label})',
-                         f'{dds["median"]:.2f} / {dds["p99"]:.2f} ms{floor}',
+                         f'{dds["median"]:.2f} / {dds["p99"]:.2f} ms ({where}{floor})',
                          'met' if ok else '**missed**'))
     mpc = s.get('mpc', {})
     tick = mpc.get('tick_safe_with_update', mpc.get('tick_safe', {}))
