@@ -6,6 +6,7 @@ messages into its bag, so both modes produce the same recording.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 from acc_msgs_py import contract, convert
@@ -81,26 +82,23 @@ def set_speed(speed_mps: float) -> Any:
 
 
 def frame_messages(frame: Frame, rig: StereoRig, *, images: bool = True
-                   ) -> list[tuple[contract.Topic, Any]]:
+                   ) -> Iterator[tuple[contract.Topic, Any]]:
     """Every message the simulator sends for a frame, in publishing order: the images
-    first, since perception's estimate is what a lockstep frame waits for (each
-    publish takes a few hundred microseconds), then odometry, the truth and the
-    camera infos."""
+    first, since perception's estimate is what a lockstep frame waits for, then odometry,
+    the truth and the camera infos. Each message is built only when the one before has
+    been taken, so a node that publishes as it iterates sends the images before it has
+    spent anything on the other five (about as long again as converting both images)."""
     s = frame.stamp_ns
-    out: list[tuple[contract.Topic, Any]] = []
     if images:
-        out += [(contract.LEFT_IMAGE, convert.rgb_to_image(
-                    frame.left, stamp_ns=s, frame_id=contract.FRAME_LEFT_CAMERA)),
-                (contract.RIGHT_IMAGE, convert.rgb_to_image(
-                    frame.right, stamp_ns=s, frame_id=contract.FRAME_RIGHT_CAMERA))]
-    out += [
-        (contract.EGO_ODOM, odometry(frame.ego, s, contract.FRAME_EGO)),
-        (contract.GT_LEAD_ODOM, odometry(frame.lead, s, contract.FRAME_LEAD)),
-        (contract.GT_HEADWAY, headway_range(frame.headway_m, s)),
-        (contract.LEFT_INFO, camera_info(rig, Side.LEFT, s)),
-        (contract.RIGHT_INFO, camera_info(rig, Side.RIGHT, s)),
-    ]
-    return out
+        yield contract.LEFT_IMAGE, convert.rgb_to_image(
+            frame.left, stamp_ns=s, frame_id=contract.FRAME_LEFT_CAMERA)
+        yield contract.RIGHT_IMAGE, convert.rgb_to_image(
+            frame.right, stamp_ns=s, frame_id=contract.FRAME_RIGHT_CAMERA)
+    yield contract.EGO_ODOM, odometry(frame.ego, s, contract.FRAME_EGO)
+    yield contract.GT_LEAD_ODOM, odometry(frame.lead, s, contract.FRAME_LEAD)
+    yield contract.GT_HEADWAY, headway_range(frame.headway_m, s)
+    yield contract.LEFT_INFO, camera_info(rig, Side.LEFT, s)
+    yield contract.RIGHT_INFO, camera_info(rig, Side.RIGHT, s)
 
 
 def sim_diagnostics(core: SimCore, stamp_ns: int, message: str, *, missed_estimates: int,
