@@ -128,7 +128,7 @@ def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None
     # perception and the controller logged when they published each frame's estimate and
     # command: each publish() called after the frame's publication began and before the
     # message reached the simulator (the return can come later on a busy host)
-    published = {k: read_publish_log(out / name, 'called') for k, name in (
+    published = {k: read_publish_log(out / name, k, 'called') for k, name in (
         ('estimate', 'published_estimates.jsonl'), ('command', 'published_commands.jsonl'))}
     starts = {w['stamp_ns']: w['frame_mono_ns'] for w in waits}
     assert set(published['estimate']) == set(starts)

@@ -156,6 +156,11 @@ def test_target_verdicts_and_failed_sections() -> None:
     dds['command_above_inference_ms'] = {'count': 3, 'median': 1.5, 'p99': 4.0, 'max': 4.0}
     assert [t[2] for t in targets(fake) if t[0].endswith('(image -> command)')] == \
         ['**missed**']
+    # a publication figure without the one back at the simulator is still labelled as one
+    dds['command_above_inference_ms'] = {'count': 0}
+    assert [t[1] for t in targets(fake) if t[0].endswith('(image -> command)')] == \
+        ['2.50 / 4.50 ms (to its publication; bare rclpy processes, image -> reply: '
+         '2.75 ms median round trip)']
 
 
 def test_mpc_page_with_and_without_the_first_tick_split() -> None:

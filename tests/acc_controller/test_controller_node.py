@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import statistics
 import time
 from typing import Any
 
@@ -99,9 +100,14 @@ def test_solves_with_fresh_inputs_and_rejects_bad_ones(rclpy_context: Any, profi
         statuses = [_status(d) for d in h.diags]
         assert 'solved' in statuses
         assert h.node.rejections.counts.get('headway', 0) == 1
-        solved = [c for c, s in zip(h.cmds, statuses, strict=True) if s == 'solved']
+        # a command and its tick's diagnostics share the tick's stamp (at the end of the
+        # spin one may have arrived without the other)
+        tick_status = {convert.stamp_to_ns(d.header.stamp): _status(d) for d in h.diags}
+        solved = [c for c in h.cmds
+                  if tick_status.get(convert.stamp_to_ns(c.header.stamp)) == 'solved']
         assert solved and all(c.accel.linear.x > 0 for c in solved)   # far lead, v < v_s
         values = [{kv.key: kv.value for kv in d.status[0].values} for d in h.diags]
+        rel_speeds = []
         assert {v['prediction'] for v in values} == {'paper' if profile == 'paper' else 'filter'}
         assert {v['controller_core'] for v in values} == {NATIVE.core}   # which core ran
         for v in values:
@@ -113,11 +119,23 @@ def test_solves_with_fresh_inputs_and_rejects_bad_ones(rclpy_context: Any, profi
                 expected = -float(v['accel_prev_kinematic_mps2']) * float(v['estimate_gap_s']) / 2
                 assert abs(float(v['rel_speed_mps']) - expected) < 1e-4
             else:
-                # the filter sees a constant gap at constant ego speed: relative speed
-                # near 0, reported with its uncertainty, and the MPC starts from it
-                assert abs(float(v['lead_rel_speed_mps'])) < 0.5
-                assert float(v['rel_speed_mps']) == float(v['lead_rel_speed_mps'])
+                # the filter reports its relative speed with its uncertainty, and the MPC
+                # starts from it
+                rel_speeds.append(float(v['lead_rel_speed_mps']))
+                assert float(v['rel_speed_mps']) == rel_speeds[-1]
                 assert 0 < float(v['lead_gap_std_m']) and float(v['lead_rel_speed_std_mps']) > 0
+        if profile != 'paper':
+            # it sees a constant gap at constant ego speed: relative speed near 0. Where
+            # no odometry covers an estimate's stamp yet (a loaded machine delivered one
+            # before its odometry) the filter takes the ego's acceleration from the
+            # commands it sent, which this fake ego ignores: a loaded run shows one such
+            # tick, reading a slower lead after +2 m/s^2 commands, a faster one after
+            # braking fallbacks, by at most the commands times the time since the history
+            # (the test spins 1 s)
+            assert statistics.median(abs(r) for r in rel_speeds) < 0.1, rel_speeds
+            bound = 1.5 * max(abs(c.accel.linear.x) for c in h.cmds)
+            off = [r for r in rel_speeds if abs(r) >= 0.5]
+            assert len(off) <= 1 and all(abs(r) < bound for r in off), (rel_speeds, bound)
     finally:
         h.close()
 

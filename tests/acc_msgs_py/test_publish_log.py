@@ -15,55 +15,59 @@ def test_lines_round_trip_with_the_monotonic_clock(tmp_path: Path) -> None:
     path = tmp_path / 'estimates.jsonl'
     log = PublishLog(str(path), 'estimate')
     before = time.monotonic_ns()
-    for stamp in (100, 200, 200):          # a stamp published twice keeps its first time
-        log.note(stamp, log.clock())
+    for stamp in (100, 200):
+        called = log.clock()
+        log.note(stamp, called, log.clock())
     after = time.monotonic_ns()
+    log.note(200, 1, 2)                    # a stamp published twice keeps its first times
     log.close()
     log.close()                            # idempotent
-    log.note(300, 0)                       # after close: nothing
-    called, returned = (read_publish_log(path, f) for f in ('called', 'returned'))
-    assert read_publish_log(path) == returned
+    log.note(300, 0, 0)                    # after close: nothing
+    called, returned = (read_publish_log(path, 'estimate', f) for f in ('called', 'returned'))
+    assert read_publish_log(path, 'estimate') == returned
     assert sorted(returned) == sorted(called) == [100, 200]
     assert log.lines == 3 and log.errors == 0
     assert all(before <= called[k] <= returned[k] <= after for k in called)
     assert returned[100] <= called[200]
-    assert '"estimate_called_ns"' in path.read_text()
+    assert read_publish_log(path, 'command') == {}     # another kind's log joins nothing
     with pytest.raises(ValueError, match='field'):
-        read_publish_log(path, 'published')
+        read_publish_log(path, 'estimate', 'published')
 
 
 def test_off_by_default_and_a_bad_path_is_a_named_error(tmp_path: Path) -> None:
     off = PublishLog('', 'command')
-    off.note(1, off.clock())
+    off.note(1, off.clock(), off.clock())
     assert not off.enabled and off.lines == 0 and off.clock() == 0
     with pytest.raises(PublishLogError, match='publish_log'):
         PublishLog(str(tmp_path / 'missing' / 'x.jsonl'), 'command')
 
 
-def test_a_failing_disk_ends_the_log_without_raising() -> None:
-    log = PublishLog('/dev/full', 'command')
+def test_a_failing_disk_ends_the_log_with_one_warning() -> None:
+    warnings: list[str] = []
+    log = PublishLog('/dev/full', 'command', warnings.append)
     for stamp in range(20_000):            # more than the write buffer
-        log.note(stamp, 0)
+        log.note(stamp, 0, 0)
     log.close()
     assert log.errors >= 1 and not log.enabled
+    assert len(warnings) == 1 and "'/dev/full'" in warnings[0] and 'fewer frames' in warnings[0]
 
 
 def test_notes_from_two_threads_are_whole_lines(tmp_path: Path) -> None:
     path = tmp_path / 'x.jsonl'
     log = PublishLog(str(path), 'estimate')
-    threads = [threading.Thread(target=lambda k=k: [log.note(k * 10_000 + i, 0)
+    threads = [threading.Thread(target=lambda k=k: [log.note(k * 10_000 + i, 0, 0)
                                                     for i in range(2000)]) for k in range(2)]
     for t in threads:
         t.start()
     for t in threads:
         t.join()
     log.close()
-    assert len(read_publish_log(path)) == 4000
+    assert len(read_publish_log(path, 'estimate')) == 4000
 
 
 def test_a_torn_or_foreign_line_is_skipped(tmp_path: Path) -> None:
     path = tmp_path / 'x.jsonl'
     path.write_text('{"stamp_ns": 5, "command_called_ns": 8, "command_returned_ns": 9}\n'
                     '{"stamp_ns": 6}\nnot json\n{"stamp_ns": 7, "command_retu')
-    assert read_publish_log(path) == {5: 9}
-    assert read_publish_log(tmp_path / 'absent.jsonl') == {}
+    assert read_publish_log(path, 'command') == {5: 9}
+    assert read_publish_log(tmp_path / 'absent.jsonl', 'command') == {}

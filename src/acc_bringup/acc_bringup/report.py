@@ -412,7 +412,8 @@ def report(bag: Path | str, *, out_dir: Path | str | None = None, title: str = '
         from acc_msgs_py.publish_log import read_publish_log
 
         published = None if publish_logs is None else (
-            read_publish_log(publish_logs[0]), read_publish_log(publish_logs[1]))
+            read_publish_log(publish_logs[0], 'estimate'),
+            read_publish_log(publish_logs[1], 'command'))
         summary['dds_overhead'] = pipeline_overhead(
             read_waits(latency_log), series.diagnostics.get(contract.DIAG_PERCEPTION, []),
             published)

@@ -120,7 +120,7 @@ class ControllerNode(Node):
                 description='latency measurement: write each command\'s stamp and the '
                             'times just before and just after its publish() [ns, monotonic '
                             'clock] to this file ("" = off; acc run sets it in lockstep)')
-        ).value), 'command')
+        ).value), 'command', self.get_logger().warning)
         self.supervisor = Supervisor(mpc_params, sup_params, filter_params)
         self.get_logger().info(f'controller profile {self.profile}: planner '
                                f'{mpc_params.planner}, slack {mpc_params.slack}, prediction '
@@ -234,8 +234,9 @@ class ControllerNode(Node):
         accel, speed = command_messages(stamp_ns, accel_mps2, target_speed_mps)
         called = self.publish_log.clock()
         self.cmd_pub.publish(accel)
-        self.publish_log.note(stamp_ns, called)
+        returned = self.publish_log.clock()
         self.speed_pub.publish(speed)
+        self.publish_log.note(stamp_ns, called, returned)
 
     def close(self) -> None:
         """Close the publication log (``run_node`` calls it before the node goes)."""

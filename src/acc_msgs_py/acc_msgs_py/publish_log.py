@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
@@ -40,17 +41,21 @@ class PublishLog:
 
     The file is truncated at start: one run per file. It is line-buffered, so a node that
     is killed loses at most the line being written. A write that fails (a full disk) is
-    counted in :attr:`errors` and ends the log; it never reaches the node's publishing.
-    Thread-safe: perception notes from its worker thread.
+    counted in :attr:`errors`, ends the log and is reported once through ``warn`` (the
+    node's logger), so the run's figures are known to cover fewer frames; it never reaches
+    the node's publishing. Thread-safe: perception notes from its worker thread.
     """
 
-    def __init__(self, path: str, kind: str) -> None:
+    def __init__(self, path: str, kind: str,
+                 warn: Callable[[str], Any] | None = None) -> None:
         """Open ``path`` for this run.
 
         Raises:
             PublishLogError: when it cannot be opened.
         """
         self.kind = kind
+        self.path = path
+        self._warn = warn
         self.errors = 0
         self.lines = 0
         self._lock = threading.Lock()
@@ -67,27 +72,33 @@ class PublishLog:
         return self._file is not None
 
     def clock(self) -> int:
-        """The time to pass to :meth:`note`, read just before ``publish()`` [ns] (0 when
-        the log is off: no clock read on a vehicle)."""
+        """The time [ns] to read just before and just after ``publish()`` and pass to
+        :meth:`note` (0 when the log is off: no clock read on a vehicle)."""
         return time.monotonic_ns() if self._file is not None else 0
 
-    def note(self, stamp_ns: int, called_ns: int) -> None:
-        """Record that the message stamped ``stamp_ns``, whose ``publish()`` was called at
-        ``called_ns`` (:meth:`clock`), has just returned."""
+    def note(self, stamp_ns: int, called_ns: int, returned_ns: int) -> None:
+        """Record that ``publish()`` of the message stamped ``stamp_ns`` was called at
+        ``called_ns`` and returned at ``returned_ns`` (both :meth:`clock`). A node calls it
+        once its other messages for the frame are out, so the write delays none of them."""
         if self._file is None:
             return
-        returned = time.monotonic_ns()
         line = json.dumps({'stamp_ns': int(stamp_ns), f'{self.kind}_called_ns': int(called_ns),
-                           f'{self.kind}_returned_ns': returned}) + '\n'
+                           f'{self.kind}_returned_ns': int(returned_ns)}) + '\n'
+        failed = ''
         with self._lock:
             if self._file is None:
                 return
             try:
                 self._file.write(line)
                 self.lines += 1
-            except OSError:
+            except OSError as exc:
                 self.errors += 1
                 self._close_locked()
+                failed = f'{type(exc).__name__}: {exc}'
+        if failed and self._warn is not None:
+            self._warn(f'publish_log {self.path!r}: writing failed ({failed}); the log ends '
+                       f'after {self.lines} lines, so this run\'s publication figures cover '
+                       'fewer frames')
 
     def close(self) -> None:
         """Flush and close (idempotent)."""
@@ -103,8 +114,10 @@ class PublishLog:
             self._file = None
 
 
-def read_publish_log(path: Path | str, field: str = 'returned') -> dict[int, int]:
-    """``stamp_ns -> time [ns]`` from one log, ``field`` one of :data:`FIELDS` (the first
+def read_publish_log(path: Path | str, kind: str, field: str = 'returned'
+                     ) -> dict[int, int]:
+    """``stamp_ns -> time [ns]`` from one log of ``kind`` (as :class:`PublishLog` was
+    given; lines of another kind are skipped), ``field`` one of :data:`FIELDS` (the first
     publication of each stamp; a missing file reads as empty; a torn last line, from a
     node that was killed, is skipped).
 
@@ -113,7 +126,7 @@ def read_publish_log(path: Path | str, field: str = 'returned') -> dict[int, int
     """
     if field not in FIELDS:
         raise ValueError(f'publish log field {field!r}: expected one of {FIELDS}')
-    suffix = f'_{field}_ns'
+    key = f'{kind}_{field}_ns'
     out: dict[int, int] = {}
     p = Path(path)
     if not p.exists():
@@ -122,8 +135,8 @@ def read_publish_log(path: Path | str, field: str = 'returned') -> dict[int, int
         try:
             row: dict[str, Any] = json.loads(line)
             stamp = int(row['stamp_ns'])
-            value = next(int(v) for k, v in row.items() if k.endswith(suffix))
-        except (ValueError, KeyError, StopIteration, TypeError):
+            value = int(row[key])
+        except (ValueError, KeyError, TypeError):
             continue
         out.setdefault(stamp, value)
     return out

@@ -104,7 +104,8 @@ class PerceptionNode(Node):
             took = self.estimator.warm_up(height, width)
             self.get_logger().info(f'model prepared for {width}x{height} images in {took:.1f} s')
         self.pairer: StereoPairer[Any] = StereoPairer(self.params.pair_buffer)
-        self.publish_log = PublishLog(self.params.publish_log, 'estimate')
+        self.publish_log = PublishLog(self.params.publish_log, 'estimate',
+                                      self.get_logger().warning)
         self.rejections = Counter(self.get_logger())
         self.stats = PairStats(self.estimator.range, str(self.estimator.path))
         self.last_latency_s = float('nan')
@@ -200,7 +201,7 @@ class PerceptionNode(Node):
         headway, members = estimate_messages(stamp_ns, est, self.estimator.names)
         called = self.publish_log.clock()
         self.headway_pub.publish(headway)
-        self.publish_log.note(stamp_ns, called)
+        returned = self.publish_log.clock()
         self.members_pub.publish(members)
         self.last_latency_s = est.latency_s
         self.stats.add(est)
@@ -208,6 +209,7 @@ class PerceptionNode(Node):
         self.diag_pub.publish(self.stats.diagnostics(
             stamp_ns, est, skipped=self.pairer.skipped, unpaired=self.pairer.unpaired,
             rejected=self.rejections.total, stale=self.pairer.stale))
+        self.publish_log.note(stamp_ns, called, returned)
 
     def close(self) -> None:
         """Stop the worker thread."""

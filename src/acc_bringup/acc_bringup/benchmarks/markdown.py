@@ -284,9 +284,11 @@ def targets(results: dict[str, Any]) -> list[tuple[str, str, str]]:
             trip = graph.get('floor', {}).get(executor, {}).get('round_trip_ms', {})
             floor = (f'; bare rclpy processes, image -> reply: {trip["median"]:.2f} ms '
                      'median round trip' if trip.get('count') else '')
-            where = ('to its publication; back at the simulator '
-                     f'{back["median"]:.2f} / {back["p99"]:.2f} ms'
-                     if dds is published and back.get('count') else 'back at the simulator')
+            where = 'back at the simulator'
+            if dds is published:
+                where = 'to its publication' + (
+                    f'; back at the simulator {back["median"]:.2f} / {back["p99"]:.2f} ms'
+                    if back.get('count') else '')
             rows.append((f'DDS + nodes above inference: <= 2 ms median, <= 5 ms p99 '
                          f'(image -> command{label})',
                          f'{dds["median"]:.2f} / {dds["p99"]:.2f} ms ({where}{floor})',
