@@ -127,11 +127,12 @@ def test_solves_with_fresh_inputs_and_rejects_bad_ones(rclpy_context: Any, profi
         if profile != 'paper':
             # it sees a constant gap at constant ego speed: relative speed near 0. Where
             # no odometry covers an estimate's stamp yet (a loaded machine delivered one
-            # before its odometry) the filter takes the ego's acceleration from the
-            # commands it sent, which this fake ego ignores: a loaded run shows one such
-            # tick, reading a slower lead after +2 m/s^2 commands, a faster one after
-            # braking fallbacks, by at most the commands times the time since the history
-            # (the test spins 1 s)
+            # before its odometry) the filter takes the ego's acceleration after the
+            # newest reading from the commands it sent, which this fake ego ignores: such
+            # a tick reads a slower lead after +2 m/s^2 commands, a faster one after
+            # braking fallbacks, by at most the commands times the uncovered time (under
+            # 1 s here; before the supervisor used the odometry up to its newest reading,
+            # loaded runs showed one tick 1-2 m/s off)
             assert statistics.median(abs(r) for r in rel_speeds) < 0.1, rel_speeds
             bound = 1.5 * max(abs(c.accel.linear.x) for c in h.cmds)
             off = [r for r in rel_speeds if abs(r) >= 0.5]

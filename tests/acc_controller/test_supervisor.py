@@ -257,6 +257,30 @@ def test_filter_ego_acceleration_from_odometry() -> None:
     assert empty.ego_accel(0, NS) == pytest.approx(0.0)
 
 
+def test_ego_acceleration_where_odometry_covers_part_of_the_interval() -> None:
+    """Late odometry: the speed change over the covered part is the odometry's, the
+    commands' only over the rest (the whole interval from the commands read a slower
+    lead where the ego did not follow them). Checked against the integral by hand."""
+    sup = _safe()
+    for k in range(6):
+        sup.set_speed(k * NS // 10, 10.0 + 0.2 * k)     # +2 m/s^2 up to 0.5 s
+    sup._commands = [(0, -1.0), (int(0.7 * NS), -3.0)]
+    # [0.1, 0.5] from odometry (+0.8 m/s), [0.5, 0.7] at -1, [0.7, 0.9] at -3
+    late = sup.ego_accel(NS // 10, int(0.9 * NS))
+    assert late == pytest.approx((0.8 - 0.2 - 0.6) / 0.8)
+    # odometry starting after the interval's start: commands before its first reading
+    sup2 = _safe()
+    for k in range(3, 8):
+        sup2.set_speed(k * NS // 10, 10.0 + 0.2 * k)    # +2 m/s^2 from 0.3 s to 0.7 s
+    sup2._commands = [(0, 1.0)]
+    assert sup2.ego_accel(0, int(0.7 * NS)) == pytest.approx((0.3 + 0.8) / 0.7)
+    # no overlap at all: the commands' mean, as before
+    assert sup2.ego_accel(int(0.8 * NS), int(1.2 * NS)) == pytest.approx(1.0)
+    # still limited to the vehicle's range
+    sup2._commands = [(0, 1.0), (int(0.8 * NS), -50.0)]
+    assert sup2.ego_accel(int(0.5 * NS), int(1.5 * NS)) == sup2.mpc.params.accel_min_mps2
+
+
 def test_speeds_and_set_speeds_out_of_range() -> None:
     """An odometry speed above 100 m/s is rejected (it overflowed the cost before); a set
     speed above v_max is clamped and counted; a late odometry reading does not move the

@@ -3,10 +3,10 @@
 With ``prediction: filter`` (the ``safe`` profile) every tick fuses the estimates that
 arrived since the last one into the lead-state filter (:mod:`acc_controller.lead_filter`)
 in stamp order, with the ego acceleration between two estimates read from the odometry
-speeds (or, where odometry does not cover them, from the commands sent), predicts the
-state to the tick and solves the MPC from it. It needs no history: the first tick
-after the first estimate is solved. Estimates stamped before the filter's time cannot be
-fused and are counted (``late_estimates``).
+speeds (and, for the part of the interval odometry does not cover yet, from the commands
+sent), predicts the state to the tick and solves the MPC from it. It needs no history:
+the first tick after the first estimate is solved. Estimates stamped before the filter's
+time cannot be fused and are counted (``late_estimates``).
 
 With the two-point predictions (``paper``, ``exact``) every tick (0.5 s by default):
 
@@ -215,8 +215,11 @@ def effective_accel(commands: list[tuple[int, float]], t0_ns: int, t1_ns: int) -
     return 2.0 * total / (tau * tau)
 
 
-def _mean_command(commands: list[tuple[int, float]], t0_ns: int, t1_ns: int) -> float:
-    """Time average over [t0, t1] of zero-order-held commands (0 before the first)."""
+def _command_dv(commands: list[tuple[int, float]], t0_ns: int, t1_ns: int) -> float:
+    """Speed change [m/s] over [t0, t1] that zero-order-held commands would give (0 m/s^2
+    before the first; 0 for an empty interval)."""
+    if t1_ns <= t0_ns:
+        return 0.0
     total, seg_start = 0.0, t0_ns
     stamps = [c[0] for c in commands]
     i = bisect.bisect_right(stamps, t0_ns) - 1
@@ -227,7 +230,7 @@ def _mean_command(commands: list[tuple[int, float]], t0_ns: int, t1_ns: int) -> 
         total += accel * (commands[j][0] - seg_start)
         seg_start, accel = commands[j][0], commands[j][1]
     total += accel * (t1_ns - seg_start)
-    return total / (t1_ns - t0_ns)
+    return total / NS
 
 
 class Supervisor:
@@ -527,7 +530,11 @@ class Supervisor:
 
     def ego_accel(self, t0_ns: int, t1_ns: int) -> float:
         """Mean ego acceleration over [t0, t1]: from the odometry speeds at both ends
-        where the history covers them, else the mean of the commands sent (held).
+        where the history covers them. Where it covers only part of the interval (late
+        odometry: an estimate stamped after the newest reading) the speed change is the
+        odometry's over that part plus the held commands' over the rest; with no overlap
+        it is the commands' alone. Taking the commands over the whole interval instead
+        misread the relative speed by 1-2 m/s where the ego did not follow them.
 
         Limited to the vehicle's [accel_min, accel_max]: two odometry readings
         milliseconds apart that differ by 20 m/s (a bad sensor, a reset) gave thousands
@@ -536,11 +543,21 @@ class Supervisor:
         if t1_ns <= t0_ns:
             return 0.0
         v0, v1 = self._speed_at(t0_ns), self._speed_at(t1_ns)
+        tau = (t1_ns - t0_ns) / NS
         if v0 is not None and v1 is not None:
-            p = self.mpc.params
-            accel = (v1 - v0) / ((t1_ns - t0_ns) / NS)
-            return min(max(accel, p.accel_min_mps2), p.accel_max_mps2)
-        return _mean_command(self._commands, t0_ns, t1_ns)
+            dv = v1 - v0
+        else:
+            odom = self._odom
+            lo = max(t0_ns, odom[0][0]) if odom else t1_ns
+            hi = min(t1_ns, odom[-1][0]) if odom else t0_ns
+            if hi <= lo:
+                return _command_dv(self._commands, t0_ns, t1_ns) / tau
+            s_lo, s_hi = self._speed_at(lo), self._speed_at(hi)
+            assert s_lo is not None and s_hi is not None     # inside the history
+            dv = (_command_dv(self._commands, t0_ns, lo) + (s_hi - s_lo)
+                  + _command_dv(self._commands, hi, t1_ns))
+        p = self.mpc.params
+        return min(max(dv / tau, p.accel_min_mps2), p.accel_max_mps2)
 
     def read(self, est: Estimate) -> LeadStatus:
         """What an estimate says about the lead, against the perception's range
