@@ -20,7 +20,7 @@ import pytest
 
 from acc_msgs_py import contract
 from acc_msgs_py.bag import BagReader, read_messages
-from acc_msgs_py.publish_log import read_publish_log
+from acc_msgs_py.publish_log import read_publish_log, read_publish_rows
 from acc_sim.scenario import load_scenario
 
 ACC = [sys.executable, '-m', 'acc_bringup.cli']
@@ -142,6 +142,25 @@ def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None
     assert dds['command_published_above_inference_ms']['count'] == 7
     assert dds['estimate_published_above_inference_ms']['median'] \
         < dds['estimate_above_inference_ms']['median']
+    # the latency budget's marks, in path order on every frame: the pair received after
+    # the frame's publication began, then converted, taken, inferred and published; the
+    # command's estimate received after its publish() was called, then its tick
+    rows = {k: read_publish_rows(out / name, k) for k, name in (
+        ('estimate', 'published_estimates.jsonl'), ('command', 'published_commands.jsonl'))}
+    for w in waits:
+        e = rows['estimate'][w['stamp_ns']]
+        assert w['frame_mono_ns'] <= w['image_called_mono_ns'] < e['called'], (w, e)
+        assert w['frame_mono_ns'] < e['received'] <= e['paired'] <= e['taken'] \
+            <= e['inferred'] <= e['called'] <= e['returned'], (w, e)
+        if w['command_s'] is not None:
+            c = rows['command'][w['stamp_ns']]
+            assert e['called'] < c['received'] <= c['solving'] <= c['called'] \
+                <= c['returned'], (e, c)
+    budget = dds['budget']
+    assert [r['count'] for r in budget['stages']] == [frames - 1] * 7 + [7] * 4
+    # the inference stage between the marks holds the node's own timing of it
+    check = budget['inference_mark_minus_reported_ms']
+    assert check['count'] == frames - 1 and -0.01 < check['median'] < 1.0, check
     assert not _domain_procs(dds_run['domain'])
 
 

@@ -15,6 +15,7 @@ import pytest
 
 from acc_bringup.benchmarks import SECTIONS
 from acc_bringup.benchmarks.markdown import page, section, targets
+from acc_bringup.latency import BUDGET_STAGES
 from acc_controller import NATIVE
 
 ACC = [sys.executable, '-m', 'acc_bringup.cli']
@@ -70,6 +71,10 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     assert s['dds']['estimate_above_inference_ms']['count'] > 0
     assert s['dds']['command_above_inference_ms']['count'] > 0
     assert s['dds']['executor'] == 'single_threaded' and s['dds']['scenario'] == 'short'
+    # the latency budget: every stage measured, on the frames (ticks) that have it
+    budget = s['dds']['budget']['stages']
+    assert [row['stage'] for row in budget] == [label for label, _, _ in BUDGET_STAGES]
+    assert all(row['count'] > 0 for row in budget)
     assert s['dds']['events'] == 'skipped with --quick'     # a second graph run
     for executor in ('single_threaded', 'events'):     # the bare-process baseline
         floor = s['dds']['floor'][executor]
@@ -85,6 +90,7 @@ def test_quick_page_names_machine_and_sections(quick: tuple[dict[str, Any], str]
     for title in ('## MPC', '## Inference', '## Renderer', '## Dataset generation',
                   '## Bag writing', '## DDS latency', '## Batch', '## Targets'):
         assert title in text
+    assert 'Latency budget' in text and f'| {BUDGET_STAGES[-1][0]} |' in text
     # the first ticks' share of the safe ticks, computed from the counts
     mpc = results['sections']['mpc']
     share = mpc['tick_safe_with_update_first']['n'] / mpc['tick_safe_with_update']['n']

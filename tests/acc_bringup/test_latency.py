@@ -53,7 +53,8 @@ def test_publication_times_are_timed_from_the_frames_publication() -> None:
                  for k, s in enumerate(stamps) if k != 3}
     commands = {stamps[1]: t0 + 100_000_000 + 36_500_000,     # 36.5 ms after frame 1
                 stamps[2]: t0 + 200_000_000 + 1_000_000}      # frame 2 has no tick: unused
-    out = pipeline_overhead(waits, diags, (estimates, commands))
+    out = pipeline_overhead(waits, diags, ({s: {'returned': t} for s, t in estimates.items()},
+                                           {s: {'returned': t} for s, t in commands.items()}))
     est = out['estimate_published_above_inference_ms']
     assert est['count'] == 2 and est['median'] == pytest.approx(6.5)   # frames 1, 2: 6, 7
     cmd = out['command_published_above_inference_ms']
@@ -63,3 +64,43 @@ def test_publication_times_are_timed_from_the_frames_publication() -> None:
     # no logs: no publication figures at all
     assert 'estimate_published_above_inference_ms' not in pipeline_overhead(waits, diags)
 
+
+
+def test_latency_budget_splits_the_path_at_the_nodes_marks() -> None:
+    """Each stage between its two marks, by hand; a frame without a stage's marks is left
+    out of that stage only; the inference stage is checked against the node's figure."""
+    from acc_bringup.latency import BUDGET_STAGES, latency_budget
+
+    t0 = 5_000_000_000
+    ms = 1_000_000
+    stamps = [100 * ms * k for k in range(3)]
+    waits = [{'stamp_ns': s, 'frame_mono_ns': t0 + 100 * ms * k,
+              'image_called_mono_ns': t0 + 100 * ms * k + 1 * ms}
+             for k, s in enumerate(stamps)]
+    # frame 1: every mark; frame 2: perception's only (no tick)
+    estimates = {s: {'received': t0 + 100 * ms * k + 3 * ms,
+                     'paired': t0 + 100 * ms * k + 4 * ms,
+                     'taken': t0 + 100 * ms * k + 6 * ms,
+                     'inferred': t0 + 100 * ms * k + 26 * ms,
+                     'called': t0 + 100 * ms * k + 27 * ms,
+                     'returned': t0 + 100 * ms * k + 28 * ms} for k, s in enumerate(stamps)}
+    commands = {stamps[1]: {'received': t0 + 100 * ms + 29 * ms,
+                            'solving': t0 + 100 * ms + 35 * ms,
+                            'called': t0 + 100 * ms + 35 * ms + ms // 10,
+                            'returned': t0 + 100 * ms + 36 * ms}}
+    out = latency_budget(waits, estimates, commands,
+                         {int(round(s / 1e3)): 19.5 for s in stamps})
+    got = {row['stage']: row for row in out['stages']}
+    assert list(got) == [label for label, _, _ in BUDGET_STAGES]
+    want = [1, 2, 1, 2, 20, 1, 1]          # the estimate's path, frames 1 and 2
+    for (label, _, _), value in zip(BUDGET_STAGES[:7], want, strict=True):
+        assert got[label]['count'] == 2 and got[label]['median'] == pytest.approx(value)
+    for (label, _, _), value in zip(BUDGET_STAGES[7:], [2, 6, 0.1, 0.9], strict=True):
+        assert got[label]['count'] == 1 and got[label]['median'] == pytest.approx(value)
+    # frame 0 is left out; the stages of the estimate's path add up to its publication
+    assert sum(v for v in want) == 28
+    assert out['inference_mark_minus_reported_ms']['median'] == pytest.approx(0.5)
+    # no node marks: only the simulator's own stage
+    empty = latency_budget(waits, {}, {})
+    assert [row['count'] for row in empty['stages']] == [2] + [0] * 10
+    assert 'inference_mark_minus_reported_ms' not in empty

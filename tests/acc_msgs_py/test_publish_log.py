@@ -71,3 +71,34 @@ def test_a_torn_or_foreign_line_is_skipped(tmp_path: Path) -> None:
                     '{"stamp_ns": 6}\nnot json\n{"stamp_ns": 7, "command_retu')
     assert read_publish_log(path, 'command') == {5: 9}
     assert read_publish_log(tmp_path / 'absent.jsonl', 'command') == {}
+
+
+def test_marks_go_on_their_stamps_line_and_stay_bounded(tmp_path: Path) -> None:
+    """A stage mark is written on its stamp's line (a later mark of a field replaces the
+    earlier), other stamps' marks wait for theirs, unnoted stamps are dropped oldest first
+    beyond PENDING_MAX, and an unknown field is a named error."""
+    from acc_msgs_py.publish_log import PENDING_MAX, read_publish_rows
+
+    path = tmp_path / 'estimate.jsonl'
+    log = PublishLog(str(path), 'estimate')
+    log.mark(10, 'received', 1)
+    log.mark(10, 'received', 2)          # the pair's second image
+    log.mark(10, 'taken', 3)
+    log.mark(20, 'received', 4)
+    log.note(10, 5, 6)
+    with pytest.raises(ValueError, match='mark'):
+        log.mark(10, 'bogus', 1)
+    for stamp in range(100, 100 + PENDING_MAX + 5):
+        log.mark(stamp, 'received', stamp)
+    log.note(20, 7, 8)                   # its mark was dropped: too many stamps after it
+    log.note(100 + PENDING_MAX + 4, 9, 10)
+    log.close()
+    rows = read_publish_rows(path, 'estimate')
+    assert rows[10] == {'received': 2, 'taken': 3, 'called': 5, 'returned': 6}
+    assert rows[20] == {'called': 7, 'returned': 8}
+    assert rows[100 + PENDING_MAX + 4]['received'] == 100 + PENDING_MAX + 4
+    assert read_publish_log(path, 'estimate', 'taken') == {10: 3}
+    # off: marks cost nothing and write nothing
+    off = PublishLog('', 'estimate')
+    off.mark(1, 'bogus', 1)
+    assert not off.enabled

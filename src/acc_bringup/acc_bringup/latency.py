@@ -36,7 +36,8 @@ def _key(stamp_ns: float) -> int:
 
 def pipeline_overhead(waits: list[dict[str, Any]],
                       perception_diagnostics: list[dict[str, str]],
-                      published: tuple[dict[int, int], dict[int, int]] | None = None,
+                      published: tuple[dict[int, dict[str, int]],
+                                       dict[int, dict[str, int]]] | None = None,
                       ) -> dict[str, Any]:
     """The distributions [ms] (:func:`acc_bringup.summary.describe`) of: the estimate's
     wait and the command's wait, each minus that frame's inference time, and the
@@ -45,12 +46,14 @@ def pipeline_overhead(waits: list[dict[str, Any]],
     may include the graph's first delivery on a new connection).
 
     With ``published`` (perception's and the controller's publication logs, stamp ->
-    monotonic ns, :func:`acc_msgs_py.publish_log.read_publish_log`) and the frames'
-    ``frame_mono_ns`` (the same clock), also ``estimate_published_above_inference_ms`` and
-    ``command_published_above_inference_ms``: from the frame's publication to the
-    estimate's and the command's, minus inference, without their delivery back to the
-    simulator. The command still waits for the simulated clock, which the simulator
-    publishes once the estimate has reached it (lockstep)."""
+    field -> monotonic ns, :func:`acc_msgs_py.publish_log.read_publish_rows`) and the
+    frames' ``frame_mono_ns`` (the same clock), also
+    ``estimate_published_above_inference_ms`` and ``command_published_above_inference_ms``:
+    from the frame's publication to the estimate's and the command's ``publish()``
+    returning, minus inference, without their delivery back to the simulator. The command
+    still waits for the simulated clock, which the simulator publishes once the estimate
+    has reached it (lockstep). ``budget`` then breaks the path down
+    (:func:`latency_budget`)."""
     inference: dict[int, float] = {}
     for row in perception_diagnostics:
         try:
@@ -58,7 +61,9 @@ def pipeline_overhead(waits: list[dict[str, Any]],
         except (KeyError, ValueError):
             continue
     est, cmd, inf, est_pub, cmd_pub = [], [], [], [], []
-    estimates, commands = published if published is not None else ({}, {})
+    rows = published if published is not None else ({}, {})
+    estimates, commands = ({stamp: fields['returned'] for stamp, fields in log.items()
+                            if 'returned' in fields} for log in rows)
     for w in waits[1:]:
         took = inference.get(_key(float(w['stamp_ns'])))
         if took is None or w.get('estimate_s') is None:
@@ -80,5 +85,72 @@ def pipeline_overhead(waits: list[dict[str, Any]],
            'frames_joined': len(est), 'frames_logged': len(waits)}
     if published is not None:
         out.update(estimate_published_above_inference_ms=describe(est_pub),
-                   command_published_above_inference_ms=describe(cmd_pub))
+                   command_published_above_inference_ms=describe(cmd_pub),
+                   budget=latency_budget(waits, rows[0], rows[1],
+                                         {k: 1e3 * v for k, v in inference.items()}))
+    return out
+
+
+BUDGET_STAGES: tuple[tuple[str, str, str], ...] = (
+    ('simulator: frame messages built, up to the last image\'s publish()',
+     'frame', 'image_called'),
+    ('last image publish() -> perception callback (DDS delivery, executor)',
+     'image_called', 'estimate_received'),
+    ('perception: image conversion and stereo pairing', 'estimate_received',
+     'estimate_paired'),
+    ('perception: pair handed to the inference worker', 'estimate_paired', 'estimate_taken'),
+    ('perception: inference (preprocessing, ensemble, mixture)', 'estimate_taken',
+     'estimate_inferred'),
+    ('perception: estimate messages built', 'estimate_inferred', 'estimate_called'),
+    ('perception: estimate publish()', 'estimate_called', 'estimate_returned'),
+    ('estimate publish() -> controller callback (DDS delivery, executor)',
+     'estimate_called', 'command_received'),
+    ('controller: waiting for its tick (lockstep: the estimate back at the simulator, '
+     'then its /clock)', 'command_received', 'command_solving'),
+    ('controller: tick (fusion, MPC)', 'command_solving', 'command_called'),
+    ('controller: command publish()', 'command_called', 'command_returned'),
+)
+"""The latency budget's stages, in path order: (label, from, to), the marks named by
+the simulator's waits (``frame``, ``image_called``) and the nodes' publication logs
+(``<kind>_<field>``, :data:`acc_msgs_py.publish_log.FIELDS`). The first seven make up
+the image -> estimate publication path; the last four start at the estimate's
+``publish()`` call (a subscriber may wake before that call returns) and end at the
+command's publication."""
+
+
+def latency_budget(waits: list[dict[str, Any]],
+                   estimates: dict[int, dict[str, int]],
+                   commands: dict[int, dict[str, int]],
+                   inference_ms: dict[int, float] | None = None) -> dict[str, Any]:
+    """Where a lockstep frame's time goes: per :data:`BUDGET_STAGES` stage, the
+    distribution [ms] over the frames that have both of its marks (the first frame left
+    out, as in :func:`pipeline_overhead`). ``estimates`` and ``commands`` are perception's
+    and the controller's publication logs (:func:`acc_msgs_py.publish_log.
+    read_publish_rows`). With ``inference_ms`` (perception's own figure per frame, keyed
+    by :func:`_key` of the stamp) it also gives ``inference_mark_minus_reported_ms``: the
+    inference stage between the marks minus that figure, a check that the marks and the
+    node's own timing agree (the marks also hold the call around the timed code)."""
+    stages: list[list[float]] = [[] for _ in BUDGET_STAGES]
+    check: list[float] = []
+    for w in waits[1:]:
+        stamp = int(w['stamp_ns'])
+        marks: dict[str, int] = {}
+        for name in ('frame', 'image_called'):
+            value = w.get(f'{name}_mono_ns')
+            if value:
+                marks[name] = int(value)
+        for kind, log in (('estimate', estimates), ('command', commands)):
+            marks.update((f'{kind}_{field}', ns) for field, ns in log.get(stamp, {}).items())
+        for values, (_, start, end) in zip(stages, BUDGET_STAGES, strict=True):
+            if start in marks and end in marks:
+                values.append((marks[end] - marks[start]) / 1e6)
+        reported = None if inference_ms is None else inference_ms.get(_key(stamp))
+        if reported is not None and 'estimate_taken' in marks and 'estimate_inferred' in marks:
+            check.append((marks['estimate_inferred'] - marks['estimate_taken']) / 1e6
+                         - reported)
+    out: dict[str, Any] = {'stages': [{'stage': label, **describe(values)}
+                                      for (label, _, _), values in zip(BUDGET_STAGES, stages,
+                                                                       strict=True)]}
+    if inference_ms is not None:
+        out['inference_mark_minus_reported_ms'] = describe(check)
     return out

@@ -409,11 +409,11 @@ def report(bag: Path | str, *, out_dir: Path | str | None = None, title: str = '
     summary = summarize(series, stop_distance_m=stop_distance_m, time_headway_s=time_headway_s)
     if latency_log is not None and latency_log.exists():
         from acc_bringup.latency import pipeline_overhead, read_waits
-        from acc_msgs_py.publish_log import read_publish_log
+        from acc_msgs_py.publish_log import read_publish_rows
 
         published = None if publish_logs is None else (
-            read_publish_log(publish_logs[0], 'estimate'),
-            read_publish_log(publish_logs[1], 'command'))
+            read_publish_rows(publish_logs[0], 'estimate'),
+            read_publish_rows(publish_logs[1], 'command'))
         summary['dds_overhead'] = pipeline_overhead(
             read_waits(latency_log), series.diagnostics.get(contract.DIAG_PERCEPTION, []),
             published)

@@ -115,11 +115,14 @@ class ControllerNode(Node):
                             'with the tick\'s stamp yet, wait up to this long (wall) for '
                             'them before solving (0 = never wait, for real vehicles)')).value)
         self.gate = TickGate(self.await_s)
+        self._headway_received_ns = 0
         self.publish_log = PublishLog(str(self.declare_parameter(
             'publish_log', '', ParameterDescriptor(
-                description='latency measurement: write each command\'s stamp and the '
-                            'times just before and just after its publish() [ns, monotonic '
-                            'clock] to this file ("" = off; acc run sets it in lockstep)')
+                description='latency measurement: write each command\'s stamp, the '
+                            'times just before and just after its publish(), when the '
+                            'estimate of its stamp arrived and when its tick began [ns, '
+                            'monotonic clock] to this file ("" = off; acc run sets it in '
+                            'lockstep)')
         ).value), 'command', self.get_logger().warning)
         self.supervisor = Supervisor(mpc_params, sup_params, filter_params)
         self.get_logger().info(f'controller profile {self.profile}: planner '
@@ -160,6 +163,7 @@ class ControllerNode(Node):
 
     def on_headway(self, msg: Any) -> None:
         """Store a headway estimate (and run a tick that was waiting for it)."""
+        self._headway_received_ns = self.publish_log.clock()
         self._guard(self._on_headway, msg, 'headway')
 
     def _guard(self, fn: Any, msg: Any, what: str) -> None:
@@ -173,6 +177,8 @@ class ControllerNode(Node):
     def _on_headway(self, msg: Any) -> None:
         try:
             est = convert.headway_from_msg(msg)
+            # the command of the tick at this stamp (lockstep) reports when its estimate came
+            self.publish_log.mark(est.stamp_ns, 'received', self._headway_received_ns)
             self.supervisor.add_estimate(est.stamp_ns, est.mean_m, est.var_m2,
                                          now_ns=self.get_clock().now().nanoseconds)
         except (ContractError, ControllerError) as exc:
@@ -269,6 +275,7 @@ class ControllerNode(Node):
             self.rejections.reject('stream', str(exc))
 
     def _solve_and_publish(self, now_ns: int) -> None:
+        self.publish_log.mark(now_ns, 'solving', self.publish_log.clock())
         try:
             result = self.supervisor.tick(now_ns)
             self._send(now_ns, result.accel_mps2, self.supervisor.target_speed(result))

@@ -15,6 +15,13 @@ cost; the first is the causal bound (no subscriber can hold the message earlier)
 busy host the second can come after a subscriber already woke with the message: the
 publishing thread may be descheduled inside ``publish()`` while the receivers run.
 Off by default: this is a measurement aid, not something a vehicle needs.
+
+Stage marks break the path down into a latency budget (:func:`acc_bringup.latency.
+latency_budget`): before a message is published a node may :meth:`PublishLog.mark` the
+times at which its inputs for that stamp reached it (perception: the callback of the
+image that completed the pair, the pair converted and buffered, the worker taking it,
+inference done; the controller: the estimate's callback, the tick starting), and
+:meth:`PublishLog.note` writes them on the message's line.
 """
 
 from __future__ import annotations
@@ -31,13 +38,19 @@ class PublishLogError(OSError):
     """The publication log cannot be opened."""
 
 
-FIELDS = ('called', 'returned')
-"""What a line holds per message: the clock before ``publish()`` and after it returned."""
+FIELDS = ('called', 'returned', 'received', 'paired', 'taken', 'inferred', 'solving')
+"""What a line holds per message: the clock before ``publish()`` and after it returned,
+and the stage marks a node set for its stamp (module doc)."""
+
+PENDING_MAX = 256
+"""Stamps whose marks are kept until their message is noted: a frame that is never
+published (a pair dropped) leaves its marks behind, and the oldest go first."""
 
 
 class PublishLog:
     """Append ``{"stamp_ns": S, "<kind>_called_ns": C, "<kind>_returned_ns": R}`` lines to
-    ``path`` ('' = off), C and R from ``time.monotonic_ns()``.
+    ``path`` ('' = off), C and R from ``time.monotonic_ns()``, with a
+    ``"<kind>_<field>_ns"`` for each stage mark set for S.
 
     The file is truncated at start: one run per file. It is line-buffered, so a node that
     is killed loses at most the line being written. A write that fails (a full disk) is
@@ -59,6 +72,7 @@ class PublishLog:
         self.errors = 0
         self.lines = 0
         self._lock = threading.Lock()
+        self._pending: dict[int, dict[str, int]] = {}
         self._file: IO[str] | None = None
         if path:
             try:
@@ -76,14 +90,40 @@ class PublishLog:
         :meth:`note` (0 when the log is off: no clock read on a vehicle)."""
         return time.monotonic_ns() if self._file is not None else 0
 
-    def note(self, stamp_ns: int, called_ns: int, returned_ns: int) -> None:
-        """Record that ``publish()`` of the message stamped ``stamp_ns`` was called at
-        ``called_ns`` and returned at ``returned_ns`` (both :meth:`clock`). A node calls it
-        once its other messages for the frame are out, so the write delays none of them."""
+    def mark(self, stamp_ns: int, field: str, at_ns: int) -> None:
+        """Keep the stage mark ``field`` (one of :data:`FIELDS`) at ``at_ns`` (a
+        :meth:`clock` reading) for the message stamped ``stamp_ns``, to be written by its
+        :meth:`note`; a later mark of the same field replaces it (the pair's second image
+        is the one that completed it).
+
+        Raises:
+            ValueError: for a ``field`` not in :data:`FIELDS`.
+        """
         if self._file is None:
             return
-        line = json.dumps({'stamp_ns': int(stamp_ns), f'{self.kind}_called_ns': int(called_ns),
-                           f'{self.kind}_returned_ns': int(returned_ns)}) + '\n'
+        if field not in FIELDS:
+            raise ValueError(f'publish log mark {field!r}: expected one of {FIELDS}')
+        with self._lock:
+            marks = self._pending.get(stamp_ns)
+            if marks is None:
+                marks = self._pending[stamp_ns] = {}
+                while len(self._pending) > PENDING_MAX:
+                    del self._pending[next(iter(self._pending))]
+            marks[field] = int(at_ns)
+
+    def note(self, stamp_ns: int, called_ns: int, returned_ns: int) -> None:
+        """Record that ``publish()`` of the message stamped ``stamp_ns`` was called at
+        ``called_ns`` and returned at ``returned_ns`` (both :meth:`clock`), with the marks
+        kept for that stamp. A node calls it once its other messages for the frame are
+        out, so the write delays none of them."""
+        if self._file is None:
+            return
+        with self._lock:
+            marks = self._pending.pop(stamp_ns, {})
+        row = {'stamp_ns': int(stamp_ns), f'{self.kind}_called_ns': int(called_ns),
+               f'{self.kind}_returned_ns': int(returned_ns)}
+        row.update((f'{self.kind}_{field}_ns', ns) for field, ns in marks.items())
+        line = json.dumps(row) + '\n'
         failed = ''
         with self._lock:
             if self._file is None:
@@ -106,6 +146,7 @@ class PublishLog:
             self._close_locked()
 
     def _close_locked(self) -> None:
+        self._pending.clear()
         if self._file is not None:
             try:
                 self._file.close()
@@ -114,29 +155,38 @@ class PublishLog:
             self._file = None
 
 
+def read_publish_rows(path: Path | str, kind: str) -> dict[int, dict[str, int]]:
+    """``stamp_ns -> {field: time [ns]}`` from one log of ``kind`` (as :class:`PublishLog`
+    was given; the fields of :data:`FIELDS` a line holds for that kind, the first value of
+    each stamp's field kept; a missing file reads as empty; a torn last line, from a node
+    that was killed, is skipped)."""
+    out: dict[int, dict[str, int]] = {}
+    p = Path(path)
+    if not p.exists():
+        return out
+    keys = [(f'{kind}_{field}_ns', field) for field in FIELDS]
+    for line in p.read_text(encoding='utf-8').splitlines():
+        try:
+            row: dict[str, Any] = json.loads(line)
+            stamp = int(row['stamp_ns'])
+            values = {field: int(row[key]) for key, field in keys if key in row}
+        except (ValueError, KeyError, TypeError):
+            continue
+        fields = out.setdefault(stamp, {})
+        for field, value in values.items():
+            fields.setdefault(field, value)
+    return {stamp: fields for stamp, fields in out.items() if fields}
+
+
 def read_publish_log(path: Path | str, kind: str, field: str = 'returned'
                      ) -> dict[int, int]:
-    """``stamp_ns -> time [ns]`` from one log of ``kind`` (as :class:`PublishLog` was
-    given; lines of another kind are skipped), ``field`` one of :data:`FIELDS` (the first
-    publication of each stamp; a missing file reads as empty; a torn last line, from a
-    node that was killed, is skipped).
+    """``stamp_ns -> time [ns]`` of one ``field`` (one of :data:`FIELDS`) from one log of
+    ``kind``, as :func:`read_publish_rows` reads it.
 
     Raises:
         ValueError: for a ``field`` not in :data:`FIELDS`.
     """
     if field not in FIELDS:
         raise ValueError(f'publish log field {field!r}: expected one of {FIELDS}')
-    key = f'{kind}_{field}_ns'
-    out: dict[int, int] = {}
-    p = Path(path)
-    if not p.exists():
-        return out
-    for line in p.read_text(encoding='utf-8').splitlines():
-        try:
-            row: dict[str, Any] = json.loads(line)
-            stamp = int(row['stamp_ns'])
-            value = int(row[key])
-        except (ValueError, KeyError, TypeError):
-            continue
-        out.setdefault(stamp, value)
-    return out
+    return {stamp: fields[field] for stamp, fields in read_publish_rows(path, kind).items()
+            if field in fields}

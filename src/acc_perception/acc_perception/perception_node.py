@@ -79,10 +79,10 @@ DOCS = {'checkpoint': checkpoint_help(f'"" = {DEFAULT_CHECKPOINT_NAME}'),
                      'driver) or reliable (lossless lockstep simulation and replay)',
         'idle_report_s': 'wall time without a processed pair, while images arrive, after '
                          'which a status with the drop counts is published anyway [s]',
-        'publish_log': 'latency measurement: write each estimate\'s stamp and the times '
-                       'just before and just after its publish() [ns, monotonic clock] '
-                       'to this file '
-                       '("" = off; acc run sets it in lockstep)'}
+        'publish_log': 'latency measurement: write each estimate\'s stamp, the times '
+                       'just before and just after its publish() and when its pair '
+                       'arrived, was buffered, taken and inferred [ns, monotonic clock] '
+                       'to this file ("" = off; acc run sets it in lockstep)'}
 
 
 class PerceptionNode(Node):
@@ -140,6 +140,7 @@ class PerceptionNode(Node):
 
     def on_image(self, side: str, msg: Any) -> None:
         """Convert and buffer one image (bad images are rejected and counted)."""
+        received = self.publish_log.clock()
         try:
             rgb = convert.image_to_rgb(msg)
         except ContractError as exc:
@@ -153,6 +154,10 @@ class PerceptionNode(Node):
                                    f'before the newest processed pair '
                                    f'({self.pairer.newest_taken_ns} ns): dropped (a camera '
                                    'clock that restarted?)')
+        elif self.publish_log.enabled:
+            # the second image of a stamp overwrites the first's marks: it completed the pair
+            self.publish_log.mark(stamp_ns, 'received', received)
+            self.publish_log.mark(stamp_ns, 'paired', self.publish_log.clock())
 
     def _drop_counts(self) -> dict[str, int]:
         return {'skipped_pairs': self.pairer.skipped, 'unpaired_frames': self.pairer.unpaired,
@@ -184,11 +189,14 @@ class PerceptionNode(Node):
             pair = self.pairer.take(timeout_s=0.2)
             if pair is None:
                 continue
+            log = self.publish_log
             try:
+                log.mark(pair.stamp_ns, 'taken', log.clock())
                 if pair.left.shape != pair.right.shape:
                     raise PerceptionError(f'left {pair.left.shape} and right '
                                           f'{pair.right.shape} differ in size')
                 est = self.estimator.estimate(pair.left, pair.right)
+                log.mark(pair.stamp_ns, 'inferred', log.clock())
                 self._publish(pair.stamp_ns, est)
             except (PerceptionError, ContractError) as exc:
                 self.rejections.reject('pair', str(exc))

@@ -41,6 +41,8 @@ MAX_COMMAND_LEAD_S = 1.0
 """How far ahead of the simulated time a command's stamp may be [s]: the controller
 stamps with the simulation's /clock, so only a broken or hostile sender is further."""
 
+_IMAGE_TOPICS = frozenset((contract.LEFT_IMAGE.name, contract.RIGHT_IMAGE.name))
+
 
 @dataclass(frozen=True)
 class SimNodeParams:
@@ -227,11 +229,16 @@ class _NodeHooks:
         self._waits: list[dict[str, float | int | None]] = []
         self._t_frame = 0.0
         self._t_frame_mono_ns = 0
+        self._t_image_called_mono_ns = 0
 
     def frame(self, frame: Frame) -> None:
         self._t_frame = time.perf_counter()
         self._t_frame_mono_ns = time.monotonic_ns()   # the clock of the publication logs
         for topic, msg in messages.frame_messages(frame, self.rig):
+            if self._timing and topic.name in _IMAGE_TOPICS:
+                # the latency budget starts the images' delivery at the last image's
+                # publish() (no subscriber can hold the pair earlier)
+                self._t_image_called_mono_ns = time.monotonic_ns()
             self.node._publish(topic, msg)
 
     def clock(self, stamp_ns: int) -> None:
@@ -243,7 +250,8 @@ class _NodeHooks:
             if self._timing:
                 self._waits.append({'stamp_ns': frame.stamp_ns, 'command_s': None,
                                     'estimate_s': time.perf_counter() - self._t_frame,
-                                    'frame_mono_ns': self._t_frame_mono_ns})
+                                    'frame_mono_ns': self._t_frame_mono_ns,
+                                    'image_called_mono_ns': self._t_image_called_mono_ns})
             return True
         n.missed_estimates += 1
         self._warn('estimate', frame.stamp_ns)

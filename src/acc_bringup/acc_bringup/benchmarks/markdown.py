@@ -204,7 +204,37 @@ def _dds(r: dict[str, Any]) -> list[str]:
             '| executor | | median [ms] | p99 [ms] | max [ms] |', '|---|---|---|---|---|',
             *[row for i, (name, run) in enumerate(runs)
               for row in _dds_rows(run, name + (' (default)' if i == 0 else ''))], '',
-            *_dds_floor(r.get('floor', {}), dict(runs)), '']
+            *_dds_budget(runs), *_dds_floor(r.get('floor', {}), dict(runs)), '']
+
+
+def _dds_budget(runs: list[tuple[str, dict[str, Any]]]) -> list[str]:
+    """The latency budget (:func:`acc_bringup.latency.latency_budget`) of each run that
+    has one: the stages' medians and p99s side by side."""
+    budgets = [(name, run['budget']) for name, run in runs
+               if isinstance(run.get('budget'), dict) and run['budget'].get('stages')]
+    if not budgets:
+        return []
+    nan = float('nan')
+    head = ''.join(f' {name} median [ms] | p99 |' for name, _ in budgets)
+    rows = ['Latency budget: where each frame\'s time goes, between the marks the '
+            'simulator and the nodes\' publication logs set (one host clock). The first '
+            'seven stages make up image -> estimate publication; the last four start at the '
+            'estimate\'s `publish()` call and end at the command\'s publication (control '
+            'ticks only). Medians and p99s of separate stages do not add up to the total\'s.',
+            '', f'| stage |{head}', '|---|' + '---|---|' * len(budgets)]
+    for i, stage in enumerate(budgets[0][1]['stages']):
+        cells = ''
+        for _, budget in budgets:
+            d = budget['stages'][i]
+            cells += (f' {d.get("median", nan):.2f} | {d.get("p99", nan):.2f} |'
+                      if d.get('count') else ' - | - |')
+        rows.append(f'| {stage["stage"]} |{cells}')
+    checks = [f'{name}: {c["median"]:+.3f} ms median' for name, b in budgets
+              if (c := b.get('inference_mark_minus_reported_ms', {})).get('count')]
+    if checks:
+        rows += ['', 'Check: the inference stage between the marks minus perception\'s own '
+                 f'inference figure for the same frame, {"; ".join(checks)}.']
+    return [*rows, '']
 
 
 def _dds_floor(floor: dict[str, Any], runs: dict[str, dict[str, Any]]) -> list[str]:
