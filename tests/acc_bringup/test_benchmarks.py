@@ -73,7 +73,7 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     assert s['dds']['executor'] == 'single_threaded' and s['dds']['scenario'] == 'short'
     # the latency budget: every stage measured, on the frames (ticks) that have it
     budget = s['dds']['budget']['stages']
-    assert [row['stage'] for row in budget] == [label for label, _, _ in BUDGET_STAGES]
+    assert [row['stage'] for row in budget] == [stage.label for stage in BUDGET_STAGES]
     assert all(row['count'] > 0 for row in budget)
     assert s['dds']['events'] == 'skipped with --quick'     # a second graph run
     for executor in ('single_threaded', 'events'):     # the bare-process baseline
@@ -90,7 +90,7 @@ def test_quick_page_names_machine_and_sections(quick: tuple[dict[str, Any], str]
     for title in ('## MPC', '## Inference', '## Renderer', '## Dataset generation',
                   '## Bag writing', '## DDS latency', '## Batch', '## Targets'):
         assert title in text
-    assert 'Latency budget' in text and f'| {BUDGET_STAGES[-1][0]} |' in text
+    assert 'Latency budget' in text and f'| {BUDGET_STAGES[-1].label} |' in text
     # the first ticks' share of the safe ticks, computed from the counts
     mpc = results['sections']['mpc']
     share = mpc['tick_safe_with_update_first']['n'] / mpc['tick_safe_with_update']['n']

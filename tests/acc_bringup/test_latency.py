@@ -91,12 +91,12 @@ def test_latency_budget_splits_the_path_at_the_nodes_marks() -> None:
     out = latency_budget(waits, estimates, commands,
                          {int(round(s / 1e3)): 19.5 for s in stamps})
     got = {row['stage']: row for row in out['stages']}
-    assert list(got) == [label for label, _, _ in BUDGET_STAGES]
+    assert list(got) == [stage.label for stage in BUDGET_STAGES]
     want = [1, 2, 1, 2, 20, 1, 1]          # the estimate's path, frames 1 and 2
-    for (label, _, _), value in zip(BUDGET_STAGES[:7], want, strict=True):
-        assert got[label]['count'] == 2 and got[label]['median'] == pytest.approx(value)
-    for (label, _, _), value in zip(BUDGET_STAGES[7:], [2, 6, 0.1, 0.9], strict=True):
-        assert got[label]['count'] == 1 and got[label]['median'] == pytest.approx(value)
+    for stage, value in zip(BUDGET_STAGES[:7], want, strict=True):
+        assert got[stage.label]['count'] == 2 and got[stage.label]['median'] == pytest.approx(value)
+    for stage, value in zip(BUDGET_STAGES[7:], [2, 6, 0.1, 0.9], strict=True):
+        assert got[stage.label]['count'] == 1 and got[stage.label]['median'] == pytest.approx(value)
     # frame 0 is left out; the stages of the estimate's path add up to its publication
     assert sum(v for v in want) == 28
     assert out['inference_mark_minus_reported_ms']['median'] == pytest.approx(0.5)

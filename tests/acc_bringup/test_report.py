@@ -79,17 +79,22 @@ def _check_keys(value: dict, typed: Any) -> None:
     assert keys <= known, keys - known
 
 
-def test_summaries_match_their_types_and_round_trip(tmp_path: Path) -> None:
-    """What summarize builds key by key has exactly the keys RunSummary declares (for a
-    run with every kind of data and for an empty bag; ``wall_s`` comes from acc cases and
-    ``dds_overhead`` from report() on a lockstep DDS run), and write/read round-trips it."""
+def _oracle_run(tmp_path: Path, name: str, duration_s: float) -> RunSummary:
+    """The summary of an in-process run behind a constant-speed lead, oracle perception."""
     scenario = scenario_from_dict({
-        'name': 'typed', 'duration_s': 3.0, 'set_speed_mps': 12.0,
+        'name': name, 'duration_s': duration_s, 'set_speed_mps': 12.0,
         'initial_headway_m': 20.0, 'initial_relative_speed_mps': 0.0,
         'lead': {'profile': 'constant', 'speed_mps': 10.0}})
     run_in_process(scenario, tmp_path / 'bag', perception=OraclePerception(),
                    record_images=False)
-    full = summarize(read_series(tmp_path / 'bag'))
+    return summarize(read_series(tmp_path / 'bag'))
+
+
+def test_summaries_match_their_types_and_round_trip(tmp_path: Path) -> None:
+    """What summarize builds key by key has exactly the keys RunSummary declares (for a
+    run with every kind of data and for an empty bag; ``wall_s`` comes from acc cases and
+    ``dds_overhead`` from report() on a lockstep DDS run), and write/read round-trips it."""
+    full = _oracle_run(tmp_path, 'typed', 3.0)
     _check_keys(dict(full), RunSummary)
     assert set(full) == (RunSummary.__required_keys__ | RunSummary.__optional_keys__) \
         - {'wall_s', 'dds_overhead'}
@@ -111,3 +116,24 @@ def test_lead_state_metrics_of_a_run_without_lead_states() -> None:
                        lead_v=[9.0, 9.0, 9.0])
     assert lead_state_metrics(series, frame_metrics(series)) == {'count': 0,
                                                                   'in_range_count': 0}
+
+
+def test_human_summary_names_the_largest_budget_stages(tmp_path: Path) -> None:
+    """With a latency budget, the summary names its largest stages by median, inference
+    left out (it is not overhead); without one, no such line."""
+    from acc_bringup.latency import latency_budget
+    from acc_bringup.report import BUDGET_LINE_STAGES, human_summary
+
+    summary = _oracle_run(tmp_path, 'budget', 1.0)
+    assert 'largest stages' not in human_summary(summary)
+    ms = 1_000_000
+    waits = [{'stamp_ns': k, 'frame_mono_ns': 100 * ms * k,
+              'image_called_mono_ns': 100 * ms * k + 2 * ms} for k in range(3)]
+    estimates = {k: {'received': 100 * ms * k + 5 * ms, 'taken': 100 * ms * k + 6 * ms,
+                     'inferred': 100 * ms * k + 50 * ms} for k in range(3)}
+    summary['dds_overhead'] = {'budget': latency_budget(waits, estimates, {})}
+    line = [x for x in human_summary(summary).splitlines() if 'largest stages' in x]
+    # delivery 3 ms, frame built 2 ms; inference (44 ms) and unmeasured stages left out
+    assert BUDGET_LINE_STAGES >= 2
+    assert line == ['  largest stages (medians): image delivery 3.00 ms, frame built '
+                    '2.00 ms (summary.json: dds_overhead.budget)']

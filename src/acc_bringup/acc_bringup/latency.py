@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from acc_bringup.summary import describe
 
@@ -91,26 +91,40 @@ def pipeline_overhead(waits: list[dict[str, Any]],
     return out
 
 
-BUDGET_STAGES: tuple[tuple[str, str, str], ...] = (
-    ('simulator: frame messages built, up to the last image\'s publish()',
-     'frame', 'image_called'),
-    ('last image publish() -> perception callback (DDS delivery, executor)',
-     'image_called', 'estimate_received'),
-    ('perception: image conversion and stereo pairing', 'estimate_received',
-     'estimate_paired'),
-    ('perception: pair handed to the inference worker', 'estimate_paired', 'estimate_taken'),
-    ('perception: inference (preprocessing, ensemble, mixture)', 'estimate_taken',
-     'estimate_inferred'),
-    ('perception: estimate messages built', 'estimate_inferred', 'estimate_called'),
-    ('perception: estimate publish()', 'estimate_called', 'estimate_returned'),
-    ('estimate publish() -> controller callback (DDS delivery, executor)',
-     'estimate_called', 'command_received'),
-    ('controller: waiting for its tick (lockstep: the estimate back at the simulator, '
-     'then its /clock)', 'command_received', 'command_solving'),
-    ('controller: tick (fusion, MPC)', 'command_solving', 'command_called'),
-    ('controller: command publish()', 'command_called', 'command_returned'),
+class BudgetStage(NamedTuple):
+    """One stage of the latency budget: between the marks ``start`` and ``end``."""
+
+    label: str
+    short: str
+    start: str
+    end: str
+
+
+BUDGET_STAGES: tuple[BudgetStage, ...] = (
+    BudgetStage('simulator: frame messages built, up to the last image\'s publish()',
+                'frame built', 'frame', 'image_called'),
+    BudgetStage('last image publish() -> perception callback (DDS delivery, executor)',
+                'image delivery', 'image_called', 'estimate_received'),
+    BudgetStage('perception: image conversion and stereo pairing', 'conversion',
+                'estimate_received', 'estimate_paired'),
+    BudgetStage('perception: pair handed to the inference worker', 'hand-over',
+                'estimate_paired', 'estimate_taken'),
+    BudgetStage('perception: inference (preprocessing, ensemble, mixture)', 'inference',
+                'estimate_taken', 'estimate_inferred'),
+    BudgetStage('perception: estimate messages built', 'estimate built',
+                'estimate_inferred', 'estimate_called'),
+    BudgetStage('perception: estimate publish()', 'estimate publish()', 'estimate_called',
+                'estimate_returned'),
+    BudgetStage('estimate publish() -> controller callback (DDS delivery, executor)',
+                'estimate delivery', 'estimate_called', 'command_received'),
+    BudgetStage('controller: waiting for its tick (lockstep: the estimate back at the '
+                'simulator, then its /clock)', 'tick wait', 'command_received',
+                'command_solving'),
+    BudgetStage('controller: tick (fusion, MPC)', 'tick', 'command_solving', 'command_called'),
+    BudgetStage('controller: command publish()', 'command publish()', 'command_called',
+                'command_returned'),
 )
-"""The latency budget's stages, in path order: (label, from, to), the marks named by
+"""The latency budget's stages, in path order, their marks named by
 the simulator's waits (``frame``, ``image_called``) and the nodes' publication logs
 (``<kind>_<field>``, :data:`acc_msgs_py.publish_log.FIELDS`). The first seven make up
 the image -> estimate publication path; the last four start at the estimate's
@@ -141,16 +155,17 @@ def latency_budget(waits: list[dict[str, Any]],
                 marks[name] = int(value)
         for kind, log in (('estimate', estimates), ('command', commands)):
             marks.update((f'{kind}_{field}', ns) for field, ns in log.get(stamp, {}).items())
-        for values, (_, start, end) in zip(stages, BUDGET_STAGES, strict=True):
-            if start in marks and end in marks:
-                values.append((marks[end] - marks[start]) / 1e6)
+        for values, stage in zip(stages, BUDGET_STAGES, strict=True):
+            if stage.start in marks and stage.end in marks:
+                values.append((marks[stage.end] - marks[stage.start]) / 1e6)
         reported = None if inference_ms is None else inference_ms.get(_key(stamp))
         if reported is not None and 'estimate_taken' in marks and 'estimate_inferred' in marks:
             check.append((marks['estimate_inferred'] - marks['estimate_taken']) / 1e6
                          - reported)
-    out: dict[str, Any] = {'stages': [{'stage': label, **describe(values)}
-                                      for (label, _, _), values in zip(BUDGET_STAGES, stages,
-                                                                       strict=True)]}
+    out: dict[str, Any] = {'stages': [{'stage': stage.label, 'short': stage.short,
+                                       **describe(values)}
+                                      for stage, values in zip(BUDGET_STAGES, stages,
+                                                               strict=True)]}
     if inference_ms is not None:
         out['inference_mark_minus_reported_ms'] = describe(check)
     return out

@@ -426,6 +426,10 @@ def report(bag: Path | str, *, out_dir: Path | str | None = None, title: str = '
     return summary
 
 
+BUDGET_LINE_STAGES = 3
+"""How many of the latency budget's stages, largest median first, the summary names."""
+
+
 def human_summary(summary: RunSummary) -> str:
     """A few lines for people."""
     def f(key: str, fmt: str = '{:.2f}') -> str:
@@ -477,6 +481,13 @@ def human_summary(summary: RunSummary) -> str:
     if pe.get('count') and pc.get('count'):
         lines.append(f"  to their publication: estimate {pe['median']:.2f} / "
                      f"{pe['p99']:.2f} ms, command {pc['median']:.2f} / {pc['p99']:.2f} ms")
+    stages = [row for row in cast(dict[str, Any], dds.get('budget', {})).get('stages', [])
+              if row.get('count') and row.get('short') != 'inference']
+    if stages:
+        top = sorted(stages, key=lambda row: -float(row['median']))[:BUDGET_LINE_STAGES]
+        lines.append('  largest stages (medians): ' + ', '.join(
+            f"{row['short']} {row['median']:.2f} ms" for row in top)
+            + ' (summary.json: dds_overhead.budget)')
     return '\n'.join(lines)
 
 
