@@ -150,7 +150,7 @@ def test_short_run_records_every_contract_topic(dds_run: dict[str, Any]) -> None
     for w in waits:
         e = rows['estimate'][w['stamp_ns']]
         assert w['frame_mono_ns'] <= w['image_called_mono_ns'] < e['called'], (w, e)
-        assert w['frame_mono_ns'] < e['received'] <= e['paired'] <= e['taken'] \
+        assert w['frame_mono_ns'] < e['received'] <= e['converted'] <= e['taken'] \
             <= e['inferred'] <= e['called'] <= e['returned'], (w, e)
         if w['command_s'] is not None:
             c = rows['command'][w['stamp_ns']]

@@ -169,6 +169,25 @@ def test_target_verdicts_and_failed_sections() -> None:
          '2.75 ms median round trip)']
 
 
+def test_budget_table_matches_stages_by_name() -> None:
+    """The latency budget's table puts each stage on its own row for every run, by name:
+    runs of different releases may hold different stages (a dash where one has none)."""
+    fake = _fake(True, 9.0)
+    dds = fake['sections']['dds']
+    dds['budget'] = {'stages': [{'stage': 'a', 'count': 2, 'median': 1.0, 'p99': 2.0},
+                                {'stage': 'b', 'count': 0}],
+                     'inference_mark_minus_reported_ms': {'count': 2, 'median': 0.01}}
+    dds['events'] = dict(dds, budget={'stages': [
+        {'stage': 'b', 'count': 1, 'median': 3.0, 'p99': 3.0},
+        {'stage': 'c', 'count': 1, 'median': 4.0, 'p99': 5.0}]})
+    text = page(fake)
+    assert '| stage | single_threaded median [ms] | p99 | events median [ms] | p99 |' in text
+    assert '| a | 1.00 | 2.00 | - | - |' in text
+    assert '| b | - | - | 3.00 | 3.00 |' in text
+    assert '| c | - | - | 4.00 | 5.00 |' in text
+    assert 'single_threaded: +0.010 ms median.' in text
+
+
 def test_mpc_page_with_and_without_the_first_tick_split() -> None:
     """Results of releases before the split render as before (no note, no rows); with
     it, the first ticks' share comes from the counts."""

@@ -75,11 +75,12 @@ def test_latency_budget_splits_the_path_at_the_nodes_marks() -> None:
     ms = 1_000_000
     stamps = [100 * ms * k for k in range(3)]
     waits = [{'stamp_ns': s, 'frame_mono_ns': t0 + 100 * ms * k,
-              'image_called_mono_ns': t0 + 100 * ms * k + 1 * ms}
+              'image_called_mono_ns': t0 + 100 * ms * k + 1 * ms,
+              'command_s': 0.04 if k == 1 else None}
              for k, s in enumerate(stamps)]
     # frame 1: every mark; frame 2: perception's only (no tick)
     estimates = {s: {'received': t0 + 100 * ms * k + 3 * ms,
-                     'paired': t0 + 100 * ms * k + 4 * ms,
+                     'converted': t0 + 100 * ms * k + 4 * ms,
                      'taken': t0 + 100 * ms * k + 6 * ms,
                      'inferred': t0 + 100 * ms * k + 26 * ms,
                      'called': t0 + 100 * ms * k + 27 * ms,
@@ -98,7 +99,14 @@ def test_latency_budget_splits_the_path_at_the_nodes_marks() -> None:
     for stage, value in zip(BUDGET_STAGES[7:], [2, 6, 0.1, 0.9], strict=True):
         assert got[stage.label]['count'] == 1 and got[stage.label]['median'] == pytest.approx(value)
     # frame 0 is left out; the stages of the estimate's path add up to its publication
-    assert sum(v for v in want) == 28
+    # (every frame has the same stage times here, so their medians add up too)
+    assert sum(got[stage.label]['median'] for stage in BUDGET_STAGES[:7]) \
+        == pytest.approx((estimates[stamps[1]]['returned'] - waits[1]['frame_mono_ns']) / ms)
+    # a command line whose command never came back to the simulator is left out, as in
+    # pipeline_overhead
+    lost = [dict(w, command_s=None) for w in waits]
+    assert all(row['count'] == 0
+               for row in latency_budget(lost, estimates, commands)['stages'][7:])
     assert out['inference_mark_minus_reported_ms']['median'] == pytest.approx(0.5)
     # no node marks: only the simulator's own stage
     empty = latency_budget(waits, {}, {})

@@ -129,11 +129,16 @@ def test_human_summary_names_the_largest_budget_stages(tmp_path: Path) -> None:
     ms = 1_000_000
     waits = [{'stamp_ns': k, 'frame_mono_ns': 100 * ms * k,
               'image_called_mono_ns': 100 * ms * k + 2 * ms} for k in range(3)]
-    estimates = {k: {'received': 100 * ms * k + 5 * ms, 'taken': 100 * ms * k + 6 * ms,
-                     'inferred': 100 * ms * k + 50 * ms} for k in range(3)}
+    # frame built 2 ms, image delivery 3, conversion 0.5, hand-over 1, inference 44,
+    # estimate built 0.25; estimate publish() not logged
+    estimates = {k: {'received': 100 * ms * k + 5 * ms,
+                     'converted': 100 * ms * k + 5 * ms + ms // 2,
+                     'taken': 100 * ms * k + 6 * ms + ms // 2,
+                     'inferred': 100 * ms * k + 50 * ms + ms // 2,
+                     'called': 100 * ms * k + 50 * ms + 3 * ms // 4} for k in range(3)}
     summary['dds_overhead'] = {'budget': latency_budget(waits, estimates, {})}
     line = [x for x in human_summary(summary).splitlines() if 'largest stages' in x]
-    # delivery 3 ms, frame built 2 ms; inference (44 ms) and unmeasured stages left out
-    assert BUDGET_LINE_STAGES >= 2
+    # the three largest of the five measured overhead stages; inference is not overhead
+    assert BUDGET_LINE_STAGES == 3
     assert line == ['  largest stages (medians): image delivery 3.00 ms, frame built '
-                    '2.00 ms (summary.json: dds_overhead.budget)']
+                    '2.00 ms, hand-over 1.00 ms (summary.json: dds_overhead.budget)']

@@ -100,5 +100,21 @@ def test_marks_go_on_their_stamps_line_and_stay_bounded(tmp_path: Path) -> None:
     assert read_publish_log(path, 'estimate', 'taken') == {10: 3}
     # off: marks cost nothing and write nothing
     off = PublishLog('', 'estimate')
+    off.mark(1, 'received', 1)
     off.mark(1, 'bogus', 1)
-    assert not off.enabled
+    assert not off.enabled and not off._pending
+
+
+def test_rows_keep_each_stamps_first_line_and_skip_bad_fields(tmp_path: Path) -> None:
+    """A second line of a stamp (a second publication) is not mixed into the first; a
+    field that is not an integer is left out and the rest of its line kept."""
+    from acc_msgs_py.publish_log import read_publish_rows
+
+    path = tmp_path / 'command.jsonl'
+    path.write_text('{"stamp_ns": 5, "command_called_ns": 1, "command_returned_ns": 2}\n'
+                    '{"stamp_ns": 5, "command_called_ns": 3, "command_solving_ns": 0}\n'
+                    '{"stamp_ns": 6, "command_called_ns": "x", "command_returned_ns": 4,'
+                    ' "command_solving_ns": true}\n'
+                    '[1, 2]\n{"stamp_ns": 7, "command_ca')
+    assert read_publish_rows(path, 'command') == {5: {'called': 1, 'returned': 2},
+                                                  6: {'returned': 4}}

@@ -12,6 +12,7 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 
 from acc_msgs_py import contract, convert
+from acc_msgs_py.publish_log import read_publish_rows
 from acc_perception.perception_node import PerceptionNode
 
 
@@ -165,12 +166,15 @@ def test_camera_driver_qos(rclpy_context: Any, tiny_checkpoint: Path) -> None:
                            qos_profile_sensor_data) == 0
 
 
-def test_a_camera_clock_that_restarts_is_reported(rclpy_context: Any,
-                                                  tiny_checkpoint: Path) -> None:
+def test_a_camera_clock_that_restarts_is_reported(rclpy_context: Any, tiny_checkpoint: Path,
+                                                  tmp_path: Path) -> None:
     """After a pair at t = 5 s, a camera whose clock restarts at 0 sends only stale
     pairs: each image is counted as a stale drop (with its reason), and although no pair
-    is processed, a WARN status with the drop counts appears on /diagnostics."""
-    rig = _rig(rclpy_context, tiny_checkpoint, 'test_cam2', Parameter('idle_report_s', value=0.3))
+    is processed, a WARN status with the drop counts appears on /diagnostics. The
+    publication log holds the one pair's marks in path order; the stale images left none."""
+    log = tmp_path / 'estimates.jsonl'
+    rig = _rig(rclpy_context, tiny_checkpoint, 'test_cam2', Parameter('idle_report_s', value=0.3),
+               Parameter('publish_log', value=str(log)))
     node, left, right, got, spin = rig.node, rig.left, rig.right, rig.got, rig.spin
     diags: list[Any] = []
     rig.peer.create_subscription(contract.DIAGNOSTICS.python_type(), contract.DIAGNOSTICS.name,
@@ -205,5 +209,11 @@ def test_a_camera_clock_that_restarts_is_reported(rclpy_context: Any,
         values = next(s for s in idle() if s['stale_frames'] == '6')
         assert values['level'] == bytes([1])
         assert values['processed_pairs'] == '1' and values['images_received'] == '8'
+        assert not node.publish_log._pending
+        rows = read_publish_rows(log, 'estimate')
+        assert list(rows) == [5_000_000_000]
+        marks = rows[5_000_000_000]
+        assert marks['received'] <= marks['converted'] <= marks['taken'] <= marks['inferred'] \
+            <= marks['called'] <= marks['returned'], marks
     finally:
         rig.close()

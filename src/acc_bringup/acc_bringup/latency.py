@@ -105,10 +105,10 @@ BUDGET_STAGES: tuple[BudgetStage, ...] = (
                 'frame built', 'frame', 'image_called'),
     BudgetStage('last image publish() -> perception callback (DDS delivery, executor)',
                 'image delivery', 'image_called', 'estimate_received'),
-    BudgetStage('perception: image conversion and stereo pairing', 'conversion',
-                'estimate_received', 'estimate_paired'),
-    BudgetStage('perception: pair handed to the inference worker', 'hand-over',
-                'estimate_paired', 'estimate_taken'),
+    BudgetStage('perception: image conversion', 'conversion', 'estimate_received',
+                'estimate_converted'),
+    BudgetStage('perception: stereo pairing and the hand-over to the inference worker',
+                'hand-over', 'estimate_converted', 'estimate_taken'),
     BudgetStage('perception: inference (preprocessing, ensemble, mixture)', 'inference',
                 'estimate_taken', 'estimate_inferred'),
     BudgetStage('perception: estimate messages built', 'estimate built',
@@ -154,6 +154,8 @@ def latency_budget(waits: list[dict[str, Any]],
             if value:
                 marks[name] = int(value)
         for kind, log in (('estimate', estimates), ('command', commands)):
+            if kind == 'command' and w.get('command_s') is None:
+                continue      # as pipeline_overhead: the ticks whose command came back
             marks.update((f'{kind}_{field}', ns) for field, ns in log.get(stamp, {}).items())
         for values, stage in zip(stages, BUDGET_STAGES, strict=True):
             if stage.start in marks and stage.end in marks:

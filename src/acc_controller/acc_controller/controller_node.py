@@ -177,10 +177,11 @@ class ControllerNode(Node):
     def _on_headway(self, msg: Any) -> None:
         try:
             est = convert.headway_from_msg(msg)
-            # the command of the tick at this stamp (lockstep) reports when its estimate came
-            self.publish_log.mark(est.stamp_ns, 'received', self._headway_received_ns)
             self.supervisor.add_estimate(est.stamp_ns, est.mean_m, est.var_m2,
                                          now_ns=self.get_clock().now().nanoseconds)
+            # the command of the tick at this stamp (lockstep) reports when its estimate
+            # came (an accepted one: a rejected duplicate does not move it)
+            self.publish_log.mark(est.stamp_ns, 'received', self._headway_received_ns)
         except (ContractError, ControllerError) as exc:
             self.rejections.reject('headway', str(exc))
         self._publish_leads()

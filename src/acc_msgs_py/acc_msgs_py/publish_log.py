@@ -19,7 +19,7 @@ Off by default: this is a measurement aid, not something a vehicle needs.
 Stage marks break the path down into a latency budget (:func:`acc_bringup.latency.
 latency_budget`): before a message is published a node may :meth:`PublishLog.mark` the
 times at which its inputs for that stamp reached it (perception: the callback of the
-image that completed the pair, the pair converted and buffered, the worker taking it,
+image that completed the pair, that image converted, the worker taking the pair,
 inference done; the controller: the estimate's callback, the tick starting), and
 :meth:`PublishLog.note` writes them on the message's line.
 """
@@ -38,7 +38,7 @@ class PublishLogError(OSError):
     """The publication log cannot be opened."""
 
 
-FIELDS = ('called', 'returned', 'received', 'paired', 'taken', 'inferred', 'solving')
+FIELDS = ('called', 'returned', 'received', 'converted', 'taken', 'inferred', 'solving')
 """What a line holds per message: the clock before ``publish()`` and after it returned,
 and the stage marks a node set for its stamp (module doc)."""
 
@@ -157,9 +157,10 @@ class PublishLog:
 
 def read_publish_rows(path: Path | str, kind: str) -> dict[int, dict[str, int]]:
     """``stamp_ns -> {field: time [ns]}`` from one log of ``kind`` (as :class:`PublishLog`
-    was given; the fields of :data:`FIELDS` a line holds for that kind, the first value of
-    each stamp's field kept; a missing file reads as empty; a torn last line, from a node
-    that was killed, is skipped)."""
+    was given): the fields of :data:`FIELDS` that the first line of each stamp holds for
+    that kind (a later publication of the same stamp is not mixed in; a field that is not
+    an integer is left out, the rest of its line kept; a missing file reads as empty; a
+    torn last line, from a node that was killed, is skipped)."""
     out: dict[int, dict[str, int]] = {}
     p = Path(path)
     if not p.exists():
@@ -167,15 +168,20 @@ def read_publish_rows(path: Path | str, kind: str) -> dict[int, dict[str, int]]:
     keys = [(f'{kind}_{field}_ns', field) for field in FIELDS]
     for line in p.read_text(encoding='utf-8').splitlines():
         try:
-            row: dict[str, Any] = json.loads(line)
+            row = json.loads(line)
             stamp = int(row['stamp_ns'])
-            values = {field: int(row[key]) for key, field in keys if key in row}
         except (ValueError, KeyError, TypeError):
             continue
-        fields = out.setdefault(stamp, {})
-        for field, value in values.items():
-            fields.setdefault(field, value)
-    return {stamp: fields for stamp, fields in out.items() if fields}
+        if stamp in out:
+            continue
+        values: dict[str, int] = {}
+        for key, field in keys:
+            value = row.get(key)
+            if isinstance(value, int) and not isinstance(value, bool):
+                values[field] = value
+        if values:
+            out[stamp] = values
+    return out
 
 
 def read_publish_log(path: Path | str, kind: str, field: str = 'returned'

@@ -81,7 +81,7 @@ DOCS = {'checkpoint': checkpoint_help(f'"" = {DEFAULT_CHECKPOINT_NAME}'),
                          'which a status with the drop counts is published anyway [s]',
         'publish_log': 'latency measurement: write each estimate\'s stamp, the times '
                        'just before and just after its publish() and when its pair '
-                       'arrived, was buffered, taken and inferred [ns, monotonic clock] '
+                       'arrived, was converted, taken and inferred [ns, monotonic clock] '
                        'to this file ("" = off; acc run sets it in lockstep)'}
 
 
@@ -149,15 +149,17 @@ class PerceptionNode(Node):
         stamp_ns = convert.stamp_to_ns(msg.header.stamp)
         self._images += 1
         self._newest_image_ns = max(self._newest_image_ns, stamp_ns)
+        if self.publish_log.enabled and stamp_ns > self.pairer.newest_taken_ns:
+            # before add(): once the pair is complete the worker may take and publish it at
+            # once. The second image of a stamp overwrites the first's marks: it completed
+            # the pair
+            self.publish_log.mark(stamp_ns, 'received', received)
+            self.publish_log.mark(stamp_ns, 'converted', self.publish_log.clock())
         if not self.pairer.add(side, stamp_ns, rgb):
             self.rejections.reject('stale_image', f'{side} image stamped {stamp_ns} ns, at or '
                                    f'before the newest processed pair '
                                    f'({self.pairer.newest_taken_ns} ns): dropped (a camera '
                                    'clock that restarted?)')
-        elif self.publish_log.enabled:
-            # the second image of a stamp overwrites the first's marks: it completed the pair
-            self.publish_log.mark(stamp_ns, 'received', received)
-            self.publish_log.mark(stamp_ns, 'paired', self.publish_log.clock())
 
     def _drop_counts(self) -> dict[str, int]:
         return {'skipped_pairs': self.pairer.skipped, 'unpaired_frames': self.pairer.unpaired,

@@ -222,13 +222,16 @@ def _dds_budget(runs: list[tuple[str, dict[str, Any]]]) -> list[str]:
             'estimate\'s `publish()` call and end at the command\'s publication (control '
             'ticks only). Medians and p99s of separate stages do not add up to the total\'s.',
             '', f'| stage |{head}', '|---|' + '---|---|' * len(budgets)]
-    for i, stage in enumerate(budgets[0][1]['stages']):
+    # by name: results of different releases may hold different stages
+    by_name = [{str(d.get('stage')): d for d in budget['stages']} for _, budget in budgets]
+    labels = list(dict.fromkeys(name for stages in by_name for name in stages))
+    for label in labels:
         cells = ''
-        for _, budget in budgets:
-            d = budget['stages'][i]
+        for stages in by_name:
+            d = stages.get(label, {})
             cells += (f' {d.get("median", nan):.2f} | {d.get("p99", nan):.2f} |'
                       if d.get('count') else ' - | - |')
-        rows.append(f'| {stage["stage"]} |{cells}')
+        rows.append(f'| {label} |{cells}')
     checks = [f'{name}: {c["median"]:+.3f} ms median' for name, b in budgets
               if (c := b.get('inference_mark_minus_reported_ms', {})).get('count')]
     if checks:
