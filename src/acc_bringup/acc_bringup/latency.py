@@ -60,10 +60,12 @@ def pipeline_overhead(waits: list[dict[str, Any]],
             inference[_key(float(row['t']) * 1e9)] = float(row['inference_latency_s'])
         except (KeyError, ValueError):
             continue
-    est, cmd, inf, est_pub, cmd_pub = [], [], [], [], []
+    est: list[float] = []
+    cmd: list[float] = []
+    inf: list[float] = []
+    est_pub: list[float] = []
+    cmd_pub: list[float] = []
     rows = published if published is not None else ({}, {})
-    estimates, commands = ({stamp: fields['returned'] for stamp, fields in log.items()
-                            if 'returned' in fields} for log in rows)
     for w in waits[1:]:
         took = inference.get(_key(float(w['stamp_ns'])))
         if took is None or w.get('estimate_s') is None:
@@ -72,13 +74,13 @@ def pipeline_overhead(waits: list[dict[str, Any]],
         est.append(1e3 * (float(w['estimate_s']) - took))
         if w.get('command_s') is not None:
             cmd.append(1e3 * (float(w['command_s']) - took))
-        start, stamp = w.get('frame_mono_ns'), int(w['stamp_ns'])
-        if start is None:
+        marks = _frame_marks(w, *rows)
+        if 'frame' not in marks:
             continue
-        if stamp in estimates:
-            est_pub.append((estimates[stamp] - int(start)) / 1e6 - 1e3 * took)
-        if w.get('command_s') is not None and stamp in commands:
-            cmd_pub.append((commands[stamp] - int(start)) / 1e6 - 1e3 * took)
+        for what, out_list in (('estimate', est_pub), ('command', cmd_pub)):
+            if f'{what}_returned' in marks:
+                out_list.append((marks[f'{what}_returned'] - marks['frame']) / 1e6
+                                - 1e3 * took)
     out = {'estimate_above_inference_ms': describe(est),
            'command_above_inference_ms': describe(cmd),
            'inference_ms': describe(inf),
@@ -89,6 +91,24 @@ def pipeline_overhead(waits: list[dict[str, Any]],
                    budget=latency_budget(waits, rows[0], rows[1],
                                          {k: 1e3 * v for k, v in inference.items()}))
     return out
+
+
+def _frame_marks(w: dict[str, Any], estimates: dict[int, dict[str, int]],
+                 commands: dict[int, dict[str, int]]) -> dict[str, int]:
+    """One frame's marks [monotonic ns] by name: the simulator's (``frame``,
+    ``image_called``) from its wait ``w``, and ``<kind>_<field>`` from perception's and
+    the controller's publication logs; the command's only where it came back to the
+    simulator (``command_s``), so every figure counts the same ticks."""
+    marks: dict[str, int] = {}
+    for name in ('frame', 'image_called'):
+        value = w.get(f'{name}_mono_ns')
+        if value:
+            marks[name] = int(value)
+    stamp = int(w['stamp_ns'])
+    marks.update((f'estimate_{field}', ns) for field, ns in estimates.get(stamp, {}).items())
+    if w.get('command_s') is not None:
+        marks.update((f'command_{field}', ns) for field, ns in commands.get(stamp, {}).items())
+    return marks
 
 
 class BudgetStage(NamedTuple):
@@ -148,15 +168,7 @@ def latency_budget(waits: list[dict[str, Any]],
     check: list[float] = []
     for w in waits[1:]:
         stamp = int(w['stamp_ns'])
-        marks: dict[str, int] = {}
-        for name in ('frame', 'image_called'):
-            value = w.get(f'{name}_mono_ns')
-            if value:
-                marks[name] = int(value)
-        for kind, log in (('estimate', estimates), ('command', commands)):
-            if kind == 'command' and w.get('command_s') is None:
-                continue      # as pipeline_overhead: the ticks whose command came back
-            marks.update((f'{kind}_{field}', ns) for field, ns in log.get(stamp, {}).items())
+        marks = _frame_marks(w, estimates, commands)
         for values, stage in zip(stages, BUDGET_STAGES, strict=True):
             if stage.start in marks and stage.end in marks:
                 values.append((marks[stage.end] - marks[stage.start]) / 1e6)

@@ -96,6 +96,13 @@ PUBLISH_LOGS = {'perception_node': 'published_estimates.jsonl',
 """Each lockstep run's publication logs (:mod:`acc_msgs_py.publish_log`), in its folder."""
 
 
+def _clear_latency_logs(out: Path) -> None:
+    """Remove an earlier run's waits and publication logs from ``out``: a run reports
+    only its own."""
+    for log in (LATENCY_LOG, *PUBLISH_LOGS.values()):
+        (out / log).unlink(missing_ok=True)
+
+
 def write_scenario_file(scenario: Scenario, out: Path) -> Path:
     """Write ``scenario`` (as loaded, overrides included) as ``out/scenario.yaml``, the
     file the simulator node reads and the folder's record of how to rerun it."""
@@ -164,8 +171,7 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
                        'every estimate and command, so a faulted node ends the run at its '
                        'deadline (strict_lockstep)')
     out.mkdir(parents=True, exist_ok=True)
-    for log in (LATENCY_LOG, *PUBLISH_LOGS.values()):
-        (out / log).unlink(missing_ok=True)         # never report an earlier run's waits
+    _clear_latency_logs(out)
     graph = Graph(out / 'logs')
     try:
         modes = graph_parameters(mode, deadline_s, executor)
@@ -300,8 +306,7 @@ def run_in_process_cli(scenario: Scenario, out: Path, *, checkpoint: str | None,
     from acc_perception.inference import HeadwayEstimator, InferenceOptions
 
     out.mkdir(parents=True, exist_ok=True)
-    for log in (LATENCY_LOG, *PUBLISH_LOGS.values()):
-        (out / log).unlink(missing_ok=True)         # no DDS: no waits to report
+    _clear_latency_logs(out)                        # no DDS: no waits to report
     say = print if echo else (lambda *_a, **_k: None)
     estimator = HeadwayEstimator(checkpoint, InferenceOptions(threads=threads))
 

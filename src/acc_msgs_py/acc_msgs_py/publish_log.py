@@ -118,16 +118,15 @@ class PublishLog:
         out, so the write delays none of them."""
         if self._file is None:
             return
-        with self._lock:
-            marks = self._pending.pop(stamp_ns, {})
-        row = {'stamp_ns': int(stamp_ns), f'{self.kind}_called_ns': int(called_ns),
-               f'{self.kind}_returned_ns': int(returned_ns)}
-        row.update((f'{self.kind}_{field}_ns', ns) for field, ns in marks.items())
-        line = json.dumps(row) + '\n'
         failed = ''
         with self._lock:
             if self._file is None:
                 return
+            row = {'stamp_ns': int(stamp_ns), f'{self.kind}_called_ns': int(called_ns),
+                   f'{self.kind}_returned_ns': int(returned_ns)}
+            row.update((f'{self.kind}_{field}_ns', ns)
+                       for field, ns in self._pending.pop(stamp_ns, {}).items())
+            line = json.dumps(row) + '\n'
             try:
                 self._file.write(line)
                 self.lines += 1

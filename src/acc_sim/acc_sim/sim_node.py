@@ -227,12 +227,10 @@ class _NodeHooks:
         self._timed_out = False
         self._timing = bool(node.params.latency_log)
         self._waits: list[dict[str, float | int | None]] = []
-        self._t_frame = 0.0
         self._t_frame_mono_ns = 0
         self._t_image_called_mono_ns = 0
 
     def frame(self, frame: Frame) -> None:
-        self._t_frame = time.perf_counter()
         self._t_frame_mono_ns = time.monotonic_ns()   # the clock of the publication logs
         for topic, msg in messages.frame_messages(frame, self.rig):
             if self._timing and topic.name in _IMAGE_TOPICS:
@@ -240,6 +238,10 @@ class _NodeHooks:
                 # publish() (no subscriber can hold the pair earlier)
                 self._t_image_called_mono_ns = time.monotonic_ns()
             self.node._publish(topic, msg)
+
+    def _since_frame_s(self) -> float:
+        """Wall time since the frame began to go out [s], on the publication logs' clock."""
+        return (time.monotonic_ns() - self._t_frame_mono_ns) / 1e9
 
     def clock(self, stamp_ns: int) -> None:
         self.node._publish(contract.CLOCK, messages.clock(stamp_ns))
@@ -249,7 +251,7 @@ class _NodeHooks:
         if n._estimates.wait(frame.stamp_ns, n.params.deadline_s, n._stop) is not None:
             if self._timing:
                 self._waits.append({'stamp_ns': frame.stamp_ns, 'command_s': None,
-                                    'estimate_s': time.perf_counter() - self._t_frame,
+                                    'estimate_s': self._since_frame_s(),
                                     'frame_mono_ns': self._t_frame_mono_ns,
                                     'image_called_mono_ns': self._t_image_called_mono_ns})
             return True
@@ -264,7 +266,7 @@ class _NodeHooks:
             n.missed_commands += 1
             self._warn('command', frame.stamp_ns)
         elif self._timing and self._waits and self._waits[-1]['stamp_ns'] == frame.stamp_ns:
-            self._waits[-1]['command_s'] = time.perf_counter() - self._t_frame
+            self._waits[-1]['command_s'] = self._since_frame_s()
         return cmd
 
     def latest_command(self, frame: Frame) -> float | None:
