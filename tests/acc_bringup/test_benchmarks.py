@@ -62,9 +62,13 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
                               'int8_eager'}
         # the path precision: auto takes, and why (the reason depends on the CPU: the
         # model's size where bf16 is native, the missing bf16 units elsewhere)
+        # one round with --quick, each rate that round's
+        assert s['inference'][model]['pairs_per_s_rounds']['fp32_frozen'] == [
+            paths['fp32_frozen']]
         assert paths['fp32_frozen'] > 0 and re.fullmatch(
             r'(frozen|eager|compiled) (fp32|bf16) \(.+\)', s['inference'][model]['auto_path'])
     assert s['inference']['paper'] == 'skipped with --quick'
+    assert s['inference']['rounds'] == 1
     assert s['render']['default'] and s['render']['long_range']
     assert s['dataset']['samples_per_s'] > 0
     assert s['bag']['bag_mb_per_s'] > 0 and s['bag']['raw_file_mb_per_s'] > 0
@@ -226,3 +230,49 @@ def test_rerun_sections_merge_into_the_same_machines_results() -> None:
     other = {**new, 'machine': {**new['machine'], 'cpu': 'Other CPU'}}
     assert merge(old, other) == other
     assert merge(old, {**new, 'quick': True}) == {**new, 'quick': True}
+
+
+def test_rounds_combine_to_medians_and_the_page_shows_their_range() -> None:
+    """A full run's inference figures are the medians of its fresh-process rounds; the
+    frozen/eager ratio is the median of each round's own ratio, not the ratio of the
+    medians; a path without a rate keeps its reason; the page and the targets show the
+    range of the rounds."""
+    from acc_bringup.benchmarks.inference import combine_rounds
+
+    def one(eager: float, frozen: float) -> dict[str, Any]:
+        return {'pairs_per_s': {'fp32_eager': eager, 'fp32_frozen': frozen,
+                                'bf16_frozen': 'no native bf16 on this CPU'},
+                'image_hw': [224, 224], 'members': 6, 'auto_path': 'frozen fp32 (x)',
+                'frozen_vs_eager': frozen / eager}
+
+    rounds = [one(40.0, 70.0), one(30.0, 54.0), one(44.0, 66.0)]
+    got = combine_rounds(rounds)
+    assert got['pairs_per_s'] == {'fp32_eager': 40.0, 'fp32_frozen': 66.0,
+                                  'bf16_frozen': 'no native bf16 on this CPU'}
+    assert got['pairs_per_s_rounds'] == {'fp32_eager': [40.0, 30.0, 44.0],
+                                         'fp32_frozen': [70.0, 54.0, 66.0]}
+    # 1.75, 1.8, 1.5 -> 1.75 (the medians' ratio would be 1.65)
+    assert got['frozen_vs_eager'] == pytest.approx(1.75)
+    assert got['auto_path'] == 'frozen fp32 (x)' and got['members'] == 6
+    with pytest.raises(ValueError, match='no rounds'):
+        combine_rounds([])
+    torn = one(30.0, 54.0)
+    torn['pairs_per_s']['fp32_frozen'] = 'failed'
+    with pytest.raises(ValueError, match='fp32_frozen has a rate in some rounds only'):
+        combine_rounds([rounds[0], torn])
+    fake = _fake(False, 6.0)
+    inf = fake['sections']['inference']
+    inf['rounds'] = 3
+    inf['compact'] = got
+    text = page(fake)
+    assert 'in each of 3 rounds' in text
+    assert '| 40.00 (1.00x) 30.0-44.0 | 66.00 (1.65x) 54.0-70.0 |' in text
+    rows = {t[0]: t[1:] for t in targets(fake)}
+    assert rows['compact: >= 64 pairs/s'] == (
+        '66.0 pairs/s (median of 3 rounds, 54.00-70.00)', 'met')
+    # one round (--quick, or an earlier release's file): no range
+    assert combine_rounds(rounds[:1])['pairs_per_s_rounds']['fp32_frozen'] == [70.0]
+    inf['compact'] = combine_rounds(rounds[:1])
+    del inf['rounds']
+    assert '| 40.00 (1.00x) | 70.00 (1.75x) |' in page(fake)
+    assert {t[0]: t[1] for t in targets(fake)}['compact: >= 64 pairs/s'] == '70.0 pairs/s'

@@ -5,7 +5,9 @@ Models: the paper preset (randomly initialised: speed does not depend on the wei
 224 x 224, the shipped default and paper-label compact ensembles at 224 x 224, and the
 long-range ensemble at its rig's 448 x 224. Each model is measured in a fresh process,
 its eager paths before its frozen ones (a frozen graph run earlier in a process slowed
-the eager calls after it by up to 3.5x). Paths:
+the eager calls after it by up to 3.5x), and a full run measures every model
+:data:`ROUNDS` times, the models in a rotating order, each figure the median of its
+rounds (:func:`combine_rounds`). Paths:
 
 * ``fp32_eager``: the baseline, each member called on the left and the right image
   separately under ``torch.no_grad`` (the plain way to run an ensemble);
@@ -28,6 +30,7 @@ for the paper preset.
 
 from __future__ import annotations
 
+import statistics
 import tempfile
 import time
 from collections.abc import Callable
@@ -38,6 +41,11 @@ from typing import Any, cast
 import numpy as np
 
 INT8_CALIBRATION_PAIRS = 32
+ROUNDS = 3
+"""Fresh-process measurements of every model in a full run (``--quick``: one). On the
+shared 2-core machines one window per path is not enough: the same model's rate has
+moved by a quarter between two calls minutes apart while the others' held, and a single
+window cannot tell such a dip from the code."""
 
 
 def _rate(fn: Callable[[], object], seconds: float) -> float:
@@ -173,25 +181,68 @@ def run(quick: bool = False) -> dict[str, Any]:
     from acc_perception.model import Ensemble
 
     seconds = 1.0 if quick else 8.0
+    rounds = 1 if quick else ROUNDS
     results: dict[str, Any] = {'threads': torch.get_num_threads(),
-                               'seconds_per_path': seconds,
+                               'seconds_per_path': seconds, 'rounds': rounds,
                                'cuda': (torch.cuda.get_device_name(0)
                                         if torch.cuda.is_available() else None)}
     # compact_censored has the same five networks as the default compact_censored_v2
     # (only the weights differ), so its row times both; the name is kept so that
     # the committed bench files of earlier releases compare key by key
-    models = [('compact_censored', 'default'), ('compact', 'default'),
-              ('long_range', 'long_range')]
-    for name, rig in models:
-        results[name] = _fresh(name, SHIPPED_CHECKPOINTS[name], rig, seconds, False)
-    if quick:
-        results['paper'] = 'skipped with --quick'
-    else:
-        with tempfile.TemporaryDirectory() as tmp:
+    models: list[tuple[str, Path, str, bool]] = [
+        (name, SHIPPED_CHECKPOINTS[name], rig, False)
+        for name, rig in (('compact_censored', 'default'), ('compact', 'default'),
+                          ('long_range', 'long_range'))]
+    with tempfile.TemporaryDirectory() as tmp:
+        if quick:
+            results['paper'] = 'skipped with --quick'
+        else:
             paper = save_checkpoint(Ensemble(architectures(Preset.PAPER), 224).eval(),
                                     Path(tmp) / 'paper', info={'preset': 'paper'})
-            results['paper'] = _fresh('paper', paper, 'default', seconds, True)
+            models.append(('paper', paper, 'default', True))
+        measured: dict[str, list[dict[str, Any]]] = {m[0]: [] for m in models}
+        for r in range(rounds):
+            # rotated, so that no model always runs first (or last) in a round
+            for name, checkpoint, rig, random_weights in models[r:] + models[:r]:
+                measured[name].append(_fresh(name, checkpoint, rig, seconds, random_weights))
+    for name, per_round in measured.items():
+        results[name] = combine_rounds(per_round)
     return results
+
+
+def combine_rounds(rounds: list[dict[str, Any]]) -> dict[str, Any]:
+    """One model's entry from its rounds (:func:`bench_model` results): each path's rate
+    the median of its rounds (``pairs_per_s``; every round's in ``pairs_per_s_rounds``),
+    ``frozen_vs_eager`` the median of the rounds' own ratios (each round's two paths ran
+    in one process, minutes apart from the next round's), the rest (size, the path
+    ``auto`` takes, the accuracy, which does not depend on timing) from the first round.
+    A path that is not measured here (a reason instead of a rate) keeps its reason.
+
+    Raises:
+        ValueError: on no rounds, or rounds that disagree on which paths have a rate.
+    """
+    if not rounds:
+        raise ValueError('combine_rounds: no rounds')
+    out = dict(rounds[0])
+    rates: dict[str, Any] = {}
+    spread: dict[str, list[float]] = {}
+    for path, first in rounds[0]['pairs_per_s'].items():
+        values = [r['pairs_per_s'].get(path) for r in rounds]
+        numeric = [isinstance(v, int | float) for v in values]
+        if not any(numeric):
+            rates[path] = first
+            continue
+        if not all(numeric):
+            raise ValueError(f'combine_rounds: {path} has a rate in some rounds only: '
+                             f'{values}')
+        spread[path] = [float(v) for v in values]
+        rates[path] = statistics.median(spread[path])
+    out['pairs_per_s'] = rates
+    out['pairs_per_s_rounds'] = spread
+    out['frozen_vs_eager'] = statistics.median(
+        float(r['pairs_per_s']['fp32_frozen']) / float(r['pairs_per_s']['fp32_eager'])
+        for r in rounds)
+    return out
 
 
 def _fresh(name: str, checkpoint: Path, rig: str, seconds: float,

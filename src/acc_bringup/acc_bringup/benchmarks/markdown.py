@@ -83,8 +83,13 @@ def _mpc(r: dict[str, Any]) -> list[str]:
 
 
 def _inference(r: dict[str, Any]) -> list[str]:
-    out = [f'{r["threads"]} torch threads, at least {r["seconds_per_path"]:g} s per path. '
-           'Pairs per second (and the ratio to `fp32_eager`, the baseline of the same run).',
+    rounds = int(r.get('rounds', 1))
+    how = (f' in each of {rounds} rounds (every model in a fresh process per round, the '
+           'models in a rotating order); each figure is the median of the rounds, their '
+           'lowest and highest after it' if rounds > 1 else '')
+    out = [f'{r["threads"]} torch threads, at least {r["seconds_per_path"]:g} s per path'
+           f'{how}. Pairs per second (and the ratio to `fp32_eager`, the baseline of the '
+           'same run).',
            '', '| model | ' + ' | '.join(PATHS) + ' | `precision: auto` takes |',
            '|---|' + '---|' * (len(PATHS) + 1)]
     notes = []
@@ -105,7 +110,9 @@ def _inference(r: dict[str, Any]) -> list[str]:
         for p in PATHS:
             x = rates.get(p)
             if isinstance(x, int | float):
-                cells.append(f'{x:.2f} ({x / base:.2f}x)')
+                each = v.get('pairs_per_s_rounds', {}).get(p, [])
+                span = f' {min(each):.1f}-{max(each):.1f}' if len(each) > 1 else ''
+                cells.append(f'{x:.2f} ({x / base:.2f}x){span}')
             else:
                 cells.append('n/a')
                 if x:
@@ -282,30 +289,34 @@ def targets(results: dict[str, Any]) -> list[tuple[str, str, str]]:
     rows: list[tuple[str, str, str]] = []
     inf = s.get('inference', {})
 
-    def best(name: str) -> float | None:
+    def best(name: str) -> tuple[float, str] | None:
+        """The fastest offered path's rate (the median of its rounds) and, where the
+        run had several rounds, the range they spanned."""
         v = inf.get(name)
         if not isinstance(v, dict):
             return None
         # int8 is measured, not offered (its accuracy does not hold): not a candidate
-        return max(x for k, x in v['pairs_per_s'].items()
-                   if isinstance(x, int | float) and not k.startswith(('cuda_', 'int8')))
+        rate, path = max((x, k) for k, x in v['pairs_per_s'].items()
+                         if isinstance(x, int | float) and not k.startswith(('cuda_', 'int8')))
+        each = v.get('pairs_per_s_rounds', {}).get(path, [])
+        span = (f'; median of {len(each)} rounds, {min(each):.2f}-{max(each):.2f}'
+                if len(each) > 1 else '')
+        return rate, span
 
     paper = best('paper')
     if paper is not None:
         goal = 8.0 if amx else None
         rows.append(('paper preset, 2 threads: >= 8 pairs/s on AMX-BF16 CPUs, reported '
-                     'elsewhere', f'{paper:.2f} pairs/s (fastest path)',
-                     ('met' if paper >= 8.0 else '**missed**') if goal else 'reported'))
-    for name in ('compact_censored', 'compact'):
-        rate = best(name)
-        if rate is not None:
-            goal = 100.0 if amx else 64.0
-            rows.append((f'{name}: >= {goal:g} pairs/s', f'{rate:.1f} pairs/s',
+                     'elsewhere', f'{paper[0]:.2f} pairs/s (fastest path{paper[1]})',
+                     ('met' if paper[0] >= 8.0 else '**missed**') if goal else 'reported'))
+    for name, goal in (('compact_censored', 100.0 if amx else 64.0),
+                       ('compact', 100.0 if amx else 64.0), ('long_range', 20.0)):
+        got = best(name)
+        if got is not None:
+            rate, span = got
+            measured = f'{rate:.1f} pairs/s' + (f' ({span[2:]})' if span else '')
+            rows.append((f'{name}: >= {goal:g} pairs/s', measured,
                          'met' if rate >= goal else '**missed**'))
-    lr = best('long_range')
-    if lr is not None:
-        rows.append(('long_range: >= 20 pairs/s', f'{lr:.1f} pairs/s',
-                     'met' if lr >= 20 else '**missed**'))
     graph = s.get('dds', {})
     for i, (executor, run) in enumerate(_dds_runs(graph)):
         label = '' if i == 0 else f', {executor} executor'
