@@ -44,3 +44,32 @@ def test_without_a_wait_every_tick_is_solved_at_once() -> None:
     for bad in (-1.0, float('inf'), float('nan')):
         with pytest.raises(ParameterError, match='lockstep_await_s'):
             TickGate(bad)
+
+
+def test_a_tick_whose_inputs_came_before_its_clock_is_solved_once_and_early() -> None:
+    """In lockstep the estimate reaches the controller before the simulator moves the
+    clock: the gate hands the timer's next tick out then, and the timer's own call for
+    it later finds it done."""
+    gate = TickGate(2.0, Clock())
+    assert gate.early(500, lambda t: False) is None          # inputs not in yet
+    assert gate.early(500, lambda t: t == 500) == 500 and gate.early_ticks == 1
+    assert gate.early(500, lambda t: True) is None            # never twice
+    assert gate.tick(500, ready=True) == [] and gate.pending_ns is None
+    assert gate.tick(1000, ready=True) == [1000]              # the next one on time
+    assert gate.early(1000, lambda t: True) is None and gate.early_ticks == 1
+    assert gate.early(None, lambda t: True) is None           # timer cancelled
+    assert gate.solved_ns == 1000 and gate.timeouts == 0
+
+
+def test_no_early_tick_while_one_waits_or_outside_lockstep() -> None:
+    clock = Clock()
+    gate = TickGate(2.0, clock)
+    gate.tick(500, ready=False)                               # 500 waits for its inputs
+    assert gate.early(1000, lambda t: True) is None           # 500 goes first
+    assert gate.poll(lambda t: True) == 500
+    assert gate.early(1000, lambda t: True) == 1000
+    assert gate.tick(1000, ready=True) == []
+    # the clock jumped back (a simulation restarted): its ticks are solved again
+    assert gate.tick(500, ready=True) == [500] and gate.early(1000, lambda t: True) == 1000
+    real = TickGate(0.0)                                      # a vehicle: on its clock
+    assert real.early(500, lambda t: True) is None and real.tick(500, ready=True) == [500]

@@ -200,6 +200,23 @@ class ControllerNode(Node):
         tick_ns = self.gate.poll(self.supervisor.has_inputs_for)
         if tick_ns is not None:
             self._solve_and_publish(tick_ns)
+        tick_ns = self.gate.early(self._next_tick_ns(), self._early_ready)
+        if tick_ns is not None:
+            self._solve_and_publish(tick_ns)
+
+    def _next_tick_ns(self) -> int | None:
+        """When the control timer calls next, on the node's clock [ns] (None: cancelled).
+        The clock moves only in this executor's callbacks (``/clock`` on sim time), so it
+        stands still between the two reads."""
+        until = self.timer.time_until_next_call()
+        return None if until is None else self.get_clock().now().nanoseconds + until
+
+    def _early_ready(self, tick_ns: int) -> bool:
+        """A lockstep tick may run before its clock only on an estimate stamped exactly
+        at it (a frame of the tick itself) and odometry as new: a timer whose period does
+        not fall on frames never runs early."""
+        return (self.supervisor.newest_estimate_ns == tick_ns
+                and self.supervisor.has_inputs_for(tick_ns))
 
     def on_odom(self, msg: Any) -> None:
         """Store the ego speed."""
@@ -303,7 +320,8 @@ class ControllerNode(Node):
     def _publish_diagnostics(self, r: TickResult) -> None:
         self.diag_pub.publish(tick_diagnostics(
             r, set_speed_mps=self.supervisor.set_speed_mps, fallbacks=self.fallbacks,
-            rejected=self.rejections.total, ticks=self.ticks, supervisor=self.supervisor))
+            rejected=self.rejections.total, ticks=self.ticks, supervisor=self.supervisor,
+            gate=self.gate))
 
 
 def main(args: list[str] | None = None) -> NoReturn:

@@ -7,14 +7,17 @@ import math
 from typing import Any
 
 from acc_controller import NATIVE
+from acc_controller.lockstep import TickGate
 from acc_controller.supervisor import LeadReport, Supervisor, TickResult, TickStatus
 from acc_msgs_py import contract, convert
 from acc_msgs_py.node_util import diagnostic_status
 
 
 def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rejected: int,
-                     ticks: int, supervisor: Supervisor | None = None) -> Any:
-    """Build the DiagnosticArray reporting one control tick."""
+                     ticks: int, supervisor: Supervisor | None = None,
+                     gate: TickGate | None = None) -> Any:
+    """Build the DiagnosticArray reporting one control tick (``gate``: the lockstep
+    counts, ticks solved before their clock and waits given up)."""
     msg = contract.DIAGNOSTICS.python_type()()
     convert.set_stamp(msg.header, r.stamp_ns)
     level = 0 if r.status is TickStatus.SOLVED else 1   # history_gap too is a warning
@@ -31,6 +34,9 @@ def tick_diagnostics(r: TickResult, *, set_speed_mps: float, fallbacks: int, rej
     }
     if r.mpc is not None:
         values['slack_total_m'] = sum(r.mpc.slack_m)
+    if gate is not None:
+        values.update(lockstep_early_ticks=gate.early_ticks,
+                      lockstep_wait_timeouts=gate.timeouts)
     if supervisor is not None:
         p = supervisor.mpc.params
         values.update(planner=p.planner, slack_mode=p.slack, prediction=p.prediction,

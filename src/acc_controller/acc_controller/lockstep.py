@@ -6,6 +6,14 @@ estimate and odometry of the tick's own stamp have arrived (they travel on other
 topics). :class:`TickGate` holds such a tick until the supervisor has both, or until
 ``await_s`` of wall time have passed, so the command is the one the in-process loop
 computes. With ``await_s = 0`` (a real vehicle) every tick is solved at once.
+
+The other way round, a tick's inputs usually arrive before its ``/clock``: the simulator
+sends the clock only once the estimate has reached it, so a controller that waited for
+the clock would add that round trip (the estimate to the simulator, the clock back) to
+every command. In lockstep the gate therefore also solves the timer's next tick as soon
+as its inputs are in (:meth:`TickGate.early`), and the timer's own call for that stamp
+then finds it done. The command is the same either way: the same inputs, the same
+stamp.
 """
 
 from __future__ import annotations
@@ -33,22 +41,46 @@ class TickGate:
         self.pending_ns: int | None = None
         self._deadline = 0.0
         self.timeouts = 0
+        self.solved_ns: int | None = None
+        """The last tick handed out to be solved [ns] (the last, not the largest: after
+        the clock jumps back, as when a simulation restarts, the ticks go on)."""
+        self.early_ticks = 0
+        """Ticks solved before the clock reached them (:meth:`early`)."""
 
     def tick(self, tick_ns: int, ready: bool) -> list[int]:
         """A timer tick at ``tick_ns``; ``ready``: its inputs are in. Returns the ticks
         to solve now, in order: a still-pending earlier tick (its inputs never came), and
-        this one unless it has to wait."""
+        this one unless it has to wait or was solved early (:meth:`early`)."""
         out = []
         if self.pending_ns is not None:
             out.append(self.pending_ns)
             self.pending_ns = None
             self.timeouts += 1
-        if self.await_s > 0 and not ready:
+        if tick_ns == self.solved_ns:
+            pass                                    # solved before the clock came
+        elif self.await_s > 0 and not ready:
             self.pending_ns = tick_ns
             self._deadline = self._clock() + self.await_s
         else:
             out.append(tick_ns)
+        self._mark_solved(out)
         return out
+
+    def early(self, next_ns: int | None, ready: Callable[[int], bool]) -> int | None:
+        """Lockstep (``await_s > 0``): the timer's next tick ``next_ns`` if it can be
+        solved now, before the clock reaches it: its inputs are in (``ready(next_ns)``),
+        it was not solved yet, and no earlier tick is still waiting. None otherwise, and
+        always without a wait (a real vehicle's ticks follow its clock)."""
+        if (self.await_s <= 0 or next_ns is None or self.pending_ns is not None
+                or next_ns == self.solved_ns or not ready(next_ns)):
+            return None
+        self.early_ticks += 1
+        self._mark_solved([next_ns])
+        return next_ns
+
+    def _mark_solved(self, ticks: list[int]) -> None:
+        if ticks:
+            self.solved_ns = ticks[-1]
 
     def poll(self, ready: Callable[[int], bool]) -> int | None:
         """The pending tick, if it can be solved now (``ready(tick_ns)``, or its wait is
@@ -59,5 +91,6 @@ class TickGate:
         if ready(self.pending_ns) or timed_out:
             tick_ns, self.pending_ns = self.pending_ns, None
             self.timeouts += timed_out
+            self._mark_solved([tick_ns])
             return tick_ns
         return None

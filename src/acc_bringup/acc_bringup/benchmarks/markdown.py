@@ -203,11 +203,11 @@ def _dds(r: dict[str, Any]) -> list[str]:
             'frame to perception publishing its estimate and, on control ticks, the '
             'controller publishing its command (the nodes\' `publish_log`, one clock for '
             'the host), and to each arriving back at the simulator; each minus that '
-            'frame\'s inference time. In lockstep the command also waits for the '
-            'simulated clock, which the simulator publishes once the estimate has reached '
-            'it, so the command\'s figure holds one more hop than the path the target '
-            'names; the recorder is a process beyond the three the target names, as in '
-            'every run. The target is checked on the publication times.', '',
+            'frame\'s inference time. The controller solves a lockstep tick as soon as '
+            'its estimate and odometry are in, before the simulated clock reaches it '
+            '(`acc_controller.lockstep`); the recorder is a process beyond the three the '
+            'target names, as in every run. The target is checked on the publication '
+            'times.', '',
             '| executor | | median [ms] | p99 [ms] | max [ms] |', '|---|---|---|---|---|',
             *[row for i, (name, run) in enumerate(runs)
               for row in _dds_rows(run, name + (' (default)' if i == 0 else ''))], '',
