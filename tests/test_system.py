@@ -178,6 +178,22 @@ def _trajectory(bag: Path) -> np.ndarray:
     return np.array([(s, gaps[s], speeds[s]) for s in sorted(gaps)])
 
 
+def test_lockstep_ticks_are_solved_before_their_clock(dds_run: dict[str, Any]) -> None:
+    """The controller solves a lockstep tick once its estimate and odometry are in, not
+    when the simulator's clock (sent after the estimate reached it) arrives: its
+    diagnostics count such ticks, and no tick's wait ran out."""
+    assert dds_run['proc'].returncode == 0, dds_run['proc'].stdout + dds_run['proc'].stderr
+    counts = [{kv.key: kv.value for kv in st.values}
+              for _t, _s, m in read_messages(dds_run['out'] / 'bag', [contract.DIAGNOSTICS.name])
+              for st in m.status if st.name == contract.DIAG_CONTROLLER]
+    last = [c for c in counts if 'lockstep_early_ticks' in c][-1]
+    assert int(last['ticks']) == 8
+    # on a loaded machine a tick's odometry can come after its clock: that tick is then
+    # solved on the clock, so not every tick need be early
+    assert 1 <= int(last['lockstep_early_ticks']) <= 8
+    assert int(last['lockstep_wait_timeouts']) == 0
+
+
 def test_in_process_gives_the_same_commands(dds_run: dict[str, Any], tmp_path: Path) -> None:
     """acc run --in-process reproduces the DDS run (shipped model): the same commands to
     1e-6 m/s^2, the same true gap and ego speed at every frame, and the controller node's
