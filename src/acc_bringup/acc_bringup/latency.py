@@ -50,9 +50,10 @@ def pipeline_overhead(waits: list[dict[str, Any]],
     frames' ``frame_mono_ns`` (the same clock), also
     ``estimate_published_above_inference_ms`` and ``command_published_above_inference_ms``:
     from the frame's publication to the estimate's and the command's ``publish()``
-    returning, minus inference, without their delivery back to the simulator. The command
-    still waits for the simulated clock, which the simulator publishes once the estimate
-    has reached it (lockstep). ``budget`` then breaks the path down
+    returning, minus inference, without their delivery back to the simulator (a lockstep
+    controller solves its tick once the estimate and odometry are in, without waiting
+    for the simulated clock: :mod:`acc_controller.lockstep`). ``budget`` then breaks the
+    path down
     (:func:`latency_budget`)."""
     inference: dict[int, float] = {}
     for row in perception_diagnostics:
