@@ -215,3 +215,63 @@ def test_command_stream_holds_the_plan_and_publishes_the_lead(rclpy_context: Any
         assert h.cmds[-1].accel.linear.x == h.node.supervisor.mpc.params.fallback_accel_mps2
     finally:
         h.close()
+
+
+def test_lockstep_tick_is_solved_on_its_inputs_before_the_clock(rclpy_context: Any) -> None:
+    """On sim time with lockstep_await_s set, the tick at 0.5 s is solved once its
+    estimate and odometry are in, while the clock still reads 0.4 s; the timer's call
+    for it, even on a /clock that skipped 0.5 s (one taken late), solves nothing more;
+    the next tick is solved early again."""
+    from acc_sim import messages
+    from acc_sim.plant import VehicleState
+
+    h = _Harness(rclpy_context, use_sim_time=True, lockstep_await_s=2.0,
+                 command_rate_hz=0.0, lead_range_max_m=50.0, no_lead_min_m=150.0)
+    clock = h.peer.create_publisher(contract.CLOCK.python_type(), contract.CLOCK.name,
+                                    contract.CLOCK.qos.to_rclpy())
+    ms = 1_000_000
+
+    def clock_to(stamp_ns: int) -> None:
+        clock.publish(messages.clock(stamp_ns))
+        end = time.monotonic() + 5.0
+        while h.node.get_clock().now().nanoseconds != stamp_ns and time.monotonic() < end:
+            h.exe.spin_once(timeout_sec=0.02)
+        assert h.node.get_clock().now().nanoseconds == stamp_ns
+
+    def inputs(stamp_ns: int) -> None:
+        h.headway.publish(convert.headway_to_msg(convert.HeadwayEstimate(stamp_ns, 40.0,
+                                                                         0.3)))
+        h.odom.publish(messages.odometry(VehicleState(0.0, 15.0, 0.0), stamp_ns, 'base_link'))
+
+    def wait_commands(n: int) -> None:
+        end = time.monotonic() + 5.0
+        while len(h.cmds) < n and time.monotonic() < end:
+            h.exe.spin_once(timeout_sec=0.02)
+
+    try:
+        clock_to(100 * ms)
+        for stamp in range(100 * ms, 500 * ms, 100 * ms):
+            inputs(stamp)
+        clock_to(400 * ms)
+        h.spin(0.2)
+        assert h.cmds == []                       # 0.5 s is the first tick: nothing yet
+        inputs(500 * ms)
+        wait_commands(1)
+        assert [convert.stamp_to_ns(c.header.stamp) for c in h.cmds] == [500 * ms]
+        assert h.node.get_clock().now().nanoseconds == 400 * ms
+        clock_to(600 * ms)                         # /clock 0.5 s overwritten by 0.6 s
+        h.spin(0.3)
+        assert len(h.cmds) == 1
+        for stamp in range(700 * ms, 1000 * ms, 100 * ms):
+            inputs(stamp)
+        clock_to(900 * ms)
+        inputs(1000 * ms)
+        wait_commands(2)
+        clock_to(1000 * ms)
+        h.spin(0.3)
+        assert [convert.stamp_to_ns(c.header.stamp) for c in h.cmds] == [500 * ms, 1000 * ms]
+        values = {kv.key: kv.value for kv in h.diags[-1].status[0].values}
+        assert values['lockstep_early_ticks'] == '2' and values['ticks'] == '2'
+        assert values['lockstep_wait_timeouts'] == '0'
+    finally:
+        h.close()

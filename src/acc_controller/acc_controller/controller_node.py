@@ -200,16 +200,19 @@ class ControllerNode(Node):
         tick_ns = self.gate.poll(self.supervisor.has_inputs_for)
         if tick_ns is not None:
             self._solve_and_publish(tick_ns)
-        tick_ns = self.gate.early(self._next_tick_ns(), self._early_ready)
-        if tick_ns is not None:
-            self._solve_and_publish(tick_ns)
+        if self.gate.await_s > 0:       # lockstep only
+            now_ns = self.get_clock().now().nanoseconds
+            tick_ns = self.gate.early(self._next_tick_ns(now_ns), self._early_ready, now_ns)
+            if tick_ns is not None:
+                self._solve_and_publish(tick_ns)
 
-    def _next_tick_ns(self) -> int | None:
-        """When the control timer calls next, on the node's clock [ns] (None: cancelled).
-        The clock moves only in this executor's callbacks (``/clock`` on sim time), so it
-        stands still between the two reads."""
+    def _next_tick_ns(self, now_ns: int) -> int | None:
+        """When the control timer calls next, the clock reading ``now_ns`` [ns] (None:
+        cancelled). The clock moves only in this executor's callbacks (``/clock`` on sim
+        time), so it stands still between the two reads. Inside the timer's callback rcl
+        has already moved the next call one period on."""
         until = self.timer.time_until_next_call()
-        return None if until is None else self.get_clock().now().nanoseconds + until
+        return None if until is None else now_ns + until
 
     def _early_ready(self, tick_ns: int) -> bool:
         """A lockstep tick may run before its clock only on an estimate stamped exactly
@@ -245,7 +248,11 @@ class ControllerNode(Node):
     def on_tick(self) -> None:
         """Solve and publish one command (never raises)."""
         now_ns = self.get_clock().now().nanoseconds
-        for tick_ns in self.gate.tick(now_ns, self.supervisor.has_inputs_for(now_ns)):
+        following = self._next_tick_ns(now_ns)
+        # the call's own due time: a /clock taken late may read past it
+        due_ns = None if following is None else following - self.timer.timer_period_ns
+        for tick_ns in self.gate.tick(now_ns, self.supervisor.has_inputs_for(now_ns),
+                                      due_ns):
             self._solve_and_publish(tick_ns)
         if self.gate.pending_ns is not None:
             self._wait_timer.reset()

@@ -12,8 +12,10 @@ sends the clock only once the estimate has reached it, so a controller that wait
 the clock would add that round trip (the estimate to the simulator, the clock back) to
 every command. In lockstep the gate therefore also solves the timer's next tick as soon
 as its inputs are in (:meth:`TickGate.early`), and the timer's own call for that stamp
-then finds it done. The command is the same either way: the same inputs, the same
-stamp.
+then finds it done, recognised by the time the call was due rather than by the clock:
+once the command is out the simulator moves on at once, and a ``/clock`` taken late can
+already read the next frame's stamp. The command is the same either way: the same
+inputs, the same stamp.
 """
 
 from __future__ import annotations
@@ -42,22 +44,27 @@ class TickGate:
         self._deadline = 0.0
         self.timeouts = 0
         self.solved_ns: int | None = None
-        """The last tick handed out to be solved [ns] (the last, not the largest: after
-        the clock jumps back, as when a simulation restarts, the ticks go on)."""
+        """The last tick handed out to be solved [ns]; forgotten when the clock goes
+        back (a simulation restarted)."""
         self.early_ticks = 0
         """Ticks solved before the clock reached them (:meth:`early`)."""
+        self._clock_ns: int | None = None
+        self._early_ns: int | None = None      # solved early, its timer call still to come
 
-    def tick(self, tick_ns: int, ready: bool) -> list[int]:
-        """A timer tick at ``tick_ns``; ``ready``: its inputs are in. Returns the ticks
-        to solve now, in order: a still-pending earlier tick (its inputs never came), and
-        this one unless it has to wait or was solved early (:meth:`early`)."""
+    def tick(self, tick_ns: int, ready: bool, due_ns: int | None = None) -> list[int]:
+        """A timer tick at ``tick_ns`` (the clock's reading), due at ``due_ns`` (the
+        timer's own schedule; None: ``tick_ns``); ``ready``: its inputs are in. Returns
+        the ticks to solve now, in order: a still-pending earlier tick (its inputs never
+        came), and this one unless it has to wait or was solved early (:meth:`early`,
+        matched by its due time: the clock may have passed it before this call)."""
+        self._saw_clock(tick_ns)
         out = []
         if self.pending_ns is not None:
             out.append(self.pending_ns)
             self.pending_ns = None
             self.timeouts += 1
-        if tick_ns == self.solved_ns:
-            pass                                    # solved before the clock came
+        if self._early_ns is not None and self._early_ns in (tick_ns, due_ns):
+            self._early_ns = None                   # solved before the clock came
         elif self.await_s > 0 and not ready:
             self.pending_ns = tick_ns
             self._deadline = self._clock() + self.await_s
@@ -66,17 +73,27 @@ class TickGate:
         self._mark_solved(out)
         return out
 
-    def early(self, next_ns: int | None, ready: Callable[[int], bool]) -> int | None:
+    def early(self, next_ns: int | None, ready: Callable[[int], bool],
+              clock_ns: int) -> int | None:
         """Lockstep (``await_s > 0``): the timer's next tick ``next_ns`` if it can be
-        solved now, before the clock reaches it: its inputs are in (``ready(next_ns)``),
-        it was not solved yet, and no earlier tick is still waiting. None otherwise, and
-        always without a wait (a real vehicle's ticks follow its clock)."""
-        if (self.await_s <= 0 or next_ns is None or self.pending_ns is not None
-                or next_ns == self.solved_ns or not ready(next_ns)):
+        solved now, the clock reading ``clock_ns``: its inputs are in
+        (``ready(next_ns)``), it was not solved yet, and no earlier tick is still
+        waiting. None otherwise, and always without a wait (a real vehicle's ticks follow
+        its clock). Counted in :attr:`early_ticks` when the clock had not reached it."""
+        if self.await_s <= 0 or next_ns is None:
             return None
-        self.early_ticks += 1
+        self._saw_clock(clock_ns)
+        if self.pending_ns is not None or next_ns == self.solved_ns or not ready(next_ns):
+            return None
+        self.early_ticks += next_ns > clock_ns
+        self._early_ns = next_ns
         self._mark_solved([next_ns])
         return next_ns
+
+    def _saw_clock(self, clock_ns: int) -> None:
+        if self._clock_ns is not None and clock_ns < self._clock_ns:
+            self.solved_ns = self._early_ns = None  # a new run: its stamps start again
+        self._clock_ns = clock_ns
 
     def _mark_solved(self, ticks: list[int]) -> None:
         if ticks:
