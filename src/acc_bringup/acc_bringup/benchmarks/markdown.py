@@ -289,9 +289,9 @@ def targets(results: dict[str, Any]) -> list[tuple[str, str, str]]:
     rows: list[tuple[str, str, str]] = []
     inf = s.get('inference', {})
 
-    def best(name: str) -> tuple[float, str] | None:
+    def best(name: str) -> tuple[float, list[str]] | None:
         """The fastest offered path's rate (the median of its rounds) and, where the
-        run had several rounds, the range they spanned."""
+        run had several rounds, a note of the range they spanned."""
         v = inf.get(name)
         if not isinstance(v, dict):
             return None
@@ -299,22 +299,22 @@ def targets(results: dict[str, Any]) -> list[tuple[str, str, str]]:
         rate, path = max((x, k) for k, x in v['pairs_per_s'].items()
                          if isinstance(x, int | float) and not k.startswith(('cuda_', 'int8')))
         each = v.get('pairs_per_s_rounds', {}).get(path, [])
-        span = (f'; median of {len(each)} rounds, {min(each):.2f}-{max(each):.2f}'
-                if len(each) > 1 else '')
-        return rate, span
+        return rate, ([f'median of {len(each)} rounds, {min(each):.2f}-{max(each):.2f}']
+                      if len(each) > 1 else [])
 
     paper = best('paper')
     if paper is not None:
         goal = 8.0 if amx else None
         rows.append(('paper preset, 2 threads: >= 8 pairs/s on AMX-BF16 CPUs, reported '
-                     'elsewhere', f'{paper[0]:.2f} pairs/s (fastest path{paper[1]})',
+                     'elsewhere',
+                     f'{paper[0]:.2f} pairs/s ({"; ".join(["fastest path", *paper[1]])})',
                      ('met' if paper[0] >= 8.0 else '**missed**') if goal else 'reported'))
     for name, goal in (('compact_censored', 100.0 if amx else 64.0),
                        ('compact', 100.0 if amx else 64.0), ('long_range', 20.0)):
         got = best(name)
         if got is not None:
             rate, span = got
-            measured = f'{rate:.1f} pairs/s' + (f' ({span[2:]})' if span else '')
+            measured = f'{rate:.1f} pairs/s' + ''.join(f' ({note})' for note in span)
             rows.append((f'{name}: >= {goal:g} pairs/s', measured,
                          'met' if rate >= goal else '**missed**'))
     graph = s.get('dds', {})
