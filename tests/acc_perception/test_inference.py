@@ -44,6 +44,22 @@ def test_frozen_path_equals_eager_for_every_shape(tiny_checkpoint: object) -> No
     assert len(fast._frozen) <= HeadwayEstimator._MAX_FROZEN
 
 
+def test_folded_estimator_equals_the_unfolded_one(tiny_checkpoint: object) -> None:
+    """The default (folded) estimator gives the checkpoint's modules' outputs up to float
+    rounding, runs none of its batch norms, and says so in its path."""
+    folded = HeadwayEstimator(tiny_checkpoint)
+    plain = HeadwayEstimator(tiny_checkpoint, InferenceOptions(fold=False))
+    assert folded.path.folded and 'folded' in str(folded.path)
+    assert not plain.path.folded and 'folded' not in str(plain.path)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in folded.ensemble.modules())
+    assert any(isinstance(m, torch.nn.BatchNorm2d) for m in plain.ensemble.modules())
+    left, right = _images(2, 224, 224, seed=11)
+    m_f, v_f = folded.predict_batch(left, right)
+    m_p, v_p = plain.predict_batch(left, right)
+    torch.testing.assert_close(m_f, m_p, atol=1e-4, rtol=1e-5)
+    torch.testing.assert_close(v_f, v_p, atol=1e-5, rtol=1e-4)
+
+
 def test_frozen_cache_is_bounded_and_warm_up_prepares_the_shape(tiny_checkpoint: object) -> None:
     """Old shapes are dropped beyond the bound; warm_up traces the camera's shape."""
     est = HeadwayEstimator(tiny_checkpoint)

@@ -9,13 +9,18 @@ import numpy as np
 import pytest
 import torch
 
-from acc_perception.inference import HeadwayEstimator, InferenceOptions
+from acc_perception.checkpoint import load_checkpoint
+from acc_perception.model import Ensemble
 from acc_perception.quantize import native_int8, quantize_encoders
 
 
+def _ensemble(checkpoint: Path) -> Ensemble:
+    """The checkpoint's ensemble as trained (quantization works on its modules)."""
+    return load_checkpoint(checkpoint, map_location='cpu')[0].eval()
+
+
 def test_int8_encoders_track_fp32(tiny_checkpoint: Path) -> None:
-    est = HeadwayEstimator(tiny_checkpoint, InferenceOptions(precision='fp32', jit=False))
-    ens = est.ensemble
+    ens = _ensemble(tiny_checkpoint)
     rng = np.random.default_rng(4)
     left = rng.integers(0, 256, (8, 96, 96, 3), dtype=np.uint8)
     right = rng.integers(0, 256, (8, 96, 96, 3), dtype=np.uint8)
@@ -34,8 +39,7 @@ def test_int8_encoders_track_fp32(tiny_checkpoint: Path) -> None:
 
 
 def test_bad_calibration_is_refused(tiny_checkpoint: Path) -> None:
-    ens = HeadwayEstimator(tiny_checkpoint, InferenceOptions(precision='fp32',
-                                                             jit=False)).ensemble
+    ens = _ensemble(tiny_checkpoint)
     empty = np.zeros((0, 96, 96, 3), np.uint8)
     with pytest.raises(ValueError, match='calibration'):
         quantize_encoders(ens, empty, empty)

@@ -16,12 +16,17 @@ model, not a timing race at start-up, so the same machine always takes the same 
 a lockstep run over DDS still matches the in-process one. :attr:`HeadwayEstimator.path`
 says which path was taken and why; the node logs it and its diagnostics carry it.
 
-On the CPU the default path (``InferenceOptions.jit``) traces the ensemble once per input
-shape (and precision; bf16 is traced under autocast) into a frozen TorchScript graph
-(batch norms folded into the convolutions, oneDNN kernels via
-``torch.jit.optimize_for_inference``) in which every member is a forked task:
-the members, each too small to keep two cores busy, then run side by side on torch's
-inter-op threads instead of one after another. ``acc bench`` measures
+By default (``InferenceOptions.fold``) the estimator runs a folded copy of the
+checkpoint's ensemble (:mod:`acc_perception.folding`: batch norms folded into the
+convolutions, each member's projection into its head), the same function in fewer
+operations; ``fold=False`` runs the checkpoint's modules as they are. On the CPU the
+default path (``InferenceOptions.jit``) then traces it once per input shape (and
+precision; bf16 is traced under autocast) into a frozen TorchScript graph
+(``torch.jit.freeze`` and ``torch.jit.optimize_for_inference``) in which every member
+is a forked task: the members, each too small to keep two cores busy, then run side by
+side on torch's inter-op threads instead of one after another. Freezing's own
+optimisations do not reach into the forked tasks, which is why the folding is done
+before tracing. ``acc bench`` measures
 each path against eager (docs/benchmarks.md); a test requires
 the outputs to equal the eager ones. ``torch.compile`` was tried and was slower on a
 2-core CPU after a long compile. TorchScript is deprecated upstream but still shipped by
@@ -34,6 +39,7 @@ import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any, NamedTuple, cast
 
@@ -44,6 +50,7 @@ import torch
 from acc_perception.calibration import VarianceCalibration
 from acc_perception.checkpoint import load_checkpoint
 from acc_perception.errors import ModelConfigError
+from acc_perception.folding import FoldedEnsemble
 from acc_perception.model import Ensemble, mixture
 
 
@@ -112,6 +119,7 @@ class InferenceOptions:
     precision: str = 'auto'      # auto | fp32 | bf16 (module doc)
     compile: bool = False        # torch.compile the eager ensemble
     jit: bool = True             # frozen TorchScript with forked members (CPU)
+    fold: bool = True            # fold batch norms and projections (acc_perception.folding)
 
     def __post_init__(self) -> None:
         """Check the choices.
@@ -128,17 +136,20 @@ class InferenceOptions:
 
 class InferencePath(NamedTuple):
     """The path an estimator runs: ``graph`` (frozen | eager | compiled), ``precision``
-    (fp32 | bf16) and why."""
+    (fp32 | bf16) and why; ``folded``: the model folded at load
+    (:mod:`acc_perception.folding`)."""
 
     graph: str
     precision: str
     reason: str
+    folded: bool = False
 
     def __str__(self) -> str:
-        return f'{self.graph} {self.precision} ({self.reason})'
+        return (f'{self.graph} {self.precision}{", folded" if self.folded else ""} '
+                f'({self.reason})')
 
 
-def ensemble_gflop(ensemble: Ensemble) -> float:
+def ensemble_gflop(ensemble: Ensemble | FoldedEnsemble) -> float:
     """GFLOP of one stereo pair through every member at the model's input size, counted
     by torch's FLOP counter on one eager pass (convolutions and matrix products)."""
     from torch.utils.flop_counter import FlopCounterMode
@@ -158,27 +169,27 @@ def choose_path(options: InferenceOptions, device: torch.device, gflop: Callable
     graph = ('compiled' if options.compile else
              'frozen' if options.jit and device.type == 'cpu' else 'eager')
     unit = 'CUDA' if device.type == 'cuda' else 'AMX-BF16 or AVX512-BF16'
+    path = partial(InferencePath, graph, folded=options.fold)
     if options.precision == 'fp32':
-        return InferencePath(graph, 'fp32', 'fp32 asked for')
+        return path('fp32', 'fp32 asked for')
     if not native_bf16:
         why = 'no native bf16 (AMX-BF16 or AVX512-BF16) on this CPU'
-        return InferencePath(graph, 'fp32', f'bf16 asked for, but {why}'
-                             if options.precision == 'bf16' else why)
+        return path('fp32', f'bf16 asked for, but {why}'
+                    if options.precision == 'bf16' else why)
     if options.precision == 'bf16':
-        return InferencePath(graph, 'bf16', f'bf16 asked for, native on {unit}')
+        return path('bf16', f'bf16 asked for, native on {unit}')
     size = gflop()
     if size >= BF16_MIN_GFLOP:
-        return InferencePath(graph, 'bf16', f'auto: {size:.1f} GFLOP per pair, native bf16 '
-                                            f'on {unit}')
-    return InferencePath(graph, 'fp32', f'auto: {size:.1f} GFLOP per pair, below the '
-                                        f'{BF16_MIN_GFLOP:g} at which bf16 pays off')
+        return path('bf16', f'auto: {size:.1f} GFLOP per pair, native bf16 on {unit}')
+    return path('fp32', f'auto: {size:.1f} GFLOP per pair, below the '
+                        f'{BF16_MIN_GFLOP:g} at which bf16 pays off')
 
 
 class ForkedEnsemble(torch.nn.Module):
     """The ensemble's forward with each member in its own ``torch.jit.fork`` task (only
     parallel once traced; eager fork runs the tasks one after another)."""
 
-    def __init__(self, ensemble: Ensemble) -> None:
+    def __init__(self, ensemble: Ensemble | FoldedEnsemble) -> None:
         """Wrap ``ensemble`` (shares its modules)."""
         super().__init__()
         self.ensemble = ensemble
@@ -190,8 +201,8 @@ class ForkedEnsemble(torch.nn.Module):
                     self.ensemble(left_u8, right_u8, fork=True))
 
 
-def freeze_for_shape(ensemble: Ensemble, left_u8: torch.Tensor, right_u8: torch.Tensor,
-                     *, bf16: bool = False) -> torch.jit.ScriptModule:
+def freeze_for_shape(ensemble: Ensemble | FoldedEnsemble, left_u8: torch.Tensor,
+                     right_u8: torch.Tensor, *, bf16: bool = False) -> torch.jit.ScriptModule:
     """Trace :class:`ForkedEnsemble` on example uint8 batches and freeze it (``bf16``:
     traced under CPU autocast, so the graph holds the casts and bf16 convolutions).
 
@@ -263,13 +274,18 @@ class HeadwayEstimator:
             torch.set_num_threads(opts.threads)
         ensemble, self.manifest = load_checkpoint(checkpoint, map_location='cpu')
         self.device = torch.device(opts.device)
-        self.ensemble = ensemble.to(self.device).to(memory_format=torch.channels_last).eval()
+        ensemble = ensemble.to(self.device).eval()
+        # what runs: the checkpoint's ensemble, or (the default) its folded copy, which
+        # alone is kept
+        self.ensemble: Ensemble | FoldedEnsemble = (
+            FoldedEnsemble(ensemble) if opts.fold else ensemble
+        ).to(memory_format=torch.channels_last)
         self.names: tuple[str, ...] = tuple(self.manifest['archs'])
         self.trained_range_m = trained_range(self.manifest)
         self.range = model_range(self.manifest)
         # post-hoc calibration of the members' variances (acc_perception.calibration)
         self.calibration = VarianceCalibration.from_manifest(self.manifest.get('calibration'))
-        self.path = choose_path(opts, self.device, lambda: ensemble_gflop(self.ensemble),
+        self.path = choose_path(opts, self.device, lambda: ensemble_gflop(ensemble),
                                 native_bf16(self.device))
         self.use_bf16 = self.path.precision == 'bf16'
         self._forward: Any = torch.compile(self.ensemble) if opts.compile else self.ensemble

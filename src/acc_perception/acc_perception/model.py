@@ -112,9 +112,30 @@ class Member(nn.Module):
         # a softplus of its output, which bf16's 8-bit mantissa would visibly coarsen
         with torch.autocast(z.device.type, enabled=False):
             out = self.head(torch.cat([z[:b], z[b:]], 1).float()).float()
-        mean = self.target_mean_m + self.target_std_m * out[:, 0]
-        var = VAR_FLOOR_M2 + self.target_std_m ** 2 * F.softplus(out[:, 1])
-        return mean, var
+        return head_gaussian(out, self.target_mean_m, self.target_std_m)
+
+
+def head_gaussian(out: torch.Tensor, mean_m: torch.Tensor, std_m: torch.Tensor
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The head's raw outputs (B, 2) as (p_i, sigma_i^2) in (m, m^2): the module doc's
+    scaling by the training set's headway mean ``mean_m`` and spread ``std_m`` [m]."""
+    mean = mean_m + std_m * out[:, 0]
+    var = VAR_FLOOR_M2 + std_m ** 2 * F.softplus(out[:, 1])
+    return mean, var
+
+
+def run_members(members: Sequence[nn.Module], *args: object, fork: bool = False
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Call every member on ``args`` and stack their (mean, variance) outputs, each
+    (n, B). ``fork`` starts every member as a ``torch.jit.fork`` task and then waits
+    for all: in a traced graph the members then run side by side (eager fork runs them
+    one after another, with the same results)."""
+    if fork:
+        futures = [torch.jit.fork(m, *args) for m in members]
+        outs = [torch.jit.wait(f) for f in futures]
+    else:
+        outs = [m(*args) for m in members]
+    return torch.stack([o[0] for o in outs]), torch.stack([o[1] for o in outs])
 
 
 class Mixture(NamedTuple):
@@ -195,17 +216,8 @@ class Ensemble(nn.Module):
 
     def forward(self, left_u8: torch.Tensor, right_u8: torch.Tensor, *, fork: bool = False
                 ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Return member means and variances, each (n, B), for uint8 (B, H, W, 3) pairs.
-
-        ``fork`` starts every member as a ``torch.jit.fork`` task and then waits for all:
-        in a traced graph the members then run side by side (eager fork runs them one
-        after another, with the same results)."""
+        """Return member means and variances, each (n, B), for uint8 (B, H, W, 3) pairs
+        (``fork``: :func:`run_members`)."""
         b = left_u8.shape[0]
         x = self.preprocess(torch.cat([left_u8, right_u8], 0))
-        left, right = x[:b], x[b:]
-        if fork:
-            futures = [torch.jit.fork(m, left, right) for m in self.members]
-            outs = [torch.jit.wait(f) for f in futures]
-        else:
-            outs = [m(left, right) for m in self.members]
-        return torch.stack([o[0] for o in outs]), torch.stack([o[1] for o in outs])
+        return run_members(list(self.members), x[:b], x[b:], fork=fork)

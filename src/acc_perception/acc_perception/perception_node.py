@@ -46,6 +46,7 @@ class PerceptionParams:
     precision: str = 'auto'
     pair_buffer: int = 8
     jit: bool = True
+    fold: bool = True
     warmup_image_size: int = 224
     warmup_image_width: int = 0
     image_qos: str = 'sensor_data'
@@ -72,6 +73,9 @@ DOCS = {'checkpoint': checkpoint_help(f'"" = {DEFAULT_CHECKPOINT_NAME}'),
                      'large enough to gain), fp32 or bf16',
         'pair_buffer': 'half pairs kept while waiting for the other image',
         'jit': 'frozen TorchScript graph with the members run in parallel (CPU)',
+        'fold': 'run a folded copy of the ensemble: batch norms folded into the '
+                'convolutions, each member\'s projection into its head (the same function '
+                'in fewer operations; false: the checkpoint\'s modules as they are)',
         'warmup_image_size': 'prepare the model for camera images this many pixels high at '
                              'start (0 = on the first frame)',
         'warmup_image_width': 'their width in pixels (0 = square; the long-range rig: 448)',
@@ -96,7 +100,8 @@ class PerceptionNode(Node):
                                           InferenceOptions(self.params.device,
                                                            self.params.threads,
                                                            self.params.precision,
-                                                           jit=self.params.jit))
+                                                           jit=self.params.jit,
+                                                           fold=self.params.fold))
         self.get_logger().info(f'inference path: {self.estimator.path}')
         if self.params.warmup_image_size:
             height = self.params.warmup_image_size

@@ -6,6 +6,7 @@ perception_node:
     precision: auto     # auto: bf16 where native (AMX/AVX512-BF16, CUDA) and the model large enough; fp32; bf16
     pair_buffer: 8
     jit: true           # frozen TorchScript, members in parallel (CPU)
+    fold: true          # batch norms and projections folded at load (same function, fewer operations)
     warmup_image_size: 224   # prepare for camera images this high at start (0 = first frame)
     warmup_image_width: 0    # and this wide (0 = square; acc run sets the scenario rig's size)
     image_qos: sensor_data   # best effort: matches any camera driver (acc run's lockstep sets reliable)

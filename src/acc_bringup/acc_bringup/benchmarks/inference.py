@@ -11,7 +11,11 @@ rounds (:func:`combine_rounds`). Paths:
 
 * ``fp32_eager``: the baseline, each member called on the left and the right image
   separately under ``torch.no_grad`` (the plain way to run an ensemble);
-* ``fp32_frozen``: the frozen TorchScript graph with the members forked;
+* ``fp32_frozen_unfolded``: the frozen TorchScript graph with the members forked, of
+  the checkpoint's modules as they are (``InferenceOptions(fold=False)``);
+* ``fp32_frozen``: the same graph of the folded ensemble (the default,
+  :mod:`acc_perception.folding`); ``folded_vs_unfolded`` is its ratio to the unfolded
+  graph, and ``folded_*_diff`` the folding's effect on the outputs (float rounding);
 * ``bf16_frozen``: the same graph traced under autocast, and ``bf16_eager``: eager
   autocast; both only where the hardware has native bf16 (emulated bf16 says nothing
   about speed);
@@ -123,13 +127,13 @@ def bench_model(name: str, checkpoint: Path, rig: str, *, seconds: float,
     )
 
     left, right = _pairs(rig, 1, random=True)
-    est = HeadwayEstimator(checkpoint, InferenceOptions(precision='fp32'))
-    ens = est.ensemble
+    unfolded = HeadwayEstimator(checkpoint, InferenceOptions(precision='fp32', fold=False))
+    ens = cast(Any, unfolded.ensemble)      # the checkpoint's modules, as trained
     # what precision: auto takes here, decided as HeadwayEstimator decides it
-    auto = choose_path(InferenceOptions(), est.device, lambda: ensemble_gflop(ens),
-                       native_bf16(est.device))
+    auto = choose_path(InferenceOptions(), unfolded.device, lambda: ensemble_gflop(ens),
+                       native_bf16(unfolded.device))
     h, w = left.shape[1:3]
-    out: dict[str, Any] = {'image_hw': [int(h), int(w)], 'members': len(est.names),
+    out: dict[str, Any] = {'image_hw': [int(h), int(w)], 'members': len(unfolded.names),
                            'auto_path': str(auto)}
 
     def eager() -> None:
@@ -151,13 +155,18 @@ def bench_model(name: str, checkpoint: Path, rig: str, *, seconds: float,
     if bf16_native:
         bf16_eager = HeadwayEstimator(checkpoint, InferenceOptions(precision='bf16', jit=False))
         paths['bf16_eager'] = _rate(lambda: bf16_eager.estimate(left[0], right[0]), seconds)
+    unfolded.warm_up(h, w)
+    paths['fp32_frozen_unfolded'] = _rate(lambda: unfolded.estimate(left[0], right[0]),
+                                          seconds)
+    est = HeadwayEstimator(checkpoint, InferenceOptions(precision='fp32'))
     est.warm_up(h, w)
     paths['fp32_frozen'] = _rate(lambda: est.estimate(left[0], right[0]), seconds)
+    sl, sr = _pairs(rig, 6, random=random_weights)
+    out.update(_rel_error('folded', unfolded.predict_batch(sl, sr), est.predict_batch(sl, sr)))
     if bf16_native:
         bf16 = HeadwayEstimator(checkpoint, InferenceOptions(precision='bf16'))
         bf16.warm_up(h, w)
         paths['bf16_frozen'] = _rate(lambda: bf16.estimate(left[0], right[0]), seconds)
-        sl, sr = _pairs(rig, 6, random=random_weights)
         out.update(_rel_error('bf16', est.predict_batch(sl, sr), bf16.predict_batch(sl, sr)))
     else:
         paths['bf16_frozen'] = paths['bf16_eager'] = 'no native bf16 on this CPU'
@@ -167,8 +176,20 @@ def bench_model(name: str, checkpoint: Path, rig: str, *, seconds: float,
             paths[f'cuda_{precision}'] = _rate(partial(gpu.estimate, left[0], right[0]),
                                                seconds)
     out['pairs_per_s'] = paths
-    out['frozen_vs_eager'] = paths['fp32_frozen'] / paths['fp32_eager']
+    out.update(_ratios(paths))
     return out
+
+
+RATIOS = {'frozen_vs_eager': ('fp32_frozen', 'fp32_eager'),
+          'folded_vs_unfolded': ('fp32_frozen', 'fp32_frozen_unfolded')}
+"""The ratios of two paths' rates that a model's entry carries: name -> (path, its
+baseline)."""
+
+
+def _ratios(rates: dict[str, Any]) -> dict[str, float]:
+    """:data:`RATIOS` of one round's rates (those whose two paths have a rate)."""
+    return {name: float(rates[a]) / float(rates[b]) for name, (a, b) in RATIOS.items()
+            if isinstance(rates.get(a), int | float) and isinstance(rates.get(b), int | float)}
 
 
 def run(quick: bool = False) -> dict[str, Any]:
@@ -213,8 +234,8 @@ def run(quick: bool = False) -> dict[str, Any]:
 def combine_rounds(rounds: list[dict[str, Any]]) -> dict[str, Any]:
     """One model's entry from its rounds (:func:`bench_model` results): each path's rate
     the median of its rounds (``pairs_per_s``; every round's in ``pairs_per_s_rounds``),
-    ``frozen_vs_eager`` the median of the rounds' own ratios (each round's two paths ran
-    in one process, minutes apart from the next round's), the rest (size, the path
+    each of :data:`RATIOS` the median of the rounds' own ratios (each round's two paths
+    ran in one process, minutes apart from the next round's), the rest (size, the path
     ``auto`` takes, the accuracy, which does not depend on timing) from the first round.
     A path that is not measured here (a reason instead of a rate) keeps its reason.
 
@@ -239,9 +260,10 @@ def combine_rounds(rounds: list[dict[str, Any]]) -> dict[str, Any]:
         rates[path] = statistics.median(spread[path])
     out['pairs_per_s'] = rates
     out['pairs_per_s_rounds'] = spread
-    out['frozen_vs_eager'] = statistics.median(
-        float(r['pairs_per_s']['fp32_frozen']) / float(r['pairs_per_s']['fp32_eager'])
-        for r in rounds)
+    per_round = [_ratios(r['pairs_per_s']) for r in rounds]
+    for name in RATIOS:
+        if all(name in x for x in per_round):
+            out[name] = statistics.median(x[name] for x in per_round)
     return out
 
 

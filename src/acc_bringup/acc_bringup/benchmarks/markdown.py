@@ -17,8 +17,20 @@ MPC_ROWS = ('osqp_update_solve', 'osqp_full_step', 'tick_safe', 'tick_safe_pure_
 # releases before 2026-12-17 drove OSQP through its public wrapper and timed the
 # compiled workspace as ``*_private_osqp``; since then the package drives it directly
 # and ``*_public_osqp`` is the baseline
-PATHS = ('fp32_eager', 'fp32_frozen', 'bf16_frozen', 'bf16_eager', 'fp32_ensemble_eager',
-         'int8_eager')
+# ``fp32_frozen_unfolded`` since 2026-12-22 (before, ``fp32_frozen`` was that graph)
+PATHS = ('fp32_eager', 'fp32_frozen_unfolded', 'fp32_frozen', 'bf16_frozen', 'bf16_eager',
+         'fp32_ensemble_eager', 'int8_eager')
+AGAINST = {'bf16': 'bf16 against fp32', 'int8': 'int8 against fp32',
+           'folded': 'the folded ensemble against the unfolded one (fp32)'}
+"""The accuracy notes of a model: the prefix of its ``*_diff`` figures -> what they
+compare."""
+
+
+def _pct(fraction: float) -> str:
+    """A relative difference as a percentage: two decimals, or two significant digits
+    below 0.01 % (float rounding)."""
+    pct = 100 * fraction
+    return f'{pct:.2f} %' if pct == 0 or pct >= 0.01 else f'{pct:.1e} %'
 
 
 def _num(v: Any, fmt: str = '{:.2f}') -> str:
@@ -119,14 +131,14 @@ def _inference(r: dict[str, Any]) -> list[str]:
                     notes.append(f'{name} {p}: {x}')
         out.append(f'| {name} ({v["image_hw"][1]}x{v["image_hw"][0]}, {v["members"]} members) '
                    f'| ' + ' | '.join(cells) + f' | {v["auto_path"]} |')
-        for prec in ('bf16', 'int8'):
+        for prec, against in AGAINST.items():
             if f'{prec}_max_rel_mean_diff' in v:
-                notes.append(f'{name}: {prec} against fp32, relative difference of the '
-                             f'members\' means {100 * v[f"{prec}_mean_rel_mean_diff"]:.2f} % '
-                             f'on average ({100 * v[f"{prec}_max_rel_mean_diff"]:.2f} % at '
+                notes.append(f'{name}: {against}, relative difference of the '
+                             f'members\' means {_pct(v[f"{prec}_mean_rel_mean_diff"])} '
+                             f'on average ({_pct(v[f"{prec}_max_rel_mean_diff"])} at '
                              f'most), of their sigmas '
-                             f'{100 * v[f"{prec}_mean_rel_sigma_diff"]:.2f} % '
-                             f'({100 * v[f"{prec}_max_rel_sigma_diff"]:.2f} %)')
+                             f'{_pct(v[f"{prec}_mean_rel_sigma_diff"])} '
+                             f'({_pct(v[f"{prec}_max_rel_sigma_diff"])})')
     notes.append('int8_eager: the encoders in int8 (oneDNN, post-training quantization on 32 '
                  'rendered pairs, heads fp32), against fp32_ensemble_eager, the same call in '
                  'fp32; measured, not a runtime path: on the shipped ensembles its error is '
