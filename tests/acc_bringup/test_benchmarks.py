@@ -58,8 +58,13 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
         s['mpc']['pure_python'].startswith('not measured'))
     for model in ('compact_censored', 'compact', 'long_range'):
         paths = s['inference'][model]['pairs_per_s']
-        assert set(paths) >= {'fp32_eager', 'fp32_frozen', 'bf16_frozen', 'bf16_eager',
-                              'int8_eager'}
+        assert set(paths) >= {'fp32_eager', 'fp32_frozen_unfolded', 'fp32_frozen',
+                              'bf16_frozen', 'bf16_eager', 'int8_eager'}
+        # the folding's same-run baseline and its effect on the outputs (float rounding)
+        entry = s['inference'][model]
+        assert entry['folded_vs_unfolded'] == pytest.approx(
+            paths['fp32_frozen'] / paths['fp32_frozen_unfolded'])
+        assert 0 <= entry['folded_max_rel_mean_diff'] < 1e-4
         # the path precision: auto takes, and why (the reason depends on the CPU: the
         # model's size where bf16 is native, the missing bf16 units elsewhere)
         # one round with --quick, each rate that round's
@@ -68,6 +73,7 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
         assert paths['fp32_frozen'] > 0 and re.fullmatch(
             r'(frozen|eager|compiled) (fp32|bf16) \(.+\)', s['inference'][model]['auto_path'])
     assert s['inference']['paper'] == 'skipped with --quick'
+    assert 'the folded ensemble against the unfolded one' in _page
     assert s['inference']['rounds'] == 1
     assert s['render']['default'] and s['render']['long_range']
     assert s['dataset']['samples_per_s'] > 0
@@ -240,19 +246,28 @@ def test_rounds_combine_to_medians_and_the_page_shows_their_range() -> None:
     from acc_bringup.benchmarks.inference import combine_rounds
 
     def one(eager: float, frozen: float) -> dict[str, Any]:
-        return {'pairs_per_s': {'fp32_eager': eager, 'fp32_frozen': frozen,
+        return {'pairs_per_s': {'fp32_eager': eager, 'fp32_frozen_unfolded': 0.8 * eager,
+                                'fp32_frozen': frozen,
                                 'bf16_frozen': 'no native bf16 on this CPU'},
                 'image_hw': [224, 224], 'members': 6, 'auto_path': 'frozen fp32 (x)',
                 'frozen_vs_eager': frozen / eager}
 
     rounds = [one(40.0, 70.0), one(30.0, 54.0), one(44.0, 66.0)]
     got = combine_rounds(rounds)
-    assert got['pairs_per_s'] == {'fp32_eager': 40.0, 'fp32_frozen': 66.0,
+    assert got['pairs_per_s'] == {'fp32_eager': 40.0, 'fp32_frozen_unfolded': 32.0,
+                                  'fp32_frozen': 66.0,
                                   'bf16_frozen': 'no native bf16 on this CPU'}
     assert got['pairs_per_s_rounds'] == {'fp32_eager': [40.0, 30.0, 44.0],
+                                         'fp32_frozen_unfolded': [32.0, 24.0, 35.2],
                                          'fp32_frozen': [70.0, 54.0, 66.0]}
     # 1.75, 1.8, 1.5 -> 1.75 (the medians' ratio would be 1.65)
     assert got['frozen_vs_eager'] == pytest.approx(1.75)
+    # the folding's ratio likewise: 70 / 32, 54 / 24, 66 / 35.2 -> 2.1875
+    assert got['folded_vs_unfolded'] == pytest.approx(70.0 / 32.0)
+    # a round without the unfolded path (an earlier release's file) has no such ratio
+    old = one(40.0, 70.0)
+    del old['pairs_per_s']['fp32_frozen_unfolded']
+    assert 'folded_vs_unfolded' not in combine_rounds([old])
     assert got['auto_path'] == 'frozen fp32 (x)' and got['members'] == 6
     with pytest.raises(ValueError, match='no rounds'):
         combine_rounds([])
@@ -266,7 +281,14 @@ def test_rounds_combine_to_medians_and_the_page_shows_their_range() -> None:
     inf['compact'] = got
     text = page(fake)
     assert 'in each of 3 rounds' in text
-    assert '| 40.00 (1.00x) 30.0-44.0 | 66.00 (1.65x) 54.0-70.0 |' in text
+    # accuracy notes: a difference at float rounding's level keeps two digits
+    got.update(folded_mean_rel_mean_diff=1.2e-7, folded_max_rel_mean_diff=6.8e-7,
+               folded_mean_rel_sigma_diff=0.0, folded_max_rel_sigma_diff=5e-3)
+    assert ('compact: the folded ensemble against the unfolded one (fp32), relative '
+            "difference of the members' means 1.2e-05 % on average (6.8e-05 % at most), "
+            'of their sigmas 0.00 % (0.50 %)') in page(fake)
+    assert ('| 40.00 (1.00x) 30.0-44.0 | 32.00 (0.80x) 24.0-35.2 | 66.00 (1.65x) 54.0-70.0 |'
+            in text)
     rows = {t[0]: t[1:] for t in targets(fake)}
     assert rows['compact: >= 64 pairs/s'] == (
         '66.0 pairs/s (median of 3 rounds, 54.00-70.00)', 'met')
@@ -274,5 +296,5 @@ def test_rounds_combine_to_medians_and_the_page_shows_their_range() -> None:
     assert combine_rounds(rounds[:1])['pairs_per_s_rounds']['fp32_frozen'] == [70.0]
     inf['compact'] = combine_rounds(rounds[:1])
     del inf['rounds']
-    assert '| 40.00 (1.00x) | 70.00 (1.75x) |' in page(fake)
+    assert '| 40.00 (1.00x) | 32.00 (0.80x) | 70.00 (1.75x) |' in page(fake)
     assert {t[0]: t[1] for t in targets(fake)}['compact: >= 64 pairs/s'] == '70.0 pairs/s'
