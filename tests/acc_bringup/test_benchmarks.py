@@ -71,7 +71,8 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
         assert s['inference'][model]['pairs_per_s_rounds']['fp32_frozen'] == [
             paths['fp32_frozen']]
         assert paths['fp32_frozen'] > 0 and re.fullmatch(
-            r'(frozen|eager|compiled) (fp32|bf16) \(.+\)', s['inference'][model]['auto_path'])
+            r'(frozen|eager|compiled) (fp32|bf16)(, folded)? \(.+\)',
+            s['inference'][model]['auto_path'])
     assert s['inference']['paper'] == 'skipped with --quick'
     assert 'the folded ensemble against the unfolded one' in _page
     assert s['inference']['rounds'] == 1

@@ -81,10 +81,15 @@ def test_folded_ensemble_matches_the_float64_reference(preset: Preset, size: int
 
 def test_identity_projection_leaves_the_head_as_trained() -> None:
     """A member whose features already are the 1280-d embedding (MobileNetV2 of the paper
-    preset) keeps its head's first layer itself, not a recomputed copy."""
+    preset) keeps its head's first layer's weights exactly, in a module of its own (no
+    module is shared with the trained ensemble)."""
     ens = Ensemble(['mobilenet_v2'], 64).eval()
     folded = FoldedEnsemble(ens)
-    assert folded.members[0].first is ens.members[0].head[0]
+    first, trained = folded.members[0].first, ens.members[0].head[0]
+    assert first is not trained
+    assert torch.equal(first.weight, trained.weight) and torch.equal(first.bias, trained.bias)
+    shared = {id(m) for m in ens.modules()} & {id(m) for m in folded.modules()}
+    assert not shared
 
 
 def test_the_trained_ensemble_is_left_unchanged_and_training_mode_is_refused() -> None:
@@ -102,15 +107,27 @@ def test_the_trained_ensemble_is_left_unchanged_and_training_mode_is_refused() -
 
 
 def test_folded_heads_stay_fp32_under_bf16_autocast() -> None:
-    """Under CPU bf16 autocast the encoders run in bf16 but the folded head, as the
-    trained one, in fp32: float32 outputs within bf16's rounding of fp32."""
+    """Under CPU bf16 autocast the encoders run in bf16 but every layer of the folded
+    head, as of the trained one, in fp32 (the features reach it as fp32 and each layer
+    returns fp32), and the outputs stay within bf16's rounding of the unfolded ensemble
+    under the same autocast."""
     torch.manual_seed(4)
     ens = _with_batch_norm_statistics(Ensemble(architectures(Preset.COMPACT), 64), seed=5)
     folded = FoldedEnsemble(ens)
     left, right = _pairs(2, 64, seed=6)
-    with torch.inference_mode():
-        m32, _ = folded(left, right)
-        with torch.autocast('cpu', dtype=torch.bfloat16):
-            m16, v16 = folded(left, right)
-    assert m16.dtype == v16.dtype == torch.float32
-    torch.testing.assert_close(m16, m32, rtol=0.02, atol=0.2)
+    seen: list[tuple[torch.dtype, torch.dtype]] = []
+
+    def record(_m: nn.Module, args: tuple[torch.Tensor, ...], out: torch.Tensor) -> None:
+        seen.append((args[0].dtype, out.dtype))
+
+    hooks = [layer.register_forward_hook(record) for member in folded.members
+             for layer in (member.first, *member.rest)]
+    with torch.inference_mode(), torch.autocast('cpu', dtype=torch.bfloat16):
+        m16, v16 = folded(left, right)
+        m_ref, v_ref = ens(left, right)
+    for h in hooks:
+        h.remove()
+    assert len(seen) == 3 * len(folded.members)
+    assert all(dtypes == (torch.float32, torch.float32) for dtypes in seen)
+    torch.testing.assert_close(m16, m_ref, rtol=0.0, atol=0.02)
+    torch.testing.assert_close(v16, v_ref, rtol=0.02, atol=1e-4)

@@ -20,12 +20,19 @@ they are read for two rows of arithmetic each, so their cost is memory traffic, 
 the composed layer cuts to under half. ``acc bench`` measures the folded frozen graph
 against the unfolded one in the same run (``fp32_frozen_unfolded``).
 
-The trained checkpoint is not changed: :class:`~acc_perception.inference.HeadwayEstimator`
-folds its own copy at load (``InferenceOptions.fold``, on by default).
+Under bf16 autocast the folded projection runs in fp32, inside the head (which stays
+fp32, as :class:`~acc_perception.model.Member`'s does), where the trained member ran it in
+bf16 at the end of its encoder: there the folded ensemble matches the unfolded one to
+bf16's rounding, not fp32's.
+
+The trained ensemble is not changed, and shares no module with its folded copy:
+:class:`~acc_perception.inference.HeadwayEstimator` folds its own copy at load
+(``InferenceOptions.fold``, on by default).
 """
 
 from __future__ import annotations
 
+import copy
 from typing import cast
 
 import torch
@@ -36,8 +43,10 @@ from acc_perception.model import Ensemble, Member, Preprocess, head_gaussian, ru
 
 
 def fold_batch_norms(module: nn.Module) -> nn.Module:
-    """A copy of ``module`` (in evaluation mode) with every batch norm that follows a
-    convolution folded into it.
+    """A copy of ``module`` (in evaluation mode) with each batch norm folded into the
+    convolution before it (``fuse`` leaves a batch norm alone where that convolution's
+    output has another user, or where it keeps no running statistics; none of this
+    project's encoders has either, which the tests check).
 
     Raises:
         ModelConfigError: if ``module`` is in training mode (its batch norms then use
@@ -69,18 +78,21 @@ def _compose_head(member: Member) -> nn.Linear:
     first = cast(nn.Linear, member.head[0])
     project = member.encoder.project
     if not isinstance(project, nn.Linear):       # an identity: the features are z
-        return first
+        return copy.deepcopy(first)
     dtype = first.weight.dtype
     w = first.weight.detach().double()
     half = w.shape[1] // 2
     a, b = w[:, :half], w[:, half:]
     wp = project.weight.detach().double()
     bp = _bias(project).double()
-    out = nn.Linear(2 * project.in_features, first.out_features)
+    # skip_init: the weights are set below, so no random draws (nor a CPU round trip)
+    out = cast(nn.Linear, torch.nn.utils.skip_init(
+        nn.Linear, 2 * project.in_features, first.out_features, device=first.weight.device,
+        dtype=dtype))
     with torch.no_grad():
         out.weight.copy_(torch.cat([a @ wp, b @ wp], 1).to(dtype))
         out.bias.copy_((_bias(first).double() + (a + b) @ bp).to(dtype))
-    return out.to(first.weight.device)
+    return out
 
 
 class FoldedMember(nn.Module):
@@ -95,9 +107,9 @@ class FoldedMember(nn.Module):
         super().__init__()
         self.arch = member.arch
         self.features = fold_batch_norms(member.encoder.features)
-        self.pool = member.encoder.pool
+        self.pool = copy.deepcopy(member.encoder.pool)
         self.first = _compose_head(member)
-        self.rest = nn.Sequential(*list(member.head)[1:])
+        self.rest = copy.deepcopy(nn.Sequential(*list(member.head)[1:]))
         self.register_buffer('target_mean_m', member.target_mean_m.detach().clone())
         self.register_buffer('target_std_m', member.target_std_m.detach().clone())
 
@@ -127,7 +139,7 @@ class FoldedEnsemble(nn.Module):
                                    '.eval() first')
         self.archs = ensemble.archs
         self.image_size = ensemble.image_size
-        self.preprocess: Preprocess = ensemble.preprocess
+        self.preprocess: Preprocess = copy.deepcopy(ensemble.preprocess)
         self.members = nn.ModuleList(FoldedMember(cast(Member, m)) for m in ensemble.members)
         self.eval()
 

@@ -155,7 +155,8 @@ def ensemble_gflop(ensemble: Ensemble | FoldedEnsemble) -> float:
     from torch.utils.flop_counter import FlopCounterMode
 
     h, w = ensemble.preprocess.hw
-    blank = torch.zeros((1, h, w, 3), dtype=torch.uint8)
+    # on the model's device (CUDA: a CPU image would not meet its normalisation buffers)
+    blank = torch.zeros((1, h, w, 3), dtype=torch.uint8, device=ensemble.preprocess.mean.device)
     counter = FlopCounterMode(display=False)
     with torch.inference_mode(), counter:
         ensemble(blank, blank)

@@ -113,8 +113,9 @@ def _int8(ens: Any, rig: str, random_weights: bool, left: np.ndarray, right: np.
 
 
 def bench_model(name: str, checkpoint: Path, rig: str, *, seconds: float,
-                random_weights: bool) -> dict[str, Any]:
-    """Every path of one model (module doc)."""
+                random_weights: bool, folded_first: bool = False) -> dict[str, Any]:
+    """Every path of one model (module doc); ``folded_first``: time the folded frozen
+    graph before the unfolded one (:func:`run` alternates it by round)."""
     import torch
 
     from acc_perception.inference import (
@@ -155,12 +156,12 @@ def bench_model(name: str, checkpoint: Path, rig: str, *, seconds: float,
     if bf16_native:
         bf16_eager = HeadwayEstimator(checkpoint, InferenceOptions(precision='bf16', jit=False))
         paths['bf16_eager'] = _rate(lambda: bf16_eager.estimate(left[0], right[0]), seconds)
-    unfolded.warm_up(h, w)
-    paths['fp32_frozen_unfolded'] = _rate(lambda: unfolded.estimate(left[0], right[0]),
-                                          seconds)
     est = HeadwayEstimator(checkpoint, InferenceOptions(precision='fp32'))
-    est.warm_up(h, w)
-    paths['fp32_frozen'] = _rate(lambda: est.estimate(left[0], right[0]), seconds)
+    # the two frozen graphs in either order, by round, so that neither always runs first
+    frozen = [('fp32_frozen_unfolded', unfolded), ('fp32_frozen', est)]
+    for path, estimator in (frozen[::-1] if folded_first else frozen):
+        estimator.warm_up(h, w)
+        paths[path] = _rate(partial(estimator.estimate, left[0], right[0]), seconds)
     sl, sr = _pairs(rig, 6, random=random_weights)
     out.update(_rel_error('folded', unfolded.predict_batch(sl, sr), est.predict_batch(sl, sr)))
     if bf16_native:
@@ -225,7 +226,8 @@ def run(quick: bool = False) -> dict[str, Any]:
         for r in range(rounds):
             # rotated, so that no model always runs first (or last) in a round
             for name, checkpoint, rig, random_weights in models[r:] + models[:r]:
-                measured[name].append(_fresh(name, checkpoint, rig, seconds, random_weights))
+                measured[name].append(_fresh(name, checkpoint, rig, seconds, random_weights,
+                                             folded_first=r % 2 == 1))
     for name, per_round in measured.items():
         results[name] = combine_rounds(per_round)
     return results
@@ -268,7 +270,7 @@ def combine_rounds(rounds: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _fresh(name: str, checkpoint: Path, rig: str, seconds: float,
-           random_weights: bool) -> dict[str, Any]:
+           random_weights: bool, *, folded_first: bool = False) -> dict[str, Any]:
     """:func:`bench_model` in a new interpreter (spawned), with this process's torch
     thread count: no model's graphs or thread pools affect another's figures."""
     import multiprocessing
@@ -278,13 +280,15 @@ def _fresh(name: str, checkpoint: Path, rig: str, seconds: float,
     ctx = multiprocessing.get_context('spawn')
     with ctx.Pool(1) as pool:
         result: dict[str, Any] = pool.apply(_bench_in_child, (
-            torch.get_num_threads(), name, checkpoint, rig, seconds, random_weights))
+            torch.get_num_threads(), name, checkpoint, rig, seconds, random_weights,
+            folded_first))
         return result
 
 
 def _bench_in_child(threads: int, name: str, checkpoint: Path, rig: str, seconds: float,
-                    random_weights: bool) -> dict[str, Any]:
+                    random_weights: bool, folded_first: bool) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(threads)
-    return bench_model(name, checkpoint, rig, seconds=seconds, random_weights=random_weights)
+    return bench_model(name, checkpoint, rig, seconds=seconds, random_weights=random_weights,
+                       folded_first=folded_first)
