@@ -76,7 +76,7 @@ def test_folded_ensemble_matches_the_float64_reference(preset: Preset, size: int
         project = original.encoder.project
         width = (project.in_features if isinstance(project, nn.Linear)
                  else project(torch.zeros(1, 1280)).shape[1])
-        assert member.first.in_features == 2 * width and member.first.out_features == 512
+        assert member.head[0].in_features == 2 * width and member.head[0].out_features == 512
 
 
 def test_identity_projection_leaves_the_head_as_trained() -> None:
@@ -85,7 +85,7 @@ def test_identity_projection_leaves_the_head_as_trained() -> None:
     module is shared with the trained ensemble)."""
     ens = Ensemble(['mobilenet_v2'], 64).eval()
     folded = FoldedEnsemble(ens)
-    first, trained = folded.members[0].first, ens.members[0].head[0]
+    first, trained = folded.members[0].head[0], ens.members[0].head[0]
     assert first is not trained
     assert torch.equal(first.weight, trained.weight) and torch.equal(first.bias, trained.bias)
     shared = {id(m) for m in ens.modules()} & {id(m) for m in folded.modules()}
@@ -121,7 +121,7 @@ def test_folded_heads_stay_fp32_under_bf16_autocast() -> None:
         seen.append((args[0].dtype, out.dtype))
 
     hooks = [layer.register_forward_hook(record) for member in folded.members
-             for layer in (member.first, *member.rest)]
+             for layer in member.head]
     with torch.inference_mode(), torch.autocast('cpu', dtype=torch.bfloat16):
         m16, v16 = folded(left, right)
         m_ref, v_ref = ens(left, right)

@@ -39,7 +39,7 @@ import torch
 from torch import nn
 
 from acc_perception.errors import ModelConfigError
-from acc_perception.model import Ensemble, Member, Preprocess, head_gaussian, run_members
+from acc_perception.model import Ensemble, Member, Preprocess, pair_head, run_members
 
 
 def fold_batch_norms(module: nn.Module) -> nn.Module:
@@ -108,18 +108,16 @@ class FoldedMember(nn.Module):
         self.arch = member.arch
         self.features = fold_batch_norms(member.encoder.features)
         self.pool = copy.deepcopy(member.encoder.pool)
-        self.first = _compose_head(member)
-        self.rest = copy.deepcopy(nn.Sequential(*list(member.head)[1:]))
+        # the trained head with its first layer composed (the rest copied as trained)
+        self.head = nn.Sequential(_compose_head(member),
+                                  *copy.deepcopy(list(member.head)[1:]))
         self.register_buffer('target_mean_m', member.target_mean_m.detach().clone())
         self.register_buffer('target_std_m', member.target_std_m.detach().clone())
 
     def forward(self, x: torch.Tensor, b: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Return (p_i, sigma_i^2) in (m, m^2) for ``b`` pairs stacked in ``x``."""
         f = torch.flatten(self.pool(self.features(x)), 1)
-        # fp32 under bf16 autocast, as Member's head (the variance's softplus)
-        with torch.autocast(f.device.type, enabled=False):
-            out = self.rest(self.first(torch.cat([f[:b], f[b:]], 1).float())).float()
-        return head_gaussian(out, self.target_mean_m, self.target_std_m)
+        return pair_head(self.head, f, b, self.target_mean_m, self.target_std_m)
 
 
 class FoldedEnsemble(nn.Module):

@@ -106,13 +106,20 @@ class Member(nn.Module):
 
     def forward(self, left: torch.Tensor, right: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Return (p_i, sigma_i^2) in (m, m^2) for normalised image batches (B, 3, S, S)."""
-        b = left.shape[0]
         z = self.encoder(torch.cat([left, right], 0))       # one pass for both images
-        # the small head runs in fp32 even under bf16 autocast: the variance comes out of
-        # a softplus of its output, which bf16's 8-bit mantissa would visibly coarsen
-        with torch.autocast(z.device.type, enabled=False):
-            out = self.head(torch.cat([z[:b], z[b:]], 1).float()).float()
-        return head_gaussian(out, self.target_mean_m, self.target_std_m)
+        return pair_head(self.head, z, left.shape[0], self.target_mean_m, self.target_std_m)
+
+
+def pair_head(head: nn.Module, z: torch.Tensor, b: int, mean_m: torch.Tensor,
+              std_m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Run ``head`` on [z_l; z_r] for the ``b`` pairs stacked in ``z`` (the left images
+    first) and scale its outputs (:func:`head_gaussian`).
+
+    The small head runs in fp32 even under bf16 autocast: the variance comes out of a
+    softplus of its output, which bf16's 8-bit mantissa would visibly coarsen."""
+    with torch.autocast(z.device.type, enabled=False):
+        out = head(torch.cat([z[:b], z[b:]], 1).float()).float()
+    return head_gaussian(out, mean_m, std_m)
 
 
 def head_gaussian(out: torch.Tensor, mean_m: torch.Tensor, std_m: torch.Tensor
