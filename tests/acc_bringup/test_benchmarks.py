@@ -65,6 +65,10 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
         assert entry['folded_vs_unfolded'] == pytest.approx(
             paths['fp32_frozen'] / paths['fp32_frozen_unfolded'])
         assert 0 <= entry['folded_max_rel_mean_diff'] < 1e-4
+        # int8's accuracy, emulated on every CPU for the trained models: rounded to int8,
+        # so not equal to fp32, and within the worst the native kernels ever gave
+        assert 0 < entry['int8_emulated_mean_rel_mean_diff'] < 0.2
+        assert entry['int8_emulated_max_rel_sigma_diff'] > 0
         # the path precision: auto takes, and why (the reason depends on the CPU: the
         # model's size where bf16 is native, the missing bf16 units elsewhere)
         # one round with --quick, each rate that round's
@@ -75,6 +79,7 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
             s['inference'][model]['auto_path'])
     assert s['inference']['paper'] == 'skipped with --quick'
     assert 'the folded ensemble against the unfolded one' in _page
+    assert 'compact: int8 emulated (fp32 arithmetic on int8-rounded tensors)' in _page
     assert s['inference']['rounds'] == 1
     assert s['render']['default'] and s['render']['long_range']
     assert s['dataset']['samples_per_s'] > 0

@@ -1,5 +1,7 @@
 """int8 encoders (acc_perception.quantize): a copy of the ensemble with the same outputs'
-shapes, finite and near fp32; the original untouched; a bad calibration set refused."""
+shapes, finite and near fp32; the original untouched; a bad calibration set refused; the
+emulated form rounds to int8 in fp32 arithmetic, and matches the native kernels where the
+CPU has int8 units."""
 
 from __future__ import annotations
 
@@ -51,3 +53,44 @@ def test_bad_calibration_is_refused(tiny_checkpoint: Path) -> None:
 def test_native_int8_reads_cpuinfo() -> None:
     flags = Path('/proc/cpuinfo').read_text().split()
     assert native_int8() == ('amx_int8' in flags or 'avx512_vnni' in flags)
+
+
+def _calibrated(checkpoint: Path, emulate: bool) -> tuple[Ensemble, Ensemble, np.ndarray,
+                                                         np.ndarray]:
+    ens = _ensemble(checkpoint)
+    rng = np.random.default_rng(5)
+    left = rng.integers(0, 256, (8, 96, 96, 3), dtype=np.uint8)
+    right = rng.integers(0, 256, (8, 96, 96, 3), dtype=np.uint8)
+    return ens, quantize_encoders(ens, left, right, batch=4, emulate=emulate), left, right
+
+
+def test_emulated_int8_rounds_in_fp32(tiny_checkpoint: Path) -> None:
+    ens, q, left, right = _calibrated(tiny_checkpoint, emulate=True)
+    encoder = q.members[0].encoder
+    # the reference form: fp32 modules between quantize / dequantize steps, no int8 kernel
+    assert not [m for m in encoder.modules() if 'quantized' in type(m).__module__
+                and 'reference' not in type(m).__module__]
+    ops = {str(n.target) for n in encoder.graph.nodes}
+    assert any('quantize_per_tensor' in op for op in ops)
+    assert any('dequantize' in op for op in ops)
+    with torch.no_grad():
+        x = torch.from_numpy(left[:3]), torch.from_numpy(right[:3])
+        m32, _ = ens(*x)
+        m8, v8 = q(*x)
+    # rounded to the int8 grid: not the fp32 outputs, but near them
+    assert not torch.equal(m8, m32)
+    assert float(((m8 - m32).abs() / m32.abs()).max()) < 0.05
+    assert torch.isfinite(m8).all() and (v8 > 0).all()
+
+
+@pytest.mark.skipif(not native_int8(), reason='the native int8 kernels are only trusted on '
+                    'CPUs with AMX-INT8 or AVX512-VNNI (acc_perception.quantize)')
+def test_emulation_matches_native_int8(tiny_checkpoint: Path) -> None:
+    _, native, left, right = _calibrated(tiny_checkpoint, emulate=False)
+    _, emulated, _, _ = _calibrated(tiny_checkpoint, emulate=True)
+    with torch.no_grad():
+        x = torch.from_numpy(left[:3]), torch.from_numpy(right[:3])
+        mn, vn = native(*x)
+        me, ve = emulated(*x)
+    assert float(((mn - me).abs() / me.abs()).max()) < 2e-3
+    assert float(((vn.sqrt() - ve.sqrt()).abs() / ve.sqrt()).max()) < 1e-2

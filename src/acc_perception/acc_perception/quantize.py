@@ -1,18 +1,29 @@
 """int8 member encoders for x86 CPUs (oneDNN: AMX-INT8 or AVX512-VNNI), for measurement.
 
 Post-training static quantization in PyTorch's FX graph mode: weights per output
-channel, activations per tensor, their ranges observed on calibration pairs the caller
-passes. The heads stay fp32, because the variance comes out of a softplus that int8's
-256 levels would coarsen. The kernels are oneDNN's, with no torch.compile. PyTorch's
-newer PT2E flow lives in torchao and reaches these kernels only through torch.compile
-(Inductor), which was slower than the frozen graph on this 2-core CPU.
+channel, activations per tensor, their ranges observed (histograms) on calibration pairs
+the caller passes. The heads stay fp32, because the variance comes out of a softplus that
+int8's 256 levels would coarsen. The kernels are oneDNN's, with no torch.compile.
+PyTorch's newer PT2E flow lives in torchao and reaches these kernels only through
+torch.compile (Inductor), which was slower than the frozen graph on this 2-core CPU.
+
+Every op FX can quantize runs in int8 (PyTorch's default mapping). A narrower variant
+(each encoder's first convolution and the depthwise ones fp32, only convolutions and
+linear layers quantized) helped one shipped model and hurt another, so it was dropped
+(README, Benchmarks).
+
+``emulate=True`` returns the reference form of the same calibration: fp32 arithmetic with
+every quantized tensor rounded to its int8 grid, on any CPU. On the shipped models it
+reproduced the errors the native kernels gave on the AMX-INT8 Xeon and the AVX512-VNNI
+Zen 5 closely, so it is how accuracy is measured where those units are missing. The
+native kernels must not be trusted there: on AVX2 without VNNI, oneDNN's int8
+convolutions were far less accurate than the emulation (consistent with the 16-bit
+saturation of u8 x s8 products that PyTorch's ``x86`` configuration avoids by quantizing
+activations to 7 bits).
 
 This is not a runtime path of :class:`~acc_perception.inference.HeadwayEstimator`. Issue
-#16 asks for int8 only if its accuracy holds, and on the shipped ensembles it does not:
-the members' means move by more than the 1 % bf16 keeps (``acc bench`` measures and
-reports it). Before
-offering it, a model would need quantization-aware training, or a calibration set and
-observers that bring that under 1 %.
+#16 asks for int8 only if its accuracy holds; what ``acc bench`` measures of it is in the
+README (Benchmarks), and why it is not offered.
 """
 
 from __future__ import annotations
@@ -30,10 +41,10 @@ from acc_perception.model import Ensemble
 INT8_FLAGS = ('amx_int8', 'avx512_vnni')
 """/proc/cpuinfo flags of the int8 units oneDNN uses (either one)."""
 
-
 def native_int8() -> bool:
     """Whether this CPU has int8 matrix units (AMX-INT8 or AVX512-VNNI); without them
-    int8 convolutions are emulated and say nothing about speed."""
+    oneDNN's int8 convolutions are slow and, on the shipped models, inaccurate (module
+    doc), so they say nothing about the path."""
     try:
         flags = set(Path('/proc/cpuinfo').read_text().split())
     except OSError:
@@ -42,23 +53,23 @@ def native_int8() -> bool:
 
 
 def quantize_encoders(ensemble: Ensemble, left_u8: np.ndarray, right_u8: np.ndarray, *,
-                      batch: int = 16) -> Ensemble:
-    """A copy of ``ensemble`` whose member encoders are int8, calibrated on the uint8
-    pairs ``left_u8``, ``right_u8`` (N, H, W, 3) after the ensemble's own
-    preprocessing. Selects the oneDNN quantized engine for the process (a global
-    setting of torch).
+                      batch: int = 16, emulate: bool = False) -> Ensemble:
+    """A copy of ``ensemble`` whose member encoders are int8, calibrated on
+    the uint8 pairs ``left_u8``, ``right_u8`` (N, H, W, 3) after the ensemble's own
+    preprocessing; ``emulate``: the reference form (fp32 arithmetic on int8-rounded
+    tensors, any CPU) instead of oneDNN's kernels. Selects the oneDNN quantized engine
+    for the process (a global setting of torch).
 
     Raises:
         ValueError: for an empty or mismatched calibration set.
     """
     from torch.ao.quantization import get_default_qconfig_mapping
-    from torch.ao.quantization.quantize_fx import convert_fx, prepare_fx
+    from torch.ao.quantization.quantize_fx import convert_fx, convert_to_reference_fx, prepare_fx
 
     if len(left_u8) == 0 or left_u8.shape != right_u8.shape:
         raise ValueError(f'calibration pairs must be non-empty and alike, got '
                          f'{left_u8.shape} and {right_u8.shape}')
     torch.backends.quantized.engine = 'onednn'
-    mapping = get_default_qconfig_mapping('onednn')
     # contiguous weights: oneDNN's int8 convolutions prepack them so, and weights left
     # channels_last (as HeadwayEstimator keeps them) are reordered on every call,
     # at half the speed (measured on the paper preset)
@@ -68,11 +79,14 @@ def quantize_encoders(ensemble: Ensemble, left_u8: np.ndarray, right_u8: np.ndar
                                       torch.from_numpy(np.ascontiguousarray(right_u8))], 0))
         n = len(left_u8)
         with warnings.catch_warnings():
-            # torch marks FX quantization deprecated in favour of torchao's PT2E (above)
+            # torch marks FX quantization deprecated in favour of torchao's PT2E (above),
+            # and warns of the CPUs without VNNI that the module doc is about
             warnings.simplefilter('ignore')
+            mapping = get_default_qconfig_mapping('onednn')
             for member in cast(list[Any], out.members):
                 prepared = prepare_fx(member.encoder, mapping, (x[:1],))
                 for k in range(0, n, batch):
                     prepared(torch.cat([x[k:k + batch], x[n + k:n + k + batch]], 0))
-                member.encoder = convert_fx(prepared)
+                member.encoder = (convert_to_reference_fx(prepared) if emulate
+                                  else convert_fx(prepared))
     return out

@@ -22,8 +22,10 @@ rounds (:func:`combine_rounds`). Paths:
 * ``int8_eager``: the members' encoders in int8 (oneDNN, FX post-training
   quantization calibrated on 32 rendered pairs, heads fp32; :mod:`acc_perception.quantize`)
   against ``fp32_ensemble_eager``, the same eager ensemble call in fp32; only where the
-  CPU has AMX-INT8 or AVX512-VNNI. Its accuracy is reported like bf16's; it is not a
-  runtime path, because that accuracy does not hold (the module says why);
+  CPU has AMX-INT8 or AVX512-VNNI. Its accuracy is reported like bf16's, and for the
+  trained models also emulated (``int8_emulated_*``: fp32 arithmetic on int8-rounded
+  tensors, on any CPU); it is not a runtime path, because that accuracy does not hold
+  (README, Benchmarks);
 * ``cuda_fp32``, ``cuda_bf16``: eager on the GPU, where one is present.
 
 ``auto`` names the path ``precision: auto`` takes here (:func:`choose_path`). The bf16
@@ -63,12 +65,15 @@ def _rate(fn: Callable[[], object], seconds: float) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def _pairs(rig_name: str, count: int, random: bool) -> tuple[np.ndarray, np.ndarray]:
+def _pairs(rig_name: str, count: int, random: bool, seed: int = 0
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """``count`` stereo pairs of the rig: rendered at distances spread over its range,
+    or (``random``) random images; ``seed`` draws the renderer's noise or the pixels."""
     from acc_sim.camera import rig_by_name
     from acc_sim.render import SceneState, StereoRenderer
 
     rig = rig_by_name(rig_name)
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     if random:
         shape = (count, rig.height_px, rig.width_px, 3)
         return (rng.integers(0, 256, shape, dtype=np.uint8),
@@ -95,21 +100,33 @@ def _rel_error(prefix: str, reference: tuple[Any, Any], other: tuple[Any, Any]
 
 def _int8(ens: Any, rig: str, random_weights: bool, left: np.ndarray, right: np.ndarray,
           sample: tuple[np.ndarray, np.ndarray], seconds: float) -> dict[str, Any]:
-    """The int8 entry: rates of the eager ensemble call in fp32 and with int8
-    encoders, and int8's error on ``sample`` (pairs other than the calibration ones)."""
+    """The int8 entry. On every CPU, for trained weights: int8's error on ``sample``
+    (pairs other than the calibration ones) emulated in fp32 (``int8_emulated_*``);
+    random weights say nothing of accuracy. Where the CPU has int8 units: the rates of
+    the eager ensemble call in fp32 and with int8 encoders, and the native kernels'
+    error (``int8_*``)."""
     import torch
 
     from acc_perception.quantize import native_int8, quantize_encoders
 
-    if not native_int8():
-        return {'pairs_per_s': {'int8_eager': 'no AMX-INT8 or AVX512-VNNI on this CPU'}}
-    q = quantize_encoders(ens, *_pairs(rig, INT8_CALIBRATION_PAIRS, random=random_weights))
-    lt, rt = torch.from_numpy(left.copy()), torch.from_numpy(right.copy())
+    # another seed than the sample's, so that no calibration pair is also measured
+    calibration = _pairs(rig, INT8_CALIBRATION_PAIRS, random=random_weights, seed=1)
     sl, sr = (torch.from_numpy(a.copy()) for a in sample)
+    out: dict[str, Any] = {}
     with torch.no_grad():
-        rates = {'fp32_ensemble_eager': _rate(lambda: ens(lt, rt), seconds),
-                 'int8_eager': _rate(lambda: q(lt, rt), seconds)}
-        return {'pairs_per_s': rates, **_rel_error('int8', ens(sl, sr), q(sl, sr))}
+        reference = ens(sl, sr)
+        if not random_weights:
+            emulated = quantize_encoders(ens, *calibration, emulate=True)
+            out.update(_rel_error('int8_emulated', reference, emulated(sl, sr)))
+        if not native_int8():
+            out['pairs_per_s'] = {'int8_eager': 'no AMX-INT8 or AVX512-VNNI on this CPU'}
+            return out
+        q = quantize_encoders(ens, *calibration)
+        lt, rt = torch.from_numpy(left.copy()), torch.from_numpy(right.copy())
+        out['pairs_per_s'] = {'fp32_ensemble_eager': _rate(lambda: ens(lt, rt), seconds),
+                              'int8_eager': _rate(lambda: q(lt, rt), seconds)}
+        out.update(_rel_error('int8', reference, q(sl, sr)))
+    return out
 
 
 def bench_model(name: str, checkpoint: Path, rig: str, *, seconds: float,

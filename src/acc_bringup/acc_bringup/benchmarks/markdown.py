@@ -21,6 +21,8 @@ MPC_ROWS = ('osqp_update_solve', 'osqp_full_step', 'tick_safe', 'tick_safe_pure_
 PATHS = ('fp32_eager', 'fp32_frozen_unfolded', 'fp32_frozen', 'bf16_frozen', 'bf16_eager',
          'fp32_ensemble_eager', 'int8_eager')
 AGAINST = {'bf16': 'bf16 against fp32', 'int8': 'int8 against fp32',
+           'int8_emulated': 'int8 emulated (fp32 arithmetic on int8-rounded tensors) '
+                            'against fp32',
            'folded': 'the folded ensemble against the unfolded one (fp32)'}
 """The accuracy notes of a model: the prefix of its ``*_diff`` figures -> what they
 compare."""
@@ -141,9 +143,11 @@ def _inference(r: dict[str, Any]) -> list[str]:
                              f'({_pct(v[f"{prec}_max_rel_sigma_diff"])})')
     notes.append('int8_eager: the encoders in int8 (oneDNN, post-training quantization on 32 '
                  'rendered pairs, heads fp32), against fp32_ensemble_eager, the same call in '
-                 'fp32; measured, not a runtime path: on the shipped ensembles its error is '
-                 'above the 1 % that bf16 keeps (acc_perception.quantize). The paper preset\'s '
-                 'weights are random, so its int8 error says nothing')
+                 'fp32, where the CPU has AMX-INT8 or AVX512-VNNI; its accuracy is also '
+                 'emulated on every CPU for the trained models. Measured, not a runtime '
+                 'path: on the shipped ensembles its error is above the 1 % that bf16 keeps '
+                 '(acc_perception.quantize). The paper preset\'s weights are random, so its '
+                 'int8 error says nothing')
     return out + [''] + [f'- {n}' for n in dict.fromkeys(notes)] + ['']
 
 
