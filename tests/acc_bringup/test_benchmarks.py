@@ -80,6 +80,7 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     assert s['inference']['paper'] == 'skipped with --quick'
     assert 'the folded ensemble against the unfolded one' in _page
     assert 'compact: int8 emulated (fp32 arithmetic on int8-rounded tensors)' in _page
+    assert 'its accuracy is also emulated on every CPU' in _page
     assert s['inference']['rounds'] == 1
     assert s['render']['default'] and s['render']['long_range']
     assert s['dataset']['samples_per_s'] > 0
@@ -155,6 +156,8 @@ def test_target_verdicts_and_failed_sections() -> None:
     assert 'bare rclpy processes, image -> reply: 2.75 ms median round trip' in text
     assert '| events | failed: `RunError: echo gone` |' in text    # a failed baseline
     assert 'Test CPU' in text
+    # a run without emulated int8 (the runs before it existed) does not claim it
+    assert 'int8_eager: the encoders in int8' in text and 'also emulated' not in text
     # replies lost in the warm-up are shown apart from the timed frames'
     fake = _fake(True, 9.0)
     fake['sections']['dds']['floor']['single_threaded']['warmup_lost'] = 1

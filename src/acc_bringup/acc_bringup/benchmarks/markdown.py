@@ -141,13 +141,17 @@ def _inference(r: dict[str, Any]) -> list[str]:
                              f'most), of their sigmas '
                              f'{_pct(v[f"{prec}_mean_rel_sigma_diff"])} '
                              f'({_pct(v[f"{prec}_max_rel_sigma_diff"])})')
+    # runs before 2026-12-23 measured no emulated int8: their pages do not claim it
+    emulated = any(isinstance(r.get(m), dict) and 'int8_emulated_mean_rel_mean_diff' in r[m]
+                   for m in MODELS)
     notes.append('int8_eager: the encoders in int8 (oneDNN, post-training quantization on 32 '
                  'rendered pairs, heads fp32), against fp32_ensemble_eager, the same call in '
-                 'fp32, where the CPU has AMX-INT8 or AVX512-VNNI; its accuracy is also '
-                 'emulated on every CPU for the trained models. Measured, not a runtime '
-                 'path: on the shipped ensembles its error is above the 1 % that bf16 keeps '
-                 '(acc_perception.quantize). The paper preset\'s weights are random, so its '
-                 'int8 error says nothing')
+                 'fp32, where the CPU has AMX-INT8 or AVX512-VNNI'
+                 + ('; its accuracy is also emulated on every CPU for the trained models'
+                    if emulated else '')
+                 + '. Measured, not a runtime path: on the shipped ensembles its error is '
+                 'above the 1 % that bf16 keeps (acc_perception.quantize). The paper '
+                 'preset\'s weights are random, so its int8 error says nothing')
     return out + [''] + [f'- {n}' for n in dict.fromkeys(notes)] + ['']
 
 
