@@ -64,6 +64,18 @@ def _calibrated(checkpoint: Path, emulate: bool) -> tuple[Ensemble, Ensemble, np
     return ens, quantize_encoders(ens, left, right, batch=4, emulate=emulate), left, right
 
 
+def _embeddings(ens: Ensemble, left: np.ndarray, right: np.ndarray) -> list[torch.Tensor]:
+    """Every member's encoder output for the pairs: the tiny model's heads map nearly any
+    features to the training set's mean distance, so the features are what int8 moves."""
+    with torch.no_grad():
+        x = ens.preprocess(torch.cat([torch.from_numpy(left), torch.from_numpy(right)], 0))
+        return [m.encoder(x.contiguous()) for m in ens.members]
+
+
+def _rel(a: torch.Tensor, b: torch.Tensor) -> float:
+    return float((a - b).norm() / b.norm())
+
+
 def test_emulated_int8_rounds_in_fp32(tiny_checkpoint: Path) -> None:
     ens, q, left, right = _calibrated(tiny_checkpoint, emulate=True)
     encoder = q.members[0].encoder
@@ -73,24 +85,25 @@ def test_emulated_int8_rounds_in_fp32(tiny_checkpoint: Path) -> None:
     ops = {str(n.target) for n in encoder.graph.nodes}
     assert any('quantize_per_tensor' in op for op in ops)
     assert any('dequantize' in op for op in ops)
+    # rounded to the int8 grid: every member's features move, by what 8 bits allow
+    # (0.5-3.3 % measured; wrong ranges clip or coarsen them far more)
+    for fp32, emulated in zip(_embeddings(ens, left[:3], right[:3]),
+                              _embeddings(q, left[:3], right[:3]), strict=True):
+        assert 1e-4 < _rel(emulated, fp32) < 0.1
     with torch.no_grad():
-        x = torch.from_numpy(left[:3]), torch.from_numpy(right[:3])
-        m32, _ = ens(*x)
-        m8, v8 = q(*x)
-    # rounded to the int8 grid: not the fp32 outputs, but near them
-    assert not torch.equal(m8, m32)
-    assert float(((m8 - m32).abs() / m32.abs()).max()) < 0.05
+        m8, v8 = q(torch.from_numpy(left[:3]), torch.from_numpy(right[:3]))
     assert torch.isfinite(m8).all() and (v8 > 0).all()
 
 
 @pytest.mark.skipif(not native_int8(), reason='the native int8 kernels are only trusted on '
                     'CPUs with AMX-INT8 or AVX512-VNNI (acc_perception.quantize)')
 def test_emulation_matches_native_int8(tiny_checkpoint: Path) -> None:
-    _, native, left, right = _calibrated(tiny_checkpoint, emulate=False)
+    """On int8 hardware the native kernels differ from the emulation by rounding only:
+    less than the emulation differs from fp32. Without VNNI (where this is skipped) they
+    differ 3-10 times more (measured on the AVX2 Zen 3), so the test would fail there."""
+    ens, native, left, right = _calibrated(tiny_checkpoint, emulate=False)
     _, emulated, _, _ = _calibrated(tiny_checkpoint, emulate=True)
-    with torch.no_grad():
-        x = torch.from_numpy(left[:3]), torch.from_numpy(right[:3])
-        mn, vn = native(*x)
-        me, ve = emulated(*x)
-    assert float(((mn - me).abs() / me.abs()).max()) < 2e-3
-    assert float(((vn.sqrt() - ve.sqrt()).abs() / ve.sqrt()).max()) < 1e-2
+    for fp32, nat, emu in zip(_embeddings(ens, left[:3], right[:3]),
+                              _embeddings(native, left[:3], right[:3]),
+                              _embeddings(emulated, left[:3], right[:3]), strict=True):
+        assert _rel(nat, emu) < _rel(emu, fp32)

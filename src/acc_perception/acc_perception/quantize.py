@@ -9,15 +9,15 @@ torch.compile (Inductor), which was slower than the frozen graph on this 2-core 
 
 Every op FX can quantize runs in int8 (PyTorch's default mapping). A narrower variant
 (each encoder's first convolution and the depthwise ones fp32, only convolutions and
-linear layers quantized) helped one shipped model and hurt another, so it was dropped
-(README, Benchmarks).
+linear layers quantized) helped some shipped models and hurt others, so it was dropped
+(README, Benchmarks; ``scripts/int8_emulation_check.py --narrow`` measures it).
 
 ``emulate=True`` returns the reference form of the same calibration: fp32 arithmetic with
 every quantized tensor rounded to its int8 grid, on any CPU. On the shipped models it
-reproduced the errors the native kernels gave on the AMX-INT8 Xeon and the AVX512-VNNI
-Zen 5 closely, so it is how accuracy is measured where those units are missing. The
-native kernels must not be trusted there: on AVX2 without VNNI, oneDNN's int8
-convolutions were far less accurate than the emulation (consistent with the 16-bit
+tracked the errors the native kernels gave on the AMX-INT8 Xeon and the AVX512-VNNI
+Zen 5, slightly above them, so it is how accuracy is measured where those units are
+missing. The native kernels must not be trusted there: on AVX2 without VNNI, oneDNN's
+int8 convolutions were far less accurate than the emulation (consistent with the 16-bit
 saturation of u8 x s8 products that PyTorch's ``x86`` configuration avoids by quantizing
 activations to 7 bits).
 
@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import copy
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, cast
 
@@ -53,12 +54,16 @@ def native_int8() -> bool:
 
 
 def quantize_encoders(ensemble: Ensemble, left_u8: np.ndarray, right_u8: np.ndarray, *,
-                      batch: int = 16, emulate: bool = False) -> Ensemble:
+                      batch: int = 16, emulate: bool = False,
+                      mapping_for: Callable[[torch.nn.Module], Any] | None = None
+                      ) -> Ensemble:
     """A copy of ``ensemble`` whose member encoders are int8, calibrated on
     the uint8 pairs ``left_u8``, ``right_u8`` (N, H, W, 3) after the ensemble's own
     preprocessing; ``emulate``: the reference form (fp32 arithmetic on int8-rounded
-    tensors, any CPU) instead of oneDNN's kernels. Selects the oneDNN quantized engine
-    for the process (a global setting of torch).
+    tensors, any CPU) instead of oneDNN's kernels; ``mapping_for``: an encoder -> FX
+    ``QConfigMapping`` function, to try other choices of what is quantized (PyTorch's
+    default oneDNN mapping when None). Selects the oneDNN quantized engine for the
+    process (a global setting of torch).
 
     Raises:
         ValueError: for an empty or mismatched calibration set.
@@ -82,8 +87,9 @@ def quantize_encoders(ensemble: Ensemble, left_u8: np.ndarray, right_u8: np.ndar
             # torch marks FX quantization deprecated in favour of torchao's PT2E (above),
             # and warns of the CPUs without VNNI that the module doc is about
             warnings.simplefilter('ignore')
-            mapping = get_default_qconfig_mapping('onednn')
+            default = get_default_qconfig_mapping('onednn')
             for member in cast(list[Any], out.members):
+                mapping = default if mapping_for is None else mapping_for(member.encoder)
                 prepared = prepare_fx(member.encoder, mapping, (x[:1],))
                 for k in range(0, n, batch):
                     prepared(torch.cat([x[k:k + batch], x[n + k:n + k + batch]], 0))
