@@ -98,12 +98,15 @@ def test_emulated_int8_rounds_in_fp32(tiny_checkpoint: Path) -> None:
 @pytest.mark.skipif(not native_int8(), reason='the native int8 kernels are only trusted on '
                     'CPUs with AMX-INT8 or AVX512-VNNI (acc_perception.quantize)')
 def test_emulation_matches_native_int8(tiny_checkpoint: Path) -> None:
-    """On int8 hardware the native kernels differ from the emulation by rounding only:
-    less than the emulation differs from fp32. Without VNNI (where this is skipped) they
-    differ 3-10 times more (measured on the AVX2 Zen 3), so the test would fail there."""
+    """On int8 hardware the native kernels' features stay within twice the emulation's
+    own distance from fp32. Kernels that do not saturate need not match the emulation
+    bit for bit: on the AVX2 Zen 3 with 7-bit activations, which cannot saturate there,
+    three members matched exactly and the others lay 0.15-1.2 times that distance away.
+    With 8-bit activations and no VNNI (where this is skipped) every member lay 3-17
+    times away, so the test fails there."""
     ens, native, left, right = _calibrated(tiny_checkpoint, emulate=False)
     _, emulated, _, _ = _calibrated(tiny_checkpoint, emulate=True)
     for fp32, nat, emu in zip(_embeddings(ens, left[:3], right[:3]),
                               _embeddings(native, left[:3], right[:3]),
                               _embeddings(emulated, left[:3], right[:3]), strict=True):
-        assert _rel(nat, emu) < _rel(emu, fp32)
+        assert _rel(nat, emu) < 2 * _rel(emu, fp32)
