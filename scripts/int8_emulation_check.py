@@ -51,24 +51,35 @@ def narrow_mapping(encoder: Any) -> Any:
     return mapping
 
 
+def shipped(name: str, rig: str) -> tuple[Any, Any, Any, Any]:
+    """A shipped model's ensemble as trained, the bench's six sample pairs (left, right
+    tensors) and the ensemble's fp32 outputs on them."""
+    import torch
+
+    from acc_bringup.benchmarks.inference import _pairs
+    from acc_perception.checkpoint import load_checkpoint
+    from acc_perception.shipped import resolve_checkpoint
+
+    ens = load_checkpoint(resolve_checkpoint(name), map_location='cpu')[0].eval()
+    sl, sr = (torch.from_numpy(a.copy()) for a in _pairs(rig, 6, random=False))
+    with torch.no_grad():
+        return ens, sl, sr, ens(sl, sr)
+
+
 def narrow(out: Path) -> None:
     """The ``--narrow`` table (module doc), written to ``out``."""
     import torch
 
     from acc_bringup.benchmarks import machine
     from acc_bringup.benchmarks.inference import _pairs, _rel_error
-    from acc_perception.checkpoint import load_checkpoint
     from acc_perception.quantize import quantize_encoders
-    from acc_perception.shipped import resolve_checkpoint
 
     results: dict[str, Any] = {'machine': machine(), 'models': {}}
     print('| model | calibration pairs | default mapping | narrow |')
     print('|---|---|---|---|')
     for name, rig in MODELS:
-        ens = load_checkpoint(resolve_checkpoint(name), map_location='cpu')[0].eval()
-        sl, sr = (torch.from_numpy(a.copy()) for a in _pairs(rig, 6, random=False))
+        ens, sl, sr, reference = shipped(name, rig)
         with torch.no_grad():
-            reference = ens(sl, sr)
             for count in (32, 64):
                 calibration = _pairs(rig, count, random=False, seed=0)
                 row = {variant: _rel_error('int8', reference, quantize_encoders(
@@ -96,9 +107,7 @@ def main() -> None:
 
     from acc_bringup.benchmarks import machine
     from acc_bringup.benchmarks.inference import INT8_CALIBRATION_PAIRS, _pairs, _rel_error
-    from acc_perception.checkpoint import load_checkpoint
     from acc_perception.quantize import native_int8, quantize_encoders
-    from acc_perception.shipped import resolve_checkpoint
 
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--out', type=Path, default=None,
@@ -116,11 +125,9 @@ def main() -> None:
     print('| model | emulated | native here | ' + ' | '.join(COMMITTED) + ' |')
     print('|---|---|---|' + '---|' * len(COMMITTED))
     for name, rig in MODELS:
-        ens = load_checkpoint(resolve_checkpoint(name), map_location='cpu')[0].eval()
+        ens, sl, sr, reference = shipped(name, rig)
         calibration = _pairs(rig, INT8_CALIBRATION_PAIRS, random=False, seed=0)
-        sl, sr = (torch.from_numpy(a.copy()) for a in _pairs(rig, 6, random=False))
         with torch.no_grad():
-            reference = ens(sl, sr)
             entry: dict[str, Any] = {
                 'emulated': _rel_error('int8', reference, quantize_encoders(
                     ens, *calibration, emulate=True)(sl, sr)),

@@ -42,6 +42,7 @@ from acc_perception.model import Ensemble
 INT8_FLAGS = ('amx_int8', 'avx512_vnni')
 """/proc/cpuinfo flags of the int8 units oneDNN uses (either one)."""
 
+
 def native_int8() -> bool:
     """Whether this CPU has int8 matrix units (AMX-INT8 or AVX512-VNNI); without them
     oneDNN's int8 convolutions are slow and, on the shipped models, inaccurate (module
