@@ -66,6 +66,37 @@ def test_a_result_fails_on_each_bound() -> None:
     assert replace(good, bag_complete=True).ok
 
 
+def test_a_tick_that_does_not_solve_is_named() -> None:
+    """The stress checks' diagnostics watcher keeps why each unsolved tick did not solve,
+    and a flood result with one fails, naming the status and its detail."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    from acc_msgs_py import contract
+
+    def tick(status: str, detail: str) -> DiagnosticArray:
+        other = DiagnosticStatus(name='acc/other', values=[KeyValue(key='status',
+                                                                    value='broken')])
+        mine = DiagnosticStatus(name=contract.DIAG_CONTROLLER, message=detail,
+                                values=[KeyValue(key='status', value=status),
+                                        KeyValue(key='rejected_inputs', value='3')])
+        return DiagnosticArray(status=[other, mine])
+
+    watch = stress._TickWatch()
+    for status, detail in (('solved', 'solved'), ('stale_estimate', 'newest estimate is '
+                           '0.90 s old'), ('solved', 'solved'),
+                           ('stale_estimate', 'newest estimate is 0.90 s old')):
+        watch.on_diagnostics(tick(status, detail))
+    assert len(watch.times) == 4 and watch.values['rejected_inputs'] == '3'
+    assert watch.unsolved == {'stale_estimate: newest estimate is 0.90 s old': 2}
+    good = stress.FloodResult(10.0, 1000.0, 10000, 1000, 300, 21, 0.52, {}, 80.0, 81.0)
+    assert good.problems == []
+    bad = replace(good, unsolved_ticks=dict(watch.unsolved))
+    assert bad.problems == ['2 ticks did not solve (2 x stale_estimate: newest estimate '
+                            'is 0.90 s old)']
+    watch.reset()
+    assert watch.times == [] and watch.unsolved == {} and watch.values
+
+
 def test_load_camera_faster_than_perception(ros_domain: int, tmp_path: Path) -> None:
     """Camera at 100 Hz for 30 s (60 s with ACC_STRESS_FULL=1), 320x240 images,
     perception on one thread: perception takes fewer pairs than arrive (it skips, it

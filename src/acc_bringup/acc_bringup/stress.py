@@ -361,6 +361,46 @@ LOAD_TICK_LIMIT_S = 1.5 * 0.5
 """A controller tick later than 1.5 control periods after the previous one is missed."""
 
 
+def _max_gap(times: list[float]) -> float:
+    """The longest interval between two of ``times`` [s] (inf with fewer than two)."""
+    return float(np.diff(times).max()) if len(times) > 1 else math.inf
+
+
+class _TickWatch:
+    """The controller's ``/diagnostics`` seen by a stress check: when each tick came,
+    its newest values, and why any tick did not solve (a failing check names it)."""
+
+    def __init__(self) -> None:
+        self.times: list[float] = []
+        self.values: dict[str, str] = {}
+        self.unsolved: dict[str, int] = {}    # 'status: detail' -> ticks
+
+    def on_diagnostics(self, msg: Any) -> None:
+        from acc_msgs_py import contract
+
+        for st in msg.status:
+            if st.name == contract.DIAG_CONTROLLER:
+                self.times.append(time.monotonic())
+                self.values = {kv.key: kv.value for kv in st.values}
+                status = self.values.get('status', 'solved')
+                if status != 'solved':
+                    why = f'{status}: {st.message}'
+                    self.unsolved[why] = self.unsolved.get(why, 0) + 1
+
+    def reset(self) -> None:
+        """Start the measured window (the newest values are kept)."""
+        del self.times[:]
+        self.unsolved.clear()
+
+
+
+def _unsolved_problem(unsolved: dict[str, int]) -> list[str]:
+    if not unsolved:
+        return []
+    reasons = '; '.join(f'{n} x {why}' for why, n in sorted(unsolved.items()))
+    return [f'{sum(unsolved.values())} ticks did not solve ({reasons})']
+
+
 @dataclass(frozen=True)
 class LoadResult:
     """What ``acc stress load`` measured."""
@@ -379,7 +419,7 @@ class LoadResult:
     max_tick_interval_s: float
     commands: int
     max_command_gap_s: float
-    fallback_ticks: int
+    unsolved_ticks: dict[str, int]     # 'status: detail' -> ticks that did not solve
 
     @property
     def problems(self) -> list[str]:
@@ -394,8 +434,7 @@ class LoadResult:
             out.append(f'stamp-to-estimate delay reached {self.delay_max_s:.2f} s')
         if not self.max_tick_interval_s < LOAD_TICK_LIMIT_S:
             out.append(f'a controller tick came {self.max_tick_interval_s:.2f} s after the last')
-        if self.fallback_ticks:
-            out.append(f'{self.fallback_ticks} ticks fell back')
+        out += _unsolved_problem(self.unsolved_ticks)
         expected = self.seconds / 0.5
         if self.ticks < 0.9 * expected:
             out.append(f'{self.ticks} controller ticks in {self.seconds:.0f} s')
@@ -433,19 +472,11 @@ def check_load(log_dir: Path, seconds: float = 60.0, camera_hz: float = 100.0,
              'controller_node': graph.start('controller_node', 'acc_controller',
                                             'controller_node', [])}
     delays: list[float] = []
-    ticks: list[float] = []
+    watch = _TickWatch()
     commands: list[float] = []
-    fallbacks = [0]
 
     def on_headway(msg: Any) -> None:
         delays.append((time.time_ns() - convert.stamp_to_ns(msg.header.stamp)) / 1e9)
-
-    def on_diag(msg: Any) -> None:
-        for st in msg.status:
-            if st.name == contract.DIAG_CONTROLLER:
-                ticks.append(time.monotonic())
-                values = {kv.key: kv.value for kv in st.values}
-                fallbacks[0] += values.get('status', 'solved') != 'solved'
 
     sub_qos = contract.HEADWAY.qos.to_rclpy()
     driver.node.create_subscription(contract.HEADWAY.python_type(), contract.HEADWAY.name,
@@ -454,7 +485,7 @@ def check_load(log_dir: Path, seconds: float = 60.0, camera_hz: float = 100.0,
                                     lambda _m: commands.append(time.monotonic()),
                                     contract.ACCEL_CMD.qos.to_rclpy())
     driver.node.create_subscription(contract.DIAGNOSTICS.python_type(),
-                                    contract.DIAGNOSTICS.name, on_diag,
+                                    contract.DIAGNOSTICS.name, watch.on_diagnostics,
                                     contract.DIAGNOSTICS.qos.to_rclpy())
     exe = SingleThreadedExecutor(context=driver.ctx)
     exe.add_node(driver.node)
@@ -492,23 +523,22 @@ def check_load(log_dir: Path, seconds: float = 60.0, camera_hz: float = 100.0,
                 time.sleep(0.1)
             # the baseline: both nodes running on traffic; then the measured window
             rss_start = {n: _rss_mb(p.popen.pid) for n, p in procs.items()}
-            del delays[:], ticks[:], commands[:]
-            fallbacks[0], sent[0] = 0, 0
+            del delays[:], commands[:]
+            watch.reset()
+            sent[0] = 0
             t0 = time.monotonic()
             while time.monotonic() - t0 < seconds:
                 alive()
                 time.sleep(0.5)
             rss_end = {n: _rss_mb(p.popen.pid) for n, p in procs.items()}
             elapsed = time.monotonic() - t0
-            got_delays, got_ticks, got_cmds = list(delays), list(ticks), list(commands)
+            got_delays, got_cmds = list(delays), list(commands)
+            got_ticks, unsolved = list(watch.times), dict(watch.unsolved)
     finally:
         exe.shutdown()
         driver.close()
         graph.stop()
     d = np.array(got_delays) if got_delays else np.array([math.inf])
-
-    def max_gap(times: list[float]) -> float:
-        return float(np.diff(times).max()) if len(times) > 1 else math.inf
 
     return LoadResult(
         seconds=round(elapsed, 2), camera_hz=camera_hz, image_pairs_sent=sent[0],
@@ -517,9 +547,9 @@ def check_load(log_dir: Path, seconds: float = 60.0, camera_hz: float = 100.0,
         delay_p99_s=round(float(np.percentile(d, 99)), 4), delay_max_s=round(float(d.max()), 4),
         rss_start_mb={k: round(v, 1) for k, v in rss_start.items()},
         rss_end_mb={k: round(v, 1) for k, v in rss_end.items()},
-        ticks=len(got_ticks), max_tick_interval_s=round(max_gap(got_ticks), 3),
-        commands=len(got_cmds), max_command_gap_s=round(max_gap(got_cmds), 3),
-        fallback_ticks=fallbacks[0])
+        ticks=len(got_ticks), max_tick_interval_s=round(_max_gap(got_ticks), 3),
+        commands=len(got_cmds), max_command_gap_s=round(_max_gap(got_cmds), 3),
+        unsolved_ticks=unsolved)
 
 
 @dataclass(frozen=True)
@@ -533,7 +563,7 @@ class FloodResult:
     rejected: int            # the controller's rejected_inputs at the end
     ticks: int
     max_tick_interval_s: float
-    fallback_ticks: int
+    unsolved_ticks: dict[str, int]     # 'status: detail' -> ticks that did not solve
     rss_start_mb: float
     rss_end_mb: float
 
@@ -547,8 +577,7 @@ class FloodResult:
             out.append(f'a tick came {self.max_tick_interval_s:.2f} s after the last')
         if self.ticks < 0.9 * self.seconds / 0.5:
             out.append(f'{self.ticks} ticks in {self.seconds:.0f} s')
-        if self.fallback_ticks:
-            out.append(f'{self.fallback_ticks} ticks fell back')
+        out += _unsolved_problem(self.unsolved_ticks)
         # the fuzz includes odd but valid values (a zero variance, a stamp a few ns
         # back): not every bad one is refused, but no valid one may be
         if not 0 < self.rejected <= self.bad_sent:
@@ -572,20 +601,9 @@ def check_flood(log_dir: Path, seconds: float = 10.0, rate_hz: float = 1000.0,
     graph = Graph(log_dir)
     driver = _Driver(graph.domain_id)
     proc = graph.start('controller_node', 'acc_controller', 'controller_node', [])
-    ticks: list[float] = []
-    last_values: dict[str, str] = {}
-    fallbacks = [0]
-
-    def on_diag(msg: Any) -> None:
-        for st in msg.status:
-            if st.name == contract.DIAG_CONTROLLER:
-                ticks.append(time.monotonic())
-                last_values.clear()
-                last_values.update({kv.key: kv.value for kv in st.values})
-                fallbacks[0] += last_values.get('status', 'solved') != 'solved'
-
+    watch = _TickWatch()
     driver.node.create_subscription(contract.DIAGNOSTICS.python_type(),
-                                    contract.DIAGNOSTICS.name, on_diag,
+                                    contract.DIAGNOSTICS.name, watch.on_diagnostics,
                                     contract.DIAGNOSTICS.qos.to_rclpy())
     exe = SingleThreadedExecutor(context=driver.ctx)
     exe.add_node(driver.node)
@@ -607,9 +625,8 @@ def check_flood(log_dir: Path, seconds: float = 10.0, rate_hz: float = 1000.0,
             driver.estimate()
             time.sleep(1.0)         # the first ticks on valid input, then the flood
             rss_start = _rss_mb(proc.popen.pid)
-            del ticks[:]
-            fallbacks[0] = 0
-            rejected_before = int(last_values.get('rejected_inputs', '0'))
+            watch.reset()
+            rejected_before = int(watch.values.get('rejected_inputs', '0'))
             t0 = time.monotonic()
             with _streaming(estimate, rate_hz):
                 while time.monotonic() - t0 < seconds:
@@ -623,10 +640,9 @@ def check_flood(log_dir: Path, seconds: float = 10.0, rate_hz: float = 1000.0,
         exe.shutdown()
         driver.close()
         graph.stop()
-    gaps = np.diff(ticks) if len(ticks) > 1 else np.array([math.inf])
     return FloodResult(round(elapsed, 2), rate_hz, counts[0], counts[1],
-                       int(last_values.get('rejected_inputs', '0')) - rejected_before,
-                       len(ticks), round(float(gaps.max()), 3), fallbacks[0],
+                       int(watch.values.get('rejected_inputs', '0')) - rejected_before,
+                       len(watch.times), round(_max_gap(watch.times), 3), dict(watch.unsolved),
                        round(rss_start, 1), round(rss_end, 1))
 
 
