@@ -622,8 +622,11 @@ def check_flood(log_dir: Path, seconds: float = 10.0, rate_hz: float = 1000.0,
             raise BringupError(f'controller_node did not subscribe:\n{proc.tail()}')
         time.sleep(0.5)
         with _streaming(driver.odometry, 50.0):
-            driver.estimate()
-            time.sleep(1.0)         # the first ticks on valid input, then the flood
+            # the first ticks on valid input at 20 Hz up to the flood: a single estimate
+            # here would be a second old when the window opens, and a tick before the
+            # flood's first estimate arrived found it stale
+            with _streaming(driver.estimate, 20.0):
+                time.sleep(1.0)
             rss_start = _rss_mb(proc.popen.pid)
             watch.reset()
             rejected_before = int(watch.values.get('rejected_inputs', '0'))
