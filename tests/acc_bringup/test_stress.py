@@ -66,35 +66,112 @@ def test_a_result_fails_on_each_bound() -> None:
     assert replace(good, bag_complete=True).ok
 
 
-def test_a_tick_that_does_not_solve_is_named() -> None:
-    """The stress checks' diagnostics watcher keeps why each unsolved tick did not solve,
-    and a flood result with one fails, naming the status and its detail."""
+def _diagnostics(stamp_ns: int, status: str | None, detail: str) -> Any:
+    """A /diagnostics array holding another node's status, then a controller tick."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-    from acc_msgs_py import contract
+    from acc_msgs_py import contract, convert
 
-    def tick(status: str, detail: str) -> DiagnosticArray:
-        other = DiagnosticStatus(name='acc/other', values=[KeyValue(key='status',
-                                                                    value='broken')])
-        mine = DiagnosticStatus(name=contract.DIAG_CONTROLLER, message=detail,
-                                values=[KeyValue(key='status', value=status),
-                                        KeyValue(key='rejected_inputs', value='3')])
-        return DiagnosticArray(status=[other, mine])
+    other = DiagnosticStatus(name='acc/other', values=[KeyValue(key='status', value='broken')])
+    values = [KeyValue(key='rejected_inputs', value=str(stamp_ns % 7))]
+    if status is not None:
+        values.append(KeyValue(key='status', value=status))
+    mine = DiagnosticStatus(name=contract.DIAG_CONTROLLER, message=detail, values=values)
+    msg = DiagnosticArray(status=[other, mine])
+    convert.set_stamp(msg.header, stamp_ns)
+    return msg
+
+
+def test_a_tick_that_does_not_solve_is_named() -> None:
+    """The stress checks' diagnostics watcher counts the window's ticks (those stamped
+    from its reset on, however late they arrive), groups the unsolved ones by status
+    with the first one's detail, counts a tick without a status as unsolved, and keeps
+    the newest values; a flood or load result with unsolved ticks fails, naming them."""
+    import time
 
     watch = stress._TickWatch()
-    for status, detail in (('solved', 'solved'), ('stale_estimate', 'newest estimate is '
-                           '0.90 s old'), ('solved', 'solved'),
-                           ('stale_estimate', 'newest estimate is 0.90 s old')):
-        watch.on_diagnostics(tick(status, detail))
-    assert len(watch.times) == 4 and watch.values['rejected_inputs'] == '3'
-    assert watch.unsolved == {'stale_estimate: newest estimate is 0.90 s old': 2}
-    good = stress.FloodResult(10.0, 1000.0, 10000, 1000, 300, 21, 0.52, {}, 80.0, 81.0)
-    assert good.problems == []
-    bad = replace(good, unsolved_ticks=dict(watch.unsolved))
-    assert bad.problems == ['2 ticks did not solve (2 x stale_estimate: newest estimate '
-                            'is 0.90 s old)']
+    watch.on_diagnostics(_diagnostics(1, 'stale_estimate', 'old, before the window'))
     watch.reset()
-    assert watch.times == [] and watch.unsolved == {} and watch.values
+    now = time.time_ns()
+    assert watch.snapshot() == ([], {}) and watch.values['rejected_inputs'] == '1'
+    watch.on_diagnostics(_diagnostics(now - 10**9, 'stale_estimate', 'late, from before'))
+    for k, (status, detail) in enumerate([
+            ('solved', 'solved'), ('stale_estimate', 'newest estimate is 1.01 s old'),
+            ('solved', 'solved'), ('stale_estimate', 'newest estimate is 1.48 s old'),
+            ('no_odometry', 'no recent ego speed'), (None, 'a tick without a status')]):
+        watch.on_diagnostics(_diagnostics(now + 10**9 + k, status, detail))
+    times, unsolved = watch.snapshot()
+    assert len(times) == 6 and watch.values['rejected_inputs'] == str((now + 10**9 + 5) % 7)
+    assert unsolved == {
+        'no status value': {'ticks': 1, 'first': 'a tick without a status'},
+        'no_odometry': {'ticks': 1, 'first': 'no recent ego speed'},
+        'stale_estimate': {'ticks': 2, 'first': 'newest estimate is 1.01 s old'}}
+    good = stress.FloodResult(10.0, 1000.0, 10000, 1000, 739, 730, 21, 0.52, {}, 80.0, 81.0)
+    assert good.problems == []
+    assert replace(good, unsolved_ticks=unsolved).problems == [
+        '4 ticks did not solve (1 x no status value, the first: a tick without a status; '
+        '1 x no_odometry, the first: no recent ego speed; '
+        '2 x stale_estimate, the first: newest estimate is 1.01 s old)']
+    load = stress.LoadResult(30.0, 100.0, 2990, 2000, 66.7, 0.02, 0.04, 0.1,
+                             {'perception_node': 800.0}, {'perception_node': 801.0}, 60, 0.51,
+                             600, 0.1, {})
+    assert load.problems == []
+    assert replace(load, unsolved_ticks=unsolved).problems[0].startswith('4 ticks did not')
+
+
+def test_a_flood_result_fails_on_each_bound() -> None:
+    """The flood's pass rule: enough sent, no growth, ticks on time and every one
+    solved, and refusals only among the estimates that must be refused."""
+    good = stress.FloodResult(10.0, 1000.0, 10000, 1000, 739, 730, 21, 0.52, {}, 80.0, 81.0)
+    for change in ({'sent': 8000}, {'rss_end_mb': 140.0}, {'max_tick_interval_s': 0.8},
+                   {'ticks': 17}, {'rejected': 0}, {'rejected': 740}):
+        assert len(replace(good, **change).problems) == 1, change
+    assert replace(good, rejected=739).problems == []
+
+
+def test_a_stream_that_dies_fails_the_check() -> None:
+    """An input stream whose send raises stops, and the block it ran in then fails with
+    the error named (the check's figures would otherwise blame the node)."""
+    import time
+
+    calls = [0]
+
+    def send() -> None:
+        calls[0] += 1
+        if calls[0] == 3:
+            raise ValueError('sec out of range')
+
+    with pytest.raises(BringupError, match='200 Hz input stream stopped: ValueError: sec'):
+        with stress._streaming(send, 200.0):
+            time.sleep(0.1)
+    assert calls[0] == 3
+    with stress._streaming(lambda: None, 200.0):
+        time.sleep(0.02)
+
+
+def test_the_fuzz_cases_that_must_be_refused() -> None:
+    """must_refuse against the fuzz's own choices: of its bad floats, 0 and 5e-324 pass
+    as a mean and 0, 5e-324, 1e6, 1e12 and 1e300 as a variance; of its stamps, only the
+    one a few ns back passes; drawn many times, 73.9 % must be refused."""
+    import numpy as np
+
+    from acc_msgs_py import fuzz
+
+    rng = np.random.default_rng(0)
+    now = 10**18
+    seen: dict[str, set[bool]] = {}
+    refused = 0
+    for _ in range(6000):
+        case = fuzz.bad_headway(rng, now)
+        refuse = stress.must_refuse(case)
+        seen.setdefault(case.kind, set()).add(refuse)
+        refused += refuse
+    passing = {k for k, v in seen.items() if v == {False}}
+    assert passing == {'mean=0.0', 'mean=5e-324', 'variance=0.0', 'variance=5e-324',
+                       'variance=1000000.0', 'variance=1000000000000.0', 'variance=1e+300',
+                       'backwards_stamp'}
+    assert all(len(v) == 1 for v in seen.values())
+    assert abs(refused / 6000 - (10 / 12 + 7 / 12 + 4 / 5) / 3) < 0.02
 
 
 def test_load_camera_faster_than_perception(ros_domain: int, tmp_path: Path) -> None:

@@ -74,6 +74,20 @@ class StopResult:
                 and self.bag_complete is not False)
 
 
+def must_refuse(case: Any) -> bool:
+    """Whether a fuzzed headway estimate (``acc_msgs_py.fuzz.bad_headway``) must be
+    refused: a mean or variance the contract's check refuses, or a stamp an hour off,
+    at 0 or at the far end of the time range. The fuzz's odd but valid ones pass: a
+    zero mean or variance, a huge variance, a stamp a few ns behind the newest."""
+    from acc_msgs_py.validate import headway_problem
+
+    if case.kind.endswith('_stamp'):
+        return bool(case.kind != 'backwards_stamp')
+    msg = case.messages[0]
+    return headway_problem(float(msg.pose.pose.position.x),
+                           float(msg.pose.covariance[0])) is not None
+
+
 class _Driver:
     """The test's side of the graph: publishers for every input of the three nodes."""
 
@@ -91,6 +105,7 @@ class _Driver:
                      for t in (contract.LEFT_IMAGE, contract.RIGHT_IMAGE, contract.HEADWAY,
                                contract.EGO_ODOM, contract.ACCEL_CMD, contract.SET_SPEED)}
         self._stamp = time.time_ns()
+        self._stamp_lock = threading.Lock()     # the input streams' threads share it
         self.rng = np.random.default_rng(domain_id)
 
     def close(self) -> None:
@@ -109,9 +124,10 @@ class _Driver:
         return False
 
     def next_stamp(self) -> int:
-        """Wall-clock stamps, strictly increasing."""
-        self._stamp = max(self._stamp + 1, time.time_ns())
-        return self._stamp
+        """Wall-clock stamps, strictly increasing across every thread."""
+        with self._stamp_lock:
+            self._stamp = max(self._stamp + 1, time.time_ns())
+            return self._stamp
 
     # -- one message of each kind, valid or bad (acc_msgs_py.fuzz) --------------------
     def image_pair(self, bad: bool = False) -> None:
@@ -129,14 +145,20 @@ class _Driver:
             if msg is not None:
                 self.pubs[topic.name].publish(msg)
 
-    def estimate(self, bad: bool = False) -> None:
-        """A valid headway estimate (30 m, 1 m^2) stamped now, or a bad one."""
+    def estimate(self, bad: bool = False) -> bool:
+        """Publish a valid headway estimate (30 m, 1 m^2) stamped now, or a bad one;
+        return whether the controller must refuse it (:func:`must_refuse`)."""
         from acc_msgs_py import contract, convert, fuzz
 
         stamp = self.next_stamp()
-        msg = (fuzz.bad_headway(self.rng, stamp).messages[0] if bad else
-               convert.headway_to_msg(convert.HeadwayEstimate(stamp, 30.0, 1.0)))
+        if bad:
+            case = fuzz.bad_headway(self.rng, stamp)
+            msg, refuse = case.messages[0], must_refuse(case)
+        else:
+            msg = convert.headway_to_msg(convert.HeadwayEstimate(stamp, 30.0, 1.0))
+            refuse = False
         self.pubs[contract.HEADWAY.name].publish(msg)
+        return refuse
 
     def odometry(self, bad: bool = False) -> None:
         """A valid ego odometry (20 m/s) stamped now, or a bad one."""
@@ -203,16 +225,24 @@ def _inputs(driver: _Driver, node: str) -> tuple[tuple[str, ...], Callable[[], N
 
 
 @contextmanager
-def _streaming(send: Callable[[], None], rate_hz: float) -> Iterator[None]:
-    """Call ``send`` at ``rate_hz`` from a thread while the block runs."""
+def _streaming(send: Callable[[], object], rate_hz: float) -> Iterator[None]:
+    """Call ``send`` at ``rate_hz`` from a thread while the block runs.
+
+    Raises:
+        BringupError: at the block's end, if ``send`` raised while the block ran (the
+            stream stopped there, and the check's figures would blame the node).
+    """
     stop = threading.Event()
+    failed: list[Exception] = []
 
     def loop() -> None:
         period, nxt = 1.0 / rate_hz, time.monotonic()
         while not stop.is_set():
             try:
                 send()
-            except Exception:   # noqa: BLE001 - the context may be shutting down
+            except Exception as exc:   # noqa: BLE001 - reported when the block ends
+                if not stop.is_set():
+                    failed.append(exc)
                 return
             nxt += period
             stop.wait(max(0.0, nxt - time.monotonic()))
@@ -224,6 +254,9 @@ def _streaming(send: Callable[[], None], rate_hz: float) -> Iterator[None]:
     finally:
         stop.set()
         thread.join(timeout=2.0)
+    if failed:
+        raise BringupError(f'the {rate_hz:g} Hz input stream stopped: '
+                           f'{type(failed[0]).__name__}: {failed[0]}') from failed[0]
 
 
 def _has_traceback(path: Path) -> bool:
@@ -367,38 +400,66 @@ def _max_gap(times: list[float]) -> float:
 
 
 class _TickWatch:
-    """The controller's ``/diagnostics`` seen by a stress check: when each tick came,
-    its newest values, and why any tick did not solve (a failing check names it)."""
+    """The controller's ``/diagnostics`` seen by a stress check: when each tick of the
+    measured window came, the newest values, and why any tick did not solve (a failing
+    check names it). The window holds the ticks stamped at or after :meth:`reset` (the
+    controller stamps a tick's diagnostics with the tick's time, on the same host
+    clock), so a tick from before it that is delivered late does not count."""
 
     def __init__(self) -> None:
-        self.times: list[float] = []
-        self.values: dict[str, str] = {}
-        self.unsolved: dict[str, int] = {}    # 'status: detail' -> ticks
+        self._lock = threading.Lock()      # the executor's thread and the check's
+        self._since_ns = 0
+        self._times: list[float] = []
+        self._values: dict[str, str] = {}
+        self._unsolved: dict[str, int] = {}    # status -> ticks
+        self._first: dict[str, str] = {}       # status -> the first such tick's detail
 
     def on_diagnostics(self, msg: Any) -> None:
-        from acc_msgs_py import contract
+        from acc_msgs_py import contract, convert
 
+        stamp_ns = convert.stamp_to_ns(msg.header.stamp)
         for st in msg.status:
-            if st.name == contract.DIAG_CONTROLLER:
-                self.times.append(time.monotonic())
-                self.values = {kv.key: kv.value for kv in st.values}
-                status = self.values.get('status', 'solved')
+            if st.name != contract.DIAG_CONTROLLER:
+                continue
+            values = {kv.key: kv.value for kv in st.values}
+            with self._lock:
+                self._values = values
+                if stamp_ns < self._since_ns:
+                    continue
+                self._times.append(time.monotonic())
+                status = values.get('status', 'no status value')
                 if status != 'solved':
-                    why = f'{status}: {st.message}'
-                    self.unsolved[why] = self.unsolved.get(why, 0) + 1
+                    self._unsolved[status] = self._unsolved.get(status, 0) + 1
+                    self._first.setdefault(status, st.message)
 
     def reset(self) -> None:
-        """Start the measured window (the newest values are kept)."""
-        del self.times[:]
-        self.unsolved.clear()
+        """Open the measured window now (the newest values are kept)."""
+        with self._lock:
+            self._since_ns = time.time_ns()
+            self._times, self._unsolved, self._first = [], {}, {}
+
+    @property
+    def values(self) -> dict[str, str]:
+        """The newest controller diagnostics' values (key -> text)."""
+        with self._lock:
+            return dict(self._values)
+
+    def snapshot(self) -> tuple[list[float], dict[str, dict[str, Any]]]:
+        """The window's tick arrival times [s, monotonic] and its unsolved ticks as
+        ``{status: {'ticks': n, 'first': detail}}``."""
+        with self._lock:
+            return list(self._times), {k: {'ticks': n, 'first': self._first[k]}
+                                       for k, n in sorted(self._unsolved.items())}
 
 
-
-def _unsolved_problem(unsolved: dict[str, int]) -> list[str]:
+def _unsolved_problem(unsolved: dict[str, dict[str, Any]]) -> list[str]:
+    """The unsolved ticks of :meth:`_TickWatch.snapshot` in words (none: [])."""
     if not unsolved:
         return []
-    reasons = '; '.join(f'{n} x {why}' for why, n in sorted(unsolved.items()))
-    return [f'{sum(unsolved.values())} ticks did not solve ({reasons})']
+    total = sum(int(u['ticks']) for u in unsolved.values())
+    reasons = '; '.join(f'{u["ticks"]} x {status}, the first: {u["first"]}'
+                        for status, u in sorted(unsolved.items()))
+    return [f'{total} ticks did not solve ({reasons})']
 
 
 @dataclass(frozen=True)
@@ -419,7 +480,7 @@ class LoadResult:
     max_tick_interval_s: float
     commands: int
     max_command_gap_s: float
-    unsolved_ticks: dict[str, int]     # 'status: detail' -> ticks that did not solve
+    unsolved_ticks: dict[str, dict[str, Any]]   # status -> {'ticks': n, 'first': detail}
 
     @property
     def problems(self) -> list[str]:
@@ -428,6 +489,9 @@ class LoadResult:
         for node, end in self.rss_end_mb.items():
             if end - self.rss_start_mb[node] > LOAD_MEMORY_GROWTH_MB:
                 out.append(f'{node} grew {end - self.rss_start_mb[node]:.0f} MB')
+        if self.image_pairs_sent < 0.9 * self.seconds * self.camera_hz:
+            out.append(f'{self.image_pairs_sent} pairs sent in {self.seconds:.0f} s at '
+                       f'{self.camera_hz:g} Hz')
         if not self.estimate_hz < self.camera_hz:
             out.append('perception kept up with the camera: not a load case')
         if not self.delay_max_s < LOAD_DELAY_LIMIT_S:
@@ -533,7 +597,7 @@ def check_load(log_dir: Path, seconds: float = 60.0, camera_hz: float = 100.0,
             rss_end = {n: _rss_mb(p.popen.pid) for n, p in procs.items()}
             elapsed = time.monotonic() - t0
             got_delays, got_cmds = list(delays), list(commands)
-            got_ticks, unsolved = list(watch.times), dict(watch.unsolved)
+            got_ticks, unsolved = watch.snapshot()
     finally:
         exe.shutdown()
         driver.close()
@@ -560,10 +624,11 @@ class FloodResult:
     rate_hz: float
     sent: int
     bad_sent: int
+    bad_refusable: int       # the bad ones it must refuse (must_refuse)
     rejected: int            # the controller's rejected_inputs at the end
     ticks: int
     max_tick_interval_s: float
-    unsolved_ticks: dict[str, int]     # 'status: detail' -> ticks that did not solve
+    unsolved_ticks: dict[str, dict[str, Any]]   # status -> {'ticks': n, 'first': detail}
     rss_start_mb: float
     rss_end_mb: float
 
@@ -571,6 +636,9 @@ class FloodResult:
     def problems(self) -> list[str]:
         """Each bound broken, in words (empty: all met)."""
         out = []
+        if self.sent < 0.9 * self.seconds * self.rate_hz:
+            out.append(f'{self.sent} estimates sent in {self.seconds:.0f} s at '
+                       f'{self.rate_hz:g} Hz')
         if self.rss_end_mb - self.rss_start_mb > LOAD_MEMORY_GROWTH_MB:
             out.append(f'the controller grew {self.rss_end_mb - self.rss_start_mb:.0f} MB')
         if not self.max_tick_interval_s < LOAD_TICK_LIMIT_S:
@@ -578,10 +646,11 @@ class FloodResult:
         if self.ticks < 0.9 * self.seconds / 0.5:
             out.append(f'{self.ticks} ticks in {self.seconds:.0f} s')
         out += _unsolved_problem(self.unsolved_ticks)
-        # the fuzz includes odd but valid values (a zero variance, a stamp a few ns
-        # back): not every bad one is refused, but no valid one may be
-        if not 0 < self.rejected <= self.bad_sent:
-            out.append(f'{self.rejected} estimates refused of {self.bad_sent} bad ones')
+        # every refusal must be of a refusable one; fewer refusals than those can only
+        # be estimates the subscription's queue dropped under the flood
+        if not 0 < self.rejected <= self.bad_refusable:
+            out.append(f'{self.rejected} estimates refused, of {self.bad_refusable} that '
+                       f'must be ({self.bad_sent} bad ones sent)')
         return out
 
 
@@ -589,7 +658,7 @@ def check_flood(log_dir: Path, seconds: float = 10.0, rate_hz: float = 1000.0,
                 bad_every: int = 10) -> FloodResult:
     """controller_node with headway estimates at ``rate_hz`` (every ``bad_every``-th a
     fuzzed bad one) and odometry at 50 Hz for ``seconds``: it must keep ticking on time,
-    without a fallback, count the bad ones, and not grow.
+    solve every tick, refuse no estimate but the bad ones it must refuse, and not grow.
 
     Raises:
         BringupError: if the node does not come up or dies.
@@ -608,13 +677,14 @@ def check_flood(log_dir: Path, seconds: float = 10.0, rate_hz: float = 1000.0,
     exe = SingleThreadedExecutor(context=driver.ctx)
     exe.add_node(driver.node)
     threading.Thread(target=exe.spin, name='acc-stress-spin', daemon=True).start()
-    counts = [0, 0]
+    counts = [0, 0, 0]      # sent, bad, bad that must be refused
 
     def estimate() -> None:
         bad = counts[0] % bad_every == bad_every - 1
-        driver.estimate(bad=bad)
+        refuse = driver.estimate(bad=bad)
         counts[0] += 1
         counts[1] += bad
+        counts[2] += refuse
 
     try:
         if not driver.wait_matched((contract.HEADWAY.name, contract.EGO_ODOM.name),
@@ -643,9 +713,10 @@ def check_flood(log_dir: Path, seconds: float = 10.0, rate_hz: float = 1000.0,
         exe.shutdown()
         driver.close()
         graph.stop()
-    return FloodResult(round(elapsed, 2), rate_hz, counts[0], counts[1],
+    times, unsolved = watch.snapshot()
+    return FloodResult(round(elapsed, 2), rate_hz, counts[0], counts[1], counts[2],
                        int(watch.values.get('rejected_inputs', '0')) - rejected_before,
-                       len(watch.times), round(_max_gap(watch.times), 3), dict(watch.unsolved),
+                       len(times), round(_max_gap(times), 3), unsolved,
                        round(rss_start, 1), round(rss_end, 1))
 
 
