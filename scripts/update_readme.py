@@ -10,6 +10,8 @@ Blocks: <!-- perception:start/end --> from results/perception/metrics.json,
 results/batch_*/results.json and results.md, <!-- bench:start/end --> from
 results/bench/bench.json (``acc bench``), <!-- bench_avx2:start/end --> from
 results/bench/bench_avx2.json (the same on an AVX2-only CPU),
+<!-- bench_avx2_single_call:start/end --> from results/bench/bench_avx2_single_call.json
+(one full call there, its targets),
 <!-- bench_avx512bf16:start/end --> from results/bench/bench_avx512bf16.json (on a CPU
 with AVX512-BF16 but no AMX).
 """
@@ -87,9 +89,9 @@ def model_block(folder: str) -> str:
     return '\n'.join(_model_rows(json.loads((ROOT / folder / 'metrics.json').read_text())))
 
 
-def _bench(result: str, page: str, command: str) -> str:
+def _bench(result: str, page: str, command: str, *, tables: bool = True) -> str:
     """The targets, MPC and inference tables of one ``acc bench`` result file (the whole
-    page is ``page``)."""
+    page is ``page``; ``tables`` False: the targets only)."""
     from acc_bringup.benchmarks.markdown import rerun_note, section, targets_table
 
     r = json.loads((ROOT / result).read_text())
@@ -101,7 +103,7 @@ def _bench(result: str, page: str, command: str) -> str:
            f'{m["cores"]} cores, {m["torch_threads"]} torch threads; every section, the '
            f'machine and the library versions: [{page}]({page}), JSON: `{result}`.', '']
     out += targets_table(r)
-    for name in ('mpc', 'inference'):
+    for name in ('mpc', 'inference') if tables else ():
         if name in r['sections']:
             out += section(name, r['sections'][name])
     return '\n'.join(out).rstrip()
@@ -116,6 +118,15 @@ def bench_avx2_block() -> str:
     """The same benchmark on an AVX2-only CPU (docs/benchmarks_avx2.md)."""
     return _bench('results/bench/bench_avx2.json', 'docs/benchmarks_avx2.md',
                   'acc bench --out results/bench/bench_avx2.json --docs docs/benchmarks_avx2.md')
+
+
+def bench_avx2_single_call_block() -> str:
+    """One full ``acc bench`` call on an AVX2-only CPU, every section in that call (its
+    targets; docs/benchmarks_avx2_single_call.md)."""
+    return _bench('results/bench/bench_avx2_single_call.json',
+                  'docs/benchmarks_avx2_single_call.md',
+                  'acc bench --out results/bench/bench_avx2_single_call.json '
+                  '--docs docs/benchmarks_avx2_single_call.md', tables=False)
 
 
 def bench_avx512bf16_block() -> str:
@@ -160,6 +171,7 @@ def main() -> int:
     blocks: dict[str, Callable[[], str]] = {
         **{name: functools.partial(model_block, folder) for name, folder in MODEL_BLOCKS.items()},
         'bench': bench_block, 'bench_avx2': bench_avx2_block,
+              'bench_avx2_single_call': bench_avx2_single_call_block,
               'bench_avx512bf16': bench_avx512bf16_block,
               'cases': cases_block, 'batch': batch_block}
     for name, fn in blocks.items():
