@@ -196,6 +196,31 @@ def test_estimate_flood(ros_domain: int, tmp_path: Path) -> None:
     assert result.sent > 0.9 * 10 * 1000
 
 
+def test_flood_window_opens_on_fresh_input(ros_domain: int, tmp_path: Path,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """The flood starting 0.6 s late still finds every tick solved: the warm-up keeps
+    the controller's input fresh up to the flood. (With one warm-up estimate and a 1 s
+    wait, as before 2026-12-24, a late flood made a tick stale every time; a one-off CI
+    failure of test_estimate_flood was most likely that.)"""
+    import contextlib
+    import time
+    from collections.abc import Callable, Iterator
+
+    streaming = stress._streaming
+
+    @contextlib.contextmanager
+    def late_flood(send: Callable[[], object], rate_hz: float) -> Iterator[None]:
+        if rate_hz > 100.0:
+            time.sleep(0.6)
+        with streaming(send, rate_hz):
+            yield
+
+    monkeypatch.setattr(stress, '_streaming', late_flood)
+    result = stress.check_flood(tmp_path / 'logs', seconds=3.0)
+    assert result.unsolved_ticks == {}, result
+    assert result.ticks >= 5 and result.max_tick_interval_s < stress.LOAD_TICK_LIMIT_S
+
+
 def test_cli_rejects_unknown_names(capsys: pytest.CaptureFixture[str]) -> None:
     assert acc_main(['stress', 'shutdown', '--nodes', 'teleop_node']) == 2
     assert 'choose from' in capsys.readouterr().err
