@@ -452,14 +452,25 @@ class _TickWatch:
                                        for k, n in sorted(self._unsolved.items())}
 
 
-def _unsolved_problem(unsolved: dict[str, dict[str, Any]]) -> list[str]:
-    """The unsolved ticks of :meth:`_TickWatch.snapshot` in words (none: [])."""
-    if not unsolved:
-        return []
-    total = sum(int(u['ticks']) for u in unsolved.values())
-    reasons = '; '.join(f'{u["ticks"]} x {status}, the first: {u["first"]}'
-                        for status, u in sorted(unsolved.items()))
-    return [f'{total} ticks did not solve ({reasons})']
+def _stream_problems(sent: int, what: str, seconds: float, rate_hz: float, ticks: int,
+                     max_tick_interval_s: float, unsolved: dict[str, dict[str, Any]]
+                     ) -> list[str]:
+    """The bounds both checks share, in words (empty: all met): the input stream kept
+    its rate, and the controller ticked every period and solved every tick (the
+    unsolved ones as :meth:`_TickWatch.snapshot` gives them)."""
+    out = []
+    if sent < 0.9 * seconds * rate_hz:
+        out.append(f'{sent} {what} sent in {seconds:.0f} s at {rate_hz:g} Hz')
+    if not max_tick_interval_s < LOAD_TICK_LIMIT_S:
+        out.append(f'a controller tick came {max_tick_interval_s:.2f} s after the last')
+    if ticks < 0.9 * seconds / 0.5:
+        out.append(f'{ticks} controller ticks in {seconds:.0f} s')
+    if unsolved:
+        total = sum(int(u['ticks']) for u in unsolved.values())
+        reasons = '; '.join(f'{u["ticks"]} x {status}, the first: {u["first"]}'
+                            for status, u in sorted(unsolved.items()))
+        out.append(f'{total} ticks did not solve ({reasons})')
+    return out
 
 
 @dataclass(frozen=True)
@@ -489,20 +500,13 @@ class LoadResult:
         for node, end in self.rss_end_mb.items():
             if end - self.rss_start_mb[node] > LOAD_MEMORY_GROWTH_MB:
                 out.append(f'{node} grew {end - self.rss_start_mb[node]:.0f} MB')
-        if self.image_pairs_sent < 0.9 * self.seconds * self.camera_hz:
-            out.append(f'{self.image_pairs_sent} pairs sent in {self.seconds:.0f} s at '
-                       f'{self.camera_hz:g} Hz')
         if not self.estimate_hz < self.camera_hz:
             out.append('perception kept up with the camera: not a load case')
         if not self.delay_max_s < LOAD_DELAY_LIMIT_S:
             out.append(f'stamp-to-estimate delay reached {self.delay_max_s:.2f} s')
-        if not self.max_tick_interval_s < LOAD_TICK_LIMIT_S:
-            out.append(f'a controller tick came {self.max_tick_interval_s:.2f} s after the last')
-        out += _unsolved_problem(self.unsolved_ticks)
-        expected = self.seconds / 0.5
-        if self.ticks < 0.9 * expected:
-            out.append(f'{self.ticks} controller ticks in {self.seconds:.0f} s')
-        return out
+        return out + _stream_problems(self.image_pairs_sent, 'pairs', self.seconds,
+                                      self.camera_hz, self.ticks, self.max_tick_interval_s,
+                                      self.unsolved_ticks)
 
 
 def _rss_mb(pid: int) -> float:
@@ -635,17 +639,10 @@ class FloodResult:
     @property
     def problems(self) -> list[str]:
         """Each bound broken, in words (empty: all met)."""
-        out = []
-        if self.sent < 0.9 * self.seconds * self.rate_hz:
-            out.append(f'{self.sent} estimates sent in {self.seconds:.0f} s at '
-                       f'{self.rate_hz:g} Hz')
+        out = _stream_problems(self.sent, 'estimates', self.seconds, self.rate_hz,
+                               self.ticks, self.max_tick_interval_s, self.unsolved_ticks)
         if self.rss_end_mb - self.rss_start_mb > LOAD_MEMORY_GROWTH_MB:
             out.append(f'the controller grew {self.rss_end_mb - self.rss_start_mb:.0f} MB')
-        if not self.max_tick_interval_s < LOAD_TICK_LIMIT_S:
-            out.append(f'a tick came {self.max_tick_interval_s:.2f} s after the last')
-        if self.ticks < 0.9 * self.seconds / 0.5:
-            out.append(f'{self.ticks} ticks in {self.seconds:.0f} s')
-        out += _unsolved_problem(self.unsolved_ticks)
         # every refusal must be of a refusable one; fewer refusals than those can only
         # be estimates the subscription's queue dropped under the flood
         if not 0 < self.rejected <= self.bad_refusable:
