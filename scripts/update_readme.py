@@ -12,6 +12,8 @@ results/bench/bench.json (``acc bench``), <!-- bench_avx2:start/end --> from
 results/bench/bench_avx2.json (the same on an AVX2-only CPU),
 <!-- bench_avx2_single_call:start/end --> from results/bench/bench_avx2_single_call.json
 (one full call there, its targets),
+<!-- bench_avx2_training:start/end --> from results/bench/bench_avx2_training.json (the
+training section there),
 <!-- bench_avx512bf16:start/end --> from results/bench/bench_avx512bf16.json (on a CPU
 with AVX512-BF16 but no AMX).
 """
@@ -89,9 +91,10 @@ def model_block(folder: str) -> str:
     return '\n'.join(_model_rows(json.loads((ROOT / folder / 'metrics.json').read_text())))
 
 
-def _bench(result: str, page: str, command: str, *, tables: bool = True) -> str:
-    """The targets, MPC and inference tables of one ``acc bench`` result file (the whole
-    page is ``page``; ``tables`` False: the targets only)."""
+def _bench(result: str, page: str, command: str, *,
+           sections: tuple[str, ...] = ('mpc', 'inference')) -> str:
+    """The targets and the ``sections``' tables of one ``acc bench`` result file (the
+    whole page is ``page``)."""
     from acc_bringup.benchmarks.markdown import rerun_note, section, targets_table
 
     r = json.loads((ROOT / result).read_text())
@@ -103,7 +106,7 @@ def _bench(result: str, page: str, command: str, *, tables: bool = True) -> str:
            f'{m["cores"]} cores, {m["torch_threads"]} torch threads; every section, the '
            f'machine and the library versions: [{page}]({page}), JSON: `{result}`.', '']
     out += targets_table(r)
-    for name in ('mpc', 'inference') if tables else ():
+    for name in sections:
         if name in r['sections']:
             out += section(name, r['sections'][name])
     return '\n'.join(out).rstrip()
@@ -126,7 +129,15 @@ def bench_avx2_single_call_block() -> str:
     return _bench('results/bench/bench_avx2_single_call.json',
                   'docs/benchmarks_avx2_single_call.md',
                   'acc bench --out results/bench/bench_avx2_single_call.json '
-                  '--docs docs/benchmarks_avx2_single_call.md', tables=False)
+                  '--docs docs/benchmarks_avx2_single_call.md', sections=())
+
+
+def bench_avx2_training_block() -> str:
+    """The training section on an AVX2-only CPU (docs/benchmarks_avx2_training.md)."""
+    return _bench('results/bench/bench_avx2_training.json',
+                  'docs/benchmarks_avx2_training.md',
+                  'acc bench --only training --out results/bench/bench_avx2_training.json '
+                  '--docs docs/benchmarks_avx2_training.md', sections=('training',))
 
 
 def bench_avx512bf16_block() -> str:
@@ -172,6 +183,7 @@ def main() -> int:
         **{name: functools.partial(model_block, folder) for name, folder in MODEL_BLOCKS.items()},
         'bench': bench_block, 'bench_avx2': bench_avx2_block,
               'bench_avx2_single_call': bench_avx2_single_call_block,
+              'bench_avx2_training': bench_avx2_training_block,
               'bench_avx512bf16': bench_avx512bf16_block,
               'cases': cases_block, 'batch': batch_block}
     for name, fn in blocks.items():

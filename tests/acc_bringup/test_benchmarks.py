@@ -17,6 +17,7 @@ from acc_bringup.benchmarks import SECTIONS
 from acc_bringup.benchmarks.markdown import page, section, targets
 from acc_bringup.latency import BUDGET_STAGES
 from acc_controller import NATIVE
+from acc_perception.train import PRESETS
 
 ACC = [sys.executable, '-m', 'acc_bringup.cli']
 
@@ -99,13 +100,25 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
         assert floor['round_trip_ms']['count'] > 0 and floor['lost'] == 0
         assert floor['warmup_lost'] >= 0
     assert s['batch']['cases'] == 2 and s['batch']['wall_s'] > 0
+    # training: the compact preset only, every member timed at a small batch and scaled
+    # to the preset's, the epoch their sum
+    train = s['training']['compact']
+    assert s['training']['long_range'] == s['training']['paper'] == 'skipped with --quick'
+    members = train['fp32']['members']
+    assert set(members) == set(PRESETS['compact'].members)      # the JSON's keys are sorted
+    assert all(m['batch'] == 64 and m['scaled_from_batch'] == 8 and m['epoch_min'] > 0
+               for m in members.values())
+    assert train['fp32']['epoch_min'] == pytest.approx(
+        sum(m['epoch_min'] for m in members.values()))
+    assert train['peak_rss_mib'] > 0 and train['recipe']['pairs'] == 41_412
+    assert ('bf16' in train) == train['bf16_status'].startswith('timed')
 
 
 def test_quick_page_names_machine_and_sections(quick: tuple[dict[str, Any], str]) -> None:
     results, text = quick
     assert results['machine']['cpu'] in text and 'Quick run' in text
     for title in ('## MPC', '## Inference', '## Renderer', '## Dataset generation',
-                  '## Bag writing', '## DDS latency', '## Batch', '## Targets'):
+                  '## Training', '## Bag writing', '## DDS latency', '## Batch', '## Targets'):
         assert title in text
     assert 'Latency budget' in text and f'| {BUDGET_STAGES[-1].label} |' in text
     # the first ticks' share of the safe ticks, computed from the counts

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
+from typing import Any
 
 import pytest
 import torch
@@ -246,3 +247,45 @@ def test_training_precision(tiny_dataset: Path, tmp_path: Path,
     ens, manifest = load_checkpoint(out)
     assert manifest['train_config']['precision'] == 'bf16'
     assert all(torch.isfinite(p).all() for p in ens.parameters())
+
+
+def _step_setup() -> tuple[Any, Any, Any, torch.Tensor, torch.Tensor, torch.Tensor]:
+    from acc_perception.model import Member, Preprocess
+
+    torch.manual_seed(0)
+    member = Member('resnet_compact')
+    pre = Preprocess(32)
+    opt = torch.optim.SGD(member.parameters(), lr=1e-2, momentum=0.9)
+    gen = torch.Generator().manual_seed(0)
+    left = torch.randint(0, 256, (4, 32, 32, 3), dtype=torch.uint8, generator=gen)
+    right = torch.randint(0, 256, (4, 32, 32, 3), dtype=torch.uint8, generator=gen)
+    target = torch.tensor([3.0, 8.0, 15.0, 22.0])
+    return member, pre, opt, left, right, target
+
+
+def test_train_step_lowers_the_batch_loss() -> None:
+    """Steps on one batch fit it: its NLL falls (a step that left the weights alone, or
+    stepped the wrong way, would not)."""
+    from acc_perception.train import train_step
+
+    member, pre, opt, left, right, target = _step_setup()
+    censor = torch.full((4,), float('nan'))
+    member.train()
+    losses = [train_step(member, pre, opt, left, right, target, censor, bf16=False,
+                         clip_norm=10.0) for _ in range(15)]
+    assert losses[-1] < losses[0] - 1.0         # 5.13 -> 3.34 when written
+
+
+def test_train_step_refuses_a_non_finite_loss_before_stepping() -> None:
+    from acc_perception.train import train_step
+
+    member, pre, opt, left, right, target = _step_setup()
+    before = {k: v.clone() for k, v in member.state_dict().items()}
+    target[1] = float('nan')              # an exact label that is NaN: a NaN likelihood
+    with pytest.raises(TrainingError, match='loss became nan'):
+        train_step(member, pre, opt, left, right, target, torch.full((4,), float('nan')),
+                   bf16=False, clip_norm=10.0)
+    after = member.state_dict()
+    # the forward pass moved the batch norms' statistics; no weight moved
+    weights = [k for k in before if 'running' not in k and 'num_batches' not in k]
+    assert len(weights) > 10 and all(torch.equal(before[k], after[k]) for k in weights)

@@ -155,20 +155,54 @@ def member_split(n: int, seed: int, index: int,
     return np.sort(perm[n_val:]), np.sort(perm[:n_val])
 
 
-def _evaluate(member: Member, pre: Preprocess, left: torch.Tensor, right: torch.Tensor,
-              target: torch.Tensor, censor: torch.Tensor, idx: np.ndarray,
-              batch: int) -> float:
+def validation_nll(member: Member, pre: Preprocess, left: torch.Tensor, right: torch.Tensor,
+                   target: torch.Tensor, censor: torch.Tensor, idx: np.ndarray,
+                   batch: int) -> float:
+    """Mean NLL of ``member`` over the samples ``idx`` (uint8 images, on the CPU; labels
+    on the member's device), in chunks of one training batch, without gradients.
+
+    Until 2026-12-24 the chunks were four batches: on the CPU that took 1.5-1.9x as long
+    per pair for the compact members (their activations no longer fit the caches), and
+    for the paper preset's VGG16 it would have been the run's memory peak (600 images of
+    224 x 224 through its first convolutions at once). The weights trained are the same;
+    the logged validation NLLs move in their last digits (another order of summation)."""
     member.eval()
     total, count = 0.0, 0
     with torch.inference_mode():
-        for s in range(0, len(idx), batch * 4):
-            b = torch.from_numpy(idx[s:s + batch * 4])
+        for s in range(0, len(idx), batch):
+            b = torch.from_numpy(idx[s:s + batch])
             dev = target.device
             mean, var = member(pre(left[b].to(dev)), pre(right[b].to(dev)))
             bd = b.to(dev)
             total += float(headway_nll(mean, var, target[bd], censor[bd])) * len(b)
             count += len(b)
     return total / max(count, 1)
+
+
+def train_step(member: Member, pre: Preprocess, opt: torch.optim.Optimizer,
+               left: torch.Tensor, right: torch.Tensor, target: torch.Tensor,
+               censor: torch.Tensor, *, bf16: bool, clip_norm: float) -> float:
+    """One optimisation step on one batch, as training takes it: the forward pass (under
+    bf16 autocast if ``bf16``), the Gaussian NLL, the backward pass, the gradient clipped
+    to ``clip_norm`` and the optimizer's step. ``left``/``right`` are uint8 (B, h, w, 3)
+    images at the model's size (on the CPU; moved to the member's device here), ``target``
+    and ``censor`` on that device. Returns the batch's NLL. ``acc bench`` times this same
+    function (:mod:`acc_bringup.benchmarks.training`).
+
+    Raises:
+        TrainingError: when the loss is not finite (before any weight is touched).
+    """
+    device = target.device
+    with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
+        mean, var = member(pre(left.to(device)), pre(right.to(device)))
+    loss = headway_nll(mean, var, target, censor)
+    if not torch.isfinite(loss):
+        raise TrainingError(f'loss became {float(loss)}')
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(member.parameters(), clip_norm)
+    opt.step()
+    return float(loss.detach())
 
 
 MAX_ATTEMPTS = 3
@@ -316,22 +350,18 @@ def _train_attempt(index: int, arch: str, cfg: TrainConfig, left: torch.Tensor,
             for g in opt.param_groups:
                 g['lr'] = lr
             b = torch.from_numpy(order[step * batch:(step + 1) * batch])
-            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
-                mean, var = member(pre(left[b].to(device)), pre(right[b].to(device)))
             bd = b.to(device)
-            loss = headway_nll(mean, var, target[bd], censor[bd])
-            if not torch.isfinite(loss):
-                raise TrainingError(f'member {index} ({arch}): loss became {float(loss)} '
-                                    f'at epoch {epoch} step {step}')
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(member.parameters(), cfg.grad_clip_norm)
-            opt.step()
-            loss_sum += float(loss.detach())
+            try:
+                loss = train_step(member, pre, opt, left[b], right[b], target[bd], censor[bd],
+                                  bf16=bf16, clip_norm=cfg.grad_clip_norm)
+            except TrainingError as exc:
+                raise TrainingError(f'member {index} ({arch}): {exc} at epoch {epoch} '
+                                    f'step {step}') from None
+            loss_sum += loss
             if progress and step % 20 == 0:
                 progress(f'member {index} {arch} epoch {epoch + 1}/{cfg.epochs} '
-                         f'step {step + 1}/{steps_per_epoch} loss {float(loss.detach()):.3f}')
-        val_nll = _evaluate(member, pre, left, right, target, censor, val_idx, batch)
+                         f'step {step + 1}/{steps_per_epoch} loss {loss:.3f}')
+        val_nll = validation_nll(member, pre, left, right, target, censor, val_idx, batch)
         log.epochs.append({'epoch': epoch + 1, 'train_nll': loss_sum / steps_per_epoch,
                            'val_nll': val_nll, 'seconds': time.perf_counter() - t0})
         if val_nll < log.best_val_nll:

@@ -2,14 +2,15 @@
 run, written as JSON and as ``docs/benchmarks.md``.
 
 Sections (each a module of this package): ``mpc`` (:mod:`.mpc`), ``inference``
-(:mod:`.inference`), ``render``, ``dataset``, ``bag``, ``dds`` and ``batch``
-(:mod:`.pipeline`). Every figure names the machine it came from: the CPU model and its
-ISA flags (AVX2, AVX512, AMX), the torch thread count and the library versions head the
-JSON and the page. A section that fails is recorded with its error and the others still
-run; the command then exits non-zero. ``--quick`` runs every section smaller (under two
-minutes on a 2-core CPU; the paper preset and the EventsExecutor graph run are left
-out) so a test can check that the output is complete; its figures are not the ones to
-quote.
+(:mod:`.inference`), ``render`` and ``dataset`` (:mod:`.pipeline`), ``training``
+(:mod:`.training`), ``bag``, ``dds`` and ``batch`` (:mod:`.pipeline`). Every figure
+names the machine it came from: the CPU model and its ISA flags (AVX2, AVX512, AMX), the
+torch thread count and the library versions head the JSON and the page. A section that
+fails is recorded with its error and the others still run; the command then exits
+non-zero. ``--quick`` runs every section smaller (under two minutes on a 2-core CPU; the
+paper preset's inference and training, the long-range training and the EventsExecutor
+graph run are left out) so a test can check that the output is complete; its figures are
+not the ones to quote.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
-SECTIONS = ('mpc', 'inference', 'render', 'dataset', 'bag', 'dds', 'batch')
+SECTIONS = ('mpc', 'inference', 'render', 'dataset', 'training', 'bag', 'dds', 'batch')
 """Every section, in the order they run and appear."""
 
 LIBRARIES = ('torch', 'numpy', 'osqp', 'cvxpy', 'clarabel', 'opencv-python-headless',
@@ -60,11 +61,12 @@ def machine() -> dict[str, Any]:
 
 
 def _runners(quick: bool) -> dict[str, Callable[[], dict[str, Any]]]:
-    from acc_bringup.benchmarks import inference, mpc, pipeline
+    from acc_bringup.benchmarks import inference, mpc, pipeline, training
 
     return {'mpc': lambda: mpc.run(quick), 'inference': lambda: inference.run(quick),
             'render': lambda: pipeline.bench_render(quick),
             'dataset': lambda: pipeline.bench_dataset(quick),
+            'training': lambda: training.run(quick),
             'bag': lambda: pipeline.bench_bag(quick), 'dds': lambda: pipeline.bench_dds(quick),
             'batch': lambda: pipeline.bench_batch(quick)}
 

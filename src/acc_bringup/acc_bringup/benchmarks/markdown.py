@@ -174,6 +174,48 @@ def _dataset(r: dict[str, Any]) -> list[str]:
             f'{r["workers"]} workers = **{r["samples_per_s"]:.0f} samples/s**.', '']
 
 
+def _training(r: dict[str, Any]) -> list[str]:
+    """The time per epoch of each preset (:mod:`acc_bringup.benchmarks.training`)."""
+    out = [f'{r["threads"]} torch threads. Each member is timed on the step training runs '
+           '(`train_step`: forward, Gaussian NLL, backward, clipping, SGD) at its preset\'s '
+           'batch and input size, random images and labels, after a warm-up step, then '
+           'on its validation pass (fp32, as in training). An epoch is ceil(train pairs / '
+           'batch) steps plus the validation pairs, per member, for the recipe named; the '
+           'members train one after the other. Not counted: loading the dataset, writing '
+           'checkpoints. Each preset ran in a fresh process (its peak memory).', '',
+           '| preset | recipe (pairs, epochs) | precision | epoch [min] | the recipe\'s '
+           'training [h] | peak memory [MiB] |', '|---|---|---|---|---|---|']
+    notes: list[str] = []
+    members = ['| preset | member | precision | batch | pairs/s | s per step (steps timed) | '
+               'validation [ms/pair] | epoch [min] |', '|---|---|---|---|---|---|---|---|']
+    for preset, v in r.items():
+        if preset in ('threads', 'section_wall_s'):
+            continue
+        if not isinstance(v, dict):
+            out.append(f'| {preset} | {v} | | | | |')
+            continue
+        recipe = v['recipe']
+        for precision in ('fp32', 'bf16'):
+            t = v.get(precision)
+            if not isinstance(t, dict):
+                continue
+            taken = ' (training takes it)' if v['train_takes'] == precision else ''
+            out.append(f'| {preset} | {recipe["what"]}: {recipe["pairs"]}, {recipe["epochs"]} | '
+                       f'{precision}{taken} | {t["epoch_min"]:.1f} | {t["training_h"]:.1f} | '
+                       f'{v["peak_rss_mib"]:.0f} |')
+            for arch, m in t['members'].items():
+                scaled = (f', scaled from a batch of {m["scaled_from_batch"]}'
+                          if 'scaled_from_batch' in m else '')
+                members.append(f'| {preset} | {arch} | {precision} | {m["batch"]} | '
+                               f'{m["samples_per_s"]:.1f} | {m["step_s"]:.2f} '
+                               f'({m["steps_timed"]}{scaled}) | {m["val_ms_per_sample"]:.1f} | '
+                               f'{m["epoch_min"]:.2f} |')
+        notes.append(f'{preset} on {v["device"]}: bf16 {v["bf16_status"]}' + (
+            f'; bf16 makes an epoch {v["bf16_speedup"]:.2f}x as fast as fp32'
+            if 'bf16_speedup' in v else '') + '.')
+    return out + [''] + notes + [''] + members + ['']
+
+
 def _bag(r: dict[str, Any]) -> list[str]:
     return ['| bag writing | frames/s | MB/s |', '|---|---|---|',
             f'| BagWriter (rosbag2 MCAP, {r["bytes_per_frame"] / 1e3:.0f} kB per frame) | '
@@ -369,6 +411,7 @@ def targets(results: dict[str, Any]) -> list[tuple[str, str, str]]:
 
 WRITERS = {'mpc': ('MPC', _mpc), 'inference': ('Inference', _inference),
            'render': ('Renderer', _render), 'dataset': ('Dataset generation', _dataset),
+           'training': ('Training', _training),
            'bag': ('Bag writing', _bag), 'dds': ('DDS latency', _dds),
            'batch': ('Batch', _batch)}
 

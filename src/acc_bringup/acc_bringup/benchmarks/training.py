@@ -1,0 +1,190 @@
+"""``acc bench`` training entries: how long an epoch of each preset takes on this machine.
+
+Training a preset from scratch is the longest job this project has (the paper preset's
+100 epochs are an accelerator job), so a user needs its time per epoch on their own
+hardware before starting one. Each member of a preset is timed on the function training
+itself runs (:func:`acc_perception.train.train_step`: forward, Gaussian NLL, backward,
+gradient clipping, SGD), at the preset's batch size and input size, on random images and
+labels (a step's cost does not depend on the pixels), after one warm-up step; then its
+validation pass (:func:`acc_perception.train.validation_nll`, in fp32 as training runs
+it, after a warm-up call) on one chunk, a batch of samples, as training takes them.
+
+Each preset runs in a fresh process (spawned, with this process's torch thread count),
+which reports its peak resident memory (``peak_rss_mib``: what training that preset at
+those batch sizes needs). The precision is the one ``acc train`` takes here
+(:func:`acc_perception.train.training_bf16`); where the hardware has native bf16 (CUDA,
+AMX-BF16 or AVX512-BF16) both precisions are timed, fp32 being the baseline of the same
+run; elsewhere bf16 would be emulated, which says nothing about speed, and only fp32 is
+timed.
+
+The epoch estimate per member is ``ceil(n_train / batch)`` timed steps plus ``n_val``
+samples of the timed validation, for the number of pairs in :data:`DATASETS` (the
+recipe each preset's model was, or for the paper would be, trained with) and that
+member's 80/20 split; the preset's epoch is the members' sum (they train one after the
+other), and the recipe's training the epochs of :data:`DATASETS` times it. Not counted:
+loading and resizing the dataset (once per run) and writing the per-epoch checkpoints.
+``--quick`` times the compact preset only, at a batch of :data:`QUICK_BATCH`, and
+scales its step per sample to the real batch (``scaled_from_batch``); its figures are
+not the ones to quote.
+"""
+
+from __future__ import annotations
+
+import math
+import resource
+import statistics
+import time
+from dataclasses import dataclass
+from typing import Any
+
+PRESETS = ('compact', 'long_range', 'paper')
+"""The presets timed by a full run, in the order they run."""
+
+QUICK_BATCH = 8
+"""The batch ``--quick`` times (instead of the preset's)."""
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """What an epoch estimate is for: the dataset's pairs and the run's epochs."""
+
+    pairs: int
+    epochs: int
+    what: str
+
+
+DATASETS = {
+    'compact': Recipe(41_412, 10, 'compact_censored_v2, the shipped default '
+                                  '(scripts/make_censored_model.sh, VARIANT=v2)'),
+    'long_range': Recipe(16_000, 6, 'long_range (scripts/make_long_range_model.sh)'),
+    'paper': Recipe(20_706, 100, "the paper's dataset and 100 epochs (README)"),
+}
+"""Per preset, the recipe whose training time the epoch estimate gives."""
+
+MIN_SECONDS = 6.0
+"""A full run times each member's steps for at least this long (at least one step)."""
+
+MAX_STEPS = 40
+"""... and at most this many steps."""
+
+
+def _time_member(arch: str, preset: str, batch: int, bf16: bool, device: Any,
+                 min_seconds: float) -> dict[str, Any]:
+    """One member's timed steps and validation pass (random weights, images, labels)."""
+    import numpy as np
+    import torch
+
+    from acc_perception.model import Member, Preprocess
+    from acc_perception.train import PRESETS as RECIPES
+    from acc_perception.train import train_step, validation_nll
+
+    cfg = RECIPES[preset]
+    torch.manual_seed(0)
+    member = Member(arch).to(memory_format=torch.channels_last).to(device)
+    pre = Preprocess(cfg.image_size).to(device)
+    opt = torch.optim.SGD(member.parameters(), lr=cfg.lr, momentum=cfg.momentum)
+    gen = torch.Generator().manual_seed(1)
+    n = batch
+    h, w = pre.hw
+    left = torch.randint(0, 256, (n, h, w, 3), dtype=torch.uint8, generator=gen)
+    right = torch.randint(0, 256, (n, h, w, 3), dtype=torch.uint8, generator=gen)
+    target = (1.0 + 24.0 * torch.rand(n, generator=gen)).to(device)
+    censor = torch.full((n,), float('nan'), device=device)
+
+    def step(size: int) -> float:
+        member.train()
+        t0 = time.perf_counter()
+        train_step(member, pre, opt, left[:size], right[:size], target[:size], censor[:size],
+                   bf16=bf16, clip_norm=cfg.grad_clip_norm)
+        if device.type == 'cuda':
+            torch.cuda.synchronize()
+        return time.perf_counter() - t0
+
+    step(min(2, batch))                              # warm-up: kernels, allocations
+    steps = [step(batch)]
+    while sum(steps) < min_seconds and len(steps) < MAX_STEPS:
+        steps.append(step(batch))
+    # as training validates: in fp32 whatever the steps' precision; a warm-up call first
+    # (the first pass in eval mode sets up its own kernels)
+    validation_nll(member, pre, left, right, target, censor, np.arange(min(2, batch)), batch)
+    t0 = time.perf_counter()
+    validation_nll(member, pre, left, right, target, censor, np.arange(batch), batch)
+    val_s = time.perf_counter() - t0
+    step_s = statistics.median(steps)
+    return {'batch': batch, 'steps_timed': len(steps), 'step_s': step_s,
+            'samples_per_s': batch / step_s, 'val_ms_per_sample': 1e3 * val_s / batch}
+
+
+def bench_preset(preset: str, *, quick: bool = False,
+                 recipe: Recipe | None = None) -> dict[str, Any]:
+    """Every member of ``preset`` at each precision timed here, and the epoch estimate
+    for ``recipe`` (default: the preset's in :data:`DATASETS`), in this process
+    (:func:`run` calls it in a fresh one)."""
+    import torch
+
+    from acc_perception.inference import native_bf16
+    from acc_perception.model import image_hw
+    from acc_perception.train import PRESETS as RECIPES
+    from acc_perception.train import training_bf16
+
+    cfg = RECIPES[preset]
+    device = torch.device(cfg.device or ('cuda' if torch.cuda.is_available() else 'cpu'))
+    takes_bf16 = training_bf16(cfg.precision, device)
+    precisions = ('fp32', 'bf16') if native_bf16(device) else ('fp32',)
+    recipe = recipe or DATASETS[preset]
+    n_val = max(1, int(round(recipe.pairs * cfg.val_fraction)))
+    n_train = recipe.pairs - n_val
+    out: dict[str, Any] = {
+        'device': str(device), 'image_hw': list(image_hw(cfg.image_size)),
+        'recipe': {'pairs': recipe.pairs, 'epochs': recipe.epochs, 'what': recipe.what,
+                   'train_pairs_per_member': n_train, 'val_pairs_per_member': n_val},
+        'train_takes': 'bf16' if takes_bf16 else 'fp32',
+        'bf16_status': ('timed: native here' if 'bf16' in precisions
+                        else 'not timed: no native bf16 here (training takes fp32)')}
+    for precision in precisions:
+        members: dict[str, Any] = {}
+        for arch in cfg.members:
+            batch = cfg.batch_sizes.get(arch, 64)
+            timed = _time_member(arch, preset, min(batch, QUICK_BATCH) if quick else batch,
+                                 precision == 'bf16', device, 0.0 if quick else MIN_SECONDS)
+            if timed['batch'] != batch:
+                # a quick run's smaller batch, scaled per sample to the preset's
+                timed['scaled_from_batch'] = timed['batch']
+                timed['step_s'] *= batch / timed['batch']
+                timed['batch'] = batch
+            steps = math.ceil(n_train / batch)
+            timed['epoch_min'] = (steps * timed['step_s']
+                                  + n_val * timed['val_ms_per_sample'] / 1e3) / 60
+            members[arch] = timed
+        epoch = sum(m['epoch_min'] for m in members.values())
+        out[precision] = {'members': members, 'epoch_min': epoch,
+                          'training_h': epoch * recipe.epochs / 60}
+    if 'bf16' in out:
+        out['bf16_speedup'] = out['fp32']['epoch_min'] / out['bf16']['epoch_min']
+    out['peak_rss_mib'] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return out
+
+
+def _in_child(threads: int, preset: str, quick: bool) -> dict[str, Any]:
+    import torch
+
+    torch.set_num_threads(threads)
+    return bench_preset(preset, quick=quick)
+
+
+def run(quick: bool = False) -> dict[str, Any]:
+    """Every preset of :data:`PRESETS`, each in a fresh process (``quick``: compact
+    only, the others recorded as skipped)."""
+    import multiprocessing
+
+    import torch
+
+    ctx = multiprocessing.get_context('spawn')
+    out: dict[str, Any] = {'threads': torch.get_num_threads()}
+    for preset in PRESETS:
+        if quick and preset != 'compact':
+            out[preset] = 'skipped with --quick'
+            continue
+        with ctx.Pool(1) as pool:
+            out[preset] = pool.apply(_in_child, (torch.get_num_threads(), preset, quick))
+    return out
