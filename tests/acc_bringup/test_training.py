@@ -46,7 +46,10 @@ def test_epoch_estimate_is_the_steps_and_validation_of_each_member(
     assert 'bf16' not in r and r['train_takes'] == 'fp32'
     assert r['bf16_status'].startswith('not timed')
     assert {c[1:] for c in calls} == {(64, False, training.MIN_SECONDS)}
-    assert r['peak_rss_mib'] > 0
+    # the dataset training holds: 41,412 pairs x 2 images x 128 x 128 x 3 bytes
+    assert r['dataset_in_memory_mib'] == pytest.approx(41_412 * 2 * 128 * 128 * 3 / 2**20)
+    assert r['training_memory_mib'] == pytest.approx(
+        r['peak_rss_mib'] + r['dataset_in_memory_mib'])
 
 
 def test_quick_run_scales_its_small_batch_to_the_presets(

@@ -289,3 +289,19 @@ def test_train_step_refuses_a_non_finite_loss_before_stepping() -> None:
     # the forward pass moved the batch norms' statistics; no weight moved
     weights = [k for k in before if 'running' not in k and 'num_batches' not in k]
     assert len(weights) > 10 and all(torch.equal(before[k], after[k]) for k in weights)
+
+
+def test_a_non_finite_loss_names_member_epoch_and_step(tmp_path: Path) -> None:
+    """Training stops on the first non-finite loss with where it happened."""
+    from acc_perception.train import train_member
+
+    gen = torch.Generator().manual_seed(0)
+    left = torch.randint(0, 256, (8, 32, 32, 3), dtype=torch.uint8, generator=gen)
+    right = torch.randint(0, 256, (8, 32, 32, 3), dtype=torch.uint8, generator=gen)
+    target = torch.linspace(2.0, 20.0, 8)
+    target[5] = float('inf')                  # one bad label: the scale, then the loss
+    cfg = config_for('compact', image_size=32, epochs=1, max_steps_per_epoch=1,
+                     batch_sizes={'alexnet_compact': 8}, archs=('alexnet_compact',))
+    with pytest.raises(TrainingError, match=r'^member 3 \(alexnet_compact\): loss became '
+                                            r'nan at epoch 0 step 0$'):
+        train_member(3, 'alexnet_compact', cfg, left, right, target, tmp_path / 'm')

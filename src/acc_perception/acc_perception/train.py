@@ -161,7 +161,7 @@ def validation_nll(member: Member, pre: Preprocess, left: torch.Tensor, right: t
     """Mean NLL of ``member`` over the samples ``idx`` (uint8 images, on the CPU; labels
     on the member's device), in chunks of one training batch, without gradients.
 
-    Until 2026-12-24 the chunks were four batches: on the CPU that took 1.5-1.9x as long
+    Until 2026-12-24 the chunks were four batches: on the CPU that took 1.4-1.9x as long
     per pair for the compact members (their activations no longer fit the caches), and
     for the paper preset's VGG16 it would have been the run's memory peak (600 images of
     224 x 224 through its first convolutions at once). The weights trained are the same;
@@ -197,7 +197,7 @@ def train_step(member: Member, pre: Preprocess, opt: torch.optim.Optimizer,
         mean, var = member(pre(left.to(device)), pre(right.to(device)))
     loss = headway_nll(mean, var, target, censor)
     if not torch.isfinite(loss):
-        raise TrainingError(f'loss became {float(loss)}')
+        raise TrainingError(f'loss became {float(loss.detach())}')
     opt.zero_grad(set_to_none=True)
     loss.backward()
     torch.nn.utils.clip_grad_norm_(member.parameters(), clip_norm)

@@ -182,9 +182,12 @@ def _training(r: dict[str, Any]) -> list[str]:
            'on its validation pass (fp32, as in training). An epoch is ceil(train pairs / '
            'batch) steps plus the validation pairs, per member, for the recipe named; the '
            'members train one after the other. Not counted: loading the dataset, writing '
-           'checkpoints. Each preset ran in a fresh process (its peak memory).', '',
+           'checkpoints. Each preset ran in a fresh process: its peak memory, and with it '
+           'the dataset that training holds at the model\'s size (at least what a run '
+           'needs).', '',
            '| preset | recipe (pairs, epochs) | precision | epoch [min] | the recipe\'s '
-           'training [h] | peak memory [MiB] |', '|---|---|---|---|---|---|']
+           'training [h] | peak memory [MiB] | with the dataset [MiB] |',
+           '|---|---|---|---|---|---|---|']
     notes: list[str] = []
     members = ['| preset | member | precision | batch | pairs/s | s per step (steps timed) | '
                'validation [ms/pair] | epoch [min] |', '|---|---|---|---|---|---|---|---|']
@@ -192,7 +195,7 @@ def _training(r: dict[str, Any]) -> list[str]:
         if preset in ('threads', 'section_wall_s'):
             continue
         if not isinstance(v, dict):
-            out.append(f'| {preset} | {v} | | | | |')
+            out.append(f'| {preset} | {v} | | | | | |')
             continue
         recipe = v['recipe']
         for precision in ('fp32', 'bf16'):
@@ -202,7 +205,8 @@ def _training(r: dict[str, Any]) -> list[str]:
             taken = ' (training takes it)' if v['train_takes'] == precision else ''
             out.append(f'| {preset} | {recipe["what"]}: {recipe["pairs"]}, {recipe["epochs"]} | '
                        f'{precision}{taken} | {t["epoch_min"]:.1f} | {t["training_h"]:.1f} | '
-                       f'{v["peak_rss_mib"]:.0f} |')
+                       f'{v["peak_rss_mib"]:.0f} | '
+                       f'{_num(v.get("training_memory_mib"), "{:.0f}")} |')
             for arch, m in t['members'].items():
                 scaled = (f', scaled from a batch of {m["scaled_from_batch"]}'
                           if 'scaled_from_batch' in m else '')

@@ -10,8 +10,11 @@ validation pass (:func:`acc_perception.train.validation_nll`, in fp32 as trainin
 it, after a warm-up call) on one chunk, a batch of samples, as training takes them.
 
 Each preset runs in a fresh process (spawned, with this process's torch thread count),
-which reports its peak resident memory (``peak_rss_mib``: what training that preset at
-those batch sizes needs). The precision is the one ``acc train`` takes here
+which reports its peak resident memory (``peak_rss_mib``: the steps' and the model's);
+a training run also holds the whole dataset at the model's size
+(``dataset_in_memory_mib``), so it needs at least their sum (``training_memory_mib``).
+A paper member's figure is a single step (each takes 20-180 s on a 2-core CPU), the first
+at its full batch after a warm-up at a batch of 2. The precision is the one ``acc train`` takes here
 (:func:`acc_perception.train.training_bf16`); where the hardware has native bf16 (CUDA,
 AMX-BF16 or AVX512-BF16) both precisions are timed, fp32 being the baseline of the same
 run; elsewhere bf16 would be emulated, which says nothing about speed, and only fp32 is
@@ -162,6 +165,11 @@ def bench_preset(preset: str, *, quick: bool = False,
     if 'bf16' in out:
         out['bf16_speedup'] = out['fp32']['epoch_min'] / out['bf16']['epoch_min']
     out['peak_rss_mib'] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    # training also holds every pair at the model's size (uint8, both images), which
+    # this process does not: what a run needs is at least the sum
+    h, w = image_hw(cfg.image_size)
+    out['dataset_in_memory_mib'] = recipe.pairs * 2 * h * w * 3 / 2**20
+    out['training_memory_mib'] = out['peak_rss_mib'] + out['dataset_in_memory_mib']
     return out
 
 
