@@ -91,3 +91,28 @@ def test_one_member_really_timed() -> None:
     assert r['batch'] == 4 and r['steps_timed'] == 1
     assert r['step_s'] > 0 and r['samples_per_s'] == pytest.approx(4 / r['step_s'])
     assert r['val_ms_per_sample'] > 0
+
+
+def test_a_preset_whose_process_dies_fails_the_section_but_not_the_others(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from acc_bringup.errors import BenchError
+
+    measured = {'recipe': {'pairs': 8, 'epochs': 1, 'what': 'canned'}, 'device': 'cpu',
+                'train_takes': 'fp32', 'bf16_status': 'not timed', 'peak_rss_mib': 1.0,
+                'training_memory_mib': 2.0,
+                'fp32': {'members': {}, 'epoch_min': 1.5, 'training_h': 0.025}}
+
+    def fake(fn: Any, preset: str, *, quick: bool) -> dict[str, Any]:
+        if preset == 'paper':
+            raise BenchError('bench_preset: its process died before it returned')
+        return measured
+
+    monkeypatch.setattr('acc_bringup.benchmarks.fresh.in_fresh_process', fake)
+    r = training.run()
+    assert r['compact'] == r['long_range'] == measured
+    assert r['paper'].startswith('failed: bench_preset: its process died')
+    assert r['error'].startswith('paper: bench_preset: its process died') and r['partial']
+    text = '\n'.join(section('training', r))
+    assert text.startswith('Failed: `paper: bench_preset')
+    assert '| compact | canned: 8, 1 | fp32 (training takes it) | 1.5 |' in text
+    assert '| paper | failed: bench_preset' in text

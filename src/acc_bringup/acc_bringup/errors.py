@@ -9,3 +9,7 @@ class BringupError(Exception):
 
 class RunError(BringupError):
     """A closed-loop run could not start or one of its processes died."""
+
+
+class BenchError(BringupError):
+    """A benchmark could not be measured (e.g. its process died)."""

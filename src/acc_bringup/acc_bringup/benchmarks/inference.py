@@ -288,24 +288,9 @@ def combine_rounds(rounds: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _fresh(name: str, checkpoint: Path, rig: str, seconds: float,
            random_weights: bool, *, folded_first: bool = False) -> dict[str, Any]:
-    """:func:`bench_model` in a new interpreter (spawned), with this process's torch
-    thread count: no model's graphs or thread pools affect another's figures."""
-    import multiprocessing
+    """:func:`bench_model` in a new interpreter (:func:`.fresh.in_fresh_process`): no
+    model's graphs or thread pools affect another's figures."""
+    from acc_bringup.benchmarks.fresh import in_fresh_process
 
-    import torch
-
-    ctx = multiprocessing.get_context('spawn')
-    with ctx.Pool(1) as pool:
-        result: dict[str, Any] = pool.apply(_bench_in_child, (
-            torch.get_num_threads(), name, checkpoint, rig, seconds, random_weights,
-            folded_first))
-        return result
-
-
-def _bench_in_child(threads: int, name: str, checkpoint: Path, rig: str, seconds: float,
-                    random_weights: bool, folded_first: bool) -> dict[str, Any]:
-    import torch
-
-    torch.set_num_threads(threads)
-    return bench_model(name, checkpoint, rig, seconds=seconds, random_weights=random_weights,
-                       folded_first=folded_first)
+    return in_fresh_process(bench_model, name, checkpoint, rig, seconds=seconds,
+                            random_weights=random_weights, folded_first=folded_first)

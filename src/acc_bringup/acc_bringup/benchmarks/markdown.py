@@ -192,7 +192,7 @@ def _training(r: dict[str, Any]) -> list[str]:
     members = ['| preset | member | precision | batch | pairs/s | s per step (steps timed) | '
                'validation [ms/pair] | epoch [min] |', '|---|---|---|---|---|---|---|---|']
     for preset, v in r.items():
-        if preset in ('threads', 'section_wall_s'):
+        if preset in ('threads', 'section_wall_s', 'error', 'partial', 'traceback'):
             continue
         if not isinstance(v, dict):
             out.append(f'| {preset} | {v} | | | | | |')
@@ -421,9 +421,11 @@ WRITERS = {'mpc': ('MPC', _mpc), 'inference': ('Inference', _inference),
 
 
 def section(name: str, r: dict[str, Any]) -> list[str]:
-    """The Markdown lines of one section's results (a failed one says so)."""
+    """The Markdown lines of one section's results (a failed one says so, followed by
+    what it measured where it is ``partial``)."""
     if 'error' in r:
-        return [f'Failed: `{r["error"]}`', '']
+        failed = [f'Failed: `{r["error"]}`', '']
+        return failed + WRITERS[name][1](r) if r.get('partial') else failed
     return WRITERS[name][1](r)
 
 

@@ -173,26 +173,29 @@ def bench_preset(preset: str, *, quick: bool = False,
     return out
 
 
-def _in_child(threads: int, preset: str, quick: bool) -> dict[str, Any]:
-    import torch
-
-    torch.set_num_threads(threads)
-    return bench_preset(preset, quick=quick)
-
-
 def run(quick: bool = False) -> dict[str, Any]:
     """Every preset of :data:`PRESETS`, each in a fresh process (``quick``: compact
-    only, the others recorded as skipped)."""
-    import multiprocessing
+    only, the others recorded as skipped).
 
+    A preset whose process dies (the paper preset's training needs about 18 GiB) is
+    recorded as failed and the others still run; the section then carries ``error``
+    (the command exits non-zero) and ``partial`` (the page shows what was measured)."""
     import torch
 
-    ctx = multiprocessing.get_context('spawn')
+    from acc_bringup.benchmarks.fresh import in_fresh_process
+    from acc_bringup.errors import BenchError
+
     out: dict[str, Any] = {'threads': torch.get_num_threads()}
+    failed = []
     for preset in PRESETS:
         if quick and preset != 'compact':
             out[preset] = 'skipped with --quick'
             continue
-        with ctx.Pool(1) as pool:
-            out[preset] = pool.apply(_in_child, (torch.get_num_threads(), preset, quick))
+        try:
+            out[preset] = in_fresh_process(bench_preset, preset, quick=quick)
+        except BenchError as exc:
+            out[preset] = f'failed: {exc}'
+            failed.append(f'{preset}: {exc}')
+    if failed:
+        out.update(error='; '.join(failed), partial=True)
     return out
