@@ -15,7 +15,8 @@ results/bench/bench_avx2.json (the same on an AVX2-only CPU),
 <!-- bench_avx2_training:start/end --> from results/bench/bench_avx2_training.json (the
 training section there),
 <!-- bench_avx512bf16:start/end --> from results/bench/bench_avx512bf16.json (on a CPU
-with AVX512-BF16 but no AMX).
+with AVX512-BF16 but no AMX), <!-- bench_avx512bf16_training:start/end --> from the same
+file (its training section, where bf16 is native).
 """
 
 from __future__ import annotations
@@ -92,9 +93,9 @@ def model_block(folder: str) -> str:
 
 
 def _bench(result: str, page: str, command: str, *,
-           sections: tuple[str, ...] = ('mpc', 'inference')) -> str:
-    """The targets and the ``sections``' tables of one ``acc bench`` result file (the
-    whole page is ``page``)."""
+           sections: tuple[str, ...] = ('mpc', 'inference'), targets: bool = True) -> str:
+    """The targets (unless not ``targets``) and the ``sections``' tables of one
+    ``acc bench`` result file (the whole page is ``page``)."""
     from acc_bringup.benchmarks.markdown import rerun_note, section, targets_table
 
     r = json.loads((ROOT / result).read_text())
@@ -105,7 +106,8 @@ def _bench(result: str, page: str, command: str, *,
            f'{m["cpu"]} ({isa}), '
            f'{m["cores"]} cores, {m["torch_threads"]} torch threads; every section, the '
            f'machine and the library versions: [{page}]({page}), JSON: `{result}`.', '']
-    out += targets_table(r)
+    if targets:
+        out += targets_table(r)
     for name in sections:
         if name in r['sections']:
             out += section(name, r['sections'][name])
@@ -144,8 +146,17 @@ def bench_avx512bf16_block() -> str:
     """The same benchmark on a CPU with AVX512-BF16 and no AMX
     (docs/benchmarks_avx512bf16.md)."""
     return _bench('results/bench/bench_avx512bf16.json', 'docs/benchmarks_avx512bf16.md',
-                  'acc bench --out results/bench/bench_avx512bf16.json '
-                  '--docs docs/benchmarks_avx512bf16.md')
+                  'acc bench --only SECTION --out results/bench/bench_avx512bf16.json '
+                  '--docs docs/benchmarks_avx512bf16.md` for each section in turn, one call '
+                  'each (`scripts/bench_by_section.sh`')
+
+
+def bench_avx512bf16_training_block() -> str:
+    """The training section of that run: fp32 and native bf16 side by side."""
+    return _bench('results/bench/bench_avx512bf16.json', 'docs/benchmarks_avx512bf16.md',
+                  'acc bench --only training --out results/bench/bench_avx512bf16.json '
+                  '--docs docs/benchmarks_avx512bf16.md', sections=('training',),
+                  targets=False)
 
 
 def cases_block() -> str:
@@ -185,6 +196,7 @@ def main() -> int:
               'bench_avx2_single_call': bench_avx2_single_call_block,
               'bench_avx2_training': bench_avx2_training_block,
               'bench_avx512bf16': bench_avx512bf16_block,
+              'bench_avx512bf16_training': bench_avx512bf16_training_block,
               'cases': cases_block, 'batch': batch_block}
     for name, fn in blocks.items():
         try:
