@@ -84,6 +84,22 @@ def test_native_bf16_times_both_precisions(monkeypatch: pytest.MonkeyPatch) -> N
     assert '| paper | vgg16 | fp32 | 75 |' in text
 
 
+def test_only_taken_times_the_precision_training_takes(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``only_taken`` (the estimate check's): one precision, the one ``acc train`` runs."""
+    calls: list[tuple[Any, ...]] = []
+    monkeypatch.setattr(training, '_time_member', _fixed(0.4, 0.0, calls))
+    monkeypatch.setattr('acc_perception.inference.native_bf16', lambda device: True)
+    paper = bench_preset('paper', recipe=Recipe(1024, 1, 'test'), only_taken=True)
+    assert {c[2] for c in calls} == {True} and 'fp32' not in paper
+    assert paper['train_takes'] == 'bf16' and 'bf16_speedup' not in paper
+    calls.clear()
+    compact = bench_preset('compact', recipe=Recipe(1024, 1, 'test'), only_taken=True)
+    # the compact preset trains in fp32 even where bf16 is native
+    assert {c[2] for c in calls} == {False} and 'bf16' not in compact
+    assert compact['bf16_status'] == 'not timed: training takes fp32 here'
+
+
 def test_one_member_really_timed() -> None:
     """The timing itself, on the smallest compact member: steps at the batch asked, a
     positive rate, and the validation pass."""

@@ -118,11 +118,12 @@ def _time_member(arch: str, preset: str, batch: int, bf16: bool, device: Any,
             'samples_per_s': batch / step_s, 'val_ms_per_sample': 1e3 * val_s / batch}
 
 
-def bench_preset(preset: str, *, quick: bool = False,
-                 recipe: Recipe | None = None) -> dict[str, Any]:
-    """Every member of ``preset`` at each precision timed here, and the epoch estimate
-    for ``recipe`` (default: the preset's in :data:`DATASETS`), in this process
-    (:func:`run` calls it in a fresh one)."""
+def bench_preset(preset: str, *, quick: bool = False, recipe: Recipe | None = None,
+                 only_taken: bool = False) -> dict[str, Any]:
+    """Every member of ``preset`` at each precision timed here (``only_taken``: only the
+    precision training takes here), and the epoch estimate for ``recipe`` (default: the
+    preset's in :data:`DATASETS`), in this process (:func:`run` calls it in a fresh
+    one)."""
     import torch
 
     from acc_perception.inference import native_bf16
@@ -133,7 +134,9 @@ def bench_preset(preset: str, *, quick: bool = False,
     cfg = RECIPES[preset]
     device = torch.device(cfg.device or ('cuda' if torch.cuda.is_available() else 'cpu'))
     takes_bf16 = training_bf16(cfg.precision, device)
-    precisions = ('fp32', 'bf16') if native_bf16(device) else ('fp32',)
+    precisions: tuple[str, ...] = ('fp32', 'bf16') if native_bf16(device) else ('fp32',)
+    if only_taken:
+        precisions = ('bf16',) if takes_bf16 else ('fp32',)
     recipe = recipe or DATASETS[preset]
     n_val = max(1, int(round(recipe.pairs * cfg.val_fraction)))
     n_train = recipe.pairs - n_val
@@ -143,6 +146,7 @@ def bench_preset(preset: str, *, quick: bool = False,
                    'train_pairs_per_member': n_train, 'val_pairs_per_member': n_val},
         'train_takes': 'bf16' if takes_bf16 else 'fp32',
         'bf16_status': ('timed: native here' if 'bf16' in precisions
+                        else 'not timed: training takes fp32 here' if only_taken
                         else 'not timed: no native bf16 here (training takes fp32)')}
     for precision in precisions:
         members: dict[str, Any] = {}
@@ -162,7 +166,7 @@ def bench_preset(preset: str, *, quick: bool = False,
         epoch = sum(m['epoch_min'] for m in members.values())
         out[precision] = {'members': members, 'epoch_min': epoch,
                           'training_h': epoch * recipe.epochs / 60}
-    if 'bf16' in out:
+    if 'bf16' in out and 'fp32' in out:
         out['bf16_speedup'] = out['fp32']['epoch_min'] / out['bf16']['epoch_min']
     out['peak_rss_mib'] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     # training also holds every pair at the model's size (uint8, both images), which
