@@ -146,16 +146,15 @@ def bench_avx512bf16_block() -> str:
     """The same benchmark on a CPU with AVX512-BF16 and no AMX
     (docs/benchmarks_avx512bf16.md)."""
     return _bench('results/bench/bench_avx512bf16.json', 'docs/benchmarks_avx512bf16.md',
-                  'acc bench --only SECTION --out results/bench/bench_avx512bf16.json '
-                  '--docs docs/benchmarks_avx512bf16.md` for each section in turn, one call '
-                  'each (`scripts/bench_by_section.sh`')
+                  'bash scripts/bench_by_section.sh results/bench/bench_avx512bf16.json '
+                  'docs/benchmarks_avx512bf16.md')
 
 
 def bench_avx512bf16_training_block() -> str:
     """The training section of that run: fp32 and native bf16 side by side."""
     return _bench('results/bench/bench_avx512bf16.json', 'docs/benchmarks_avx512bf16.md',
-                  'acc bench --only training --out results/bench/bench_avx512bf16.json '
-                  '--docs docs/benchmarks_avx512bf16.md', sections=('training',),
+                  'bash scripts/bench_by_section.sh results/bench/bench_avx512bf16.json '
+                  'docs/benchmarks_avx512bf16.md', sections=('training',),
                   targets=False)
 
 
