@@ -14,8 +14,11 @@ out=${1:?usage: bench_by_section.sh OUT.json DOCS.md [SECTION ...]}
 docs=${2:?usage: bench_by_section.sh OUT.json DOCS.md [SECTION ...]}
 shift 2
 sections=("$@")
-[ ${#sections[@]} -gt 0 ] || sections=(mpc inference render dataset training bag dds batch)
 acc=${ACC:-.venv/bin/acc}
+# every section, in acc bench's own order (acc_bringup.benchmarks.SECTIONS)
+[ ${#sections[@]} -gt 0 ] || read -r -a sections < <("${PY:-.venv/bin/python}" -c \
+  'from acc_bringup.benchmarks import SECTIONS; print(*SECTIONS)')
+[ ${#sections[@]} -gt 0 ] || { echo "no sections (is the venv set up?)" >&2; exit 2; }
 marks="$out.done"
 if [ ! -d "$marks" ]; then
   [ -f "$out" ] && mv "$out" "$out.old"

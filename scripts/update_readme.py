@@ -142,20 +142,21 @@ def bench_avx2_training_block() -> str:
                   '--docs docs/benchmarks_avx2_training.md', sections=('training',))
 
 
+AVX512BF16 = ('results/bench/bench_avx512bf16.json', 'docs/benchmarks_avx512bf16.md',
+              'bash scripts/bench_by_section.sh results/bench/bench_avx512bf16.json '
+              'docs/benchmarks_avx512bf16.md')
+"""The run on a CPU with AVX512-BF16 and no AMX: its result, page and command."""
+
+
 def bench_avx512bf16_block() -> str:
     """The same benchmark on a CPU with AVX512-BF16 and no AMX
     (docs/benchmarks_avx512bf16.md)."""
-    return _bench('results/bench/bench_avx512bf16.json', 'docs/benchmarks_avx512bf16.md',
-                  'bash scripts/bench_by_section.sh results/bench/bench_avx512bf16.json '
-                  'docs/benchmarks_avx512bf16.md')
+    return _bench(*AVX512BF16)
 
 
 def bench_avx512bf16_training_block() -> str:
     """The training section of that run: fp32 and native bf16 side by side."""
-    return _bench('results/bench/bench_avx512bf16.json', 'docs/benchmarks_avx512bf16.md',
-                  'bash scripts/bench_by_section.sh results/bench/bench_avx512bf16.json '
-                  'docs/benchmarks_avx512bf16.md', sections=('training',),
-                  targets=False)
+    return _bench(*AVX512BF16, sections=('training',), targets=False)
 
 
 def cases_block() -> str:

@@ -10,7 +10,10 @@ import json
 import os
 import stat
 import subprocess
+import sys
 from pathlib import Path
+
+from acc_bringup.benchmarks import SECTIONS
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / 'scripts' / 'bench_by_section.sh'
@@ -38,7 +41,8 @@ def _run(tmp: Path, *sections: str, fail: str = '') -> tuple[int, list[str]]:
         acc.chmod(acc.stat().st_mode | stat.S_IEXEC)
     calls = tmp / 'calls.txt'
     calls.write_text('')
-    env = {**os.environ, 'ACC': str(acc), 'CALLS': str(calls), 'FAIL': fail}
+    env = {**os.environ, 'ACC': str(acc), 'PY': sys.executable, 'CALLS': str(calls),
+           'FAIL': fail}
     p = subprocess.run(['bash', str(SCRIPT), str(tmp / 'out.json'), str(tmp / 'out.md'),
                         *sections], env=env, capture_output=True, text=True, timeout=60)
     return p.returncode, calls.read_text().split()
@@ -72,3 +76,8 @@ def test_a_fresh_run_moves_an_earlier_result_aside(tmp_path: Path) -> None:
     assert json.loads((tmp_path / 'out.json').read_text())['sections'] == {
         'mpc': {'figure': 1}}
     assert json.loads((tmp_path / 'out.json.old').read_text()) == earlier
+
+
+def test_no_sections_named_runs_every_section_in_the_benchs_order(tmp_path: Path) -> None:
+    rc, calls = _run(tmp_path)
+    assert rc == 0 and calls == list(SECTIONS)
