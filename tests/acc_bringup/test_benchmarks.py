@@ -325,3 +325,17 @@ def test_rounds_combine_to_medians_and_the_page_shows_their_range() -> None:
     del inf['rounds']
     assert '| 40.00 (1.00x) | 32.00 (0.80x) | 70.00 (1.75x) |' in page(fake)
     assert {t[0]: t[1] for t in targets(fake)}['compact: >= 64 pairs/s'] == '70.0 pairs/s'
+
+
+def test_batch_timing_reports_rate_faults_and_path(tiny_checkpoint: Path) -> None:
+    """bench_batches (scripts/allocator_check.py's inference side) on a real checkpoint:
+    every field, the calls counted, a named refusal of an empty batch."""
+    from acc_bringup.benchmarks.inference import bench_batches
+
+    r = bench_batches(tiny_checkpoint, 'default', 2, seconds=0.0)
+    assert r['batch'] == 2 and r['calls'] >= 3
+    assert r['pairs_per_s'] > 0 and r['minor_faults_per_batch'] >= 0
+    assert r['peak_rss_mib'] > 0
+    assert r['path'] and r['allocator'].startswith('as the process had it')
+    with pytest.raises(ValueError, match='bench_batches: batch 0'):
+        bench_batches(tiny_checkpoint, 'default', 0, seconds=0.0)

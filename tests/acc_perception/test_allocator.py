@@ -1,5 +1,6 @@
-"""The allocator setting of ``acc train``: it cuts the page faults of large blocks, it
-leaves a training run's weights the same bytes, and it says so where it cannot apply.
+"""The allocator setting of the batch jobs (``acc train``, ``acc evaluate``, ``acc
+calibrate``): it cuts the page faults of large blocks, it leaves a training run's weights
+and an evaluation's predictions the same bytes, and it says so where it cannot apply.
 
 The setting is per process and cannot be undone, so every measurement runs in a child
 interpreter."""
@@ -84,3 +85,23 @@ def test_training_writes_the_same_weights_with_and_without_it(tiny_dataset: Path
                 else 'allocator: glibc default') in run.stdout + run.stderr
         weights[mode] = (out / 'weights.safetensors').read_bytes()
     assert weights['retain'] == weights['default']
+
+
+@glibc_only
+def test_evaluation_predicts_the_same_bytes_with_and_without_it(
+        tiny_checkpoint: Path, tiny_dataset: Path, tmp_path: Path) -> None:
+    """``acc evaluate`` (batches of 64, as ``acc calibrate`` runs them) both ways on the
+    same checkpoint and data: the allocator line logged, the same predictions."""
+    predictions = {}
+    for mode in ('retain', 'default'):
+        out = tmp_path / f'{mode}.csv'
+        run = subprocess.run(
+            [sys.executable, '-m', 'acc_bringup.cli', 'evaluate', '--checkpoint',
+             str(tiny_checkpoint), '--data', str(tiny_dataset), '--json',
+             str(tmp_path / f'{mode}.json'), '--predictions', str(out), '--allocator', mode],
+            capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0, run.stderr
+        assert ('allocator: retained' if mode == 'retain'
+                else 'allocator: glibc default') in run.stderr
+        predictions[mode] = out.read_bytes()
+    assert predictions['retain'] == predictions['default']

@@ -1,21 +1,25 @@
-"""Keep freed activation memory in the process during training (glibc only).
+"""Keep freed activation memory in the process during batch jobs (glibc only).
 
 glibc's malloc serves every request above its mmap threshold (it adapts, but never
 above 32 MiB on 64-bit) with a fresh ``mmap`` and hands it back with ``munmap`` when
-freed. A training step of the compact preset at a batch of 64 allocates and frees many
-activation and gradient buffers of that size, so every step maps fresh pages and the
-kernel zero-fills each 4 KiB page on first touch: a page fault per 4 KiB written, time
-spent in the kernel instead of the convolutions (measured in the README, "Keeping freed
-memory during training"). :func:`retain_freed_memory` asks glibc to take every block from its heap
-(``M_MMAP_MAX = 0``) and to keep the freed top of the heap instead of trimming it
-(``M_TRIM_THRESHOLD``), so the next step reuses pages that are already mapped.
+freed. A training step of the compact preset at a batch of 64, and a forward pass of 64
+pairs, allocate and free many activation (and gradient) buffers of that size, so every
+batch maps fresh pages and the kernel zero-fills each 4 KiB page on first touch: a page
+fault per 4 KiB written, time spent in the kernel instead of the convolutions (measured
+in the README, "Keeping freed memory in batch jobs"). :func:`retain_freed_memory` asks
+glibc to take every block from its heap (``M_MMAP_MAX = 0``) and to keep the freed top
+of the heap instead of trimming it (``M_TRIM_THRESHOLD``), so the next batch reuses
+pages that are already mapped.
 
 What it costs: the process holds on to its largest working set until it exits (no
 freed memory goes back to the kernel), which for a training run is the set it needs
 again at the next step. It changes which addresses tensors get, never their values, so
 a training run's weights are the same bytes with it and without it. It is applied per
-process and cannot be undone, which is why ``acc train`` applies it (a batch job)
-and the nodes do not. Elsewhere (musl, macOS, Windows) it does nothing and says so.
+process and cannot be undone, which is why the batch jobs apply it (``acc train``,
+``acc evaluate``, ``acc calibrate``: ``acc_perception.cli.apply_allocator``) and the
+nodes do not: the perception node runs one pair at a time, whose buffers stay below the
+threshold, so the setting would only hold memory there. Elsewhere (musl, macOS,
+Windows) it does nothing and says so.
 """
 
 from __future__ import annotations

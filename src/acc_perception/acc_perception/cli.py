@@ -1,9 +1,11 @@
-"""``acc train`` and ``acc evaluate``."""
+"""``acc train``, ``acc evaluate`` and ``acc calibrate``: the batch jobs of the perception
+package (each takes ``--allocator``, :func:`add_allocator_argument`)."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -17,22 +19,39 @@ def _threads(n: int | None) -> None:
         torch.set_num_threads(n)
 
 
+def add_allocator_argument(p: argparse.ArgumentParser, batch: str) -> None:
+    """``--allocator``, for a job that runs the ensemble on batches (``batch`` names one
+    in the help: a training step, a batch of 64 pairs)."""
+    p.add_argument('--allocator', choices=['retain', 'default'], default='retain',
+                   help=f'retain (default): glibc keeps freed tensor memory for the next '
+                        f'{batch} instead of unmapping it (acc_perception.allocator; the '
+                        f'results are the same bytes, the batches faster); default: glibc '
+                        f'as it comes')
+
+
+def apply_allocator(args: argparse.Namespace) -> str:
+    """Apply ``--allocator`` to this process; returns the line the job logs."""
+    from acc_perception.allocator import retain_freed_memory
+
+    done = (retain_freed_memory() if args.allocator == 'retain'
+            else 'glibc default (--allocator default)')
+    return f'allocator: {done}'
+
+
 def _train(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from acc_perception.allocator import retain_freed_memory
     from acc_perception.train import config_for, train_ensemble
 
     _threads(args.threads)
-    allocator = (retain_freed_memory() if args.allocator == 'retain'
-                 else 'glibc default (--allocator default)')
+    allocator = apply_allocator(args)
     cfg = config_for(args.preset, epochs=args.epochs, lr=args.lr, seed=args.seed,
                      max_steps_per_epoch=args.max_steps, device=args.device,
                      precision=args.precision)
     members = tuple(args.members.split(',')) if args.members else None
     bar = tqdm(bar_format='{desc}', disable=args.quiet)
     if not args.quiet:
-        tqdm.write(f'allocator: {allocator}')
+        tqdm.write(allocator)
 
     def progress(msg: str) -> None:
         bar.set_description_str(msg)
@@ -66,10 +85,7 @@ def register_train(sub: Any) -> None:
                    help='forward passes in fp32, bf16 autocast, or auto: bf16 where native '
                         '(CUDA, AMX-BF16, AVX512-BF16); default: the preset\'s (paper auto, '
                         'the compact presets fp32, as the shipped models were trained)')
-    p.add_argument('--allocator', choices=['retain', 'default'], default='retain',
-                   help='retain (default): glibc keeps freed activation memory for the next '
-                        'step instead of unmapping it (acc_perception.allocator; the weights '
-                        'are the same bytes, the steps faster); default: glibc as it comes')
+    add_allocator_argument(p, 'step')
     p.add_argument('--quiet', action='store_true')
     p.set_defaults(func=_train)
 
@@ -78,6 +94,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from acc_perception.evaluate import evaluate_cli
 
     _threads(args.threads)
+    print(apply_allocator(args), file=sys.stderr)
     return evaluate_cli(args)
 
 
@@ -95,6 +112,7 @@ def register_evaluate(sub: Any) -> None:
     p.add_argument('--trajectory-data', type=Path,
                    help='dataset holding a 20 s test trajectory for the plot')
     p.add_argument('--threads', type=int)
+    add_allocator_argument(p, 'batch of 64 pairs')
     p.set_defaults(func=_evaluate)
 
 
@@ -102,6 +120,7 @@ def _calibrate(args: argparse.Namespace) -> int:
     from acc_perception.calibrate import calibrate_cli
 
     _threads(args.threads)
+    print(apply_allocator(args), file=sys.stderr)
     return calibrate_cli(args)
 
 
@@ -114,4 +133,5 @@ def register_calibrate(sub: Any) -> None:
     p.add_argument('--checkpoint', help=checkpoint_help())
     p.add_argument('--data', type=Path, required=True, help='calibration dataset')
     p.add_argument('--threads', type=int)
+    add_allocator_argument(p, 'batch of 64 pairs')
     p.set_defaults(func=_calibrate)

@@ -198,6 +198,44 @@ def bench_model(name: str, checkpoint: Path, rig: str, *, seconds: float,
     return out
 
 
+def bench_batches(checkpoint: Path, rig: str, batch: int, *, seconds: float,
+                  retain_memory: bool = False) -> dict[str, Any]:
+    """Pairs per second and minor page faults of the path the nodes and the batch jobs
+    take (``HeadwayEstimator`` with default options) on batches of ``batch`` random
+    pairs of ``rig``: 1 is how the perception node calls it, 64 how ``acc evaluate``
+    and ``acc calibrate`` do. ``retain_memory``: first give this process the batch
+    jobs' allocator setting (:func:`acc_perception.allocator.retain_freed_memory`;
+    cannot be undone, so for a fresh process); otherwise glibc as the process has it.
+
+    Raises:
+        ValueError: on a batch below 1 or a window below 0 s.
+    """
+    import resource
+
+    from acc_perception.allocator import retain_freed_memory
+    from acc_perception.inference import HeadwayEstimator
+
+    if batch < 1 or seconds < 0:
+        raise ValueError(f'bench_batches: batch {batch} and seconds {seconds} '
+                         f'(need a batch >= 1 and seconds >= 0)')
+    allocator = (retain_freed_memory() if retain_memory
+                 else 'as the process had it (glibc as it comes, unless set before)')
+    est = HeadwayEstimator(checkpoint)
+    left, right = _pairs(rig, batch, random=True)
+    for _ in range(2):      # the graph's first calls, and the allocator's first batches
+        est.predict_batch(left, right)
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    calls, t0 = 0, time.perf_counter()
+    while calls < 3 or time.perf_counter() - t0 < seconds:
+        est.predict_batch(left, right)
+        calls += 1
+    elapsed = time.perf_counter() - t0
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
+    return {'batch': batch, 'path': est.path, 'allocator': allocator, 'calls': calls,
+            'pairs_per_s': calls * batch / elapsed, 'minor_faults_per_batch': faults / calls,
+            'peak_rss_mib': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
 RATIOS = {'frozen_vs_eager': ('fp32_frozen', 'fp32_eager'),
           'folded_vs_unfolded': ('fp32_frozen', 'fp32_frozen_unfolded')}
 """The ratios of two paths' rates that a model's entry carries: name -> (path, its
