@@ -53,6 +53,44 @@ def test_retained_memory_reuses_large_blocks_instead_of_faulting_them_in() -> No
     assert retained < 2 * 12_500
 
 
+_RELEASE = r'''
+import torch
+from acc_perception.allocator import release_freed_memory, retain_freed_memory
+assert retain_freed_memory() == 'retained'
+
+def rss_mib():
+    with open('/proc/self/statm') as f:
+        return int(f.read().split()[1]) * 4096 / 2**20
+
+before = rss_mib()
+block = torch.empty(200 * 2**20, dtype=torch.uint8)
+block.fill_(1)
+del block
+kept = rss_mib()
+released = release_freed_memory()
+print(kept - before, rss_mib() - before, released)
+'''
+
+
+@glibc_only
+def test_release_hands_retained_pages_back_between_phases() -> None:
+    """A 200 MiB block freed under the setting stays resident (the heap keeps it for
+    the next step) until ``release_freed_memory``, which acc train calls between two
+    members, gives its pages back."""
+    out = subprocess.run([sys.executable, '-c', _RELEASE], capture_output=True, text=True,
+                         check=True, timeout=120)
+    kept, after, released = out.stdout.split()
+    assert float(kept) > 190
+    assert float(after) < 20
+    assert released == 'True'
+
+
+def test_release_says_no_where_the_c_library_is_not_glibc(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(platform, 'libc_ver', lambda: ('', ''))
+    assert allocator.release_freed_memory() is False
+
+
 def test_says_why_where_the_c_library_is_not_glibc(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(platform, 'libc_ver', lambda: ('', ''))
     assert allocator.retain_freed_memory() == 'not applied: the C library is not glibc'

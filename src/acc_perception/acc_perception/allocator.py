@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import gc
 import platform
 
 M_TRIM_THRESHOLD = -1
@@ -57,6 +58,9 @@ def _libc() -> ctypes.CDLL | None:
         return None
     libc.mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     libc.mallopt.restype = ctypes.c_int
+    if hasattr(libc, 'malloc_trim'):
+        libc.malloc_trim.argtypes = [ctypes.c_size_t]
+        libc.malloc_trim.restype = ctypes.c_int
     return libc
 
 
@@ -72,3 +76,24 @@ def retain_freed_memory() -> str:
         if libc.mallopt(param, value) != 1:
             return f'not applied: glibc refused mallopt({param}, {value})'
     return 'retained'
+
+
+def release_freed_memory() -> bool:
+    """Collect Python's unreachable cycles (a tensor in one still holds its buffer),
+    then hand the free pages of every malloc arena back to the kernel (glibc's
+    ``malloc_trim(0)``), keeping every live allocation where it is; returns whether
+    glibc released any (False where the C library is not glibc).
+
+    For a batch job between two phases whose buffers differ in size, such as one
+    ensemble member's training and the next member's: with :func:`retain_freed_memory`
+    the first phase's freed buffers stay resident, the next phase cannot reuse all of
+    them and adds its own on top, and the process grows by every phase it has run (the
+    paper preset's six members outgrew a 24 GiB machine that way). Released between the
+    phases, the process holds at most one phase's working set. Cheap next to a phase
+    (it walks the free lists once), and it changes addresses only, never values.
+    """
+    gc.collect()
+    libc = _libc()
+    if libc is None or not hasattr(libc, 'malloc_trim'):
+        return False
+    return bool(libc.malloc_trim(0))

@@ -31,6 +31,7 @@ from safetensors.torch import load_file, save_file
 
 from acc_msgs_py.dataset import LABEL_BEYOND_RANGE, LABEL_NO_LEAD, Dataset, load_dataset
 from acc_msgs_py.version import code_version
+from acc_perception.allocator import release_freed_memory
 from acc_perception.backbones import PAPER_BATCH_SIZES, Preset, architectures
 from acc_perception.checkpoint import save_checkpoint
 from acc_perception.errors import MemberCollapsedError, TrainingError
@@ -419,6 +420,9 @@ def train_ensemble(data_dir: Path | str, out: Path | str, cfg: TrainConfig, *,
             if progress:
                 progress(f'{exc}: left out of the ensemble')
             continue
+        finally:
+            # the next member's buffers have other sizes: give this one's back first
+            release_freed_memory()
         trained.append((arch, member))
         logs.append(json.loads((work / 'state.json').read_text()))
     if not trained:

@@ -141,7 +141,7 @@ def bench_preset(preset: str, *, quick: bool = False, recipe: Recipe | None = No
     process keeps the allocator it has (``allocator`` says which)."""
     import torch
 
-    from acc_perception.allocator import retain_freed_memory
+    from acc_perception.allocator import release_freed_memory, retain_freed_memory
     from acc_perception.inference import native_bf16
     from acc_perception.model import image_hw
     from acc_perception.train import PRESETS as RECIPES
@@ -172,6 +172,7 @@ def bench_preset(preset: str, *, quick: bool = False, recipe: Recipe | None = No
             batch = cfg.batch_sizes.get(arch, 64)
             timed = _time_member(arch, preset, min(batch, QUICK_BATCH) if quick else batch,
                                  precision == 'bf16', device, 0.0 if quick else MIN_SECONDS)
+            release_freed_memory()      # as acc train does between two members
             if timed['batch'] != batch:
                 # a quick run's smaller batch, scaled per sample to the preset's
                 timed['scaled_from_batch'] = timed['batch']
