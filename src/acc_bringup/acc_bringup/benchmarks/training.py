@@ -5,16 +5,20 @@ Training a preset from scratch is the longest job this project has (the paper pr
 hardware before starting one. Each member of a preset is timed on the function training
 itself runs (:func:`acc_perception.train.train_step`: forward, Gaussian NLL, backward,
 gradient clipping, SGD), at the preset's batch size and input size, on random images and
-labels (a step's cost does not depend on the pixels), after one warm-up step; then its
-validation pass (:func:`acc_perception.train.validation_nll`, in fp32 as training runs
-it, after a warm-up call) on one chunk, a batch of samples, as training takes them.
+labels (a step's cost does not depend on the pixels), after one warm-up step at the
+same batch; then its validation pass (:func:`acc_perception.train.validation_nll`, in
+fp32 as training runs it, after a warm-up call of the same size) on one chunk, a batch
+of samples, as training takes them. The warm-ups are full size because the first call
+at a shape creates oneDNN's kernels for it and faults the step's buffers in, which a
+training run pays once and a single timed step (the paper preset's) would otherwise
+carry.
 
 Each preset runs in a fresh process (spawned, with this process's torch thread count),
 which reports its peak resident memory (``peak_rss_mib``: the steps' and the model's);
 a training run also holds the whole dataset at the model's size
 (``dataset_in_memory_mib``), so it needs at least their sum (``training_memory_mib``).
-A paper member's figure is a single step (each takes 20-180 s on a 2-core CPU), the first
-at its full batch after a warm-up at a batch of 2. The precision is the one ``acc train`` takes here
+A paper member's figure is a single step (its steps are long on a 2-core CPU), after the
+warm-up step at its full batch. The precision is the one ``acc train`` takes here
 (:func:`acc_perception.train.training_bf16`); where the hardware has native bf16 (CUDA,
 AMX-BF16 or AVX512-BF16) both precisions are timed, fp32 being the baseline of the same
 run; elsewhere bf16 would be emulated, which says nothing about speed, and only fp32 is
@@ -113,7 +117,7 @@ def _time_member(arch: str, preset: str, batch: int, bf16: bool, device: Any,
             torch.cuda.synchronize()
         return time.perf_counter() - t0
 
-    step(min(2, batch))                              # warm-up: kernels, allocations
+    step(batch)                 # warm-up at the timed shape: its kernels, its buffers
     faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     steps = [step(batch)]
     while sum(steps) < min_seconds and len(steps) < MAX_STEPS:
@@ -121,7 +125,7 @@ def _time_member(arch: str, preset: str, batch: int, bf16: bool, device: Any,
     faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
     # as training validates: in fp32 whatever the steps' precision; a warm-up call first
     # (the first pass in eval mode sets up its own kernels)
-    validation_nll(member, pre, left, right, target, censor, np.arange(min(2, batch)), batch)
+    validation_nll(member, pre, left, right, target, censor, np.arange(batch), batch)
     t0 = time.perf_counter()
     validation_nll(member, pre, left, right, target, censor, np.arange(batch), batch)
     val_s = time.perf_counter() - t0
