@@ -9,8 +9,8 @@ again), reads each member's epoch time from its ``state.json``, and compares it 
 pairs at that precision, timed as ``acc bench`` times it, once just before the training
 and once just after (these machines change speed within minutes: the two estimates
 bracket the real epoch only where the machine held its pace). This process takes the
-allocator setting ``acc train`` applies (:mod:`acc_perception.allocator`) before its
-estimates, so both time the same steps. Writes the comparison to ``--out`` (JSON) and
+allocator ``acc train`` takes for the preset (:mod:`acc_perception.allocator`) before
+its estimates, so both time the same steps. Writes the comparison to ``--out`` (JSON) and
 prints it.
 
     .venv/bin/python scripts/training_estimate_check.py \
@@ -53,8 +53,8 @@ def main() -> int:
     steps = max(member_steps.values())
     acc = str(Path(sys.executable).with_name('acc'))
     recipe = Recipe(args.pairs, 1, f'{args.pairs} pairs')
-    estimates = {'before': bench_preset(args.preset, recipe=recipe, only_taken=True,
-                                         retain_memory=True)}
+    # this process takes the allocator acc train takes for the preset, before both
+    estimates = {'before': bench_preset(args.preset, recipe=recipe, only_taken=True)}
     precision = estimates['before']['train_takes']
     with tempfile.TemporaryDirectory() as tmp:
         data, run = Path(tmp) / 'data', Path(tmp) / 'run'
@@ -69,8 +69,7 @@ def main() -> int:
         for i, arch in enumerate(cfg.members):
             state = json.loads((run / 'work' / f'member_{i}' / 'state.json').read_text())
             real[arch] = state['epochs'][0]['seconds']
-    estimates['after'] = bench_preset(args.preset, recipe=recipe, only_taken=True,
-                                      retain_memory=True)
+    estimates['after'] = bench_preset(args.preset, recipe=recipe, only_taken=True)
     rows = {arch: {'real_s': real[arch], 'steps': member_steps[arch],
                    **{f'estimate_{k}_s': 60 * e[precision]['members'][arch]['epoch_min']
                       for k, e in estimates.items()}}

@@ -120,14 +120,16 @@ def test_a_preset_whose_process_dies_fails_the_section_but_not_the_others(
                 'training_memory_mib': 2.0,
                 'fp32': {'members': {}, 'epoch_min': 1.5, 'training_h': 0.025}}
 
-    def fake(fn: Any, preset: str, *, quick: bool = False, retain_memory: bool = False,
+    def fake(fn: Any, preset: str, *, quick: bool = False, retain_memory: bool | None = None,
              only_taken: bool = False) -> dict[str, Any]:
         if preset == 'paper':
             raise BenchError('bench_preset: its process died before it returned')
-        # the baseline: glibc's allocator, the precision training takes, twice as slow
-        if not retain_memory:
+        # the baseline: glibc's allocator, the precision training takes, twice as slow;
+        # every preset else with the allocator acc train takes for it (None)
+        if retain_memory is False:
             assert preset == 'compact' and only_taken
             return {**measured, 'fp32': {**measured['fp32'], 'epoch_min': 3.0}}
+        assert retain_memory is None
         return measured
 
     monkeypatch.setattr('acc_bringup.benchmarks.fresh.in_fresh_process', fake)

@@ -22,20 +22,40 @@ def _threads(n: int | None) -> None:
 def add_allocator_argument(p: argparse.ArgumentParser, batch: str) -> None:
     """``--allocator``, for a job that runs the ensemble on batches (``batch`` names one
     in the help: a training step, a batch of 64 pairs)."""
-    p.add_argument('--allocator', choices=['retain', 'default'], default='retain',
-                   help=f'retain (default): glibc keeps freed tensor memory for the next '
-                        f'{batch} instead of unmapping it (acc_perception.allocator; the '
-                        f'results are the same bytes, the batches faster); default: glibc '
-                        f'as it comes')
+    p.add_argument('--allocator', choices=['auto', 'retain', 'default'], default='auto',
+                   help=f'retain: glibc keeps freed tensor memory for the next {batch} '
+                        f'instead of unmapping it (acc_perception.allocator; the results '
+                        f'are the same bytes, the batches faster, the process larger); '
+                        f'default: glibc as it comes; auto (default): the preset\'s choice '
+                        f'(retain for compact and long_range, glibc as it comes for paper, '
+                        f'whose buffers outgrow it)')
 
 
-def apply_allocator(args: argparse.Namespace) -> str:
-    """Apply ``--allocator`` to this process; returns the line the job logs."""
+def apply_allocator(args: argparse.Namespace, preset: str | None) -> str:
+    """Apply ``--allocator`` to this process for a job of ``preset`` (a training preset,
+    or the one a checkpoint was trained with; None where its manifest does not say);
+    returns the line the job logs."""
     from acc_perception.allocator import retain_freed_memory
+    from acc_perception.train import PRESETS
 
-    done = (retain_freed_memory() if args.allocator == 'retain'
-            else 'glibc default (--allocator default)')
-    return f'allocator: {done}'
+    if args.allocator == 'auto':
+        if preset not in PRESETS:
+            return (f'allocator: glibc default (--allocator auto: no preset\'s choice for '
+                    f'{preset!r})')
+        retain = PRESETS[preset].retain_memory
+        why = f' (the {preset} preset\'s choice, --allocator auto)'
+    else:
+        retain = args.allocator == 'retain'
+        why = f' (--allocator {args.allocator})'
+    return f'allocator: {retain_freed_memory() if retain else "glibc default"}{why}'
+
+
+def _checkpoint_preset(checkpoint: str | None) -> str | None:
+    """The preset a checkpoint's manifest names (None where it names none)."""
+    from acc_perception.checkpoint import read_manifest, resolve_checkpoint
+
+    preset = read_manifest(resolve_checkpoint(checkpoint)).get('preset')
+    return preset if isinstance(preset, str) else None
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -44,10 +64,10 @@ def _train(args: argparse.Namespace) -> int:
     from acc_perception.train import config_for, train_ensemble
 
     _threads(args.threads)
-    allocator = apply_allocator(args)
     cfg = config_for(args.preset, epochs=args.epochs, lr=args.lr, seed=args.seed,
                      max_steps_per_epoch=args.max_steps, device=args.device,
                      precision=args.precision)
+    allocator = apply_allocator(args, cfg.preset)
     members = tuple(args.members.split(',')) if args.members else None
     bar = tqdm(bar_format='{desc}', disable=args.quiet)
     if not args.quiet:
@@ -94,7 +114,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from acc_perception.evaluate import evaluate_cli
 
     _threads(args.threads)
-    print(apply_allocator(args), file=sys.stderr)
+    print(apply_allocator(args, _checkpoint_preset(args.checkpoint)), file=sys.stderr)
     return evaluate_cli(args)
 
 
@@ -120,7 +140,7 @@ def _calibrate(args: argparse.Namespace) -> int:
     from acc_perception.calibrate import calibrate_cli
 
     _threads(args.threads)
-    print(apply_allocator(args), file=sys.stderr)
+    print(apply_allocator(args, _checkpoint_preset(args.checkpoint)), file=sys.stderr)
     return calibrate_cli(args)
 
 

@@ -71,6 +71,9 @@ class TrainConfig:
     archs: tuple[str, ...] = ()          # () = every member of Preset(preset)
     precision: str = 'fp32'              # fp32 | bf16 | auto (training_bf16); the compact
     #   presets stay fp32: their step is bound by preprocessing, bf16 gained nothing
+    retain_memory: bool = True           # the batch jobs' allocator choice for this
+    #   preset (acc_perception.allocator, --allocator auto): kept where it was measured
+    #   to pay; the paper preset's buffers outgrow it (README, "Keeping freed memory")
 
     def __post_init__(self) -> None:
         """Validate the recipe."""
@@ -94,8 +97,11 @@ PRESETS: dict[str, TrainConfig] = {
     # The paper: 100 epochs, lr 1e-3, its batch sizes, full 224 x 224 input.
     # bf16 where native: 3x faster on an AMX-BF16 CPU (docs/benchmarks.md: the README's
     # paper-preset training), and what an accelerator takes anyway
+    # glibc's allocator as it comes: with its buffers retained the paper preset held
+    # a third more memory for no faster bf16 step
     'paper': TrainConfig(preset='paper', image_size=224, epochs=100, lr=1e-3,
-                         batch_sizes=dict(PAPER_BATCH_SIZES), precision='auto'),
+                         batch_sizes=dict(PAPER_BATCH_SIZES), precision='auto',
+                         retain_memory=False),
     # CPU-sized: 128 x 128 input, 6 epochs, the paper's rate decayed to zero (cosine).
     'compact': TrainConfig(preset='compact', image_size=128, epochs=6, lr=1e-3,
                            batch_sizes={a: 64 for a in architectures(Preset.COMPACT)},

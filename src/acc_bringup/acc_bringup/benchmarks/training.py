@@ -34,9 +34,10 @@ loading and resizing the dataset (once per run) and writing the per-epoch checkp
 scales its step per sample to the real batch (``scaled_from_batch``); its figures are
 not the ones to quote.
 
-Each preset's process first takes the allocator setting ``acc train`` applies
-(:func:`acc_perception.allocator.retain_freed_memory`), so the estimate is of the steps
-``acc train`` runs; the compact preset is timed once more in a process left with glibc's
+Each preset's process first takes the allocator ``acc train`` takes for that preset
+(``TrainConfig.retain_memory``: :func:`acc_perception.allocator.retain_freed_memory` for
+the compact presets, glibc as it comes for the paper preset), so the estimate is of the
+steps ``acc train`` runs; the compact preset is timed once more in a process left with glibc's
 allocator as it comes (:data:`BASELINE`, the precision training takes), the baseline of
 the same run for that setting (``allocator_speedup``; not with ``--quick``). Each timed
 step's minor page faults are recorded (``minor_faults_per_step``): what the setting removes.
@@ -136,13 +137,15 @@ def _time_member(arch: str, preset: str, batch: int, bf16: bool, device: Any,
 
 
 def bench_preset(preset: str, *, quick: bool = False, recipe: Recipe | None = None,
-                 only_taken: bool = False, retain_memory: bool = False) -> dict[str, Any]:
+                 only_taken: bool = False, retain_memory: bool | None = None
+                 ) -> dict[str, Any]:
     """Every member of ``preset`` at each precision timed here (``only_taken``: only the
     precision training takes here), and the epoch estimate for ``recipe`` (default: the
     preset's in :data:`DATASETS`), in this process (:func:`run` calls it in a fresh
-    one). ``retain_memory``: first give this process ``acc train``'s allocator setting,
-    which cannot be undone (for a fresh process, or a script's own); otherwise the
-    process keeps the allocator it has (``allocator`` says which)."""
+    one). ``retain_memory``: True gives this process the batch jobs' allocator setting
+    first, which cannot be undone (for a fresh process, or a script's own); None does
+    what ``acc train`` does for this preset (its ``retain_memory``); False keeps the
+    allocator the process has (``allocator`` says which)."""
     import torch
 
     from acc_perception.allocator import release_freed_memory, retain_freed_memory
@@ -151,9 +154,11 @@ def bench_preset(preset: str, *, quick: bool = False, recipe: Recipe | None = No
     from acc_perception.train import PRESETS as RECIPES
     from acc_perception.train import training_bf16
 
+    cfg = RECIPES[preset]
+    if retain_memory is None:
+        retain_memory = cfg.retain_memory
     allocator = (retain_freed_memory() if retain_memory
                  else 'as the process had it (glibc as it comes, unless set before)')
-    cfg = RECIPES[preset]
     device = torch.device(cfg.device or ('cuda' if torch.cuda.is_available() else 'cpu'))
     takes_bf16 = training_bf16(cfg.precision, device)
     precisions: tuple[str, ...] = ('fp32', 'bf16') if native_bf16(device) else ('fp32',)
@@ -201,12 +206,12 @@ def bench_preset(preset: str, *, quick: bool = False, recipe: Recipe | None = No
 
 
 def run(quick: bool = False) -> dict[str, Any]:
-    """Every preset of :data:`PRESETS`, each in a fresh process with ``acc train``'s
-    allocator setting (``quick``: compact only, the others recorded as skipped), then
+    """Every preset of :data:`PRESETS`, each in a fresh process with the allocator
+    ``acc train`` takes for it (``quick``: compact only, the others recorded as skipped), then
     the compact preset's baseline with glibc's allocator as it comes (:data:`BASELINE`;
     not with ``quick``, whose small batches allocate small blocks).
 
-    A preset whose process dies (the paper preset's training needs about 18 GiB) is
+    A preset whose process dies (the paper preset's training needs most of 24 GiB) is
     recorded as failed and the others still run; the section then carries ``error``
     (the command exits non-zero) and ``partial`` (the page shows what was measured)."""
     import torch
@@ -221,8 +226,8 @@ def run(quick: bool = False) -> dict[str, Any]:
             out[preset] = 'skipped with --quick'
             continue
         try:
-            out[preset] = in_fresh_process(bench_preset, preset, quick=quick,
-                                           retain_memory=True)
+            # the allocator acc train takes for the preset
+            out[preset] = in_fresh_process(bench_preset, preset, quick=quick)
         except BenchError as exc:
             out[preset] = f'failed: {exc}'
             failed.append(f'{preset}: {exc}')
@@ -231,7 +236,8 @@ def run(quick: bool = False) -> dict[str, Any]:
         out[BASELINE] = 'skipped with --quick'
         return _failed(out, failed)
     try:
-        base = in_fresh_process(bench_preset, 'compact', only_taken=True)
+        base = in_fresh_process(bench_preset, 'compact', only_taken=True,
+                                retain_memory=False)
         out[BASELINE] = base
         compact = out['compact']
         if isinstance(compact, dict):
