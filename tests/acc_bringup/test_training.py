@@ -145,4 +145,22 @@ def test_a_preset_whose_process_dies_fails_the_section_but_not_the_others(
     assert '| paper | failed: bench_preset' in text
     assert ("| compact, glibc's allocator as it comes (baseline) | canned: 8, 1 | "
             'fp32 (training takes it) | 3.0 |') in text
-    assert 'it makes the compact epoch 2.00x as fast as' in text
+    assert 'Keeping it makes the compact epoch 2.00x as fast as' in text
+
+
+def test_the_page_names_which_presets_kept_freed_memory() -> None:
+    """The allocator note lists the presets by the allocator their process reports."""
+    def measured(allocator: str, epoch_min: float) -> dict[str, Any]:
+        return {'recipe': {'pairs': 8, 'epochs': 1, 'what': 'canned'}, 'device': 'cpu',
+                'train_takes': 'fp32', 'bf16_status': 'not timed', 'peak_rss_mib': 1.0,
+                'training_memory_mib': 2.0, 'allocator': allocator,
+                'fp32': {'members': {}, 'epoch_min': epoch_min, 'training_h': 0.025}}
+
+    glibc = 'as the process had it (glibc as it comes, unless set before)'
+    r = {'threads': 2, 'compact': measured('retained', 1.0),
+         'long_range': measured('retained', 1.0), 'paper': measured(glibc, 9.0),
+         training.BASELINE: measured(glibc, 1.5), 'allocator_speedup': 1.5}
+    text = '\n'.join(section('training', r))
+    assert ('freed memory kept for the next step (`acc_perception.allocator`) for compact, '
+            "long_range; glibc's allocator as it comes for paper. Keeping it makes the "
+            'compact epoch 1.50x as fast') in text

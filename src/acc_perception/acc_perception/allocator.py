@@ -16,10 +16,12 @@ freed memory goes back to the kernel), which for a training run is the set it ne
 again at the next step. It changes which addresses tensors get, never their values, so
 a training run's weights are the same bytes with it and without it. It is applied per
 process and cannot be undone, which is why the batch jobs apply it (``acc train``,
-``acc evaluate``, ``acc calibrate``: ``acc_perception.cli.apply_allocator``) and the
-nodes do not: the perception node runs one pair at a time, whose buffers stay below the
-threshold, so the setting would only hold memory there. Elsewhere (musl, macOS,
-Windows) it does nothing and says so.
+``acc evaluate``, ``acc calibrate``: ``acc_perception.cli.apply_allocator``), for the
+presets where it was measured to pay (``TrainConfig.retain_memory``: not the paper
+preset, whose buffers of up to a gigabyte each made the process hold much more for no
+faster step), and the nodes do not: the perception node runs one pair at a time, whose
+buffers stay below the threshold, so the setting would only hold memory there.
+Elsewhere (musl, macOS, Windows) it does nothing and says so.
 """
 
 from __future__ import annotations

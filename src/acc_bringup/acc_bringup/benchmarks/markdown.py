@@ -231,10 +231,15 @@ def _training(r: dict[str, Any]) -> list[str]:
             f'; bf16 makes an epoch {v["bf16_speedup"]:.2f}x as fast as fp32'
             if 'bf16_speedup' in v else '') + '.')
     if 'allocator_speedup' in r:
-        notes.append('Every preset ran with the allocator setting `acc train` applies '
-                     '(freed memory kept for the next step: `acc_perception.allocator`); '
-                     f'it makes the compact epoch {r["allocator_speedup"]:.2f}x as fast as '
-                     'glibc\'s allocator as it comes (the baseline row, same run).')
+        kept = [p for p, v in r.items() if isinstance(v, dict) and v.get('allocator') == 'retained']
+        left = [p for p, v in r.items() if isinstance(v, dict) and p != BASELINE
+                and 'allocator' in v and v['allocator'] != 'retained']
+        notes.append('Each preset ran with the allocator `acc train` takes for it: freed '
+                     'memory kept for the next step (`acc_perception.allocator`) for '
+                     + (', '.join(kept) or 'none') + '; glibc\'s allocator as it comes for '
+                     + (', '.join(left) or 'none') + '. Keeping it makes the compact epoch '
+                     f'{r["allocator_speedup"]:.2f}x as fast as glibc\'s allocator as it '
+                     'comes (the baseline row, same run).')
     return out + [''] + notes + [''] + members + ['']
 
 
