@@ -80,6 +80,15 @@ def retain_freed_memory() -> str:
     return 'retained'
 
 
+LEFT_AS_IT_WAS = 'as the process had it (glibc as it comes, unless set before)'
+"""What :func:`retain_if` reports when it leaves the allocator alone."""
+
+
+def retain_if(retain: bool) -> str:
+    """:func:`retain_freed_memory` where ``retain``, else nothing; returns what was done
+    (for a measurement that records which allocator it ran with)."""
+    return retain_freed_memory() if retain else LEFT_AS_IT_WAS
+
 def release_freed_memory() -> bool:
     """Collect Python's unreachable cycles (a tensor in one still holds its buffer),
     then hand the free pages of every malloc arena back to the kernel (glibc's

@@ -212,14 +212,13 @@ def bench_batches(checkpoint: Path, rig: str, batch: int, *, seconds: float,
     """
     import resource
 
-    from acc_perception.allocator import retain_freed_memory
+    from acc_perception.allocator import retain_if
     from acc_perception.inference import HeadwayEstimator
 
     if batch < 1 or seconds < 0:
         raise ValueError(f'bench_batches: batch {batch} and seconds {seconds} '
                          f'(need a batch >= 1 and seconds >= 0)')
-    allocator = (retain_freed_memory() if retain_memory
-                 else 'as the process had it (glibc as it comes, unless set before)')
+    allocator = retain_if(retain_memory)
     est = HeadwayEstimator(checkpoint)
     left, right = _pairs(rig, batch, random=True)
     for _ in range(2):      # the graph's first calls, and the allocator's first batches

@@ -148,7 +148,7 @@ def bench_preset(preset: str, *, quick: bool = False, recipe: Recipe | None = No
     allocator the process has (``allocator`` says which)."""
     import torch
 
-    from acc_perception.allocator import release_freed_memory, retain_freed_memory
+    from acc_perception.allocator import release_freed_memory, retain_if
     from acc_perception.inference import native_bf16
     from acc_perception.model import image_hw
     from acc_perception.train import PRESETS as RECIPES
@@ -157,8 +157,7 @@ def bench_preset(preset: str, *, quick: bool = False, recipe: Recipe | None = No
     cfg = RECIPES[preset]
     if retain_memory is None:
         retain_memory = cfg.retain_memory
-    allocator = (retain_freed_memory() if retain_memory
-                 else 'as the process had it (glibc as it comes, unless set before)')
+    allocator = retain_if(retain_memory)
     device = torch.device(cfg.device or ('cuda' if torch.cuda.is_available() else 'cpu'))
     takes_bf16 = training_bf16(cfg.precision, device)
     precisions: tuple[str, ...] = ('fp32', 'bf16') if native_bf16(device) else ('fp32',)
