@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from procs import domain_processes as _domain_procs
 
 from acc_msgs_py import contract
 from acc_msgs_py.bag import BagReader, read_messages
@@ -24,22 +25,6 @@ from acc_msgs_py.publish_log import read_publish_log, read_publish_rows
 from acc_sim.scenario import load_scenario
 
 ACC = [sys.executable, '-m', 'acc_bringup.cli']
-NODE_NAMES = ('sim_node', 'perception_node', 'controller_node', 'recorder_node', 'replay_node')
-
-
-def _domain_procs(domain: int) -> list[int]:
-    pids = []
-    for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            cmd = (entry / 'cmdline').read_bytes().decode(errors='replace')
-            env = (entry / 'environ').read_bytes().split(b'\0')
-        except OSError:
-            continue
-        if any(n in cmd for n in NODE_NAMES) and f'ROS_DOMAIN_ID={domain}'.encode() in env:
-            pids.append(int(entry.name))
-    return pids
 
 
 def _env(domain: int) -> dict[str, str]:

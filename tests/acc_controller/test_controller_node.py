@@ -221,12 +221,24 @@ def test_lockstep_tick_is_solved_on_its_inputs_before_the_clock(rclpy_context: A
     """On sim time with lockstep_await_s set, the tick at 0.5 s is solved once its
     estimate and odometry are in, while the clock still reads 0.4 s; the timer's call
     for it, even on a /clock that skipped 0.5 s (one taken late), solves nothing more;
-    the next tick is solved early again."""
+    the next tick is solved early again. The tick's command is published before the
+    lead state of the estimate that completed it (the command is what the vehicle waits
+    for), and that lead state is still published, once."""
     from acc_sim import messages
     from acc_sim.plant import VehicleState
 
     h = _Harness(rclpy_context, use_sim_time=True, lockstep_await_s=2.0,
                  command_rate_hz=0.0, lead_range_max_m=50.0, no_lead_min_m=150.0)
+    order: list[tuple[str, int]] = []
+
+    def recording(name: str, publish: Any) -> Any:
+        def record(msg: Any) -> None:
+            order.append((name, convert.stamp_to_ns(msg.header.stamp)))
+            publish(msg)
+        return record
+
+    h.node.cmd_pub.publish = recording('command', h.node.cmd_pub.publish)
+    h.node.lead_pub.publish = recording('lead', h.node.lead_pub.publish)
     clock = h.peer.create_publisher(contract.CLOCK.python_type(), contract.CLOCK.name,
                                     contract.CLOCK.qos.to_rclpy())
     ms = 1_000_000
@@ -259,6 +271,8 @@ def test_lockstep_tick_is_solved_on_its_inputs_before_the_clock(rclpy_context: A
         wait_commands(1)
         assert [convert.stamp_to_ns(c.header.stamp) for c in h.cmds] == [500 * ms]
         assert h.node.get_clock().now().nanoseconds == 400 * ms
+        assert order.count(('lead', 500 * ms)) == 1
+        assert order.index(('command', 500 * ms)) < order.index(('lead', 500 * ms))
         clock_to(600 * ms)                         # /clock 0.5 s overwritten by 0.6 s
         h.spin(0.3)
         assert len(h.cmds) == 1

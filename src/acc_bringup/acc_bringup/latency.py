@@ -138,8 +138,8 @@ BUDGET_STAGES: tuple[BudgetStage, ...] = (
                 'estimate_returned'),
     BudgetStage('estimate publish() -> controller callback (DDS delivery, executor)',
                 'estimate delivery', 'estimate_called', 'command_received'),
-    BudgetStage('controller: from the estimate to its tick (its fusion and lead state '
-                'first; a tick whose odometry is late waits for it)', 'tick wait',
+    BudgetStage('controller: from the estimate to its tick (its fusion first; a tick '
+                'whose odometry is late waits for it)', 'tick wait',
                 'command_received', 'command_solving'),
     BudgetStage('controller: tick (fusion, MPC)', 'tick', 'command_solving', 'command_called'),
     BudgetStage('controller: command publish()', 'command publish()', 'command_called',

@@ -184,13 +184,18 @@ class ControllerNode(Node):
             self.publish_log.mark(est.stamp_ns, 'received', self._headway_received_ns)
         except (ContractError, ControllerError) as exc:
             self.rejections.reject('headway', str(exc))
-        self._publish_leads()
-        self._run_pending()
+        self._fuse_then_tick()
 
-    def _publish_leads(self) -> None:
-        """Publish the lead state at each estimate the filter can fuse now."""
-        for report in self.supervisor.fuse_ready(self.get_clock().now().nanoseconds
-                                                 + int(self.supervisor.params.max_future_s * 1e9)):
+    def _fuse_then_tick(self) -> None:
+        """Fuse every estimate the filter can take now, run a tick that was waiting for
+        them, then publish the lead state at each one fused. The command goes out before
+        the lead states: it is what the vehicle waits for, while ``/acc/lead`` is for
+        monitoring. Fusing first keeps the filter's order, so the tick plans on the same
+        state either way."""
+        reports = self.supervisor.fuse_ready(self.get_clock().now().nanoseconds
+                                             + int(self.supervisor.params.max_future_s * 1e9))
+        self._run_pending()
+        for report in reports:
             try:
                 self.lead_pub.publish(lead_message(report))
             except ContractError as exc:
@@ -232,8 +237,7 @@ class ControllerNode(Node):
                                       now_ns=self.get_clock().now().nanoseconds)
         except ControllerError as exc:
             self.rejections.reject('odometry', str(exc))
-        self._publish_leads()
-        self._run_pending()
+        self._fuse_then_tick()
 
     def on_set_speed(self, msg: Any) -> None:
         """Change v_s."""
