@@ -2,7 +2,8 @@
 checkout.
 
     .venv/bin/python scripts/dds_ab.py --base 2a563f2 [--pairs 3]
-        [--executors single_threaded,events] [--scenario step] [--out results/bench/x.json]
+        [--executors single_threaded,events] [--scenario step] [--realtime-priority N]
+        [--out results/bench/x.json]
 
 Two `acc bench` calls minutes apart differ by 10-60 % on these machines, more than most
 changes to the nodes move the figure. This script checks ``--base`` out into a temporary
@@ -12,8 +13,10 @@ and then runs, per pair and executor, one lockstep ``acc run --scenario SCENARIO
 figures are its summary's ``dds_overhead``: image -> estimate and image -> command
 publication above that frame's inference (median, p99), and the medians of the latency
 budget's stages. The commands in the two bags of a pair are compared bit for bit (a
-change to the nodes' timing must not change what they command). The worktree is removed
-at the end.
+change to the nodes' timing must not change what they command). With
+``--realtime-priority N`` this checkout's runs take ``acc run --realtime-priority N``
+(every node under SCHED_FIFO) and the base's do not: ``--base HEAD`` then compares the
+two schedulers on the same code. The worktree is removed at the end.
 """
 
 from __future__ import annotations
@@ -34,13 +37,15 @@ ROOT = tick_ab.ROOT
 FIGURES = ('estimate_published_above_inference_ms', 'command_published_above_inference_ms')
 
 
-def _run(tree: Path, executor: str, scenario: str, out: Path) -> dict[str, Any]:
+def _run(tree: Path, executor: str, scenario: str, out: Path,
+         realtime_priority: int = 0) -> dict[str, Any]:
     """One lockstep run of ``tree``'s packages: its figures and its commands (hex)."""
     from acc_msgs_py import contract
     from acc_msgs_py.bag import read_messages
 
+    fifo = ['--realtime-priority', str(realtime_priority)] if realtime_priority else []
     proc = subprocess.run([str(Path(sys.executable).parent / 'acc'), 'run', '--scenario',
-                           scenario, '--executor', executor, '--out', str(out)],
+                           scenario, '--executor', executor, *fifo, '--out', str(out)],
                           cwd=tempfile.gettempdir(), env=tick_ab._env(tree, False),
                           capture_output=True, text=True, check=False, timeout=900)
     if proc.returncode != 0:
@@ -63,6 +68,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--pairs', type=int, default=3)
     ap.add_argument('--executors', default='single_threaded,events')
     ap.add_argument('--scenario', default='step')
+    ap.add_argument('--realtime-priority', type=int, default=0, metavar='N',
+                    help='run this checkout\'s side under SCHED_FIFO at N (acc run '
+                         '--realtime-priority; the base on the normal scheduler)')
     ap.add_argument('--out', type=Path, default=None, help='JSON output')
     a = ap.parse_args(argv)
     executors = [e for e in a.executors.split(',') if e]
@@ -85,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
                     order = ('base', 'this') if i % 2 == 0 else ('this', 'base')
                     trees = {'base': base, 'this': ROOT}
                     pair = {name: _run(trees[name], executor, a.scenario,
-                                       Path(tmp) / f'{executor}_{i}_{name}')
+                                       Path(tmp) / f'{executor}_{i}_{name}',
+                                       a.realtime_priority if name == 'this' else 0)
                             for name in order}
                     same = pair['base'].pop('commands') == pair['this'].pop('commands')
                     pair = {'first': order[0], 'commands_identical': same, **pair}
@@ -116,7 +125,8 @@ def main(argv: list[str] | None = None) -> int:
             f'p99 {means["base"][f]["p99"]:.2f} -> {means["this"][f]["p99"]:.2f}'
             for f in FIGURES))
     out = {'cpu': tick_ab._cpu(), 'base': base_rev, 'this': head_rev, 'scenario': a.scenario,
-           'pairs': a.pairs, 'summary': summary, 'runs': runs,
+           'pairs': a.pairs, 'this_realtime_priority': a.realtime_priority,
+           'summary': summary, 'runs': runs,
            'note': 'this checkout may hold uncommitted changes beyond its HEAD'}
     if a.out is not None:
         a.out.parent.mkdir(parents=True, exist_ok=True)

@@ -33,10 +33,12 @@ def test_trees_alternate_and_commands_are_compared(
     mod = script_module
     calls: list[tuple[str, str]] = []
 
-    def fake(tree: Path, executor: str, scenario: str, out: Path) -> dict[str, Any]:
+    def fake(tree: Path, executor: str, scenario: str, out: Path,
+             realtime_priority: int = 0) -> dict[str, Any]:
         name = 'this' if tree == mod.ROOT else 'base'
         calls.append((name, executor))
         assert scenario == 'short'
+        assert realtime_priority == (7 if name == 'this' else 0)
         if name == 'base':
             return _row(2.0, 4.0, 0.5, ['1 0x1p+0'])
         # the second pair of events commands something else
@@ -47,13 +49,14 @@ def test_trees_alternate_and_commands_are_compared(
     monkeypatch.setattr(mod.tick_ab, '_run', lambda *a, **k: '')
     out = tmp_path / 'ab.json'
     code = mod.main(['--base', 'HEAD', '--pairs', '2', '--scenario', 'short',
-                     '--out', str(out)])
+                     '--realtime-priority', '7', '--out', str(out)])
     assert code == 1                                   # one pair's commands differed
     assert calls == [('base', 'single_threaded'), ('this', 'single_threaded'),
                      ('base', 'events'), ('this', 'events'),
                      ('this', 'single_threaded'), ('base', 'single_threaded'),
                      ('this', 'events'), ('base', 'events')]
     r = json.loads(out.read_text())
+    assert r['this_realtime_priority'] == 7
     single, events = r['summary']['single_threaded'], r['summary']['events']
     assert single['commands_identical'] and not events['commands_identical']
     assert single['median_ratio_this_over_base'] == {

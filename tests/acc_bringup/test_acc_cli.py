@@ -72,6 +72,34 @@ def test_external_command_inlines_the_parameter_files(tmp_path: Path) -> None:
     assert str(params) not in cmd
 
 
+def test_external_command_carries_the_realtime_priority(tmp_path: Path) -> None:
+    """With --realtime-priority the printed command starts the node under chrt --fifo."""
+    import shlex
+
+    from acc_bringup.launcher import Graph
+    from acc_bringup.run import external_command
+
+    words = shlex.split(external_command(Graph(tmp_path, domain_id=42), 'controller_node',
+                                         ['-p', 'profile:=safe'], 20))
+    assert words == ['ROS_DOMAIN_ID=42', 'chrt', '--fifo', '20', 'controller_node',
+                     '--ros-args', '-p', 'profile:=safe']
+
+
+@pytest.mark.parametrize(('extra', 'message'), [
+    (['--realtime-priority', '100'], 'real-time priority must be 0 (off) to 99, got 100'),
+    (['--realtime-priority', '5', '--in-process'],
+     "--realtime-priority schedules the DDS graph's node processes, not --in-process"),
+])
+def test_realtime_priority_refused_before_anything_starts(
+        extra: list[str], message: str, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / 'run'
+    assert main(['run', '--scenario', 'short', '--out', str(out), *extra]) == 1
+    assert message in capsys.readouterr().out
+    assert (out / 'error.txt').read_text() == message
+    assert not (out / 'bag').exists() and not (out / 'logs').exists()
+
+
 def test_only_perception_and_controller_run_elsewhere(capsys: pytest.CaptureFixture[str]
                                                       ) -> None:
     with pytest.raises(SystemExit):

@@ -94,6 +94,7 @@ def test_quick_json_is_complete(quick: tuple[dict[str, Any], str]) -> None:
     assert [row['stage'] for row in budget] == [stage.label for stage in BUDGET_STAGES]
     assert all(row['count'] > 0 for row in budget)
     assert s['dds']['events'] == 'skipped with --quick'     # a second graph run
+    assert s['dds']['realtime'] == {'priority': 10, 'skipped': 'skipped with --quick'}
     for executor in ('single_threaded', 'events'):     # the bare-process baseline
         floor = s['dds']['floor'][executor]
         # no timed frame's reply lost (the warm-up's are counted apart)
@@ -204,6 +205,31 @@ def test_target_verdicts_and_failed_sections() -> None:
     assert [t[1] for t in targets(fake) if t[0].endswith('(image -> command)')] == \
         ['2.50 / 4.50 ms (to its publication; bare rclpy processes, image -> reply: '
          '2.75 ms median round trip)']
+
+
+def test_realtime_runs_get_their_own_rows_and_verdicts() -> None:
+    """The SCHED_FIFO runs are rows, budget columns and target verdicts of their own,
+    without the baseline (which runs on the normal scheduler); a skipped pair says why,
+    and results from before them say nothing of them."""
+    fake = _fake(True, 9.0)
+    dds = fake['sections']['dds']
+    assert 'SCHED_FIFO' not in page(fake)
+    fifo = dict(dds, command_published_above_inference_ms={
+        'count': 3, 'median': 1.8, 'p99': 4.9, 'max': 4.9})
+    dds['realtime'] = {'priority': 10, 'runs': {'single_threaded': fifo}}
+    rows = {t[0]: t[1:] for t in targets(fake)}
+    measured, verdict = rows['DDS + nodes above inference: <= 2 ms median, <= 5 ms p99 '
+                             '(image -> command, single_threaded executor, SCHED_FIFO 10)']
+    assert verdict == 'met' and measured == '1.80 / 4.90 ms (to its publication; back at ' \
+        'the simulator 1.50 / 6.00 ms)'
+    text = page(fake)
+    assert '| single_threaded, SCHED_FIFO 10 | image -> command published, above ' \
+        'inference | 1.80 | 4.90 | 4.90 |' in text
+    assert 'start every node, the recorder included, under Linux\'s real-time policy' in text
+    dds['realtime'] = {'priority': 10, 'skipped': 'real-time priority 10 refused here (x)'}
+    text = page(fake)
+    assert 'not run in this call (real-time priority 10 refused here (x)).' in text
+    assert 'single_threaded, SCHED_FIFO' not in text
 
 
 def test_budget_table_matches_stages_by_name() -> None:

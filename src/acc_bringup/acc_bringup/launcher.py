@@ -47,6 +47,40 @@ def find_executable(package: str, executable: str) -> Path:
                    '(run `make setup`, or source a colcon install)')
 
 
+FIFO_PRIORITY_MAX = 99
+"""Linux's highest SCHED_FIFO priority (``sched_get_priority_max``)."""
+
+
+def fifo_prefix(priority: int) -> tuple[str, ...]:
+    """The command prefix that starts a process under Linux's SCHED_FIFO real-time policy
+    at ``priority`` (util-linux ``chrt``, which execs the command: the pid is the
+    node's, and every thread it starts inherits the policy); () for 0, the normal
+    scheduler."""
+    return () if priority == 0 else ('chrt', '--fifo', str(priority))
+
+
+def check_fifo(priority: int) -> None:
+    """Refuse a SCHED_FIFO priority this machine will not grant, before anything starts.
+
+    Raises:
+        RunError: for a priority outside 0-99, without ``chrt``, or where this user may
+            not use the policy (it needs root, CAP_SYS_NICE or an ``rtprio`` limit).
+    """
+    if not 0 <= priority <= FIFO_PRIORITY_MAX:
+        raise RunError(f'real-time priority must be 0 (off) to {FIFO_PRIORITY_MAX}, got '
+                       f'{priority}')
+    if priority == 0:
+        return
+    if shutil.which('chrt') is None:
+        raise RunError('real-time priority: chrt (util-linux) not found on PATH')
+    probe = subprocess.run([*fifo_prefix(priority), 'true'], capture_output=True, text=True,
+                           check=False)
+    if probe.returncode != 0:
+        raise RunError(f'real-time priority {priority} refused here ({probe.stderr.strip()}):'
+                       ' SCHED_FIFO needs root, CAP_SYS_NICE or an rtprio limit of at least '
+                       'that priority (ulimit -r; limits.conf "rtprio")')
+
+
 def config_file(package: str, name: str) -> Path | None:
     """The package's ``config/<name>`` from its share directory or source tree."""
     if os.environ.get('AMENT_PREFIX_PATH'):
@@ -109,9 +143,13 @@ class Graph:
         env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
         return env
 
-    def start(self, name: str, package: str, executable: str, ros_args: list[str]) -> Proc:
-        """Start ``executable`` with ``--ros-args ...``; output goes to ``<log_dir>/<name>.log``."""
-        cmd = [str(find_executable(package, executable)), '--ros-args', *ros_args]
+    def start(self, name: str, package: str, executable: str, ros_args: list[str], *,
+              fifo_priority: int = 0) -> Proc:
+        """Start ``executable`` with ``--ros-args ...`` (under SCHED_FIFO at
+        ``fifo_priority``, :func:`fifo_prefix`; check it first with :func:`check_fifo`);
+        output goes to ``<log_dir>/<name>.log``."""
+        cmd = [*fifo_prefix(fifo_priority), str(find_executable(package, executable)),
+               '--ros-args', *ros_args]
         return self._spawn_logged(name, tuple(cmd))
 
     def start_module(self, name: str, module: str, args: list[str]) -> Proc:

@@ -22,7 +22,7 @@ import yaml
 
 from acc_bringup.errors import RunError
 from acc_bringup.faults import FaultInjector, parse_fault
-from acc_bringup.launcher import Graph, config_file
+from acc_bringup.launcher import Graph, check_fifo, config_file, fifo_prefix
 from acc_bringup.modes import graph_parameters, ros_args
 from acc_bringup.report import human_summary, report
 from acc_bringup.summary import RunSummary
@@ -65,10 +65,12 @@ EXTERNAL_STARTUP_TIMEOUT_S = 600.0
 """How long ``acc run`` waits for external nodes to join [s]."""
 
 
-def external_command(graph: Graph, name: str, ros_arguments: list[str]) -> str:
+def external_command(graph: Graph, name: str, ros_arguments: list[str],
+                     fifo_priority: int = 0) -> str:
     """The shell command that starts node ``name`` on another host in ``graph``'s run:
-    the run's domain, the node's parameters. Parameter files are inlined as ``-p``
-    (their paths need not exist there); a checkpoint path must."""
+    the run's domain, the node's parameters (under SCHED_FIFO at ``fifo_priority``, 0:
+    not). Parameter files are inlined as ``-p`` (their paths need not exist there); a
+    checkpoint path must."""
     import shlex
 
     args: list[str] = []
@@ -82,8 +84,9 @@ def external_command(graph: Graph, name: str, ros_arguments: list[str]) -> str:
                     args += ['-p', f'{key}:={_yaml_value(value)}']
         else:
             args.append(arg)
-    return (f'ROS_DOMAIN_ID={graph.domain_id} {name} --ros-args '
-            + ' '.join(shlex.quote(a) for a in args))
+    return (f'ROS_DOMAIN_ID={graph.domain_id} '
+            + ''.join(f'{a} ' for a in fifo_prefix(fifo_priority))
+            + f'{name} --ros-args ' + ' '.join(shlex.quote(a) for a in args))
 
 
 def _yaml_value(value: Any) -> str:
@@ -141,7 +144,8 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
             mode: str, startup_timeout_s: float = 120.0, deadline_s: float = 30.0,
             echo: bool = True, remaps: list[str] | None = None,
             faults: list[str] | None = None,
-            external: tuple[str, ...] = (), executor: str | None = None) -> RunSummary:
+            external: tuple[str, ...] = (), executor: str | None = None,
+            realtime_priority: int = 0) -> RunSummary:
     """Run the graph over DDS; return the summary. ``scenario_file`` is ``scenario``
     written as YAML (:meth:`Scenario.to_dict`): the simulator node loads it. ``remaps``
     (``FROM:=TO``) rename topics for every node alike, as a vehicle stack with other names
@@ -153,16 +157,23 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
     the command that starts each with the run's parameters (to run on another host, on
     the run's domain) and waits for them as for its own. ``executor`` names the executor
     every node spins in (``node_util.EXECUTORS``; None: the nodes' default).
+    ``realtime_priority`` (1-99; 0: off) starts every node, the recorder included, under
+    SCHED_FIFO at that priority (:func:`~acc_bringup.launcher.fifo_prefix`) and prints it
+    into an external node's command. The recorder gets the same priority because, left
+    on the normal scheduler below three real-time processes, it starved and the frames'
+    latency had spikes (``results/bench/dds_realtime_probes.md``).
 
     Raises:
         RunError: if a node dies or does not come up (everything is stopped first), for a
-            malformed remap or fault, for faults in lockstep, or for an external node
-            that is not perception_node or controller_node.
+            malformed remap or fault, for faults in lockstep, for an external node
+            that is not perception_node or controller_node, or for a real-time priority
+            this machine refuses (before anything starts).
     """
     unknown = set(external) - set(EXTERNAL_NODES)
     if unknown:
         raise RunError(f'--external: only {", ".join(EXTERNAL_NODES)} can run elsewhere, '
                        f'not {", ".join(sorted(unknown))}')
+    check_fifo(realtime_priority)
     remap = remap_args(remaps or [])
     ranges = controller_range_args(checkpoint)
     scheduled = [parse_fault(f) for f in faults or []]
@@ -181,7 +192,8 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
     try:
         graph.start('recorder_node', 'acc_msgs_py', 'recorder_node',
                     ['-p', f'output:={(out / "bag").resolve()}',
-                     *ros_args(modes['recorder_node']), *remap])
+                     *ros_args(modes['recorder_node']), *remap],
+                    fifo_priority=realtime_priority)
         rig = rig_by_name(scenario.rig)
 
         def publish_log(name: str) -> list[str]:
@@ -210,9 +222,10 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
         for name, (package, args) in nodes.items():
             if name in external:
                 say(f'[acc run] start {name} yourself (on the other host, with the same '
-                    f'ROS_AUTOMATIC_DISCOVERY_RANGE): {external_command(graph, name, args)}')
+                    f'ROS_AUTOMATIC_DISCOVERY_RANGE): '
+                    f'{external_command(graph, name, args, realtime_priority)}')
             else:
-                graph.start(name, package, name, args)
+                graph.start(name, package, name, args, fifo_priority=realtime_priority)
         say(f'[acc run] domain {graph.domain_id}: waiting for {", ".join(NODES)} ...')
         graph.wait_for_nodes(list(NODES), startup_timeout_s if not external
                              else max(startup_timeout_s, EXTERNAL_STARTUP_TIMEOUT_S))
@@ -224,7 +237,7 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
                      '-p', f'scenario:={scenario_file.resolve()}', *latency,
                      *ros_args(modes['sim_node']),
                      '-p', 'wait_for_nodes:=[perception_node, controller_node, recorder_node]',
-                     *remap])
+                     *remap], fifo_priority=realtime_priority)
         def progress(sim: Any, wall_s: float) -> None:
             lines = [x for x in sim.tail(40).splitlines() if 'progress' in x]
             state = lines[-1].split('progress', 1)[1].strip() if lines else 'starting'
@@ -360,6 +373,9 @@ def run_cli(args: Any) -> int:
     try:
         if args.in_process and getattr(args, 'fault', None):
             raise RunError('--fault needs the DDS graph (--mode realtime), not --in-process')
+        if args.in_process and getattr(args, 'realtime_priority', 0):
+            raise RunError('--realtime-priority schedules the DDS graph\'s node processes, '
+                           'not --in-process')
         if args.in_process:
             summary = run_in_process_cli(scenario, out, checkpoint=checkpoint,
                                          threads=getattr(args, 'threads', 0) or 0)
@@ -369,7 +385,8 @@ def run_cli(args: Any) -> int:
                               remaps=list(getattr(args, 'remap', None) or []),
                               faults=list(getattr(args, 'fault', None) or []),
                               external=tuple(getattr(args, 'external', None) or ()),
-                              executor=getattr(args, 'executor', None))
+                              executor=getattr(args, 'executor', None),
+                              realtime_priority=getattr(args, 'realtime_priority', 0) or 0)
     except RunError as exc:
         print(f'[acc run] FAILED: {exc}')
         (out / 'error.txt').write_text(str(exc))

@@ -273,11 +273,17 @@ def _dds_rows(r: dict[str, Any], executor: str) -> list[str]:
 
 
 def _dds_runs(r: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
-    """(executor, run) of the DDS section's graph runs: the default executor's, then
-    the ``events`` run where there is one."""
+    """(name, run) of the DDS section's graph runs: the default executor's, the
+    ``events`` run where there is one, then the real-time runs where there are (named
+    ``<executor>, SCHED_FIFO <priority>``)."""
     runs = [(str(r.get('executor', 'single_threaded')), r)]
     if isinstance(r.get('events'), dict):
         runs.append(('events', r['events']))
+    realtime = r.get('realtime', {})
+    if isinstance(realtime, dict):
+        runs += [(f'{executor}, SCHED_FIFO {realtime.get("priority")}', run)
+                 for executor, run in realtime.get('runs', {}).items()
+                 if isinstance(run, dict)]
     return runs
 
 
@@ -296,11 +302,23 @@ def _dds(r: dict[str, Any]) -> list[str]:
             'its estimate and odometry are in, before the simulated clock reaches it '
             '(`acc_controller.lockstep`); the recorder is a process beyond the three the '
             'target names, as in every run. The target is checked on the publication '
-            'times.', '',
+            'times.', '', *_dds_realtime(r.get('realtime')),
             '| executor | | median [ms] | p99 [ms] | max [ms] |', '|---|---|---|---|---|',
             *[row for i, (name, run) in enumerate(runs)
               for row in _dds_rows(run, name + (' (default)' if i == 0 else ''))], '',
             *_dds_budget(runs), *_dds_floor(r.get('floor', {}), dict(runs)), '']
+
+
+def _dds_realtime(realtime: Any) -> list[str]:
+    """What the section says of its real-time runs (none in results from before them)."""
+    if not isinstance(realtime, dict):
+        return []
+    what = (f'The runs named `SCHED_FIFO {realtime.get("priority")}` start every node, '
+            'the recorder included, under Linux\'s real-time policy at that priority '
+            '(`acc run --realtime-priority`)')
+    if 'skipped' in realtime:
+        return [f'{what}: not run in this call ({realtime["skipped"]}).', '']
+    return [f'{what}.', '']
 
 
 def _dds_budget(runs: list[tuple[str, dict[str, Any]]]) -> list[str]:
@@ -407,14 +425,18 @@ def targets(results: dict[str, Any]) -> list[tuple[str, str, str]]:
             rows.append((f'{name}: >= {goal:g} pairs/s', measured,
                          'met' if rate >= goal else '**missed**'))
     graph = s.get('dds', {})
-    for i, (executor, run) in enumerate(_dds_runs(graph)):
-        label = '' if i == 0 else f', {executor} executor'
+    for i, (name, run) in enumerate(_dds_runs(graph)):
+        executor, _, scheduled = name.partition(', ')
+        label = '' if i == 0 else f', {executor} executor' + (f', {scheduled}'
+                                                               if scheduled else '')
         back = run.get('command_above_inference_ms', {})
         published = run.get('command_published_above_inference_ms', {})
         dds = published if published.get('count') else back
         if dds.get('count'):
             ok = dds['median'] <= 2.0 and dds['p99'] <= 5.0
-            trip = graph.get('floor', {}).get(executor, {}).get('round_trip_ms', {})
+            # the baseline runs on the normal scheduler: it goes with the plain runs only
+            trip = ({} if scheduled else
+                    graph.get('floor', {}).get(executor, {}).get('round_trip_ms', {}))
             floor = (f'; bare rclpy processes, image -> reply: {trip["median"]:.2f} ms '
                      'median round trip' if trip.get('count') else '')
             where = 'back at the simulator'

@@ -113,7 +113,13 @@ DDS_SCENARIO = 'step'
 (``short``, which ``--quick`` runs, has 40 frames and 7 ticks)."""
 
 
-def _dds_run(executor: str | None, scenario_name: str) -> dict[str, Any]:
+BENCH_FIFO_PRIORITY = 10
+"""The SCHED_FIFO priority of the DDS section's real-time runs (``acc run
+--realtime-priority``): any will do where no other real-time work runs."""
+
+
+def _dds_run(executor: str | None, scenario_name: str,
+             realtime_priority: int = 0) -> dict[str, Any]:
     """One lockstep DDS run of ``scenario_name``: the summary's overhead above inference."""
     from acc_bringup.run import run_dds, write_scenario_file
     from acc_sim.scenario import load_scenario
@@ -124,7 +130,7 @@ def _dds_run(executor: str | None, scenario_name: str) -> dict[str, Any]:
         scenario_file = write_scenario_file(scenario, out)
         t0 = time.perf_counter()
         summary = run_dds(scenario, scenario_file, out, checkpoint=None, mode='lockstep',
-                          echo=False, executor=executor)
+                          echo=False, executor=executor, realtime_priority=realtime_priority)
         wall = time.perf_counter() - t0
     overhead = dict(summary.get('dds_overhead', {}))
     overhead.update(scenario=scenario_name, frames=summary['samples'], wall_s=wall,
@@ -136,16 +142,30 @@ def _dds_run(executor: str | None, scenario_name: str) -> dict[str, Any]:
 def bench_dds(quick: bool) -> dict[str, Any]:
     """The nodes with their default executor, and (``events``, left out with ``quick``)
     the same run with every node in rclpy's EventsExecutor, one after the other in the
-    same call; ``floor``: the baseline of bare rclpy processes (:mod:`.dds_floor`, a third
-    reading the images as the recorder does) per executor, in the same call."""
+    same call; ``realtime`` (left out with ``quick``, or where this machine refuses
+    SCHED_FIFO): both runs again with every node under SCHED_FIFO (``acc run
+    --realtime-priority``); ``floor``: the baseline of bare rclpy
+    processes (:mod:`.dds_floor`, a third reading the images as the recorder does) per
+    executor, in the same call."""
     from acc_bringup.benchmarks.dds_floor import bench_dds_floor
     from acc_bringup.errors import RunError
+    from acc_bringup.launcher import check_fifo
     from acc_msgs_py.node_util import EXECUTORS
 
     scenario = 'short' if quick else DDS_SCENARIO
     overhead = _dds_run(None, scenario)
     overhead.update(executor=EXECUTORS[0],
                     events='skipped with --quick' if quick else _dds_run('events', scenario))
+    realtime: dict[str, Any] = {'priority': BENCH_FIFO_PRIORITY}
+    try:
+        if quick:
+            raise RunError('skipped with --quick')
+        check_fifo(BENCH_FIFO_PRIORITY)
+    except RunError as exc:
+        realtime['skipped'] = str(exc)
+    else:
+        realtime['runs'] = {e: _dds_run(e, scenario, BENCH_FIFO_PRIORITY) for e in EXECUTORS}
+    overhead['realtime'] = realtime
     frames = 50 if quick else 200
     floor: dict[str, Any] = {}
     for executor in EXECUTORS:
