@@ -276,14 +276,16 @@ def _dds_runs(r: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
     """(name, run) of the DDS section's graph runs: the default executor's, the
     ``events`` run where there is one, then the real-time runs where there are (named
     ``<executor>, SCHED_FIFO <priority>``)."""
-    runs = [(str(r.get('executor', 'single_threaded')), r)]
+    default = str(r.get('executor', 'single_threaded'))
+    runs = [(default, r)]
     if isinstance(r.get('events'), dict):
         runs.append(('events', r['events']))
     realtime = r.get('realtime', {})
     if isinstance(realtime, dict):
+        # the default executor's first, as above (the JSON may hold them sorted)
+        ordered = sorted(realtime.get('runs', {}).items(), key=lambda kv: kv[0] != default)
         runs += [(f'{executor}, SCHED_FIFO {realtime.get("priority")}', run)
-                 for executor, run in realtime.get('runs', {}).items()
-                 if isinstance(run, dict)]
+                 for executor, run in ordered if isinstance(run, dict)]
     return runs
 
 
