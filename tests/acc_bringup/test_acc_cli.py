@@ -86,7 +86,8 @@ def test_external_command_carries_the_realtime_priority(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(('extra', 'message'), [
-    (['--realtime-priority', '100'], 'real-time priority must be 0 (off) to 99, got 100'),
+    (['--realtime-priority', '98'],
+     'real-time priority must be 0 (off) to 97 (the controller runs 2 above it), got 98'),
     (['--realtime-priority', '5', '--in-process'],
      "--realtime-priority schedules the DDS graph's node processes, not --in-process"),
 ])

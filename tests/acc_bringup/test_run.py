@@ -45,3 +45,16 @@ def test_a_stop_signal_during_the_watch_is_raised_at_the_next_check() -> None:
     assert not run._StopSignal.deferred and not run._StopSignal.pending
     with pytest.raises(KeyboardInterrupt):   # outside the watch: raised at once
         run._interrupt(2, None)
+
+
+def test_realtime_priorities_rise_along_the_path() -> None:
+    """--realtime-priority N: the simulator and the recorder at N, perception at N+1,
+    the controller at N+2 (each reader above the node that wakes it); 0 leaves all on
+    the normal scheduler; the top must fit Linux's 99."""
+    assert run.realtime_priorities(10) == {'recorder_node': 10, 'sim_node': 10,
+                                           'perception_node': 11, 'controller_node': 12}
+    assert set(run.realtime_priorities(0).values()) == {0}
+    assert run.realtime_priorities(97)['controller_node'] == 99
+    for bad in (-1, 98):
+        with pytest.raises(run.RunError, match='must be 0 \\(off\\) to 97'):
+            run.realtime_priorities(bad)

@@ -53,10 +53,11 @@ def register_run(sub: Any) -> None:
                         'single_threaded); events is rclpy\'s experimental EventsExecutor, '
                         'measured faster (README, benchmarks)')
     p.add_argument('--realtime-priority', type=int, default=0, metavar='N',
-                   help='start every node (the recorder too) under Linux\'s SCHED_FIFO '
-                        'real-time policy at priority N (1-99; needs root, CAP_SYS_NICE or '
-                        'an rtprio limit). Default 0: the normal scheduler. Measured faster '
-                        'on a loaded machine (README, DDS latency)')
+                   help='start every node under Linux\'s SCHED_FIFO real-time policy: '
+                        'the simulator and the recorder at priority N, perception at N+1, '
+                        'the controller at N+2 (1-97; needs root, CAP_SYS_NICE or an rtprio '
+                        'limit). Default 0: the normal scheduler. Measured faster on a '
+                        'loaded machine (README, DDS latency)')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')
     p.add_argument('--external', action='append', metavar='NODE', default=[],
                    choices=['perception_node', 'controller_node'],

@@ -22,7 +22,7 @@ import yaml
 
 from acc_bringup.errors import RunError
 from acc_bringup.faults import FaultInjector, parse_fault
-from acc_bringup.launcher import Graph, check_fifo, config_file, fifo_prefix
+from acc_bringup.launcher import FIFO_PRIORITY_MAX, Graph, check_fifo, config_file, fifo_prefix
 from acc_bringup.modes import graph_parameters, ros_args
 from acc_bringup.report import human_summary, report
 from acc_bringup.summary import RunSummary
@@ -63,6 +63,28 @@ EXTERNAL_NODES = ('perception_node', 'controller_node')
 """The nodes ``acc run --external`` lets the user start elsewhere (another host)."""
 EXTERNAL_STARTUP_TIMEOUT_S = 600.0
 """How long ``acc run`` waits for external nodes to join [s]."""
+
+
+REALTIME_LADDER = {'recorder_node': 0, 'sim_node': 0, 'perception_node': 1,
+                   'controller_node': 2}
+"""Each node's SCHED_FIFO priority above ``acc run --realtime-priority N``: rising
+along the frame's path, so that a node woken by its input preempts the one that
+published it instead of waiting for it to block (the recorder, with no deadline, at the
+simulator's)."""
+
+
+def realtime_priorities(base: int) -> dict[str, int]:
+    """The node -> SCHED_FIFO priority map of ``--realtime-priority base`` (all 0 for 0,
+    the normal scheduler).
+
+    Raises:
+        RunError: unless 0 <= base <= 99 minus the ladder's top step.
+    """
+    top = FIFO_PRIORITY_MAX - max(REALTIME_LADDER.values())
+    if not 0 <= base <= top:
+        raise RunError(f'real-time priority must be 0 (off) to {top} (the controller runs '
+                       f'{max(REALTIME_LADDER.values())} above it), got {base}')
+    return {name: base + step if base else 0 for name, step in REALTIME_LADDER.items()}
 
 
 def external_command(graph: Graph, name: str, ros_arguments: list[str],
@@ -157,11 +179,12 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
     the command that starts each with the run's parameters (to run on another host, on
     the run's domain) and waits for them as for its own. ``executor`` names the executor
     every node spins in (``node_util.EXECUTORS``; None: the nodes' default).
-    ``realtime_priority`` (1-99; 0: off) starts every node, the recorder included, under
-    SCHED_FIFO at that priority (:func:`~acc_bringup.launcher.fifo_prefix`) and prints it
-    into an external node's command. The recorder gets the same priority because, left
-    on the normal scheduler below three real-time processes, it starved and the frames'
-    latency had spikes (``results/bench/dds_realtime_probes.md``).
+    ``realtime_priority`` (0: off) starts every node, the recorder included, under
+    SCHED_FIFO at that priority or a step or two above it (:data:`REALTIME_LADDER`,
+    :func:`~acc_bringup.launcher.fifo_prefix`) and prints an external node's into its
+    command. The recorder is real-time too because, left on the normal scheduler below
+    three real-time processes, it starved and the frames' latency had spikes
+    (``results/bench/dds_realtime_probes.md``).
 
     Raises:
         RunError: if a node dies or does not come up (everything is stopped first), for a
@@ -173,7 +196,8 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
     if unknown:
         raise RunError(f'--external: only {", ".join(EXTERNAL_NODES)} can run elsewhere, '
                        f'not {", ".join(sorted(unknown))}')
-    check_fifo(realtime_priority)
+    priority = realtime_priorities(realtime_priority)
+    check_fifo(max(priority.values()))
     remap = remap_args(remaps or [])
     ranges = controller_range_args(checkpoint)
     scheduled = [parse_fault(f) for f in faults or []]
@@ -193,7 +217,7 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
         graph.start('recorder_node', 'acc_msgs_py', 'recorder_node',
                     ['-p', f'output:={(out / "bag").resolve()}',
                      *ros_args(modes['recorder_node']), *remap],
-                    fifo_priority=realtime_priority)
+                    fifo_priority=priority['recorder_node'])
         rig = rig_by_name(scenario.rig)
 
         def publish_log(name: str) -> list[str]:
@@ -223,9 +247,9 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
             if name in external:
                 say(f'[acc run] start {name} yourself (on the other host, with the same '
                     f'ROS_AUTOMATIC_DISCOVERY_RANGE): '
-                    f'{external_command(graph, name, args, realtime_priority)}')
+                    f'{external_command(graph, name, args, priority[name])}')
             else:
-                graph.start(name, package, name, args, fifo_priority=realtime_priority)
+                graph.start(name, package, name, args, fifo_priority=priority[name])
         say(f'[acc run] domain {graph.domain_id}: waiting for {", ".join(NODES)} ...')
         graph.wait_for_nodes(list(NODES), startup_timeout_s if not external
                              else max(startup_timeout_s, EXTERNAL_STARTUP_TIMEOUT_S))
@@ -237,7 +261,7 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
                      '-p', f'scenario:={scenario_file.resolve()}', *latency,
                      *ros_args(modes['sim_node']),
                      '-p', 'wait_for_nodes:=[perception_node, controller_node, recorder_node]',
-                     *remap], fifo_priority=realtime_priority)
+                     *remap], fifo_priority=priority['sim_node'])
         def progress(sim: Any, wall_s: float) -> None:
             lines = [x for x in sim.tail(40).splitlines() if 'progress' in x]
             state = lines[-1].split('progress', 1)[1].strip() if lines else 'starting'

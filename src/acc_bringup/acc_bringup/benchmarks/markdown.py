@@ -316,7 +316,8 @@ def _dds_realtime(realtime: Any) -> list[str]:
     if not isinstance(realtime, dict):
         return []
     what = (f'The runs named `SCHED_FIFO {realtime.get("priority")}` start every node, '
-            'the recorder included, under Linux\'s real-time policy at that priority '
+            'the recorder included, under Linux\'s real-time policy: the simulator and the '
+            'recorder at that priority, perception one and the controller two above it '
             '(`acc run --realtime-priority`)')
     if 'skipped' in realtime:
         return [f'{what}: not run in this call ({realtime["skipped"]}).', '']
