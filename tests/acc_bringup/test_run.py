@@ -58,3 +58,14 @@ def test_realtime_priorities_rise_along_the_path() -> None:
     for bad in (-1, 98):
         with pytest.raises(run.RunError, match='must be 0 \\(off\\) to 97'):
             run.realtime_priorities(bad)
+
+
+def test_check_realtime_asks_for_the_ladders_top(monkeypatch: pytest.MonkeyPatch) -> None:
+    """acc run and acc bench check the controller's priority (N+2), not N: a machine
+    whose rtprio limit lies between them is refused before anything starts."""
+    asked: list[int] = []
+    monkeypatch.setattr(run, 'check_fifo', asked.append)
+    assert run.check_realtime(10)['controller_node'] == 12
+    assert asked == [12]
+    run.check_realtime(0)
+    assert asked == [12, 0]

@@ -87,6 +87,18 @@ def realtime_priorities(base: int) -> dict[str, int]:
     return {name: base + step if base else 0 for name, step in REALTIME_LADDER.items()}
 
 
+def check_realtime(base: int) -> dict[str, int]:
+    """:func:`realtime_priorities` of ``base``, once this machine has granted the
+    highest of them (:func:`~acc_bringup.launcher.check_fifo`).
+
+    Raises:
+        RunError: for a base out of range or a priority this machine refuses.
+    """
+    priority = realtime_priorities(base)
+    check_fifo(max(priority.values()))
+    return priority
+
+
 def external_command(graph: Graph, name: str, ros_arguments: list[str],
                      fifo_priority: int = 0) -> str:
     """The shell command that starts node ``name`` on another host in ``graph``'s run:
@@ -196,8 +208,7 @@ def run_dds(scenario: Scenario, scenario_file: Path, out: Path, *, checkpoint: s
     if unknown:
         raise RunError(f'--external: only {", ".join(EXTERNAL_NODES)} can run elsewhere, '
                        f'not {", ".join(sorted(unknown))}')
-    priority = realtime_priorities(realtime_priority)
-    check_fifo(max(priority.values()))
+    priority = check_realtime(realtime_priority)
     remap = remap_args(remaps or [])
     ranges = controller_range_args(checkpoint)
     scheduled = [parse_fault(f) for f in faults or []]

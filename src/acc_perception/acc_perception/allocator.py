@@ -89,6 +89,7 @@ def retain_if(retain: bool) -> str:
     (for a measurement that records which allocator it ran with)."""
     return retain_freed_memory() if retain else LEFT_AS_IT_WAS
 
+
 def release_freed_memory() -> bool:
     """Collect Python's unreachable cycles (a tensor in one still holds its buffer),
     then hand the free pages of every malloc arena back to the kernel (glibc's

@@ -149,7 +149,7 @@ def bench_dds(quick: bool) -> dict[str, Any]:
     executor, in the same call."""
     from acc_bringup.benchmarks.dds_floor import bench_dds_floor
     from acc_bringup.errors import RunError
-    from acc_bringup.launcher import check_fifo
+    from acc_bringup.run import check_realtime
     from acc_msgs_py.node_util import EXECUTORS
 
     scenario = 'short' if quick else DDS_SCENARIO
@@ -160,7 +160,7 @@ def bench_dds(quick: bool) -> dict[str, Any]:
     try:
         if quick:
             raise RunError('skipped with --quick')
-        check_fifo(BENCH_FIFO_PRIORITY)
+        check_realtime(BENCH_FIFO_PRIORITY)    # what each run checks, the ladder's top
     except RunError as exc:
         realtime['skipped'] = str(exc)
     else:
